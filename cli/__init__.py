@@ -1,0 +1,1 @@
+"""The `uniact-adapt` command line: thin wrappers over library functions."""

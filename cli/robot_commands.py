@@ -1,0 +1,71 @@
+"""Robot workspace commands: new-robot, robots, interfaces."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from uniact_adapt.describe import describe_interfaces, describe_templates
+from uniact_adapt.scaffold import UrdfArm, new_robot
+from uniact_adapt_cli.app import app
+
+
+def _names(text: Optional[str]) -> list[str]:
+    return [n.strip() for n in text.split(",") if n.strip()] if text else []
+
+
+@app.command("new-robot")
+def new_robot_command(
+    name: str = typer.Argument(..., help="Robot name; a template name (see `uniact-adapt robots`) uses that template."),
+    interface: Optional[str] = typer.Option(None, help="Control interface (see `uniact-adapt interfaces`); default: the template's."),
+    template: Optional[str] = typer.Option(None, help="Start from this template."),
+    urdf: Optional[Path] = typer.Option(None, help="Declare the robot from a URDF file instead of a template."),
+    tcp_frame: Optional[str] = typer.Option(None, help="With --urdf: the tool centre point link/frame."),
+    arm_joints: Optional[str] = typer.Option(None, help="With --urdf: arm joints, comma-separated, base to tip."),
+    gripper_joints: Optional[str] = typer.Option(None, help="With --urdf: finger joints, comma-separated."),
+    head: str = typer.Option("mlp", help="Head type: mlp or act."),
+    out: Optional[Path] = typer.Option(None, help="Workspace folder (default: ./NAME)."),
+    force: bool = typer.Option(False, "--force", help="Rewrite the workspace files of an existing folder."),
+) -> None:
+    """Write a validated robot workspace (robot spec, head, task and feature configs, README)."""
+    urdf_arm = None
+    if urdf is not None:
+        missing = [flag for flag, value in (("--tcp-frame", tcp_frame), ("--arm-joints", arm_joints)) if not value]
+        if missing:
+            raise typer.BadParameter(f"--urdf needs {' and '.join(missing)}")
+        urdf_arm = UrdfArm(urdf=urdf, tcp_frame=tcp_frame, arm_joints=_names(arm_joints), gripper_joints=_names(gripper_joints))
+    elif tcp_frame or arm_joints or gripper_joints:
+        raise typer.BadParameter("--tcp-frame, --arm-joints and --gripper-joints go with --urdf")
+    folder = new_robot(name, interface=interface, template=template, urdf=urdf_arm, head=head, out=out, force=force)
+    typer.echo(f"wrote robot workspace {folder} (next steps: {folder / 'README.md'})")
+
+
+@app.command("robots")
+def robots_command(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
+    """List the robot templates."""
+    templates = describe_templates()
+    if as_json:
+        typer.echo(json.dumps({"templates": templates}))
+        return
+    for item in templates:
+        typer.echo(f"{item['name']:<18} {item['arms']} arm(s), {item['dof']} joints, cameras: {', '.join(item['cameras'])}; default interface {item['interface']}")
+
+
+@app.command("interfaces")
+def interfaces_command(
+    robot: str = typer.Option("airbot", help="Template or workspace folder whose dimension names to show."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """List the control interfaces and the name of every action dimension."""
+    described = describe_interfaces(robot)
+    if as_json:
+        typer.echo(json.dumps(described))
+        return
+    typer.echo(described["conventions"])
+    for item in described["interfaces"]:
+        typer.echo(f"{item['name']} ({item['action_dim']} dims on {item['robot']}): {item['summary']}")
+        typer.echo(f"  frame: {item['frame']}; rotation: {item['rotation']}; {'relative' if item['relative'] else 'absolute'}")
+        typer.echo(f"  [{', '.join(item['action_names'])}]\n")

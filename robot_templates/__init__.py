@@ -1,0 +1,1 @@
+"""Robot templates shipped with uniact-adapt (data only: one folder per template)."""

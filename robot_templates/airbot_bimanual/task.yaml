@@ -1,0 +1,2 @@
+task: transport_pen
+variant: easy

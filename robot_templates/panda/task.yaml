@@ -1,0 +1,2 @@
+task: stack_cube
+variant: easy

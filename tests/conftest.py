@@ -1,0 +1,73 @@
+"""Shared fixtures: robot specs from the shipped templates and an AIRBOT expert-like trajectory."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+from uniact_adapt.robot.kinematics import RobotKinematics  # noqa: E402
+from uniact_adapt.robot.templates import load_template, template_dir  # noqa: E402
+from uniact_adapt.robot.urdf import resolve_urdf  # noqa: E402
+
+
+def template_kinematics(name: str) -> RobotKinematics:
+    spec = load_template(name)[0]
+    return RobotKinematics(spec, resolve_urdf(spec.urdf, template_dir(name)))
+
+
+@pytest.fixture(scope="session")
+def airbot() -> RobotKinematics:
+    return template_kinematics("airbot")
+
+
+@pytest.fixture(scope="session")
+def airbot_bimanual() -> RobotKinematics:
+    return template_kinematics("airbot_bimanual")
+
+
+@pytest.fixture(scope="session")
+def pick_and_place():
+    return pick_and_place_trajectory
+
+
+def pick_and_place_trajectory(kinematics, arm_index: int = 0, shift=(0.0, 0.0), speed=0.1, rate=20.0):
+    """Commanded joints and gripper of a top-down pick-and-place, as a scripted expert makes it:
+    straight TCP segments at `speed` m/s with a yaw turn, solved by warm-started IK.
+
+    Returns (q_commanded (T, dof), gripper (T,), q_start (dof,)).
+    """
+    arm = kinematics.arms[arm_index]
+    q = arm.home.copy()
+    start_position, down = arm.fk(q)
+    dx, dy = shift
+    waypoints = [  # (position, yaw change in rad, gripper opening)
+        ((0.25 + dx, 0.06 + dy, 0.12), 0.0, 1.0),
+        ((0.25 + dx, 0.06 + dy, 0.03), 0.3, 1.0),
+        ((0.25 + dx, 0.06 + dy, 0.03), 0.3, 0.0),
+        ((0.25 + dx, 0.06 + dy, 0.12), 0.3, 0.0),
+        ((0.32 + dx, -0.05 + dy, 0.12), -0.2, 0.0),
+        ((0.32 + dx, -0.05 + dy, 0.06), -0.2, 0.0),
+        ((0.32 + dx, -0.05 + dy, 0.06), -0.2, 1.0),
+        ((0.32 + dx, -0.05 + dy, 0.12), -0.2, 1.0),
+    ]
+    q_commanded, gripper = [], []
+    position, yaw, opening = np.array(start_position), 0.0, 1.0
+    for target, target_yaw, target_opening in waypoints:
+        target = np.array(target)
+        steps = max(int(np.ceil(np.linalg.norm(target - position) / (speed / rate))), 5)
+        for k in range(1, steps + 1):
+            alpha = k / steps
+            p = position + alpha * (target - position)
+            c, s = np.cos(yaw + alpha * (target_yaw - yaw)), np.sin(yaw + alpha * (target_yaw - yaw))
+            rotation = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ down
+            result = arm.ik(p, rotation, q)
+            assert result.converged, f"expert waypoint {p} unreachable"
+            q = result.q
+            q_commanded.append(q)
+            gripper.append(opening + alpha * (target_opening - opening))
+        position, yaw, opening = target, target_yaw, target_opening
+    return np.array(q_commanded), np.array(gripper), arm.home.copy()

@@ -1,0 +1,107 @@
+"""Typed, validated configuration files (YAML) shared by every config of the toolkit.
+
+Every config is a pydantic model that forbids unknown fields, so a typo in a hand-edited file is
+an error that names the file and the field instead of a silently ignored key.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import TypeVar
+
+import pydantic
+import yaml
+
+from uniact_adapt.errors import ConfigError
+
+
+class StrictModel(pydantic.BaseModel):
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+M = TypeVar("M", bound=StrictModel)
+
+
+def _field_path(loc: tuple) -> str:
+    path = ""
+    for part in loc:
+        if isinstance(part, int):
+            path += f"[{part}]"
+        else:
+            path += f".{part}" if path else str(part)
+    return path
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def validation_error(source: str, error: pydantic.ValidationError) -> ConfigError:
+    """The first problem of a pydantic error as a one-line ConfigError."""
+    first = error.errors(include_url=False)[0]
+    message = first["msg"].removeprefix("Value error, ")
+    if first["type"] == "extra_forbidden":
+        message = "unknown field"
+    elif first["type"] != "missing" and "input" in first:
+        message = f"{_short(first['input'])} is not allowed: {message}"
+    return ConfigError(source, _field_path(first["loc"]), message)
+
+
+def parse_model(cls: type[M], data: object, source: str, context: dict | None = None) -> M:
+    try:
+        return cls.model_validate(data, context=context)
+    except pydantic.ValidationError as error:
+        raise validation_error(source, error) from None
+
+
+def load_yaml(path: Path) -> object:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(str(path), "", "file not found")
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark else ""
+        raise ConfigError(str(path), where, f"not valid YAML ({getattr(error, 'problem', error)})") from None
+
+
+def load_model(cls: type[M], path: Path, context: dict | None = None) -> M:
+    """Load and validate a YAML config file; errors name the file and the field."""
+    return parse_model(cls, load_yaml(path), str(path), context)
+
+
+class _ReadableDumper(yaml.SafeDumper):
+    """Block-style mappings, but lists of plain numbers/strings on one line (joint vectors)."""
+
+
+def _represent_list(dumper: yaml.SafeDumper, data: list) -> yaml.Node:
+    flat = all(isinstance(item, (int, float, str, bool)) or item is None for item in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flat)
+
+
+_ReadableDumper.add_representer(list, _represent_list)
+
+
+def dump_model(model: StrictModel, header: str = "") -> str:
+    """YAML text of a config, in field order, with an optional comment header."""
+    body = yaml.dump(model.model_dump(mode="json"), Dumper=_ReadableDumper, sort_keys=False, width=100)
+    comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
+    return comment + body
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write a file so that readers see either the old or the complete new content."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

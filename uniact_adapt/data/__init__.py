@@ -1,0 +1,1 @@
+"""Datasets: LeRobot v3 recording, relabelling and feature mapping."""

@@ -1,0 +1,17 @@
+"""Errors a user can act on. The CLI prints their message on one line and exits non-zero."""
+
+
+class UniactError(Exception):
+    """Base class for every error caused by user input (files, arguments, data)."""
+
+
+class ConfigError(UniactError):
+    """A configuration file or argument holds a value that is not allowed.
+
+    The message names the file, the field, the bad value and what is allowed.
+    """
+
+    def __init__(self, source: str, field: str, message: str):
+        self.source = source
+        self.field = field
+        super().__init__(f"{source}: {field}: {message}" if field else f"{source}: {message}")

@@ -1,0 +1,65 @@
+"""What a control interface is: an action layout plus two exact conversions.
+
+An arm interface turns a recorded trajectory of *commanded* joint positions into actions, and an
+action back into the next joint command. Relative interfaces are relative to the previous
+*commanded* target (never the measured state: position control lags, and deltas on measured
+joints drift). The gripper dimension is the same for every interface (an absolute opening, 0 =
+closed, 1 = open) and is handled by `RobotInterface`, not here.
+
+New interfaces register themselves with `@register_interface` in the module that defines them;
+nothing else changes.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+
+from uniact_adapt.robot.kinematics import ArmKinematics
+from uniact_adapt.robot.spec import ArmSpec
+
+
+class ArmInterface(ABC):
+    name: ClassVar[str]
+    summary: ClassVar[str]
+    # Frame and rotation representation, stated in `uniact-adapt interfaces` and the README.
+    frame: ClassVar[str]
+    rotation: ClassVar[str]
+    relative: ClassVar[bool]
+
+    @abstractmethod
+    def dimension_names(self, arm: ArmSpec) -> list[str]:
+        """Names of the arm dimensions (the gripper dimension is appended by RobotInterface)."""
+
+    @abstractmethod
+    def actions(self, kinematics: ArmKinematics, q_commanded: np.ndarray, q_start: np.ndarray) -> np.ndarray:
+        """(T, dof) commanded joint targets → (T, D) actions; q_start is the command before the first tick."""
+
+    @abstractmethod
+    def joint_target(self, kinematics: ArmKinematics, action: np.ndarray, q_previous: np.ndarray) -> tuple[np.ndarray, bool]:
+        """One action → the joint target it asks for, and whether it was reachable (IK converged)."""
+
+
+_INTERFACES: dict[str, type[ArmInterface]] = {}
+
+
+def register_interface(cls: type[ArmInterface]) -> type[ArmInterface]:
+    if cls.name in _INTERFACES:
+        raise ValueError(f"interface {cls.name!r} is registered twice")
+    _INTERFACES[cls.name] = cls
+    return cls
+
+
+def arm_interface_names() -> list[str]:
+    return list(_INTERFACES)
+
+
+def arm_interface(name: str) -> ArmInterface:
+    return _INTERFACES[name]()
+
+
+def previous_commands(q_commanded: np.ndarray, q_start: np.ndarray) -> np.ndarray:
+    """For each tick, the command that was in force before it."""
+    return np.vstack([np.asarray(q_start, dtype=float)[None], np.asarray(q_commanded, dtype=float)[:-1]])

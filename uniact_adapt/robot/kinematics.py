@@ -1,0 +1,123 @@
+"""Forward and inverse kinematics of a robot spec's arms, with Pinocchio.
+
+The Pinocchio model is built once per robot and shared; every `ArmKinematics` owns its own
+`pin.Data` buffers (not thread-safe: one instance per thread or process).
+
+Poses are expressed in the arm's `base_frame`. IK is damped least squares (Levenberg-style),
+warm-started from the caller's joint vector (the last commanded one, to stay on the same branch
+of a 6-DoF arm), with a small null-space pull toward home for redundant arms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from uniact_adapt.robot.spec import ArmSpec, RobotSpec
+
+
+@dataclass(frozen=True)
+class IKResult:
+    q: np.ndarray
+    converged: bool
+    position_error: float  # metres
+    rotation_error: float  # radians
+    iterations: int
+
+
+def frame_id(model: pin.Model, name: str) -> int:
+    """A frame by name, preferring the link when a joint has the same name (common in URDFs)."""
+    if model.existFrame(name, pin.FrameType.BODY):
+        return model.getFrameId(name, pin.FrameType.BODY)
+    return model.getFrameId(name)
+
+
+class ArmKinematics:
+    def __init__(self, model: pin.Model, arm: ArmSpec):
+        self.arm = arm
+        self.model = model
+        self.data = model.createData()
+        self._q_full = pin.neutral(model)
+        self._q_index = np.array([model.joints[model.getJointId(j)].idx_q for j in arm.joints])
+        self._v_index = np.array([model.joints[model.getJointId(j)].idx_v for j in arm.joints])
+        self._tcp_id = frame_id(model, arm.tcp_frame)
+        self._base_id = frame_id(model, arm.base_frame)
+        self.lower = np.asarray(arm.lower, dtype=float)
+        self.upper = np.asarray(arm.upper, dtype=float)
+        self.home = np.asarray(arm.home, dtype=float)
+
+    def _update(self, q: np.ndarray) -> None:
+        self._q_full[self._q_index] = q
+        pin.forwardKinematics(self.model, self.data, self._q_full)
+        pin.updateFramePlacement(self.model, self.data, self._tcp_id)
+        pin.updateFramePlacement(self.model, self.data, self._base_id)
+
+    def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """TCP position (3,) and rotation matrix (3, 3) in the arm's base frame."""
+        self._update(np.asarray(q, dtype=float))
+        tcp = self.data.oMf[self._base_id].actInv(self.data.oMf[self._tcp_id])
+        return tcp.translation.copy(), tcp.rotation.copy()
+
+    def fk_many(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """FK of a (T, dof) trajectory: positions (T, 3), rotations (T, 3, 3)."""
+        poses = [self.fk(row) for row in np.asarray(q, dtype=float)]
+        return np.stack([p for p, _ in poses]), np.stack([r for _, r in poses])
+
+    def ik(
+        self,
+        position: np.ndarray,
+        rotation: np.ndarray,
+        q_init: np.ndarray,
+        *,
+        max_iterations: int = 100,
+        position_tolerance: float = 1e-6,
+        rotation_tolerance: float = 1e-6,
+        damping: float = 1e-4,
+        nullspace_gain: float = 0.02,
+    ) -> IKResult:
+        """Joint vector reaching the TCP pose (base frame), clamped to the joint limits.
+
+        Returns the best iterate with `converged=False` when the pose is out of reach.
+        """
+        target = pin.SE3(np.asarray(rotation, dtype=float), np.asarray(position, dtype=float))
+        q = np.clip(np.asarray(q_init, dtype=float), self.lower, self.upper)
+        best = None
+        for iteration in range(max_iterations + 1):
+            self._update(q)
+            base = self.data.oMf[self._base_id]
+            current = base.actInv(self.data.oMf[self._tcp_id])
+            position_error = target.translation - current.translation
+            # Orientation error as a rotation vector in base axes (world-fixed convention).
+            rotation_error = pin.log3(target.rotation @ current.rotation.T)
+            error = np.concatenate([position_error, rotation_error])
+            p_err, r_err = float(np.linalg.norm(position_error)), float(np.linalg.norm(rotation_error))
+            if best is None or p_err + 0.1 * r_err < best.position_error + 0.1 * best.rotation_error:
+                best = IKResult(q.copy(), False, p_err, r_err, iteration)
+            if p_err < position_tolerance and r_err < rotation_tolerance:
+                return IKResult(q.copy(), True, p_err, r_err, iteration)
+            if iteration == max_iterations:
+                break
+            jacobian_world = pin.computeFrameJacobian(
+                self.model, self.data, self._q_full, self._tcp_id, pin.LOCAL_WORLD_ALIGNED
+            )[:, self._v_index]
+            rot_base_t = base.rotation.T
+            jacobian = np.vstack([rot_base_t @ jacobian_world[:3], rot_base_t @ jacobian_world[3:]])
+            jjt = jacobian @ jacobian.T + damping * np.eye(6)
+            step = jacobian.T @ np.linalg.solve(jjt, error)
+            if nullspace_gain and self.arm.dof > 6:
+                projector = np.eye(self.arm.dof) - jacobian.T @ np.linalg.solve(jjt, jacobian)
+                step += projector @ (nullspace_gain * (self.home - q))
+            q = np.clip(q + step, self.lower, self.upper)
+        return best
+
+
+class RobotKinematics:
+    """Kinematics of every arm of a robot, sharing one Pinocchio model."""
+
+    def __init__(self, spec: RobotSpec, urdf_path: Path):
+        self.spec = spec
+        self.model = pin.buildModelFromUrdf(str(urdf_path))
+        self.arms = [ArmKinematics(self.model, arm) for arm in spec.arms]

@@ -1,0 +1,213 @@
+"""`uniact-adapt new-robot`: write a validated robot workspace from a template or a URDF.
+
+Everything is validated before anything is written; the workspace is assembled in a temporary
+sibling folder and renamed into place, so a failure leaves no files behind.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from uniact_adapt.config import dump_model, parse_model, write_text_atomic
+from uniact_adapt.data.features import FeatureMapping
+from uniact_adapt.errors import ConfigError, UniactError
+from uniact_adapt.heads.config import HeadConfig
+from uniact_adapt.interfaces import interface_names
+from uniact_adapt.robot.kinematics import RobotKinematics
+from uniact_adapt.robot.spec import CameraSpec, Intrinsics, RobotSpec
+from uniact_adapt.robot.templates import load_template, template_dir, template_names
+from uniact_adapt.robot.urdf import UrdfInfo, read_urdf, resolve_urdf
+from uniact_adapt.sim.task_config import TaskConfig
+from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, TASK_FILE, check_cameras, make_interface, validate_robot
+
+DEFAULT_TASK = "stack_cube"
+DEFAULT_SPEED = math.pi  # rad/s, for URDF joints that declare no velocity limit
+
+
+@dataclass(frozen=True)
+class UrdfArm:
+    """A robot declared from its URDF on the command line."""
+
+    urdf: Path
+    tcp_frame: str
+    arm_joints: list[str]
+    gripper_joints: list[str]
+
+
+def _spec_from_urdf(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
+    source = "--urdf"
+    urdf = read_urdf(arm.urdf)
+    joints = []
+    for flag, names in (("--arm-joints", arm.arm_joints), ("--gripper-joints", arm.gripper_joints)):
+        for joint_name in names:
+            joint = urdf.joints.get(joint_name)
+            if joint is None or joint.kind not in ("revolute", "prismatic"):
+                movable = ", ".join(n for n, j in urdf.joints.items() if j.kind in ("revolute", "prismatic"))
+                raise ConfigError(flag, "", f"no movable joint {joint_name!r} in {arm.urdf.name}; movable joints: {movable}")
+            if not (math.isfinite(joint.lower) and math.isfinite(joint.upper)) or joint.upper - joint.lower > 4 * math.pi:
+                raise ConfigError(str(arm.urdf), joint_name, f"limits [{joint.lower}, {joint.upper}] are missing or unbounded; add a <limit> to the URDF")
+            joints.append(joint)
+    if arm.tcp_frame not in urdf.frames:
+        raise ConfigError("--tcp-frame", "", f"no link or frame {arm.tcp_frame!r} in {arm.urdf.name}")
+    arm_joints, gripper_joints = joints[: len(arm.arm_joints)], joints[len(arm.arm_joints):]
+    lower = [j.lower for j in arm_joints]
+    upper = [j.upper for j in arm_joints]
+    speed = [j.velocity if 0 < j.velocity < 1e6 else DEFAULT_SPEED for j in arm_joints]
+    home = [min(max(0.0, lo), hi) for lo, hi in zip(lower, upper)]
+    gripper = None
+    if gripper_joints:
+        # Closed is the limit nearer zero (the usual URDF rest pose), open the other one.
+        closed = [j.lower if abs(j.lower) <= abs(j.upper) else j.upper for j in gripper_joints]
+        opened = [j.upper if c == j.lower else j.lower for j, c in zip(gripper_joints, closed)]
+        gripper = {"joints": [j.name for j in gripper_joints], "open": opened, "closed": closed}
+    data = {
+        "name": name,
+        "urdf": str(arm.urdf.resolve()),
+        "arms": [{
+            "name": "arm", "base_frame": urdf.root_link, "tcp_frame": arm.tcp_frame, "joints": [j.name for j in arm_joints],
+            "lower": lower, "upper": upper, "max_speed": speed, "home": home, "gripper": gripper,
+        }],
+        "cameras": [],
+        "interface": interface,
+    }
+    # A spec without cameras cannot parse; place the default camera once the arm's reach is known.
+    draft = parse_model(RobotSpec, {**data, "cameras": [_camera_looking_at(1.0)]}, source)
+    return parse_model(RobotSpec, {**data, "cameras": [_camera_looking_at(_reach_estimate(draft, arm.urdf))]}, source)
+
+
+def _reach_estimate(spec: RobotSpec, urdf_path: Path) -> float:
+    """Largest base-to-TCP distance over a few random postures (for a default camera placement)."""
+    kinematics = RobotKinematics(spec, urdf_path).arms[0]
+    rng = np.random.default_rng(0)
+    samples = rng.uniform(kinematics.lower, kinematics.upper, size=(200, spec.arms[0].dof))
+    return float(max(np.linalg.norm(kinematics.fk(q)[0]) for q in samples)) or 1.0
+
+
+def _camera_looking_at(reach: float) -> dict:
+    """A third-person camera in front of and beside the arm, looking at its table workspace."""
+    size = 128
+    return CameraSpec(
+        name="primary",
+        position=[round(1.4 * reach, 3), round(0.6 * reach, 3), round(0.8 * reach, 3)],
+        look_at=[round(0.5 * reach, 3), 0.0, 0.05],
+        width=size,
+        height=size,
+        intrinsics=Intrinsics.from_vertical_fov(60.0, size, size),
+    ).model_dump()
+
+
+def _workspace_readme(spec: RobotSpec, head: HeadConfig, task: TaskConfig, folder: Path) -> str:
+    return f"""# Robot workspace: {spec.name}
+
+Interface `{spec.interface}`, head `{head.type}`, task `{task.task}` ({task.variant}).
+
+| file | what it holds |
+|---|---|
+| `{ROBOT_FILE}` | robot spec: URDF, arm and gripper joints, limits, home, max speed, control rate, cameras, interface |
+| `{HEAD_FILE}` | head config: type, sizes, chunk length, cameras, proprio |
+| `{TASK_FILE}` | eval task: task name, variant, episodes, seed |
+| `{FEATURES_FILE}` | dataset keys, for a LeRobot dataset recorded elsewhere |
+
+Every file is validated when a command loads the workspace; edit them freely.
+
+Next steps:
+
+```
+uniact-adapt collect {folder} --episodes 100 --out {folder}/demos
+uniact-adapt train {folder} --dataset {folder}/demos --out {folder}/heads
+uniact-adapt eval {folder} --head {folder}/heads --episodes 50
+```
+
+`uniact-adapt interfaces` explains the action layout of every interface.
+"""
+
+
+def new_robot(
+    name: str,
+    *,
+    interface: str | None = None,
+    template: str | None = None,
+    urdf: UrdfArm | None = None,
+    head: str = "mlp",
+    out: Path | None = None,
+    force: bool = False,
+) -> Path:
+    """Validate and write a robot workspace; returns its folder."""
+    if interface is not None and interface not in interface_names():
+        raise ConfigError("--interface", "", f"unknown interface {interface!r}; valid: {', '.join(interface_names())}")
+    if head not in ("mlp", "act"):
+        raise ConfigError("--head", "", f"unknown head {head!r}; valid: mlp, act")
+    if template and urdf:
+        raise UniactError("give either --template or --urdf, not both")
+    if template is None and urdf is None:
+        if name not in template_names():
+            raise UniactError(f"{name!r} is not a template (templates: {', '.join(template_names())}); give --template T or --urdf PATH")
+        template = name
+    if template is not None and template not in template_names():
+        raise ConfigError("--template", "", f"unknown template {template!r}; templates: {', '.join(template_names())}")
+
+    if template is not None:
+        spec, task = load_template(template)
+        if interface is not None:
+            make_interface(spec, interface, "--interface")
+        spec = spec.model_copy(update={"name": name, "interface": interface or spec.interface})
+        base_dir = template_dir(template)
+        local_urdf = "://" not in spec.urdf and not Path(spec.urdf).is_absolute()
+        spec = parse_model(RobotSpec, spec.model_dump(), f"new-robot {name}")
+    else:
+        spec = _spec_from_urdf(name, urdf, interface or "abs_joint")
+        task = TaskConfig(task=DEFAULT_TASK)
+        base_dir, local_urdf = urdf.urdf.parent, False
+    source = f"{template_dir(template) / ROBOT_FILE}" if template else "--urdf"
+    urdf_info: UrdfInfo = validate_robot(spec, base_dir, source)
+
+    head_config = HeadConfig.default_for(head, spec.camera_names, primary=spec.cameras[0].name)
+    features = FeatureMapping.default_for(spec.camera_names)
+    folder = Path(out) if out is not None else Path(name)
+    check_cameras(spec, head_config, features, folder)
+    if folder.exists() and not force:
+        raise UniactError(f"{folder} already exists; pass --force to replace it")
+
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
+    staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private; a workspace is an ordinary folder
+    try:
+        if local_urdf:
+            shutil.copy2(urdf_info.path, staging / urdf_info.path.name)
+            spec = spec.model_copy(update={"urdf": urdf_info.path.name})
+        write_text_atomic(staging / ROBOT_FILE, dump_model(spec, f"Robot spec of {name}. Units: m, rad, rad/s. See README.md."))
+        write_text_atomic(staging / HEAD_FILE, dump_model(head_config, "Head config: which head decodes universal actions, and what it sees."))
+        write_text_atomic(staging / TASK_FILE, dump_model(task, "Task run by `uniact-adapt collect` and `uniact-adapt eval`."))
+        write_text_atomic(staging / FEATURES_FILE, dump_model(features, "LeRobot dataset keys for each input (defaults: what `collect` writes)."))
+        write_text_atomic(staging / "README.md", _workspace_readme(spec, head_config, task, folder))
+        _replace_folder(staging, folder)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return folder
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _replace_folder(staging: Path, folder: Path) -> None:
+    """Move a finished workspace into place. With --force over an existing workspace, only its
+    workspace files are replaced: demos, heads and anything else in it are kept."""
+    if not folder.exists():
+        staging.rename(folder)
+        return
+    if not folder.is_dir():
+        raise UniactError(f"{folder} exists and is not a folder")
+    for item in staging.iterdir():
+        item.replace(folder / item.name)
+    staging.rmdir()

@@ -1,0 +1,1 @@
+"""PyBullet simulation of a robot workspace: scenes, tasks and scripted experts."""
