@@ -7,7 +7,6 @@ sibling folder and renamed into place, so a failure leaves no files behind.
 from __future__ import annotations
 
 import math
-import os
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -15,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uniact_adapt.config import dump_model, parse_model, write_text_atomic
+from uniact_adapt.config import dump_model, parse_model, umask, write_text_atomic
 from uniact_adapt.data.features import FeatureMapping
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.heads.config import HeadConfig
@@ -177,7 +176,7 @@ def new_robot(
 
     folder.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
-    staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private; a workspace is an ordinary folder
+    staging.chmod(0o777 & ~umask())  # mkdtemp makes it private; a workspace is an ordinary folder
     try:
         if local_urdf:
             shutil.copy2(urdf_info.path, staging / urdf_info.path.name)
@@ -192,12 +191,6 @@ def new_robot(
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return folder
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def _replace_folder(staging: Path, folder: Path) -> None:

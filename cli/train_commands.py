@@ -1,0 +1,50 @@
+"""Head adaptation commands: train (and eval)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from uniact_adapt_cli.app import app
+
+
+@app.command("train")
+def train_command(
+    workspace: Path = typer.Argument(..., help="Robot workspace folder (from `uniact-adapt new-robot`)."),
+    dataset: Path = typer.Option(..., help="LeRobot v3 dataset folder (from `collect`, or keys mapped in features.yaml)."),
+    out: Optional[Path] = typer.Option(None, help="Head checkpoint folder (default: WORKSPACE/heads)."),
+    extractor: str = typer.Option("uniact-mini", help="uniact-mini (embedded), uniact-0.5b (with --checkpoint) or uniact-mini-random."),
+    checkpoint: Optional[Path] = typer.Option(None, help="basemodel.pt of the official UniAct-0.5B."),
+    processor: Optional[Path] = typer.Option(None, help="Folder of the LLaVA-OneVision processor files (uniact-0.5b)."),
+    steps: Optional[int] = typer.Option(None, help="Training steps (MLP default 10000)."),
+    batch_size: Optional[int] = typer.Option(None, help="Batch size (MLP default 128)."),
+    lr: Optional[float] = typer.Option(None, help="Learning rate (MLP default 3e-4)."),
+    normalization: Optional[str] = typer.Option(None, help="mean_std (default), min_max or quantile."),
+    checkpoint_every: Optional[int] = typer.Option(None, help="Save resumable state every N steps (default 1000)."),
+    seed: Optional[int] = typer.Option(None, help="Seed of initialization, batches and the validation split."),
+    name: Optional[str] = typer.Option(None, help="Head name inside the folder (default ROBOT_INTERFACE)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the saved run of this head exactly."),
+    rebuild_cache: bool = typer.Option(False, "--rebuild-cache", help="Recompute the feature cache."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Train a new head on the frozen extractor and codebook, from cached features."""
+    from uniact_adapt.extractors.registry import load_extractor
+    from uniact_adapt.training.trainer import TrainConfig, train_head
+    from uniact_adapt.workspace import load_workspace
+
+    loaded = load_workspace(workspace)
+    config = TrainConfig.defaults_for(
+        loaded.head.type, steps=steps, batch_size=batch_size, lr=lr, normalization=normalization,
+        checkpoint_every=checkpoint_every, seed=seed,
+    )
+    model = load_extractor(extractor, checkpoint, processor)
+    result = train_head(loaded, dataset, out or workspace / "heads", model, config, head_name=name, resume=resume,
+                        rebuild_cache=rebuild_cache, progress=not as_json)
+    if as_json:
+        typer.echo(json.dumps(result.to_json()))
+    else:
+        typer.echo(f"trained head {result.head_name!r} in {result.head_folder} ({result.steps} steps, "
+                   f"{result.train_seconds:.1f} s; features {'from cache' if result.cache_hit else f'cached in {result.cache_seconds:.1f} s'})")

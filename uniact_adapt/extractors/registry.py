@@ -1,0 +1,81 @@
+"""Choosing an extractor by name, as `--extractor NAME [--checkpoint P --processor P]` does.
+
+- `uniact-mini` (default): the embedded pretrained model shipped in this package; its weights
+  are verified against the SHA-256 recorded in its JSON before use.
+- `uniact-0.5b`: the official UniAct-0.5B from a local `basemodel.pt` (`--checkpoint`) and the
+  LLaVA-OneVision processor files (`--processor`), both downloaded by the user.
+- `uniact-mini-random`: uniact-mini's architecture with seeded random weights: a stand-in for
+  development and tests, and the "from scratch" baseline; never a pretrained model.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file
+
+from uniact_adapt.errors import UniactError
+from uniact_adapt.extractors.base import Extractor
+from uniact_adapt.extractors.mini import MiniConfig, MiniExtractor
+from uniact_adapt.extractors.weights import load_strict
+
+DEFAULT_EXTRACTOR = "uniact-mini"
+EXTRACTORS = ("uniact-mini", "uniact-0.5b", "uniact-mini-random")
+EMBEDDED_DIR = Path(__file__).parent / "embedded"
+EMBEDDED_WEIGHTS = EMBEDDED_DIR / "uniact-mini.safetensors"
+EMBEDDED_CARD = EMBEDDED_DIR / "uniact-mini.json"
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+class RandomMiniExtractor(MiniExtractor):
+    name = "uniact-mini-random"
+
+
+def random_mini(seed: int = 0, config: MiniConfig | None = None) -> MiniExtractor:
+    torch.manual_seed(seed)
+    return RandomMiniExtractor(config).eval()
+
+
+def load_embedded(weights: Path = EMBEDDED_WEIGHTS, card: Path = EMBEDDED_CARD) -> MiniExtractor:
+    """The shipped uniact-mini, refusing weights whose hash differs from the card's."""
+    if not (weights.is_file() and card.is_file()):
+        raise UniactError(
+            f"the embedded uniact-mini weights are not in this install ({weights}); "
+            "use --extractor uniact-0.5b --checkpoint PATH, or uniact-mini-random for an untrained stand-in"
+        )
+    meta = json.loads(card.read_text())
+    if file_sha256(weights) != meta["weights_file_sha256"]:
+        raise UniactError(f"{weights}: SHA-256 differs from {card.name}; the embedded weights are damaged, reinstall uniact-adapt")
+    model = MiniExtractor(MiniConfig(**meta["config"]))
+    load_strict(model, load_file(weights), str(weights))
+    return model.eval()
+
+
+def load_extractor(name: str = DEFAULT_EXTRACTOR, checkpoint: Path | None = None, processor: Path | None = None,
+                   device: str | torch.device = "cpu") -> Extractor:
+    if name == "uniact-mini":
+        model = load_embedded()
+    elif name == "uniact-mini-random":
+        model = random_mini()
+    elif name == "uniact-0.5b":
+        if checkpoint is None:
+            raise UniactError("--extractor uniact-0.5b needs --checkpoint PATH/basemodel.pt (see the README)")
+        from uniact_adapt.extractors.uniact_05b import load_uniact_05b
+
+        dtype = torch.bfloat16 if torch.device(device).type == "cuda" else torch.float32
+        return load_uniact_05b(Path(checkpoint), processor, device=device, dtype=dtype)
+    else:
+        raise UniactError(f"unknown extractor {name!r}; valid: {', '.join(EXTRACTORS)}")
+    if checkpoint is not None:
+        raise UniactError(f"--checkpoint is only for --extractor uniact-0.5b, not {name}")
+    return model.to(device)

@@ -1,0 +1,212 @@
+"""Head checkpoints: a folder of heads, each `<name>.safetensors` (weights) + `<name>.json` (metadata).
+
+The JSON says everything needed to rebuild and use the head without the workspace that trained
+it: head config, robot, control interface, action names, input shapes, normalization mode and
+statistics, and which extractor produced its inputs. Several heads (robots × interfaces) share
+one folder and are selected by name. Writes are atomic; loads are validated and strict.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Literal, NamedTuple
+
+import pydantic
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file
+
+from uniact_adapt.config import StrictModel, parse_model, write_safetensors_atomic, write_text_atomic
+from uniact_adapt.errors import UniactError
+from uniact_adapt.extractors.base import ExtractorIdentity
+from uniact_adapt.extractors.weights import first_line, load_strict
+from uniact_adapt.heads.act import ACTHead
+from uniact_adapt.heads.base import Head
+from uniact_adapt.heads.config import HeadConfig
+from uniact_adapt.heads.mlp import MLPHead
+
+FORMAT_VERSION = 1
+WEIGHTS_SUFFIX = ".safetensors"
+METADATA_SUFFIX = ".json"
+_HEAD_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+def build_head(config: HeadConfig, action_dim: int, proprio_dim: int = 0) -> Head:
+    """A freshly initialized head of the config's type for a robot with these action and proprio sizes."""
+    head_class = {"mlp": MLPHead, "act": ACTHead}[config.type]
+    return head_class(config, action_dim, proprio_dim)
+
+
+class Normalization(StrictModel):
+    """How actions (and proprio) were normalized for training; the head predicts normalized actions."""
+
+    mode: str = pydantic.Field(min_length=1)  # e.g. "mean_std"; its meaning belongs to the normalization code
+    action: dict[str, list[float]]  # statistic name → one value per action dimension
+    proprio: dict[str, list[float]] = {}  # statistic name → one value per proprio dimension
+
+
+class HeadInputs(StrictModel):
+    num_views: pydantic.PositiveInt  # backbone views, in head.backbone_cameras order
+    proprio_dim: pydantic.NonNegativeInt  # 0 when the head does not read proprio
+
+
+class HeadMetadata(StrictModel):
+    """The JSON half of a head checkpoint."""
+
+    format_version: Literal[1] = FORMAT_VERSION
+    robot: str = pydantic.Field(min_length=1)
+    interface: str = pydantic.Field(min_length=1)
+    action_names: list[str] = pydantic.Field(min_length=1)
+    chunk_length: pydantic.PositiveInt
+    inputs: HeadInputs
+    head: HeadConfig
+    normalization: Normalization
+    extractor: ExtractorIdentity
+
+    @classmethod
+    def for_head(
+        cls,
+        head: Head,
+        *,
+        robot: str,
+        interface: str,
+        action_names: list[str],
+        normalization: Normalization,
+        extractor: ExtractorIdentity,
+    ) -> "HeadMetadata":
+        """Metadata whose shapes and config are read off the head itself."""
+        return cls(
+            robot=robot,
+            interface=interface,
+            action_names=action_names,
+            chunk_length=head.config.chunk_length,
+            inputs=_inputs_of(head),
+            head=head.config,
+            normalization=normalization,
+            extractor=extractor,
+        )
+
+    @pydantic.model_validator(mode="after")
+    def _consistent(self) -> "HeadMetadata":
+        if len(set(self.action_names)) != len(self.action_names):
+            raise ValueError("action_names: a name is listed twice")
+        if self.chunk_length != self.head.chunk_length:
+            raise ValueError(f"chunk_length {self.chunk_length} differs from head.chunk_length {self.head.chunk_length}")
+        if self.inputs.num_views != len(self.head.backbone_cameras):
+            raise ValueError(f"inputs.num_views {self.inputs.num_views} differs from the {len(self.head.backbone_cameras)} head.backbone_cameras")
+        if (self.inputs.proprio_dim > 0) != self.head.use_proprio:
+            raise ValueError(f"inputs.proprio_dim {self.inputs.proprio_dim} does not fit head.use_proprio {self.head.use_proprio}")
+        for group, stats, size in [
+            ("action", self.normalization.action, len(self.action_names)),
+            ("proprio", self.normalization.proprio, self.inputs.proprio_dim),
+        ]:
+            for stat, values in stats.items():
+                if len(values) != size:
+                    raise ValueError(f"normalization.{group}.{stat} has {len(values)} values for {size} dimensions")
+        return self
+
+
+class LoadedHead(NamedTuple):
+    head: Head
+    metadata: HeadMetadata
+
+
+def save_head(folder: Path, name: str, head: Head, metadata: HeadMetadata) -> None:
+    """Write head `name` into `folder` (created if needed), replacing a head of that name."""
+    _check_name(name)
+    if (metadata.head, metadata.inputs, len(metadata.action_names)) != (head.config, _inputs_of(head), head.action_dim):
+        raise UniactError(f"head {name!r}: metadata does not describe this head (build it with HeadMetadata.for_head)")
+    folder = Path(folder)
+    # Weights, then metadata: a new head is listed (its JSON exists) only once its weights are complete.
+    tensors = {key: tensor.detach().cpu().contiguous() for key, tensor in head.state_dict().items()}
+    write_safetensors_atomic(tensors, folder / f"{name}{WEIGHTS_SUFFIX}")
+    write_text_atomic(folder / f"{name}{METADATA_SUFFIX}", metadata.model_dump_json(indent=2) + "\n")
+
+
+def list_heads(folder: Path) -> list[str]:
+    """Names of the complete heads (both files present) in a checkpoint folder, sorted."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted(
+        path.stem for path in folder.glob(f"*{METADATA_SUFFIX}")
+        if _HEAD_NAME.match(path.stem) and (folder / f"{path.stem}{WEIGHTS_SUFFIX}").is_file()
+    )
+
+
+def load_metadata(folder: Path, name: str) -> HeadMetadata:
+    path = Path(folder) / f"{name}{METADATA_SUFFIX}"
+    _check_present(Path(folder), name)
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise UniactError(f"{path}: not valid JSON ({error})") from None
+    return parse_model(HeadMetadata, data, str(path))
+
+
+def load_head(folder: Path, name: str, device: str | torch.device = "cpu") -> LoadedHead:
+    """Rebuild head `name` of `folder` from its metadata and load its weights strictly."""
+    metadata = load_metadata(folder, name)
+    path = Path(folder) / f"{name}{WEIGHTS_SUFFIX}"
+    try:
+        tensors = load_file(path, device=str(device))
+    except (SafetensorError, OSError) as error:
+        raise UniactError(f"{path}: not a readable safetensors file ({first_line(error)})") from None
+    head = build_head(metadata.head, len(metadata.action_names), metadata.inputs.proprio_dim).to(device)
+    load_strict(head, tensors, str(path))
+    return LoadedHead(head=head.eval(), metadata=metadata)
+
+
+def is_head_checkpoint(path: Path) -> bool:
+    """A folder (of heads), or one head's `.json` / `.safetensors` file with its partner beside it."""
+    path = Path(path)
+    if path.is_dir():
+        return True
+    partner = {METADATA_SUFFIX: WEIGHTS_SUFFIX, WEIGHTS_SUFFIX: METADATA_SUFFIX}.get(path.suffix)
+    return partner is not None and path.with_suffix(partner).is_file()
+
+
+def describe_head_checkpoint(path: Path) -> dict:
+    """What `uniact-adapt info` reports for a head folder or one head's file; every head is loaded, so
+    a damaged one is an error here too."""
+    path = Path(path)
+    folder, names = (path, list_heads(path)) if path.is_dir() else (path.parent, [path.stem])
+    if not names:
+        raise UniactError(f"{path}: no heads in this folder (a head is a <name>.json + <name>.safetensors pair)")
+    heads = []
+    for name in names:
+        head, metadata = load_head(folder, name)
+        heads.append({
+            "name": name,
+            "robot": metadata.robot,
+            "interface": metadata.interface,
+            "type": metadata.head.type,
+            "action_names": metadata.action_names,
+            "chunk_length": metadata.chunk_length,
+            "num_views": metadata.inputs.num_views,
+            "proprio_dim": metadata.inputs.proprio_dim,
+            "parameters": sum(parameter.numel() for parameter in head.parameters()),
+            "normalization": metadata.normalization.mode,
+            "extractor": metadata.extractor.model_dump(),
+        })
+    return {"kind": "head checkpoint", "folder": str(folder), "heads": heads}
+
+
+def _inputs_of(head: Head) -> HeadInputs:
+    return HeadInputs(num_views=head.num_views, proprio_dim=head.proprio_dim)
+
+
+def _check_name(name: str) -> None:
+    if not _HEAD_NAME.match(name):
+        raise UniactError(f"head name {name!r}: use letters, digits, '_', '-' and '.', starting with a letter or digit")
+
+
+def _check_present(folder: Path, name: str) -> None:
+    if not folder.is_dir():
+        raise UniactError(f"{folder}: head checkpoint folder not found")
+    available = list_heads(folder)
+    if name not in available:
+        listed = ", ".join(available) if available else "none"
+        raise UniactError(f"{folder}: no head named {name!r} (available: {listed})")

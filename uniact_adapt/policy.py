@@ -1,0 +1,157 @@
+"""The deployable policy: camera images + instruction (+ proprio) → one action of the robot's interface.
+
+    from uniact_adapt import Policy
+    policy = Policy.load("airbot", "airbot/heads")          # workspace, head checkpoint
+    policy.reset()                                          # at the start of every episode
+    action = policy.act({"images": {"primary": rgb}, "proprio": q_and_gripper,
+                         "instruction": "stack the small cube on the cuboid"})
+
+`act` runs extractor → u* → vision backbone → head → de-normalization, and returns the action in
+the workspace interface's layout (`policy.action_names`). Turn it into a joint command with
+`uniact_adapt.interfaces.InterfaceExecutor`, which applies the safety envelope of `robot.yaml`;
+on a real robot, send that command to your joint position controller.
+
+Execution modes: `replan` (default for MLP heads, as the official code: predict a chunk every
+step, execute its first action), `open_loop` (execute `open_loop_steps` actions of a chunk before
+predicting again), `ensemble` (ACT temporal ensembling: average every chunk's prediction for the
+current step with exponential weights, oldest first; default for ACT heads).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+
+from uniact_adapt.data.normalization import Normalizer
+from uniact_adapt.errors import UniactError
+from uniact_adapt.extractors.registry import load_extractor
+from uniact_adapt.heads.checkpoint import list_heads, load_head
+from uniact_adapt.workspace import Workspace, load_workspace
+
+ExecutionMode = Literal["replan", "open_loop", "ensemble"]
+EXECUTION_MODES = ("replan", "open_loop", "ensemble")
+ENSEMBLE_DECAY = 0.01  # ACT's exponential weight exp(-0.01 * i), i = 0 for the oldest prediction
+
+
+@dataclass
+class _Prediction:
+    actions: np.ndarray  # (chunk, A), de-normalized
+    made_at: int  # control step of the prediction
+
+
+def resolve_head(path: Path, name: str | None, workspace: Workspace) -> tuple[Path, str]:
+    """A head checkpoint folder (or one head's file) and the head to use from it."""
+    path = Path(path)
+    if path.is_file():
+        return path.parent, path.stem
+    available = list_heads(path)
+    if name is not None or len(available) <= 1:
+        return path, name or (available[0] if available else f"{workspace.robot.name}_{workspace.robot.interface}")
+    preferred = f"{workspace.robot.name}_{workspace.robot.interface}"
+    if preferred in available:
+        return path, preferred
+    raise UniactError(f"{path} holds several heads ({', '.join(available)}); choose one with --head-name")
+
+
+class Policy:
+    def __init__(self, workspace: Workspace, head, metadata, extractor, execution: ExecutionMode = "replan",
+                 open_loop_steps: int | None = None, device: str = "cpu"):
+        if execution not in EXECUTION_MODES:
+            raise UniactError(f"unknown execution mode {execution!r}; valid: {', '.join(EXECUTION_MODES)}")
+        interface = workspace.interface(metadata.interface)
+        if metadata.robot != workspace.robot.name or metadata.interface != workspace.robot.interface:
+            raise UniactError(
+                f"head was trained for robot {metadata.robot!r} with interface {metadata.interface!r}, but the workspace is "
+                f"robot {workspace.robot.name!r} with interface {workspace.robot.interface!r}"
+            )
+        if metadata.action_names != interface.action_names:
+            raise UniactError(f"head action names {metadata.action_names} differ from interface {interface.name}: {interface.action_names}")
+        self.workspace = workspace
+        self.head = head.to(device).eval()
+        self.metadata = metadata
+        self.extractor = extractor.to(device).eval()
+        self.normalizer = Normalizer(metadata.normalization)
+        self.execution = execution
+        self.chunk_length = metadata.chunk_length
+        self.open_loop_steps = min(open_loop_steps or self.chunk_length, self.chunk_length)
+        self.action_names = metadata.action_names
+        self.device = torch.device(device)
+        self.latencies_ms: list[float] = []
+        self.reset()
+
+    @classmethod
+    def load(cls, workspace: Path | Workspace, head: Path, *, head_name: str | None = None, extractor: str | None = None,
+             checkpoint: Path | None = None, processor: Path | None = None, execution: ExecutionMode | None = None,
+             open_loop_steps: int | None = None, device: str = "cpu") -> "Policy":
+        """Load a head and the extractor it was trained on (checked by weights hash)."""
+        workspace = workspace if isinstance(workspace, Workspace) else load_workspace(Path(workspace))
+        folder, name = resolve_head(head, head_name, workspace)
+        loaded = load_head(folder, name, device)
+        wanted = loaded.metadata.extractor
+        model = load_extractor(extractor or wanted.name, checkpoint, processor, device)
+        identity = model.identity()
+        if identity != wanted:
+            raise UniactError(
+                f"head {name!r} was trained on extractor {wanted.name} ({wanted.weights_sha256[:12]}), "
+                f"but {identity.name} ({identity.weights_sha256[:12]}) is loaded; retrain the head or load that extractor"
+            )
+        if execution is None:
+            execution = "ensemble" if loaded.metadata.head.type == "act" else "replan"
+        return cls(workspace, loaded.head, loaded.metadata, model, execution, open_loop_steps, device)
+
+    def reset(self) -> None:
+        """Forget the predictions of the previous episode."""
+        self._step = 0
+        self._predictions: deque[_Prediction] = deque(maxlen=self.chunk_length)
+
+    @torch.no_grad()
+    def predict_chunk(self, observation: dict) -> np.ndarray:
+        """(chunk, A) de-normalized actions for this observation."""
+        head_config = self.metadata.head
+        images = observation["images"]
+        missing = [c for c in {head_config.extractor_camera, *head_config.backbone_cameras} if c not in images]
+        if missing:
+            raise UniactError(f"observation has no image from camera(s) {', '.join(missing)}")
+
+        def tensor(image) -> torch.Tensor:
+            return torch.as_tensor(np.ascontiguousarray(image)).permute(2, 0, 1)[None].to(self.device)
+
+        universal = self.extractor(tensor(images[head_config.extractor_camera]), [observation["instruction"]], mode="hard")
+        views = torch.stack([tensor(images[c])[0] for c in head_config.backbone_cameras])[None]
+        tokens = self.extractor.encode_views(views).tokens
+        if head_config.type == "mlp":
+            tokens = tokens.mean(dim=2, keepdim=True)
+        proprio = None
+        if self.metadata.inputs.proprio_dim:
+            raw = np.asarray(observation["proprio"], dtype=np.float64)
+            if raw.shape != (self.metadata.inputs.proprio_dim,):
+                raise UniactError(f"proprio has shape {raw.shape}, the head expects ({self.metadata.inputs.proprio_dim},)")
+            proprio = torch.as_tensor(self.normalizer.normalize_proprio(raw), dtype=torch.float32, device=self.device)[None]
+        output = self.head(tokens.float(), universal.u.float(), proprio)
+        return self.normalizer.denormalize_actions(output.actions[0].double().cpu().numpy())
+
+    def act(self, observation: dict) -> np.ndarray:
+        """The action to execute now, per the execution mode."""
+        started = time.perf_counter()
+        step = self._step
+        if self.execution == "replan":
+            action = self.predict_chunk(observation)[0]
+        elif self.execution == "open_loop":
+            if not self._predictions or step - self._predictions[-1].made_at >= self.open_loop_steps:
+                self._predictions.append(_Prediction(self.predict_chunk(observation), step))
+            latest = self._predictions[-1]
+            action = latest.actions[step - latest.made_at]
+        else:
+            self._predictions.append(_Prediction(self.predict_chunk(observation), step))
+            current = [p.actions[step - p.made_at] for p in self._predictions if step - p.made_at < self.chunk_length]
+            weights = np.exp(-ENSEMBLE_DECAY * np.arange(len(current)))
+            action = np.average(np.stack(current), axis=0, weights=weights)
+        self._step += 1
+        self.latencies_ms.append((time.perf_counter() - started) * 1000)
+        return action

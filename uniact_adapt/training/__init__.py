@@ -1,0 +1,1 @@
+"""Head training: demos, feature cache, normalization-aware trainer, resumable state."""

@@ -1,0 +1,129 @@
+"""The feature cache: u* and vision features of every demo frame, computed once per extractor.
+
+With the extractor, codebook and vision backbone frozen, a head's inputs never change during
+training, so they are computed once and read back for every step. A cache is keyed by everything
+that determines its content: the extractor's weights hash, the dataset's content fingerprint, the
+cameras and what the head reads (per-view mean features for an MLP head, all tokens for an ACT
+head). Any change gives a new key, so an edited dataset or new weights never reuse old features.
+
+Files: `<cache dir>/<key>.safetensors` (u, codes, vision) and `<key>.json` (what the key stands for).
+The cache dir is `$UNIACT_ADAPT_CACHE` or `~/.cache/uniact-adapt/features`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file
+
+from uniact_adapt.config import write_safetensors_atomic, write_text_atomic
+from uniact_adapt.errors import UniactError
+from uniact_adapt.heads.config import HeadConfig
+from uniact_adapt.training.demos import Demos
+
+CACHE_FORMAT = 1
+BATCH_FRAMES = 64
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("UNIACT_ADAPT_CACHE", Path.home() / ".cache" / "uniact-adapt" / "features"))
+
+
+def vision_mode(head: HeadConfig) -> str:
+    """An MLP head only reads the mean of each view's tokens; an ACT head reads every token."""
+    return "tokens" if head.type == "act" else "pooled"
+
+
+@dataclass(frozen=True)
+class CachedFeatures:
+    u: torch.Tensor  # (N, 128) float32
+    codes: torch.Tensor  # (N,) int64
+    vision: torch.Tensor  # (N, V, n, 512): n = 1 (per-view mean) or the backbone's token count
+    key: str
+
+
+def cache_key(extractor_sha256: str, demos: Demos, head: HeadConfig) -> tuple[str, dict]:
+    description = {
+        "format": CACHE_FORMAT,
+        "extractor_sha256": extractor_sha256,
+        "dataset_fingerprint": demos.fingerprint,
+        "extractor_camera": head.extractor_camera,
+        "backbone_cameras": list(head.backbone_cameras),
+        "vision": vision_mode(head),
+        "frames": demos.num_frames,
+    }
+    key = hashlib.sha256(json.dumps(description, sort_keys=True).encode()).hexdigest()[:32]
+    return key, description
+
+
+@torch.no_grad()
+def compute_features(extractor, demos: Demos, head: HeadConfig, episodes: list[int], progress=None) -> dict[str, torch.Tensor]:
+    """Features of the frames of the given episodes (by position in demos.episodes), in frame order."""
+    device = next(extractor.parameters()).device
+    mode = vision_mode(head)
+    outputs = {"index": [], "u": [], "codes": [], "vision": []}
+    for episode in episodes:
+        frames = demos.episodes[episode]
+        primary = demos.episode_images(frames, head.extractor_camera)
+        views = torch.stack([
+            primary if camera == head.extractor_camera else demos.episode_images(frames, camera)
+            for camera in head.backbone_cameras
+        ], dim=1)
+        for start in range(0, len(frames), BATCH_FRAMES):
+            batch = slice(start, start + BATCH_FRAMES)
+            instructions = [demos.instructions[i] for i in frames[batch]]
+            universal = extractor(primary[batch].to(device), instructions, mode="hard")
+            tokens = extractor.encode_views(views[batch].to(device)).tokens
+            vision = tokens.mean(dim=2, keepdim=True).float() if mode == "pooled" else tokens.half()
+            outputs["index"].append(torch.as_tensor(frames[batch]))
+            outputs["u"].append(universal.u.float().cpu())
+            outputs["codes"].append(universal.code_index.cpu())
+            outputs["vision"].append(vision.cpu())
+            if progress is not None:
+                progress(len(instructions))
+    return {name: torch.cat(parts) for name, parts in outputs.items()}
+
+
+def _paths(key: str, folder: Path) -> tuple[Path, Path]:
+    return folder / f"{key}.safetensors", folder / f"{key}.json"
+
+
+def load_cached(key: str, description: dict, folder: Path) -> CachedFeatures | None:
+    """The cache for this key, None when there is none; a damaged or mismatching one is an error."""
+    tensors_path, meta_path = _paths(key, folder)
+    if not (tensors_path.is_file() and meta_path.is_file()):
+        return None
+    stale = f"feature cache {tensors_path} is stale or damaged; delete it (or pass --rebuild-cache) to recompute"
+    try:
+        stored = json.loads(meta_path.read_text())
+        tensors = load_file(tensors_path)
+    except (json.JSONDecodeError, SafetensorError, OSError):
+        raise UniactError(stale) from None
+    n = description["frames"]
+    if stored != description or {k: v.shape[0] for k, v in tensors.items()} != {"u": n, "codes": n, "vision": n}:
+        raise UniactError(stale)
+    return CachedFeatures(u=tensors["u"], codes=tensors["codes"], vision=tensors["vision"], key=key)
+
+
+def save_cached(key: str, description: dict, features: dict[str, torch.Tensor], folder: Path) -> CachedFeatures:
+    folder.mkdir(parents=True, exist_ok=True)
+    tensors_path, meta_path = _paths(key, folder)
+    order = torch.argsort(features["index"])
+    tensors = {name: features[name][order].contiguous() for name in ("u", "codes", "vision")}
+    if not torch.equal(features["index"][order], torch.arange(description["frames"])):
+        raise UniactError("feature computation did not cover every frame exactly once")
+    write_safetensors_atomic(tensors, tensors_path)
+    write_text_atomic(meta_path, json.dumps(description, sort_keys=True, indent=2) + "\n")
+    return CachedFeatures(key=key, **tensors)
+
+
+def episodes_of_rank(num_episodes: int, rank: int, world_size: int) -> list[int]:
+    """Episodes one process computes when caching is split across processes."""
+    return list(np.arange(num_episodes)[rank::world_size])

@@ -1,0 +1,320 @@
+"""Head training on a frozen extractor: `uniact-adapt train`.
+
+The extractor, codebook and vision backbone stay frozen (hard codes), so a head's inputs are
+computed once into the feature cache and training only runs the head. `accelerate` runs the same
+code on a CPU, one GPU (bf16) or several processes (`accelerate launch`): every process draws the
+same global batch from one seeded generator and takes its own slice, so N processes compute
+exactly the gradient of one process with the whole batch.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+import warnings
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pydantic
+import torch
+
+from uniact_adapt.config import StrictModel, write_text_atomic
+from uniact_adapt.data.normalization import MODES, Normalizer, fit_normalization
+from uniact_adapt.errors import UniactError
+from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
+from uniact_adapt.heads.loss import head_loss
+from uniact_adapt.training import feature_cache
+from uniact_adapt.training.demos import Demos, action_chunks, open_demos
+from uniact_adapt.training.state import load_state_meta, restore_state, save_state
+from uniact_adapt.workspace import Workspace
+
+TRAIN_STATE_DIR = ".train_state"
+
+
+class TrainConfig(StrictModel):
+    """Optimization settings. MLP defaults are the paper's fast-adaptation recipe."""
+
+    steps: pydantic.PositiveInt = 10_000
+    batch_size: pydantic.PositiveInt = 128
+    lr: pydantic.PositiveFloat = 3e-4
+    betas: tuple[float, float] = (0.9, 0.95)
+    weight_decay: pydantic.NonNegativeFloat = 0.0
+    grad_clip: pydantic.PositiveFloat = 1.0
+    normalization: str = "mean_std"
+    checkpoint_every: pydantic.PositiveInt = 1000
+    validate_every: pydantic.PositiveInt = 500
+    validation_fraction: float = pydantic.Field(0.1, ge=0.0, lt=1.0)
+    seed: int = 0
+
+    @pydantic.field_validator("normalization")
+    @classmethod
+    def _known_mode(cls, mode: str) -> str:
+        if mode not in MODES:
+            raise ValueError(f"allowed: {', '.join(MODES)}")
+        return mode
+
+    @classmethod
+    def defaults_for(cls, head_type: str, **overrides) -> "TrainConfig":
+        """ACT: a 21M-parameter transformer wants a smaller step size and batch on a CPU."""
+        base = {"batch_size": 64, "lr": 1e-4, "steps": 20_000} if head_type == "act" else {}
+        return cls(**{**base, **{k: v for k, v in overrides.items() if v is not None}})
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    head_folder: str
+    head_name: str
+    steps: int
+    train_seconds: float
+    cache_seconds: float
+    cache_hit: bool
+    frames: int
+    episodes: int
+    train_loss: float
+    validation_loss: float | None
+    floored_dimensions: list[str]
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class TrainingTensors:
+    vision: torch.Tensor
+    u: torch.Tensor
+    proprio: torch.Tensor | None
+    targets: torch.Tensor  # (N, chunk, A) normalized
+    past_end: torch.Tensor  # (N, chunk) bool
+
+
+def split_episodes(num_episodes: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Validation episodes are whole episodes, so no frame of one leaks into training."""
+    order = np.random.default_rng(seed).permutation(num_episodes)
+    count = min(int(round(num_episodes * fraction)), num_episodes - 1) if num_episodes > 1 else 0
+    count = max(count, 1) if fraction > 0 and num_episodes >= 2 else count
+    return np.sort(order[count:]), np.sort(order[:count])
+
+
+def _frames_of(demos: Demos, episodes: np.ndarray) -> np.ndarray:
+    return np.concatenate([demos.episodes[e] for e in episodes]) if len(episodes) else np.zeros(0, dtype=np.int64)
+
+
+def build_features(extractor, identity, demos: Demos, workspace: Workspace, accelerator, rebuild: bool, progress: bool):
+    """Load or compute the feature cache; computation is split over processes by episode."""
+    key, description = feature_cache.cache_key(identity.weights_sha256, demos, workspace.head)
+    folder = feature_cache.cache_dir()
+    if rebuild and accelerator.is_main_process:
+        for suffix in (".safetensors", ".json"):
+            (folder / f"{key}{suffix}").unlink(missing_ok=True)
+    accelerator.wait_for_everyone()
+    cached = feature_cache.load_cached(key, description, folder)
+    if cached is not None:
+        return cached, True
+    from tqdm.auto import tqdm
+
+    episodes = feature_cache.episodes_of_rank(len(demos.episodes), accelerator.process_index, accelerator.num_processes)
+    frames = sum(len(demos.episodes[e]) for e in episodes)
+    bar = tqdm(total=frames, desc="caching features", unit="frame", disable=not (progress and accelerator.is_main_process))
+    part = feature_cache.compute_features(extractor, demos, workspace.head, episodes, progress=bar.update)
+    bar.close()
+    if accelerator.num_processes > 1:
+        from accelerate.utils import gather_object
+
+        parts = gather_object([part])
+        part = {name: torch.cat([p[name] for p in parts]) for name in part}
+    if accelerator.is_main_process:
+        feature_cache.save_cached(key, description, part, folder)
+    accelerator.wait_for_everyone()
+    return feature_cache.load_cached(key, description, folder), False
+
+
+def _loss_of(head, tensors: TrainingTensors, index: torch.Tensor, config) -> torch.Tensor:
+    proprio = tensors.proprio[index] if tensors.proprio is not None else None
+    targets, past_end = tensors.targets[index], tensors.past_end[index]
+    output = head(tensors.vision[index].float(), tensors.u[index], proprio, targets, past_end)
+    return head_loss(output, targets, past_end, config).total
+
+
+@torch.no_grad()
+def validation_loss(head, tensors: TrainingTensors, frames: np.ndarray, config, batch: int = 1024) -> float | None:
+    if len(frames) == 0:
+        return None
+    head.eval()
+    losses, weights = [], []
+    for start in range(0, len(frames), batch):
+        index = torch.as_tensor(frames[start:start + batch])
+        losses.append(float(_loss_of(head, tensors, index, config)))
+        weights.append(len(index))
+    head.train()
+    return float(np.average(losses, weights=weights))
+
+
+def write_curves(folder: Path, rows: list[dict]) -> None:
+    """curves.csv and curves.png: train loss (smoothed per logging interval) and validation loss."""
+    if not rows:
+        return
+    lines = [",".join(rows[0].keys())] + [",".join("" if v is None else f"{v}" for v in row.values()) for row in rows]
+    write_text_atomic(folder / "curves.csv", "\n".join(lines) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(6, 4))
+    steps = [r["step"] for r in rows]
+    axis.plot(steps, [r["train_loss"] for r in rows], label="train")
+    validation = [(r["step"], r["validation_loss"]) for r in rows if r["validation_loss"] is not None]
+    if validation:
+        axis.plot(*zip(*validation), "o-", label="validation")
+    axis.set_xlabel("step")
+    axis.set_ylabel("masked Huber loss (normalized actions)")
+    axis.set_yscale("log")
+    axis.legend()
+    figure.tight_layout()
+    tmp = folder / ".curves.png.tmp"
+    figure.savefig(tmp, format="png", dpi=100)
+    plt.close(figure)
+    tmp.replace(folder / "curves.png")
+
+
+def _read_curves(folder: Path) -> list[dict]:
+    path = folder / "curves.csv"
+    if not path.is_file():
+        return []
+    with open(path) as handle:
+        return [{k: (None if v == "" else (int(v) if k == "step" else float(v))) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
+def train_head(
+    workspace: Workspace,
+    dataset: Path,
+    out: Path,
+    extractor,
+    config: TrainConfig,
+    *,
+    head_name: str | None = None,
+    resume: bool = False,
+    rebuild_cache: bool = False,
+    progress: bool = True,
+    accelerator=None,
+) -> TrainResult:
+    from accelerate import Accelerator
+    from tqdm.auto import tqdm
+
+    accelerator = accelerator or Accelerator(cpu=not torch.cuda.is_available(),
+                                             mixed_precision="bf16" if torch.cuda.is_available() else "no")
+    interface = workspace.interface()
+    head_name = head_name or f"{workspace.robot.name}_{interface.name}"
+    out = Path(out)
+    state_folder = out / TRAIN_STATE_DIR / head_name
+    if not resume and (load_state_meta(state_folder) is not None or (out / f"{head_name}.json").exists()):
+        raise UniactError(f"{out} already holds head {head_name!r}; pass --resume to continue it or choose another --out")
+    if config.batch_size % accelerator.num_processes:
+        raise UniactError(f"batch size {config.batch_size} is not divisible by {accelerator.num_processes} processes")
+
+    demos = open_demos(dataset, workspace, interface)
+    extractor = extractor.to(accelerator.device).eval()
+    identity = extractor.identity()
+    started = time.perf_counter()
+    cached, cache_hit = build_features(extractor, identity, demos, workspace, accelerator, rebuild_cache, progress)
+    cache_seconds = time.perf_counter() - started
+
+    gripper_dims = interface.gripper_indices
+    proprio_grippers = list(range(sum(a.dof for a in workspace.robot.arms), demos.proprio.shape[1])) if demos.proprio is not None else None
+    normalization, floored = fit_normalization(config.normalization, demos.actions, gripper_dims, demos.proprio, proprio_grippers)
+    if floored:
+        warnings.warn(f"nearly constant action dimensions get the scale floor: {', '.join(interface.action_names[d] for d in floored)}")
+    normalizer = Normalizer(normalization)
+    targets, past_end = action_chunks(demos.actions, demos.episode_index, workspace.head.chunk_length)
+    device = accelerator.device
+    tensors = TrainingTensors(
+        vision=cached.vision.to(device),
+        u=cached.u.to(device),
+        proprio=torch.as_tensor(normalizer.normalize_proprio(demos.proprio), dtype=torch.float32, device=device) if demos.proprio is not None else None,
+        targets=torch.as_tensor(normalizer.normalize_actions(targets), dtype=torch.float32, device=device).masked_fill(torch.as_tensor(past_end, device=device)[..., None], 0.0),
+        past_end=torch.as_tensor(past_end, device=device),
+    )
+    train_episodes, validation_episodes = split_episodes(len(demos.episodes), config.validation_fraction, config.seed)
+    train_frames = torch.as_tensor(_frames_of(demos, train_episodes), device=device)
+    validation_frames = _frames_of(demos, validation_episodes)
+
+    torch.manual_seed(config.seed)
+    proprio_dim = demos.proprio.shape[1] if demos.proprio is not None else 0
+    head = build_head(workspace.head, interface.action_dim, proprio_dim).to(device)
+    optimizer = torch.optim.AdamW(head.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay)
+    generator = torch.Generator().manual_seed(config.seed)
+    step, rows = 0, []
+    if resume and load_state_meta(state_folder) is not None:
+        meta = restore_state(state_folder, head, optimizer, generator)
+        if meta["config"] != config.model_dump(mode="json") or meta["cache_key"] != cached.key:
+            raise UniactError(f"{state_folder}: saved run used other settings or data; start a new --out instead of --resume")
+        step = meta["step"]
+        rows = [r for r in _read_curves(out) if r["step"] <= step]
+    head, optimizer = accelerator.prepare(head, optimizer)
+    local = config.batch_size // accelerator.num_processes
+    rank = accelerator.process_index
+    log_every = max(1, min(100, config.steps // 50))
+
+    def checkpoint(at_step: int) -> None:
+        if accelerator.is_main_process:
+            save_state(state_folder, at_step, accelerator.unwrap_model(head), optimizer, generator,
+                       {"config": config.model_dump(mode="json"), "cache_key": cached.key})
+            write_curves(out, rows)
+        accelerator.wait_for_everyone()
+
+    head.train()
+    threads = torch.get_num_threads()
+    if device.type == "cpu" and workspace.head.type == "mlp":
+        # A 75K-parameter MLP is dominated by per-op overhead: threads only contend (measured 2 ms/step
+        # with one thread vs 60 ms with two on a loaded 2-core machine).
+        torch.set_num_threads(1)
+    train_started = time.perf_counter()
+    bar = tqdm(total=config.steps, initial=step, desc=f"training {head_name}", unit="step",
+               disable=not (progress and accelerator.is_main_process))
+    running, running_count = 0.0, 0
+    last_loss = rows[-1]["train_loss"] if rows else math.nan
+    while step < config.steps:
+        index = train_frames[torch.randint(len(train_frames), (config.batch_size,), generator=generator)]
+        loss = _loss_of(head, tensors, index[rank * local:(rank + 1) * local], workspace.head)
+        optimizer.zero_grad(set_to_none=True)
+        accelerator.backward(loss)
+        accelerator.clip_grad_norm_(head.parameters(), config.grad_clip)
+        optimizer.step()
+        step += 1
+        running, running_count = running + loss.item(), running_count + 1
+        if step % log_every == 0 or step == config.steps:
+            last_loss = running / running_count
+            validation = (validation_loss(accelerator.unwrap_model(head), tensors, validation_frames, workspace.head)
+                          if step % config.validate_every == 0 or step == config.steps else None)
+            rows.append({"step": step, "train_loss": last_loss, "validation_loss": validation})
+            running, running_count = 0.0, 0
+            bar.set_postfix(loss=f"{last_loss:.4f}", **({"val": f"{validation:.4f}"} if validation is not None else {}))
+        bar.update(1)
+        if step % config.checkpoint_every == 0 and step < config.steps:
+            checkpoint(step)
+    bar.close()
+    train_seconds = time.perf_counter() - train_started
+    torch.set_num_threads(threads)
+    checkpoint(step)
+
+    final_validation = next((r["validation_loss"] for r in reversed(rows) if r["validation_loss"] is not None), None)
+    if accelerator.is_main_process:
+        model = accelerator.unwrap_model(head)
+        metadata = HeadMetadata.for_head(
+            model, robot=workspace.robot.name, interface=interface.name, action_names=interface.action_names,
+            normalization=normalization, extractor=identity,
+        )
+        save_head(out, head_name, model.cpu(), metadata)
+    accelerator.wait_for_everyone()
+    result = TrainResult(
+        head_folder=str(out), head_name=head_name, steps=step, train_seconds=round(train_seconds, 3),
+        cache_seconds=round(cache_seconds, 3), cache_hit=cache_hit, frames=demos.num_frames,
+        episodes=len(demos.episodes), train_loss=last_loss, validation_loss=final_validation,
+        floored_dimensions=[interface.action_names[d] for d in floored],
+    )
+    if accelerator.is_main_process:
+        write_text_atomic(out / f"{head_name}.train.json", json.dumps(result.to_json(), indent=2) + "\n")
+    return result
