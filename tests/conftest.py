@@ -71,3 +71,58 @@ def pick_and_place_trajectory(kinematics, arm_index: int = 0, shift=(0.0, 0.0), 
             gripper.append(opening + alpha * (target_opening - opening))
         position, yaw, opening = target, target_yaw, target_opening
     return np.array(q_commanded), np.array(gripper), arm.home.copy()
+
+
+def write_demo_dataset(root, action_names, cameras=("primary", "wrist"), episodes=4, frames=20, size=32, state_dim=7, seed=0,
+                       action_fn=None):
+    """A small LeRobot v3 dataset in the layout `collect` writes: random images, smooth actions."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    rng = np.random.default_rng(seed)
+    features = {f"observation.images.{c}": {"dtype": "video", "shape": (size, size, 3), "names": ["height", "width", "channels"]}
+                for c in cameras}
+    features["observation.state"] = {"dtype": "float32", "shape": (state_dim,), "names": [f"s{i}" for i in range(state_dim)]}
+    features["action"] = {"dtype": "float32", "shape": (len(action_names),), "names": list(action_names)}
+    dataset = LeRobotDataset.create("local/test", fps=20, root=root, features=features, use_videos=True)
+    for episode in range(episodes):
+        for t in range(frames):
+            frame = {k: rng.integers(0, 255, (size, size, 3), dtype=np.uint8) for k in features if k.startswith("observation.images")}
+            frame["observation.state"] = rng.normal(size=state_dim).astype(np.float32)
+            action = np.sin(np.arange(len(action_names)) + t / 5.0 + episode)
+            action[-1] = float(t < frames // 2)
+            if action_fn is not None:
+                action = action_fn(episode, t, action)
+            frame["action"] = np.asarray(action, dtype=np.float32)
+            frame["task"] = "stack the small cube on the cuboid" if episode % 2 == 0 else "pick up the cube"
+            dataset.add_frame(frame)
+        dataset.save_episode()
+    dataset.finalize()
+    return root
+
+
+@pytest.fixture()
+def airbot_workspace(tmp_path):
+    from uniact_adapt.scaffold import new_robot
+    from uniact_adapt.workspace import load_workspace
+
+    return load_workspace(new_robot("airbot", out=tmp_path / "airbot"))
+
+
+@pytest.fixture(scope="session")
+def demo_dataset(tmp_path_factory):
+    names = [f"joint{i}" for i in range(1, 7)] + ["gripper"]
+    return write_demo_dataset(tmp_path_factory.mktemp("demos") / "airbot_demos", names)
+
+
+@pytest.fixture(autouse=True)
+def feature_cache_dir(tmp_path, monkeypatch):
+    """Every test gets its own feature cache, never the user's."""
+    monkeypatch.setenv("UNIACT_ADAPT_CACHE", str(tmp_path / "feature-cache"))
+    return tmp_path / "feature-cache"
+
+
+@pytest.fixture(scope="session")
+def random_extractor():
+    from uniact_adapt.extractors.registry import random_mini
+
+    return random_mini(seed=0)

@@ -56,6 +56,11 @@ class TrainConfig(StrictModel):
             raise ValueError(f"allowed: {', '.join(MODES)}")
         return mode
 
+    def resume_relevant(self) -> dict:
+        """The settings a resumed run must share with the saved one (the length and the logging
+        intervals may change: extending a finished run is a resume too)."""
+        return self.model_dump(mode="json", exclude={"steps", "checkpoint_every", "validate_every"})
+
     @classmethod
     def defaults_for(cls, head_type: str, **overrides) -> "TrainConfig":
         """ACT: a 21M-parameter transformer wants a smaller step size and batch on a CPU."""
@@ -249,7 +254,7 @@ def train_head(
     step, rows = 0, []
     if resume and load_state_meta(state_folder) is not None:
         meta = restore_state(state_folder, head, optimizer, generator)
-        if meta["config"] != config.model_dump(mode="json") or meta["cache_key"] != cached.key:
+        if meta["config"] != config.resume_relevant() or meta["cache_key"] != cached.key:
             raise UniactError(f"{state_folder}: saved run used other settings or data; start a new --out instead of --resume")
         step = meta["step"]
         rows = [r for r in _read_curves(out) if r["step"] <= step]
@@ -261,7 +266,7 @@ def train_head(
     def checkpoint(at_step: int) -> None:
         if accelerator.is_main_process:
             save_state(state_folder, at_step, accelerator.unwrap_model(head), optimizer, generator,
-                       {"config": config.model_dump(mode="json"), "cache_key": cached.key})
+                       {"config": config.resume_relevant(), "cache_key": cached.key})
             write_curves(out, rows)
         accelerator.wait_for_everyone()
 

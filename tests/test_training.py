@@ -1,0 +1,182 @@
+"""Head training on cached features: results, cache keying, exact resume, kill -9, 2 processes, bad data."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from uniact_adapt.errors import UniactError
+from uniact_adapt.heads.checkpoint import load_head
+from uniact_adapt.training.demos import action_chunks
+from uniact_adapt.training.trainer import TrainConfig, split_episodes, train_head
+
+from conftest import write_demo_dataset
+
+QUICK = dict(steps=40, batch_size=16, checkpoint_every=20, validate_every=20)
+
+
+def weights(folder: Path, name: str = "airbot_abs_joint") -> dict[str, torch.Tensor]:
+    return load_file(folder / f"{name}.safetensors")
+
+
+def test_training_fits_the_demos_and_saves_a_complete_head(airbot_workspace, demo_dataset, random_extractor, tmp_path):
+    result = train_head(airbot_workspace, demo_dataset, tmp_path / "heads", random_extractor,
+                        TrainConfig(steps=600, batch_size=32, lr=1e-3, validate_every=200), progress=False)
+    curves = (tmp_path / "heads" / "curves.csv").read_text().splitlines()
+    first_loss = float(curves[1].split(",")[1])
+    assert result.train_loss < 0.3 * first_loss
+    assert (tmp_path / "heads" / "curves.png").read_bytes()[:4] == b"\x89PNG"
+    head, metadata = load_head(tmp_path / "heads", "airbot_abs_joint")
+    assert metadata.robot == "airbot" and metadata.interface == "abs_joint"
+    assert metadata.normalization.mode == "mean_std" and metadata.extractor == random_extractor.identity()
+    assert metadata.normalization.action["offset"][-1] == 0.5  # the gripper is mapped [0, 1] → [-1, 1]
+    assert result.episodes == 4 and result.frames == 80 and result.validation_loss is not None
+
+
+def test_feature_cache_is_reused_and_invalidated_by_data_or_weights(airbot_workspace, demo_dataset, random_extractor, tmp_path, feature_cache_dir):
+    config = TrainConfig(steps=2, batch_size=8)
+    first = train_head(airbot_workspace, demo_dataset, tmp_path / "a", random_extractor, config, progress=False)
+    second = train_head(airbot_workspace, demo_dataset, tmp_path / "b", random_extractor, config, progress=False)
+    assert not first.cache_hit and second.cache_hit
+    edited = tmp_path / "edited"
+    shutil.copytree(demo_dataset, edited)
+    info = json.loads((edited / "meta" / "info.json").read_text())
+    (edited / "meta" / "info.json").write_text(json.dumps(info, indent=1))  # same meaning, new bytes
+    assert not train_head(airbot_workspace, edited, tmp_path / "c", random_extractor, config, progress=False).cache_hit
+    from uniact_adapt.extractors.registry import random_mini
+
+    other = random_mini(seed=1)
+    assert not train_head(airbot_workspace, demo_dataset, tmp_path / "d", other, config, progress=False).cache_hit
+    assert len(list(feature_cache_dir.glob("*.safetensors"))) == 3
+
+
+def test_damaged_cache_is_refused_with_the_way_out(airbot_workspace, demo_dataset, random_extractor, tmp_path, feature_cache_dir):
+    config = TrainConfig(steps=2, batch_size=8)
+    train_head(airbot_workspace, demo_dataset, tmp_path / "a", random_extractor, config, progress=False)
+    cache_file = next(feature_cache_dir.glob("*.safetensors"))
+    cache_file.write_bytes(cache_file.read_bytes()[:100])
+    with pytest.raises(UniactError, match="stale or damaged; delete it \\(or pass --rebuild-cache\\)"):
+        train_head(airbot_workspace, demo_dataset, tmp_path / "b", random_extractor, config, progress=False)
+    assert not (tmp_path / "b").exists()
+    result = train_head(airbot_workspace, demo_dataset, tmp_path / "b", random_extractor, config, progress=False, rebuild_cache=True)
+    assert not result.cache_hit
+
+
+def test_resume_continues_exactly(airbot_workspace, demo_dataset, random_extractor, tmp_path):
+    straight = tmp_path / "straight"
+    train_head(airbot_workspace, demo_dataset, straight, random_extractor, TrainConfig(**QUICK), progress=False)
+    split = tmp_path / "split"
+    train_head(airbot_workspace, demo_dataset, split, random_extractor, TrainConfig(**QUICK), progress=False)
+    # Rewind the split run to its step-20 state, as if it had been killed there.
+    state = split / ".train_state" / "airbot_abs_joint"
+    half = tmp_path / "half"
+    train_head(airbot_workspace, demo_dataset, half, random_extractor, TrainConfig(**{**QUICK, "steps": 20}), progress=False)
+    shutil.rmtree(state)
+    shutil.copytree(half / ".train_state" / "airbot_abs_joint", state)
+    (split / "airbot_abs_joint.json").unlink()
+    train_head(airbot_workspace, demo_dataset, split, random_extractor, TrainConfig(**QUICK), progress=False, resume=True)
+    for key, value in weights(straight).items():
+        torch.testing.assert_close(weights(split)[key], value, rtol=0, atol=0)
+
+
+def test_existing_head_is_not_overwritten_without_resume(airbot_workspace, demo_dataset, random_extractor, tmp_path):
+    train_head(airbot_workspace, demo_dataset, tmp_path / "h", random_extractor, TrainConfig(steps=2, batch_size=8), progress=False)
+    before = (tmp_path / "h" / "airbot_abs_joint.safetensors").read_bytes()
+    with pytest.raises(UniactError, match="already holds head 'airbot_abs_joint'; pass --resume"):
+        train_head(airbot_workspace, demo_dataset, tmp_path / "h", random_extractor, TrainConfig(steps=2, batch_size=8), progress=False)
+    assert (tmp_path / "h" / "airbot_abs_joint.safetensors").read_bytes() == before
+
+
+def cli(*args, env_extra=None, **kwargs):
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", **(env_extra or {})}
+    return subprocess.Popen([sys.executable, "-m", "uniact_adapt_cli.main", *args], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+def test_kill_9_loses_at_most_one_checkpoint_interval(airbot_workspace, demo_dataset, tmp_path):
+    out = tmp_path / "heads"
+    args = ["train", str(airbot_workspace.root), "--dataset", str(demo_dataset), "--out", str(out), "--extractor", "uniact-mini-random",
+            "--steps", "100000", "--batch-size", "8", "--checkpoint-every", "50"]
+    process = cli(*args)
+    state = out / ".train_state" / "airbot_abs_joint" / "state.json"
+    deadline = time.time() + 240
+    while time.time() < deadline and not (state.is_file() and json.loads(state.read_text())["step"] >= 100):
+        time.sleep(0.2)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    saved = json.loads(state.read_text())["step"]
+    assert saved >= 100 and saved % 50 == 0
+    resumed = cli(*[a if a != "100000" else str(saved + 50) for a in args], "--resume", "--json")
+    stdout, stderr = resumed.communicate(timeout=240)
+    assert resumed.returncode == 0, stderr
+    assert json.loads(stdout)["steps"] == saved + 50
+    assert load_head(out, "airbot_abs_joint").metadata.robot == "airbot"
+
+
+def test_two_cpu_processes_match_one(airbot_workspace, demo_dataset, tmp_path):
+    common = ["train", str(airbot_workspace.root), "--dataset", str(demo_dataset), "--extractor", "uniact-mini-random",
+              "--steps", "30", "--batch-size", "16", "--json"]
+    single = cli(*common, "--out", str(tmp_path / "one"))
+    assert single.wait(timeout=300) == 0, single.stderr.read()
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    launched = subprocess.run(
+        [sys.executable, "-m", "accelerate.commands.launch", "--cpu", "--num_processes", "2", "--num_machines", "1",
+         "--mixed_precision", "no", "--dynamo_backend", "no", "-m", "uniact_adapt_cli.main", *common, "--out", str(tmp_path / "two")],
+        env=env, capture_output=True, text=True, timeout=600,
+    )
+    assert launched.returncode == 0, launched.stderr[-3000:]
+    one, two = weights(tmp_path / "one"), weights(tmp_path / "two")
+    for key in one:
+        torch.testing.assert_close(two[key], one[key], rtol=1e-4, atol=1e-5)
+
+
+def test_dataset_checks_name_the_problem(airbot_workspace, tmp_path, random_extractor):
+    config = TrainConfig(steps=1, batch_size=4)
+    short = write_demo_dataset(tmp_path / "short", [f"joint{i}" for i in range(1, 6)] + ["gripper"], episodes=1, frames=4)
+    with pytest.raises(UniactError, match=r"has shape \(6,\) but interface abs_joint has 7 dims"):
+        train_head(airbot_workspace, short, tmp_path / "h1", random_extractor, config, progress=False)
+    renamed = write_demo_dataset(tmp_path / "renamed", [f"q{i}" for i in range(1, 7)] + ["gripper"], episodes=1, frames=4)
+    with pytest.raises(UniactError, match="action names differ from interface abs_joint at 0: 'q1' != 'joint1'"):
+        train_head(airbot_workspace, renamed, tmp_path / "h2", random_extractor, config, progress=False)
+    names = [f"joint{i}" for i in range(1, 7)] + ["gripper"]
+    no_wrist = write_demo_dataset(tmp_path / "nowrist", names, cameras=("wrist",), episodes=1, frames=4)
+    with pytest.raises(UniactError, match="no camera 'primary' key 'observation.images.primary'"):
+        train_head(airbot_workspace, no_wrist, tmp_path / "h3", random_extractor, config, progress=False)
+
+    def nan_at_episode_1_frame_2(episode, t, action):
+        return np.full_like(action, np.nan) if (episode, t) == (1, 2) else action
+
+    broken = write_demo_dataset(tmp_path / "nan", names, episodes=2, frames=4, action_fn=nan_at_episode_1_frame_2)
+    with pytest.raises(UniactError, match="NaN or inf in episode 1 frame 2"):
+        train_head(airbot_workspace, broken, tmp_path / "h4", random_extractor, config, progress=False)
+    with pytest.raises(UniactError, match="not a LeRobot v3 dataset"):
+        train_head(airbot_workspace, tmp_path, tmp_path / "h5", random_extractor, config, progress=False)
+    assert not any((tmp_path / f"h{i}").exists() for i in range(1, 6))
+
+
+def test_action_chunks_mask_only_past_the_episode_end():
+    actions = np.arange(10, dtype=float).reshape(5, 2)
+    actions[1] = 0.0  # a real zero action inside the episode
+    episode = np.array([0, 0, 0, 1, 1])
+    targets, past_end = action_chunks(actions, episode, 3)
+    np.testing.assert_array_equal(past_end, [[0, 0, 0], [0, 0, 1], [0, 1, 1], [0, 0, 1], [0, 1, 1]])
+    np.testing.assert_array_equal(targets[0], actions[0:3])
+    np.testing.assert_array_equal(targets[3], [actions[3], actions[4], [0, 0]])
+    assert not past_end[0, 1]  # the zero action is a target, not padding
+
+
+def test_validation_split_is_by_whole_episode():
+    train, validation = split_episodes(20, 0.1, seed=0)
+    assert len(validation) == 2 and set(train) | set(validation) == set(range(20)) and not set(train) & set(validation)
+    assert split_episodes(1, 0.1, seed=0)[1].size == 0
