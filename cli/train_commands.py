@@ -1,4 +1,4 @@
-"""Head adaptation commands: train (and eval)."""
+"""Head adaptation commands: train and eval."""
 
 from __future__ import annotations
 
@@ -28,6 +28,8 @@ def train_command(
     name: Optional[str] = typer.Option(None, help="Head name inside the folder (default ROBOT_INTERFACE)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the saved run of this head exactly."),
     rebuild_cache: bool = typer.Option(False, "--rebuild-cache", help="Recompute the feature cache."),
+    train_vision_backbone: bool = typer.Option(False, "--train-vision-backbone",
+                                               help="Official recipe: train a copy of the vision backbone with the head, on augmented images (no vision cache)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a new head on the frozen extractor and codebook, from cached features."""
@@ -38,7 +40,7 @@ def train_command(
     loaded = load_workspace(workspace)
     config = TrainConfig.defaults_for(
         loaded.head.type, steps=steps, batch_size=batch_size, lr=lr, normalization=normalization,
-        checkpoint_every=checkpoint_every, seed=seed,
+        checkpoint_every=checkpoint_every, seed=seed, train_vision_backbone=train_vision_backbone or None,
     )
     model = load_extractor(extractor, checkpoint, processor)
     result = train_head(loaded, dataset, out or workspace / "heads", model, config, head_name=name, resume=resume,
@@ -48,3 +50,39 @@ def train_command(
     else:
         typer.echo(f"trained head {result.head_name!r} in {result.head_folder} ({result.steps} steps, "
                    f"{result.train_seconds:.1f} s; features {'from cache' if result.cache_hit else f'cached in {result.cache_seconds:.1f} s'})")
+
+
+@app.command("eval")
+def eval_command(
+    workspace: Path = typer.Argument(..., help="Robot workspace folder."),
+    head: Path = typer.Option(..., help="Head checkpoint folder (or one head's .json file)."),
+    head_name: Optional[str] = typer.Option(None, help="Which head of the folder (default ROBOT_INTERFACE)."),
+    episodes: Optional[int] = typer.Option(None, help="Episodes (default: task.yaml, 50)."),
+    variant: Optional[str] = typer.Option(None, help="Task variant, e.g. easy or hard (default: task.yaml)."),
+    seed: Optional[int] = typer.Option(None, help="Seed of the first episode (default: task.yaml)."),
+    video: int = typer.Option(0, "--video", help="Write MP4s of the first K episodes."),
+    execution: Optional[str] = typer.Option(None, help="replan (MLP default), open_loop or ensemble (ACT default)."),
+    open_loop_steps: Optional[int] = typer.Option(None, help="Actions executed per chunk with --execution open_loop."),
+    extractor: Optional[str] = typer.Option(None, help="Extractor (default: the one the head was trained on)."),
+    checkpoint: Optional[Path] = typer.Option(None, help="basemodel.pt for uniact-0.5b."),
+    processor: Optional[Path] = typer.Option(None, help="LLaVA-OneVision processor folder for uniact-0.5b."),
+    out: Optional[Path] = typer.Option(None, help="Folder for results and videos (default: the head folder)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Closed-loop rollouts of the workspace's task in PyBullet; success rate with a 95% interval."""
+    from uniact_adapt.evaluation import evaluate
+    from uniact_adapt.policy import Policy
+
+    policy = Policy.load(workspace, head, head_name=head_name, extractor=extractor, checkpoint=checkpoint,
+                         processor=processor, execution=execution, open_loop_steps=open_loop_steps)
+    folder = out or (head if head.is_dir() else head.parent)
+    report = evaluate(policy, episodes=episodes, variant=variant, seed=seed, videos=video, out=folder, progress=not as_json)
+    if as_json:
+        typer.echo(json.dumps({key: report.summary()[key] for key in ("success_rate", "ci95", "episodes", "latency_ms", "results_file", "videos")}))
+        return
+    low, high = report.ci95
+    typer.echo(f"{report.task} ({report.variant}): success {report.success_rate:.0%} over {report.episodes} episodes "
+               f"(95% CI {low:.0%}-{high:.0%}), policy latency {report.latency_ms:.1f} ms/step")
+    typer.echo(f"per-episode results: {report.results_file}")
+    for path in report.videos:
+        typer.echo(f"video: {path}")

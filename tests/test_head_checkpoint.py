@@ -65,10 +65,10 @@ def test_heads_round_trip_with_identical_outputs_and_metadata(tmp_path):
     save_head(tmp_path, "airbot_bimanual-abs_joint", act, act_metadata)
     assert list_heads(tmp_path) == ["airbot-rel_eef", "airbot_bimanual-abs_joint"]
 
-    loaded, metadata = load_head(tmp_path, "airbot-rel_eef")
+    loaded, metadata, _ = load_head(tmp_path, "airbot-rel_eef")
     assert metadata == mlp_metadata
     assert torch.equal(outputs(loaded, 1), outputs(mlp, 1))
-    loaded, metadata = load_head(tmp_path, "airbot_bimanual-abs_joint")
+    loaded, metadata, _ = load_head(tmp_path, "airbot_bimanual-abs_joint")
     assert metadata == act_metadata and metadata.inputs.proprio_dim == 14 and metadata.inputs.num_views == 3
     assert torch.equal(outputs(loaded, 3, 14), outputs(act, 3, 14))
 

@@ -37,7 +37,7 @@ def test_training_fits_the_demos_and_saves_a_complete_head(airbot_workspace, dem
     first_loss = float(curves[1].split(",")[1])
     assert result.train_loss < 0.3 * first_loss
     assert (tmp_path / "heads" / "curves.png").read_bytes()[:4] == b"\x89PNG"
-    head, metadata = load_head(tmp_path / "heads", "airbot_abs_joint")
+    head, metadata, _ = load_head(tmp_path / "heads", "airbot_abs_joint")
     assert metadata.robot == "airbot" and metadata.interface == "abs_joint"
     assert metadata.normalization.mode == "mean_std" and metadata.extractor == random_extractor.identity()
     assert metadata.normalization.action["offset"][-1] == 0.5  # the gripper is mapped [0, 1] → [-1, 1]
@@ -180,3 +180,20 @@ def test_validation_split_is_by_whole_episode():
     train, validation = split_episodes(20, 0.1, seed=0)
     assert len(validation) == 2 and set(train) | set(validation) == set(range(20)) and not set(train) & set(validation)
     assert split_episodes(1, 0.1, seed=0)[1].size == 0
+
+
+def test_training_the_vision_backbone_stores_it_with_the_head(airbot_workspace, demo_dataset, random_extractor, tmp_path):
+    from uniact_adapt.policy import Policy
+
+    frozen = {k: v.clone() for k, v in random_extractor.vision_backbone.state_dict().items()}
+    config = TrainConfig(steps=6, batch_size=8, lr=1e-3, train_vision_backbone=True)
+    train_head(airbot_workspace, demo_dataset, tmp_path / "heads", random_extractor, config, progress=False)
+    _, metadata, backbone = load_head(tmp_path / "heads", "airbot_abs_joint")
+    assert metadata.vision_backbone == "fine-tuned"
+    assert any(not torch.equal(backbone[k], frozen[k]) for k in frozen)
+    after = random_extractor.vision_backbone.state_dict()
+    assert all(torch.equal(after[k], v) for k, v in frozen.items())  # the extractor's own backbone is untouched
+    policy = Policy.load(airbot_workspace, tmp_path / "heads")
+    assert policy.vision_backbone is not policy.extractor.vision_backbone
+    for key, value in policy.vision_backbone.state_dict().items():
+        torch.testing.assert_close(value, backbone[key])

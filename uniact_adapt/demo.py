@@ -1,62 +1,67 @@
-"""The README's main job: adapt UniAct to the AIRBOT Play, end to end, on the embedded default.
+"""The README's main job: adapt UniAct to the AIRBOT Play end to end on the embedded extractor.
 
-Today it runs the part of the pipeline that exists: scaffold the AIRBOT workspace (abs_joint),
-validate it against its URDF in Pinocchio and PyBullet, and check every control interface by
-relabelling a scripted pick-and-place into each one and replaying it through IK and the safety
-envelope. Collection, training and evaluation join as their commands land.
+    new-robot airbot (abs_joint) → collect 100 scripted demos → train the MLP head on the frozen
+    extractor (cached features) → eval 50 closed-loop episodes (easy) → success rate + video
+
+Every step is resumable: rerunning continues the collection and the training where they stopped.
+Until the pretrained uniact-mini ships inside the package, the job runs on its untrained
+stand-in (`uniact-mini-random`) and says so in its output.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
-import numpy as np
-
-from uniact_adapt.interfaces import InterfaceExecutor, RobotInterface
-from uniact_adapt.interfaces.base import arm_interface_names
+from uniact_adapt.evaluation import evaluate
+from uniact_adapt.extractors.registry import EMBEDDED_WEIGHTS, load_extractor
+from uniact_adapt.policy import Policy
 from uniact_adapt.scaffold import new_robot
-from uniact_adapt.workspace import load_workspace
-
-
-def straight_line_demo(workspace, steps: int = 60) -> tuple[np.ndarray, np.ndarray]:
-    """A commanded trajectory: the TCP moves 6 cm down from home while the gripper closes."""
-    arm = workspace.kinematics().arms[0]
-    position, rotation = arm.fk(arm.home)
-    q, trajectory = arm.home.copy(), []
-    for k in range(1, steps + 1):
-        q = arm.ik(position - [0.0, 0.0, 0.06 * k / steps], rotation, q).q
-        trajectory.append(q)
-    return np.array(trajectory), np.linspace(1.0, 0.0, steps)[:, None]
-
-
-def interface_round_trips(workspace) -> dict[str, float]:
-    """Max joint error (rad) of relabel → replay for every single-arm interface."""
-    kinematics = workspace.kinematics()
-    q_commanded, gripper = straight_line_demo(workspace)
-    home = kinematics.arms[0].home
-    errors = {}
-    for name in arm_interface_names():
-        interface = RobotInterface(name, workspace.robot)
-        executor = InterfaceExecutor(interface, kinematics, home)
-        replayed = np.array([executor.step(a).q for a in interface.relabel(kinematics, q_commanded, gripper, home)])
-        errors[name] = float(np.abs(replayed - q_commanded).max())
-    return errors
+from uniact_adapt.sim.collect import CollectConfig, collect
+from uniact_adapt.training.trainer import TrainConfig, train_head
+from uniact_adapt.workspace import ROBOT_FILE, load_workspace
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("runs/demo"))
+    parser.add_argument("--episodes", type=int, default=100, help="demonstrations to collect")
+    parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--steps", type=int, default=10_000, help="head training steps")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--extractor", default=None, help="default: uniact-mini, or its stand-in while no weights ship")
     args = parser.parse_args()
-    folder = new_robot("airbot", interface="abs_joint", out=args.out / "airbot", force=True)
+
+    started = time.monotonic()
+    extractor_name = args.extractor or ("uniact-mini" if EMBEDDED_WEIGHTS.is_file() else "uniact-mini-random")
+    if extractor_name == "uniact-mini-random":
+        print("note: the pretrained uniact-mini is not shipped in this version; using its untrained stand-in uniact-mini-random")
+    folder = args.out / "airbot"
+    if not (folder / ROBOT_FILE).is_file():
+        new_robot("airbot", interface="abs_joint", out=folder)
     workspace = load_workspace(folder)
-    print(f"workspace: {folder} ({workspace.robot.interface}, head {workspace.head.type}, task {workspace.task.task})")
-    errors = interface_round_trips(workspace)
-    for name, error in errors.items():
-        print(f"  {name:<10} relabel -> replay max joint error {error:.2e} rad")
-    print(json.dumps({"workspace": str(folder), "round_trip_max_joint_error": errors}))
-    print("collect / train / eval: not in this release yet (see the README's status table)")
+    print(f"[1/4] workspace {folder}: {workspace.robot.name}, {workspace.robot.interface}, task {workspace.task.task}")
+
+    demos = folder / "demos"
+    report = collect(workspace, demos, CollectConfig(episodes=args.episodes, workers=args.workers, cameras=["primary"]),
+                     resume=demos.exists())
+    print(f"[2/4] {report.episodes} demos in {demos} (expert success {report.success_rate:.0%}, {report.seconds:.0f} s)")
+
+    heads = folder / "heads"
+    extractor = load_extractor(extractor_name)
+    trained = train_head(workspace, demos, heads, extractor, TrainConfig(steps=args.steps), resume=heads.exists())
+    print(f"[3/4] head {trained.head_name} trained in {trained.train_seconds:.0f} s "
+          f"(features {'from cache' if trained.cache_hit else f'cached in {trained.cache_seconds:.0f} s'})")
+
+    policy = Policy.load(workspace, heads)
+    result = evaluate(policy, episodes=args.eval_episodes, variant="easy", videos=1, out=folder / "eval")
+    low, high = result.ci95
+    print(f"[4/4] stack_cube easy: success {result.success_rate:.0%} over {result.episodes} episodes "
+          f"(95% CI {low:.0%}-{high:.0%}), policy latency {result.latency_ms:.1f} ms/step")
+    print(f"video: {result.videos[0] if result.videos else 'none'}; per-episode results: {result.results_file}")
+    print(json.dumps({"extractor": extractor_name, **result.summary(), "minutes": round((time.monotonic() - started) / 60, 1)}))
 
 
 if __name__ == "__main__":

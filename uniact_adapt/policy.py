@@ -19,6 +19,7 @@ current step with exponential weights, oldest first; default for ACT heads).
 
 from __future__ import annotations
 
+import copy
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -31,6 +32,7 @@ import torch
 from uniact_adapt.data.normalization import Normalizer
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.registry import load_extractor
+from uniact_adapt.extractors.weights import load_strict
 from uniact_adapt.heads.checkpoint import list_heads, load_head
 from uniact_adapt.workspace import Workspace, load_workspace
 
@@ -82,6 +84,7 @@ class Policy:
         self.open_loop_steps = min(open_loop_steps or self.chunk_length, self.chunk_length)
         self.action_names = metadata.action_names
         self.device = torch.device(device)
+        self.vision_backbone = self.extractor.vision_backbone  # replaced by a head's fine-tuned copy
         self.latencies_ms: list[float] = []
         self.reset()
 
@@ -103,7 +106,12 @@ class Policy:
             )
         if execution is None:
             execution = "ensemble" if loaded.metadata.head.type == "act" else "replan"
-        return cls(workspace, loaded.head, loaded.metadata, model, execution, open_loop_steps, device)
+        policy = cls(workspace, loaded.head, loaded.metadata, model, execution, open_loop_steps, device)
+        if loaded.vision_backbone_state is not None:  # trained with --train-vision-backbone
+            backbone = copy.deepcopy(model.vision_backbone)
+            load_strict(backbone, loaded.vision_backbone_state, f"{folder / name}.safetensors")
+            policy.vision_backbone = backbone.eval()
+        return policy
 
     def reset(self) -> None:
         """Forget the predictions of the previous episode."""
@@ -124,7 +132,7 @@ class Policy:
 
         universal = self.extractor(tensor(images[head_config.extractor_camera]), [observation["instruction"]], mode="hard")
         views = torch.stack([tensor(images[c])[0] for c in head_config.backbone_cameras])[None]
-        tokens = self.extractor.encode_views(views).tokens
+        tokens = self.vision_backbone(views).tokens
         if head_config.type == "mlp":
             tokens = tokens.mean(dim=2, keepdim=True)
         proprio = None

@@ -64,6 +64,9 @@ class HeadMetadata(StrictModel):
     head: HeadConfig
     normalization: Normalization
     extractor: ExtractorIdentity
+    # "extractor": the head reads the extractor's frozen vision backbone; "fine-tuned": it was
+    # trained with its own copy (`train --train-vision-backbone`), stored in the head's weights file.
+    vision_backbone: Literal["extractor", "fine-tuned"] = "extractor"
 
     @classmethod
     def for_head(
@@ -108,19 +111,29 @@ class HeadMetadata(StrictModel):
         return self
 
 
+BACKBONE_PREFIX = "vision_backbone."
+
+
 class LoadedHead(NamedTuple):
     head: Head
     metadata: HeadMetadata
+    vision_backbone_state: dict[str, torch.Tensor] | None = None  # the fine-tuned backbone, if the head has one
 
 
-def save_head(folder: Path, name: str, head: Head, metadata: HeadMetadata) -> None:
-    """Write head `name` into `folder` (created if needed), replacing a head of that name."""
+def save_head(folder: Path, name: str, head: Head, metadata: HeadMetadata, vision_backbone: torch.nn.Module | None = None) -> None:
+    """Write head `name` into `folder` (created if needed), replacing a head of that name; a
+    fine-tuned vision backbone goes into the same weights file."""
     _check_name(name)
     if (metadata.head, metadata.inputs, len(metadata.action_names)) != (head.config, _inputs_of(head), head.action_dim):
         raise UniactError(f"head {name!r}: metadata does not describe this head (build it with HeadMetadata.for_head)")
+    if (vision_backbone is not None) != (metadata.vision_backbone == "fine-tuned"):
+        raise UniactError(f"head {name!r}: metadata.vision_backbone is {metadata.vision_backbone!r}, which does not fit the backbone given")
     folder = Path(folder)
     # Weights, then metadata: a new head is listed (its JSON exists) only once its weights are complete.
-    tensors = {key: tensor.detach().cpu().contiguous() for key, tensor in head.state_dict().items()}
+    state = dict(head.state_dict())
+    if vision_backbone is not None:
+        state |= {BACKBONE_PREFIX + key: value for key, value in vision_backbone.state_dict().items()}
+    tensors = {key: tensor.detach().cpu().contiguous() for key, tensor in state.items()}
     write_safetensors_atomic(tensors, folder / f"{name}{WEIGHTS_SUFFIX}")
     write_text_atomic(folder / f"{name}{METADATA_SUFFIX}", metadata.model_dump_json(indent=2) + "\n")
 
@@ -155,8 +168,12 @@ def load_head(folder: Path, name: str, device: str | torch.device = "cpu") -> Lo
     except (SafetensorError, OSError) as error:
         raise UniactError(f"{path}: not a readable safetensors file ({first_line(error)})") from None
     head = build_head(metadata.head, len(metadata.action_names), metadata.inputs.proprio_dim).to(device)
-    load_strict(head, tensors, str(path))
-    return LoadedHead(head=head.eval(), metadata=metadata)
+    backbone = {k.removeprefix(BACKBONE_PREFIX): v for k, v in tensors.items() if k.startswith(BACKBONE_PREFIX)}
+    if bool(backbone) != (metadata.vision_backbone == "fine-tuned"):
+        raise UniactError(f"{path}: fine-tuned backbone weights are {'present' if backbone else 'missing'}, "
+                          f"but the JSON says vision_backbone {metadata.vision_backbone!r}")
+    load_strict(head, {k: v for k, v in tensors.items() if not k.startswith(BACKBONE_PREFIX)}, str(path))
+    return LoadedHead(head=head.eval(), metadata=metadata, vision_backbone_state=backbone or None)
 
 
 def is_head_checkpoint(path: Path) -> bool:
@@ -177,7 +194,7 @@ def describe_head_checkpoint(path: Path) -> dict:
         raise UniactError(f"{path}: no heads in this folder (a head is a <name>.json + <name>.safetensors pair)")
     heads = []
     for name in names:
-        head, metadata = load_head(folder, name)
+        head, metadata, _ = load_head(folder, name)
         heads.append({
             "name": name,
             "robot": metadata.robot,

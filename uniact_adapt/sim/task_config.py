@@ -12,4 +12,7 @@ class TaskConfig(StrictModel):
     task: str = pydantic.Field(min_length=1)
     variant: str = "easy"
     episodes: pydantic.PositiveInt = 50
-    seed: int = 0
+    # Eval seeds are seed, seed + 1, ...; keep them apart from the demos' seeds (collect starts at 0).
+    seed: int = 100_000
+    # An eval episode that has not succeeded after this many control steps fails (15 s at 20 Hz).
+    max_steps: pydantic.PositiveInt = 300

@@ -61,6 +61,15 @@ class Demos:
         return decode_video_frames(video, timestamps, dataset.tolerance_s, VIDEO_BACKEND)
 
 
+def load_views(demos: Demos, cameras: list[str]) -> torch.Tensor:
+    """Every frame of the given cameras as uint8 (N, V, 3, H, W), for training a backbone on images."""
+    episodes = [
+        torch.stack([(demos.episode_images(frames, camera) * 255).round().to(torch.uint8) for camera in cameras], dim=1)
+        for frames in demos.episodes
+    ]
+    return torch.cat(episodes)
+
+
 def fingerprint_dataset(root: Path) -> str:
     """SHA-256 over every file of the dataset (meta, data, videos), so any edit invalidates caches."""
     digest = hashlib.sha256()

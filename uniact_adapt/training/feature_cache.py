@@ -36,8 +36,11 @@ def cache_dir() -> Path:
     return Path(os.environ.get("UNIACT_ADAPT_CACHE", Path.home() / ".cache" / "uniact-adapt" / "features"))
 
 
-def vision_mode(head: HeadConfig) -> str:
-    """An MLP head only reads the mean of each view's tokens; an ACT head reads every token."""
+def vision_mode(head: HeadConfig, backbone_trained: bool = False) -> str:
+    """An MLP head only reads the mean of each view's tokens, an ACT head every token; when the
+    backbone itself is trained, only u* can be cached."""
+    if backbone_trained:
+        return "none"
     return "tokens" if head.type == "act" else "pooled"
 
 
@@ -49,14 +52,14 @@ class CachedFeatures:
     key: str
 
 
-def cache_key(extractor_sha256: str, demos: Demos, head: HeadConfig) -> tuple[str, dict]:
+def cache_key(extractor_sha256: str, demos: Demos, head: HeadConfig, mode: str) -> tuple[str, dict]:
     description = {
         "format": CACHE_FORMAT,
         "extractor_sha256": extractor_sha256,
         "dataset_fingerprint": demos.fingerprint,
         "extractor_camera": head.extractor_camera,
         "backbone_cameras": list(head.backbone_cameras),
-        "vision": vision_mode(head),
+        "vision": mode,
         "frames": demos.num_frames,
     }
     key = hashlib.sha256(json.dumps(description, sort_keys=True).encode()).hexdigest()[:32]
@@ -64,24 +67,27 @@ def cache_key(extractor_sha256: str, demos: Demos, head: HeadConfig) -> tuple[st
 
 
 @torch.no_grad()
-def compute_features(extractor, demos: Demos, head: HeadConfig, episodes: list[int], progress=None) -> dict[str, torch.Tensor]:
+def compute_features(extractor, demos: Demos, head: HeadConfig, mode: str, episodes: list[int], progress=None) -> dict[str, torch.Tensor]:
     """Features of the frames of the given episodes (by position in demos.episodes), in frame order."""
     device = next(extractor.parameters()).device
-    mode = vision_mode(head)
     outputs = {"index": [], "u": [], "codes": [], "vision": []}
     for episode in episodes:
         frames = demos.episodes[episode]
         primary = demos.episode_images(frames, head.extractor_camera)
-        views = torch.stack([
-            primary if camera == head.extractor_camera else demos.episode_images(frames, camera)
-            for camera in head.backbone_cameras
-        ], dim=1)
+        if mode != "none":
+            views = torch.stack([
+                primary if camera == head.extractor_camera else demos.episode_images(frames, camera)
+                for camera in head.backbone_cameras
+            ], dim=1)
         for start in range(0, len(frames), BATCH_FRAMES):
             batch = slice(start, start + BATCH_FRAMES)
             instructions = [demos.instructions[i] for i in frames[batch]]
             universal = extractor(primary[batch].to(device), instructions, mode="hard")
-            tokens = extractor.encode_views(views[batch].to(device)).tokens
-            vision = tokens.mean(dim=2, keepdim=True).float() if mode == "pooled" else tokens.half()
+            if mode == "none":
+                vision = torch.zeros(len(instructions), 0)
+            else:
+                tokens = extractor.encode_views(views[batch].to(device)).tokens
+                vision = tokens.mean(dim=2, keepdim=True).float() if mode == "pooled" else tokens.half()
             outputs["index"].append(torch.as_tensor(frames[batch]))
             outputs["u"].append(universal.u.float().cpu())
             outputs["codes"].append(universal.code_index.cpu())

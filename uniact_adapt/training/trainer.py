@@ -9,6 +9,7 @@ exactly the gradient of one process with the whole batch.
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import math
@@ -20,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pydantic
 import torch
+from torch import nn
 
 from uniact_adapt.config import StrictModel, write_text_atomic
 from uniact_adapt.data.normalization import MODES, Normalizer, fit_normalization
@@ -27,7 +29,8 @@ from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
 from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.training import feature_cache
-from uniact_adapt.training.demos import Demos, action_chunks, open_demos
+from uniact_adapt.training.augment import augment_views
+from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
 from uniact_adapt.workspace import Workspace
 
@@ -48,6 +51,9 @@ class TrainConfig(StrictModel):
     validate_every: pydantic.PositiveInt = 500
     validation_fraction: float = pydantic.Field(0.1, ge=0.0, lt=1.0)
     seed: int = 0
+    # The official recipe: a copy of the vision backbone trains with the head, on augmented
+    # images; only u* is cached. Default: the backbone stays frozen and its features are cached.
+    train_vision_backbone: bool = False
 
     @pydantic.field_validator("normalization")
     @classmethod
@@ -88,11 +94,26 @@ class TrainResult:
 
 @dataclass(frozen=True)
 class TrainingTensors:
-    vision: torch.Tensor
+    vision: torch.Tensor  # cached features (N, V, n, 512), or uint8 views (N, V, 3, H, W) when the backbone trains
     u: torch.Tensor
     proprio: torch.Tensor | None
     targets: torch.Tensor  # (N, chunk, A) normalized
     past_end: torch.Tensor  # (N, chunk) bool
+
+
+class TrainedModel(nn.Module):
+    """What the optimizer updates: the head and, with train_vision_backbone, its own backbone copy."""
+
+    def __init__(self, head: nn.Module, vision_backbone: nn.Module | None):
+        super().__init__()
+        self.head = head
+        self.vision_backbone = vision_backbone
+
+    def forward(self, vision, u, proprio, targets, past_end):
+        if self.vision_backbone is not None:
+            tokens = self.vision_backbone(vision).tokens
+            vision = tokens.mean(dim=2, keepdim=True) if self.head.config.type == "mlp" else tokens
+        return self.head(vision.float(), u, proprio, targets, past_end)
 
 
 def split_episodes(num_episodes: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -107,9 +128,9 @@ def _frames_of(demos: Demos, episodes: np.ndarray) -> np.ndarray:
     return np.concatenate([demos.episodes[e] for e in episodes]) if len(episodes) else np.zeros(0, dtype=np.int64)
 
 
-def build_features(extractor, identity, demos: Demos, workspace: Workspace, accelerator, rebuild: bool, progress: bool):
+def build_features(extractor, identity, demos: Demos, workspace: Workspace, mode: str, accelerator, rebuild: bool, progress: bool):
     """Load or compute the feature cache; computation is split over processes by episode."""
-    key, description = feature_cache.cache_key(identity.weights_sha256, demos, workspace.head)
+    key, description = feature_cache.cache_key(identity.weights_sha256, demos, workspace.head, mode)
     folder = feature_cache.cache_dir()
     if rebuild and accelerator.is_main_process:
         for suffix in (".safetensors", ".json"):
@@ -123,7 +144,7 @@ def build_features(extractor, identity, demos: Demos, workspace: Workspace, acce
     episodes = feature_cache.episodes_of_rank(len(demos.episodes), accelerator.process_index, accelerator.num_processes)
     frames = sum(len(demos.episodes[e]) for e in episodes)
     bar = tqdm(total=frames, desc="caching features", unit="frame", disable=not (progress and accelerator.is_main_process))
-    part = feature_cache.compute_features(extractor, demos, workspace.head, episodes, progress=bar.update)
+    part = feature_cache.compute_features(extractor, demos, workspace.head, mode, episodes, progress=bar.update)
     bar.close()
     if accelerator.num_processes > 1:
         from accelerate.utils import gather_object
@@ -136,24 +157,28 @@ def build_features(extractor, identity, demos: Demos, workspace: Workspace, acce
     return feature_cache.load_cached(key, description, folder), False
 
 
-def _loss_of(head, tensors: TrainingTensors, index: torch.Tensor, config) -> torch.Tensor:
+def _loss_of(model, tensors: TrainingTensors, index: torch.Tensor, config, augment: torch.Generator | None = None) -> torch.Tensor:
+    """Loss on the frames `index`; with `augment` (a generator) the views of a trained backbone are augmented."""
     proprio = tensors.proprio[index] if tensors.proprio is not None else None
     targets, past_end = tensors.targets[index], tensors.past_end[index]
-    output = head(tensors.vision[index].float(), tensors.u[index], proprio, targets, past_end)
+    vision = tensors.vision[index]
+    if augment is not None:
+        vision = augment_views(vision.cpu(), augment).to(vision.device)
+    output = model(vision, tensors.u[index], proprio, targets, past_end)
     return head_loss(output, targets, past_end, config).total
 
 
 @torch.no_grad()
-def validation_loss(head, tensors: TrainingTensors, frames: np.ndarray, config, batch: int = 1024) -> float | None:
+def validation_loss(model, tensors: TrainingTensors, frames: np.ndarray, config, batch: int = 256) -> float | None:
     if len(frames) == 0:
         return None
-    head.eval()
+    model.eval()
     losses, weights = [], []
     for start in range(0, len(frames), batch):
         index = torch.as_tensor(frames[start:start + batch])
-        losses.append(float(_loss_of(head, tensors, index, config)))
+        losses.append(float(_loss_of(model, tensors, index, config)))
         weights.append(len(index))
-    head.train()
+    model.train()
     return float(np.average(losses, weights=weights))
 
 
@@ -224,7 +249,8 @@ def train_head(
     extractor = extractor.to(accelerator.device).eval()
     identity = extractor.identity()
     started = time.perf_counter()
-    cached, cache_hit = build_features(extractor, identity, demos, workspace, accelerator, rebuild_cache, progress)
+    mode = feature_cache.vision_mode(workspace.head, config.train_vision_backbone)
+    cached, cache_hit = build_features(extractor, identity, demos, workspace, mode, accelerator, rebuild_cache, progress)
     cache_seconds = time.perf_counter() - started
 
     gripper_dims = interface.gripper_indices
@@ -236,7 +262,7 @@ def train_head(
     targets, past_end = action_chunks(demos.actions, demos.episode_index, workspace.head.chunk_length)
     device = accelerator.device
     tensors = TrainingTensors(
-        vision=cached.vision.to(device),
+        vision=(load_views(demos, workspace.head.backbone_cameras) if config.train_vision_backbone else cached.vision).to(device),
         u=cached.u.to(device),
         proprio=torch.as_tensor(normalizer.normalize_proprio(demos.proprio), dtype=torch.float32, device=device) if demos.proprio is not None else None,
         targets=torch.as_tensor(normalizer.normalize_actions(targets), dtype=torch.float32, device=device).masked_fill(torch.as_tensor(past_end, device=device)[..., None], 0.0),
@@ -248,31 +274,39 @@ def train_head(
 
     torch.manual_seed(config.seed)
     proprio_dim = demos.proprio.shape[1] if demos.proprio is not None else 0
-    head = build_head(workspace.head, interface.action_dim, proprio_dim).to(device)
-    optimizer = torch.optim.AdamW(head.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay)
+    backbone = copy.deepcopy(extractor.vision_backbone).float().train() if config.train_vision_backbone else None
+    model = TrainedModel(build_head(workspace.head, interface.action_dim, proprio_dim), backbone).to(device)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay)
     generator = torch.Generator().manual_seed(config.seed)
+
+    def augmentation(at_step: int) -> torch.Generator | None:
+        """A generator per step and process: augmentation never shifts the shared batch stream,
+        and a resumed run draws the same crops without saving any augmentation state."""
+        if not config.train_vision_backbone:
+            return None
+        return torch.Generator().manual_seed(hash((config.seed, at_step, accelerator.process_index)) & 0x7FFFFFFF)
     step, rows = 0, []
     if resume and load_state_meta(state_folder) is not None:
-        meta = restore_state(state_folder, head, optimizer, generator)
+        meta = restore_state(state_folder, model, optimizer, generator)
         if meta["config"] != config.resume_relevant() or meta["cache_key"] != cached.key:
             raise UniactError(f"{state_folder}: saved run used other settings or data; start a new --out instead of --resume")
         step = meta["step"]
         rows = [r for r in _read_curves(out) if r["step"] <= step]
-    head, optimizer = accelerator.prepare(head, optimizer)
+    model, optimizer = accelerator.prepare(model, optimizer)
     local = config.batch_size // accelerator.num_processes
     rank = accelerator.process_index
     log_every = max(1, min(100, config.steps // 50))
 
     def checkpoint(at_step: int) -> None:
         if accelerator.is_main_process:
-            save_state(state_folder, at_step, accelerator.unwrap_model(head), optimizer, generator,
+            save_state(state_folder, at_step, accelerator.unwrap_model(model), optimizer, generator,
                        {"config": config.resume_relevant(), "cache_key": cached.key})
             write_curves(out, rows)
         accelerator.wait_for_everyone()
 
-    head.train()
+    model.train()
     threads = torch.get_num_threads()
-    if device.type == "cpu" and workspace.head.type == "mlp":
+    if device.type == "cpu" and workspace.head.type == "mlp" and not config.train_vision_backbone:
         # A 75K-parameter MLP is dominated by per-op overhead: threads only contend (measured 2 ms/step
         # with one thread vs 60 ms with two on a loaded 2-core machine).
         torch.set_num_threads(1)
@@ -283,16 +317,16 @@ def train_head(
     last_loss = rows[-1]["train_loss"] if rows else math.nan
     while step < config.steps:
         index = train_frames[torch.randint(len(train_frames), (config.batch_size,), generator=generator)]
-        loss = _loss_of(head, tensors, index[rank * local:(rank + 1) * local], workspace.head)
+        loss = _loss_of(model, tensors, index[rank * local:(rank + 1) * local], workspace.head, augmentation(step))
         optimizer.zero_grad(set_to_none=True)
         accelerator.backward(loss)
-        accelerator.clip_grad_norm_(head.parameters(), config.grad_clip)
+        accelerator.clip_grad_norm_(model.parameters(), config.grad_clip)
         optimizer.step()
         step += 1
         running, running_count = running + loss.item(), running_count + 1
         if step % log_every == 0 or step == config.steps:
             last_loss = running / running_count
-            validation = (validation_loss(accelerator.unwrap_model(head), tensors, validation_frames, workspace.head)
+            validation = (validation_loss(accelerator.unwrap_model(model), tensors, validation_frames, workspace.head)
                           if step % config.validate_every == 0 or step == config.steps else None)
             rows.append({"step": step, "train_loss": last_loss, "validation_loss": validation})
             running, running_count = 0.0, 0
@@ -307,12 +341,12 @@ def train_head(
 
     final_validation = next((r["validation_loss"] for r in reversed(rows) if r["validation_loss"] is not None), None)
     if accelerator.is_main_process:
-        model = accelerator.unwrap_model(head)
+        trained = accelerator.unwrap_model(model).cpu()
         metadata = HeadMetadata.for_head(
-            model, robot=workspace.robot.name, interface=interface.name, action_names=interface.action_names,
+            trained.head, robot=workspace.robot.name, interface=interface.name, action_names=interface.action_names,
             normalization=normalization, extractor=identity,
-        )
-        save_head(out, head_name, model.cpu(), metadata)
+        ).model_copy(update={"vision_backbone": "fine-tuned" if backbone is not None else "extractor"})
+        save_head(out, head_name, trained.head, metadata, vision_backbone=trained.vision_backbone)
     accelerator.wait_for_everyone()
     result = TrainResult(
         head_folder=str(out), head_name=head_name, steps=step, train_seconds=round(train_seconds, 3),

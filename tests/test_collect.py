@@ -1,0 +1,254 @@
+"""collect → LeRobot dataset → relabel → replay, resume and interruption, and the bad inputs."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import av
+import numpy as np
+import pytest
+import yaml
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from typer.testing import CliRunner
+
+from uniact_adapt.data.recording import episode_columns, open_dataset, read_info, recover
+from uniact_adapt.data.relabel import relabel
+from uniact_adapt.errors import UniactError
+from uniact_adapt.interfaces import RobotInterface
+from uniact_adapt.scaffold import new_robot
+from uniact_adapt.sim.collect import CollectConfig, collect
+from uniact_adapt.sim.replay import replay
+from uniact_adapt.workspace import load_workspace
+from uniact_adapt_cli.app import app
+from uniact_adapt_cli import sim_commands  # noqa: F401  (registers the commands on `app`)
+
+INTERFACES = ["abs_joint", "rel_joint", "abs_eef", "rel_eef"]
+SIZE = 32
+
+
+def small_workspace(folder: Path, interface: str = "abs_joint"):
+    """The AIRBOT template with its cameras at 32 x 32 (same fields of view): fast to render."""
+    new_robot("airbot", interface=interface, out=folder)
+    spec = yaml.safe_load((folder / "robot.yaml").read_text())
+    for camera in spec["cameras"]:
+        scale = SIZE / camera["width"]
+        camera["width"] = camera["height"] = SIZE
+        camera["intrinsics"] = {key: value * scale for key, value in camera["intrinsics"].items()}
+    (folder / "robot.yaml").write_text(yaml.safe_dump(spec, sort_keys=False))
+    return load_workspace(folder)
+
+
+def columns(root: Path, keys=("action", "commanded.joints")) -> list[dict[str, np.ndarray]]:
+    return episode_columns(open_dataset(root), list(keys))
+
+
+def snapshot(root: Path) -> dict[str, tuple[int, int]]:
+    return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns) for p in root.rglob("*") if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def workspaces(tmp_path_factory):
+    root = tmp_path_factory.mktemp("workspaces")
+    return {name: small_workspace(root / name, name) for name in INTERFACES}
+
+
+@pytest.fixture(scope="module")
+def dataset(workspaces, tmp_path_factory):
+    """Three easy episodes with both cameras, committed in two batches."""
+    out = tmp_path_factory.mktemp("datasets") / "stack"
+    report = collect(workspaces["abs_joint"], out, CollectConfig(episodes=3, commit_every=2), progress=False)
+    assert (report.episodes, report.new_episodes, report.failures, report.attempts) == (3, 3, 0, 3)
+    return out
+
+
+def test_dataset_loads_offline_with_stats_and_named_features(dataset, workspaces):
+    spec = workspaces["abs_joint"].robot
+    loaded = LeRobotDataset("uniact-adapt/stack", root=dataset, video_backend="pyav")
+    assert loaded.num_episodes == 3 and loaded.meta.robot_type == "airbot" and loaded.fps == 20
+    features = loaded.meta.features
+    assert features["observation.images.primary"]["dtype"] == "video"
+    assert features["observation.images.wrist"]["shape"] == (SIZE, SIZE, 3)
+    assert features["observation.state"]["names"] == spec.arms[0].joints + ["gripper"]
+    assert features["observation.tcp_pose"]["names"] == ["x", "y", "z", "qx", "qy", "qz", "qw"]
+    assert features["commanded.joints"]["names"] == spec.arms[0].joints
+    assert features["action"]["names"] == RobotInterface("abs_joint", spec).action_names
+    for key in ("observation.images.primary", "observation.state", "commanded.joints", "action"):
+        assert {"mean", "std", "min", "max", "q01", "q99"} <= set(loaded.meta.stats[key])
+    frame = loaded[0]
+    assert frame["observation.images.wrist"].shape == (3, SIZE, SIZE)
+    assert frame["task"] == "stack the small cube on the cuboid"
+    assert frame["observation.state"][:6].numpy() == pytest.approx(spec.arms[0].home, abs=1e-3)
+    info = read_info(dataset)
+    assert [e.seed for e in info.episodes] == [0, 1, 2] and info.interface == "abs_joint"
+    assert info.episodes[0].start_joints == pytest.approx(spec.arms[0].home)
+    assert (dataset / "meta" / "robot.urdf").is_file()
+    assert not any(p.name.startswith(".") for p in dataset.parent.iterdir()), "no staging copy left behind"
+
+
+def test_abs_joint_actions_are_the_commanded_targets(dataset):
+    for episode in columns(dataset, ["action", "commanded.joints", "commanded.gripper"]):
+        assert np.array_equal(episode["action"][:, :6], episode["commanded.joints"])
+        assert np.array_equal(episode["action"][:, 6:], episode["commanded.gripper"])
+        assert 100 <= len(episode["action"]) <= 170
+
+
+def test_relabel_then_replay_succeeds_through_every_interface(dataset, workspaces, tmp_path):
+    source = columns(dataset)
+    start = np.array(read_info(dataset).episodes[0].start_joints)
+    for name in INTERFACES:
+        out = tmp_path / name
+        report = relabel(dataset, name, out, progress=False)
+        assert (report.interface, report.source_interface, report.episodes) == (name, "abs_joint", 3)
+        relabelled = open_dataset(out)
+        assert relabelled.meta.features["action"]["names"] == RobotInterface(name, workspaces[name].robot).action_names
+        actions = columns(out)
+        assert np.array_equal(actions[0]["commanded.joints"], source[0]["commanded.joints"])
+        assert np.array(relabelled.meta.stats["action"]["mean"]) == pytest.approx(
+            np.concatenate([e["action"] for e in actions]).mean(axis=0), abs=1e-5
+        )
+        if name == "rel_joint":  # deltas that add up to the commanded trajectory
+            assert start + np.cumsum(actions[0]["action"][:, :6], axis=0) == pytest.approx(source[0]["commanded.joints"], abs=1e-4)
+        result = replay(out, workspaces[name], progress=False)
+        assert (result.episodes, result.successes) == (3, 3), name
+
+
+def test_parallel_and_resumed_collection_reproduce_a_serial_run(dataset, workspaces, tmp_path):
+    out = tmp_path / "parallel"
+    collect(workspaces["abs_joint"], out, CollectConfig(episodes=2, workers=2), progress=False)
+    report = collect(workspaces["abs_joint"], out, CollectConfig(episodes=3), resume=True, progress=False)
+    assert (report.episodes, report.new_episodes) == (3, 1)
+    for ours, reference in zip(columns(out), columns(dataset)):
+        assert np.array_equal(ours["action"], reference["action"])
+    again = collect(workspaces["abs_joint"], out, CollectConfig(episodes=3), resume=True, progress=False)
+    assert again.new_episodes == 0
+
+
+INTERRUPTED_RUN = """
+import sys
+from uniact_adapt.sim.collect import CollectConfig, collect
+from uniact_adapt.workspace import load_workspace
+collect(load_workspace(sys.argv[1]), sys.argv[2], CollectConfig(episodes=6, commit_every=1, cameras=["primary"]), progress=False)
+"""
+
+
+def test_a_killed_run_leaves_a_loadable_dataset_that_resumes(workspaces, tmp_path):
+    out = tmp_path / "killed"
+    run = subprocess.Popen([sys.executable, "-c", INTERRUPTED_RUN, str(workspaces["abs_joint"].root), str(out)])
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "meta" / "uniact.json").exists():
+            assert run.poll() is None and time.monotonic() < deadline, "the run ended before its first commit"
+            time.sleep(0.02)
+        time.sleep(0.3)  # into the next episode or commit
+        os.kill(run.pid, signal.SIGKILL)
+        run.wait()
+    finally:
+        run.kill()
+    kept = len(read_info(out).episodes)
+    assert 1 <= kept < 6
+    assert LeRobotDataset("uniact-adapt/killed", root=out, video_backend="pyav").num_episodes == kept
+    report = collect(workspaces["abs_joint"], out, CollectConfig(episodes=kept + 1), resume=True, progress=False)
+    assert report.episodes == kept + 1 and [e.seed for e in read_info(out).episodes] == list(range(kept + 1))
+    assert not any(p.name.startswith(".") for p in tmp_path.iterdir())
+
+
+def test_recover_finishes_or_discards_an_interrupted_swap(tmp_path):
+    root, staging, previous = tmp_path / "ds", tmp_path / ".ds.staging", tmp_path / ".ds.previous"
+    # Killed between the two renames: the staging copy is complete and becomes the dataset.
+    staging.mkdir()
+    (staging / "new").write_text("new")
+    previous.mkdir()
+    recover(root)
+    assert (root / "new").read_text() == "new" and not staging.exists() and not previous.exists()
+    # Killed while staging: the copy is dropped and the dataset stays as it was.
+    staging.mkdir()
+    (staging / "half").write_text("half")
+    recover(root)
+    assert sorted(p.name for p in root.iterdir()) == ["new"] and not staging.exists()
+    # Killed while deleting the old dataset: only the leftovers go.
+    previous.mkdir()
+    recover(root)
+    assert not previous.exists() and (root / "new").exists()
+
+
+def test_bad_input_is_refused_and_loses_nothing(dataset, workspaces, tmp_path):
+    workspace = workspaces["abs_joint"]
+    before = snapshot(dataset)
+    with pytest.raises(UniactError, match="already exists; pass --resume"):
+        collect(workspace, dataset, CollectConfig(episodes=4), progress=False)
+    with pytest.raises(UniactError, match="recorded with variant 'easy', this run asks for 'hard'"):
+        collect(workspace, dataset, CollectConfig(episodes=4, variant="hard"), resume=True, progress=False)
+    assert snapshot(dataset) == before
+    with pytest.raises(UniactError, match="unknown task 'juggle'"):
+        collect(workspace, tmp_path / "new", CollectConfig(episodes=1, task="juggle"), progress=False)
+    panda = load_workspace(new_robot("panda", out=tmp_path / "panda"))
+    with pytest.raises(UniactError, match="does not support robot 'panda'"):
+        collect(panda, tmp_path / "new", CollectConfig(episodes=1), progress=False)
+    assert not (tmp_path / "new").exists()
+    with pytest.raises(UniactError, match="holds abs_joint actions but workspace .* uses rel_eef; convert it with `uniact-adapt relabel"):
+        replay(dataset, workspaces["rel_eef"], progress=False)
+    with pytest.raises(UniactError, match="unknown interface 'abs_jonit'; valid: abs_joint"):
+        relabel(dataset, "abs_jonit", tmp_path / "relabelled", progress=False)
+    with pytest.raises(UniactError, match="2-arm robots"):
+        relabel(dataset, "bimanual_abs_joint", tmp_path / "relabelled", progress=False)
+    with pytest.raises(UniactError, match="already exists"):
+        relabel(dataset, "rel_joint", dataset, progress=False)
+    with pytest.raises(UniactError, match="not a LeRobot dataset"):
+        replay(tmp_path, workspace, progress=False)
+    assert snapshot(dataset) == before and not (tmp_path / "relabelled").exists()
+
+
+def test_cli_prints_one_json_object_and_writes_videos(dataset, workspaces, tmp_path):
+    runner = CliRunner()
+    root = str(workspaces["abs_joint"].root)
+    result = runner.invoke(app, ["collect", root, "--episodes", "1", "--out", str(tmp_path / "one"), "--cameras", "primary",
+                                 "--variant", "hard", "--video", str(tmp_path / "one.gif"), "--json"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert (report["episodes"], report["failures"], report["success_rate"]) == (1, 0, 1.0)
+    assert report["video"] == str(tmp_path / "one.gif") and (tmp_path / "one.gif").is_file()
+    assert read_info(tmp_path / "one").variant == "hard"
+
+    result = runner.invoke(app, ["replay", str(dataset), root, "--episodes", "2", "--video", str(tmp_path / "replay.mp4"), "--json"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout) | {"seconds": 0} == {
+        "dataset": str(dataset), "interface": "abs_joint", "episodes": 2, "successes": 2, "success_rate": 1.0,
+        "failed_episodes": [], "seconds": 0, "video": str(tmp_path / "replay.mp4"),
+    }
+    with av.open(str(tmp_path / "replay.mp4")) as container:
+        frame = next(container.decode(video=0))
+        assert (frame.height, frame.width) == (SIZE, 2 * SIZE)  # both cameras side by side
+        assert container.streams.video[0].frames == sum(len(e["action"]) for e in columns(dataset)[:2])
+
+    result = runner.invoke(app, ["relabel", str(dataset), "--interface", "rel_eef", "--out", str(tmp_path / "eef"), "--json"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["interface"] == "rel_eef"
+
+
+def test_cli_errors_are_one_line_with_exit_status_1(dataset, workspaces):
+    result = subprocess.run(
+        [sys.executable, "-m", "uniact_adapt_cli.main", "replay", str(dataset), str(workspaces["abs_eef"].root)],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 1 and result.stdout == ""
+    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1
+    assert "holds abs_joint actions" in result.stderr
+
+
+@pytest.mark.slow
+def test_default_resolution_collection_replays_through_every_interface(tmp_path):
+    """Ten hard episodes at the template's 128 x 128, two workers, then every interface."""
+    workspace = load_workspace(new_robot("airbot", out=tmp_path / "airbot"))
+    out = tmp_path / "demos"
+    report = collect(workspace, out, CollectConfig(episodes=10, variant="hard", cameras=["primary"], workers=2), progress=False)
+    assert report.episodes == 10 and report.success_rate >= 0.9
+    for name in INTERFACES:
+        relabel(out, name, tmp_path / name, progress=False)
+        target = load_workspace(new_robot("airbot", interface=name, out=tmp_path / f"ws_{name}"))
+        assert replay(tmp_path / name, target, progress=False).success_rate >= 0.9, name

@@ -1,0 +1,352 @@
+"""Simulation: cameras, the simulated robot, scenes, the stack_cube task and its expert, videos."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import av
+import numpy as np
+import pytest
+from PIL import Image
+
+from uniact_adapt.errors import UniactError
+from uniact_adapt.robot.spec import CameraSpec, Intrinsics
+from uniact_adapt.scaffold import new_robot
+from uniact_adapt.sim.env import SimEnv
+from uniact_adapt.sim.robot import SimRobot
+from uniact_adapt.sim.scene import Camera, Primitive, Scene, SceneConfig, p, place_apart, projection_matrix
+from uniact_adapt.sim.tasks import get_task, register_task, task_names
+from uniact_adapt.sim.tasks.stack_cube import CLUTTER_X, CLUTTER_Y, CUBE, CUBOID, FINGER_REACH, OBJECT_X, OBJECT_Y, StackCube
+from uniact_adapt.sim.video import VideoWriter, tile
+from uniact_adapt.workspace import load_workspace
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory):
+    return load_workspace(new_robot("airbot", out=tmp_path_factory.mktemp("sim") / "airbot"))
+
+
+@pytest.fixture(scope="module")
+def env(workspace):
+    """An AIRBOT stack_cube environment that renders no camera (fast)."""
+    env = SimEnv.from_workspace(workspace, cameras=[])
+    yield env
+    env.close()
+
+
+def run_expert(env: SimEnv, seed: int) -> tuple[bool, int]:
+    env.reset(seed)
+    success, steps = False, 0
+    for command in env.expert():
+        action = env.interface.relabel(env.kinematics, command.q[None], command.gripper[None], env.q_commanded)[0]
+        result = env.step(action)
+        assert not result.command.clamped, "the expert must respect the joint speed caps"
+        success, steps = result.success, steps + 1
+    return success, steps
+
+
+# Cameras -----------------------------------------------------------------------------------
+
+
+def project(camera: Camera, point: np.ndarray) -> tuple[float, float]:
+    """Pixel (u, v) of a world point through the camera's OpenGL matrices."""
+    view = np.array(camera.view_matrix(np.zeros(3), np.eye(3))).reshape(4, 4).T
+    projection = np.array(camera.projection).reshape(4, 4).T
+    clip = projection @ view @ np.append(point, 1.0)
+    x, y = clip[:2] / clip[3]
+    return (x + 1) / 2 * camera.spec.width, (1 - y) / 2 * camera.spec.height
+
+
+def test_projection_follows_the_pinhole_intrinsics():
+    """An off-centre principal point and unequal focal lengths land where u = cx + fx X/Z says."""
+    spec = CameraSpec(
+        name="c", position=[0.0, 0.0, 1.0], look_at=[0.0, 0.0, 0.0], up=[0.0, 1.0, 0.0], width=80, height=60,
+        intrinsics=Intrinsics(fx=70.0, fy=50.0, cx=30.0, cy=20.0),
+    )
+    camera = Camera(spec)
+    # Looking down -z with up = +y: image right is +x, image down is -y; depth 1 m.
+    assert project(camera, np.array([0.0, 0.0, 0.0])) == pytest.approx((30.0, 20.0), abs=1e-6)
+    assert project(camera, np.array([0.1, 0.0, 0.0])) == pytest.approx((37.0, 20.0), abs=1e-6)
+    assert project(camera, np.array([0.0, -0.2, 0.0])) == pytest.approx((30.0, 30.0), abs=1e-6)
+    assert len(projection_matrix(spec)) == 16
+
+
+def test_wrist_camera_sees_from_its_link_and_world_camera_stays(workspace):
+    env = SimEnv.from_workspace(workspace)
+    try:
+        first = env.reset(0)
+        q = env.home.copy()
+        q[0] += 0.6  # turn the base: the wrist camera sweeps over the table
+        env.robot.reset(q, np.ones(1))
+        env.scene.step()
+        moved = env.observe()
+        assert set(first.images) == {"primary", "wrist"}
+        assert first.images["wrist"].shape == (128, 128, 3) and first.images["wrist"].dtype == np.uint8
+        assert np.abs(first.images["wrist"].astype(int) - moved.images["wrist"]).mean() > 3
+        # What a world camera placed at the TCP's current pose sees, pixel for pixel.
+        spec = workspace.robot.camera("wrist")
+        position, rotation = env.robot.frame_pose(spec.frame)
+        world = spec.model_copy(update={
+            "frame": "world", "position": list(position + rotation @ spec.position),
+            "look_at": list(position + rotation @ spec.look_at), "up": list(rotation @ spec.up),
+        })
+        assert np.array_equal(env.scene.render(Camera(world), np.zeros(3), np.eye(3)), moved.images["wrist"])
+        # The world camera sees the arm move, but its view itself is unchanged: most pixels stay.
+        same = (np.abs(first.images["primary"].astype(int) - moved.images["primary"]).sum(axis=2) == 0).mean()
+        assert same > 0.8
+    finally:
+        env.close()
+
+
+# The simulated robot ----------------------------------------------------------------------
+
+
+def test_robot_tracks_commands_within_effort_limits_and_reports_the_tcp(env):
+    env.reset(0)
+    robot, arm = env.robot, env.kinematics.arms[0]
+    target = env.home + np.array([0.1, -0.05, 0.08, 0.1, -0.1, 0.2])
+    for _ in range(20):
+        robot.command(target, np.array([0.5]))
+        env.scene.step()
+    assert np.abs(robot.joint_positions() - target).max() < 2e-3
+    # The one gripper mapping: opening 0.5 puts each finger half way (0.018 of 0.036 m).
+    fingers = [p.getJointState(robot.body, j, physicsClientId=env.scene.client)[0] for j in robot.finger_joints[0]]
+    assert fingers == pytest.approx([0.018, 0.018], abs=1e-3)
+    assert robot.gripper_openings() == pytest.approx([0.5], abs=0.03)
+    torques = [abs(p.getJointState(robot.body, j, physicsClientId=env.scene.client)[3]) for j in robot.arm_joints]
+    assert all(t <= e + 1e-6 for t, e in zip(torques, [18, 18, 18, 3, 3, 3]))
+    position, rotation = arm.fk(robot.joint_positions())
+    pose = robot.tcp_poses()
+    assert pose[:3] == pytest.approx(position, abs=1e-5)
+    measured = np.array(p.getMatrixFromQuaternion(pose[3:].tolist())).reshape(3, 3)
+    assert np.abs(measured - rotation).max() < 1e-5 and pose[6] >= 0
+
+
+def test_a_joint_the_urdf_lacks_is_refused(workspace):
+    spec = workspace.robot.model_copy(update={"arms": [workspace.robot.arms[0].model_copy(update={"tcp_frame": "no_such_link"})]})
+    scene = Scene(SceneConfig(), 20.0)
+    try:
+        scene.reset(np.random.default_rng(0))
+        with pytest.raises(UniactError, match="no_such_link"):
+            SimRobot(scene, spec, workspace.urdf_path)
+    finally:
+        scene.close()
+
+
+def test_physics_substeps_divide_the_control_tick():
+    scene = Scene(SceneConfig(physics_hz=240), 20.0)
+    assert scene.substeps == 12 and scene.timestep == pytest.approx(1 / 240)
+    scene.close()
+    scene = Scene(SceneConfig(physics_hz=240), 50.0)  # 4.8 substeps: round up, shorten the step
+    assert scene.substeps == 5 and scene.timestep * scene.substeps == pytest.approx(1 / 50)
+    scene.close()
+
+
+# Scenes and layouts -----------------------------------------------------------------------
+
+
+def test_place_apart_keeps_gaps_and_refuses_impossible_layouts():
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        radii = list(rng.uniform(0.01, 0.03, size=5))
+        occupied = [(np.array([0.3, 0.0]), 0.05)]
+        centres = place_apart(rng, radii, (0.1, 0.5), (-0.2, 0.2), gap=0.01, occupied=occupied)
+        circles = occupied + list(zip(centres, radii))
+        for i, (a, ra) in enumerate(circles):
+            for b, rb in circles[i + 1:]:
+                assert np.linalg.norm(a - b) >= ra + rb + 0.01 - 1e-12
+    with pytest.raises(RuntimeError, match="too crowded"):
+        place_apart(rng, [0.05] * 10, (0.0, 0.1), (0.0, 0.1), gap=0.0, tries=50)
+
+
+def object_poses(env: SimEnv) -> list[np.ndarray]:
+    bodies = range(p.getNumBodies(physicsClientId=env.scene.client))
+    return [np.array(p.getBasePositionAndOrientation(b, physicsClientId=env.scene.client)[0]) for b in bodies]
+
+
+def test_an_episode_is_a_function_of_its_seed(workspace):
+    env = SimEnv.from_workspace(workspace, variant="hard", cameras=["primary"])
+    try:
+        a = env.reset(5)
+        poses_a = object_poses(env)
+        b = env.reset(5)
+        assert np.array_equal(a.images["primary"], b.images["primary"])
+        assert all(np.array_equal(x, y) for x, y in zip(poses_a, object_poses(env)))
+        env.reset(6)
+        assert not all(np.allclose(x, y) for x, y in zip(poses_a, object_poses(env)))
+    finally:
+        env.close()
+
+
+def test_randomization_changes_the_look_not_the_layout(workspace):
+    plain = SimEnv.from_workspace(workspace, cameras=["primary"])
+    randomized = SimEnv.from_workspace(workspace, cameras=["primary"], scene_config=SceneConfig.randomized())
+    try:
+        image_plain = plain.reset(3).images["primary"]
+        image_random = randomized.reset(3).images["primary"]
+        assert all(np.allclose(x, y) for x, y in zip(object_poses(plain), object_poses(randomized)))
+        assert np.abs(image_plain.astype(int) - image_random).mean() > 5
+        colours = set()
+        for seed in range(3):
+            randomized.reset(seed)
+            colours.add(randomized.scene.table_rgba)
+        assert len(colours) == 3
+    finally:
+        plain.close()
+        randomized.close()
+
+
+# The stack_cube task ----------------------------------------------------------------------
+
+
+def test_stack_cube_layouts_stay_in_the_workspace_and_apart(workspace):
+    for variant, seeds in (("easy", range(10)), ("hard", range(10))):
+        env = SimEnv.from_workspace(workspace, variant=variant, cameras=[])
+        try:
+            for seed in seeds:
+                env.reset(seed)
+                cube, cuboid = env.scene.pose(env.episode.cube)[0], env.scene.pose(env.episode.cuboid)[0]
+                for xy in (cube[:2], cuboid[:2]):
+                    assert OBJECT_X[0] <= xy[0] <= OBJECT_X[1] and OBJECT_Y[0] <= xy[1] <= OBJECT_Y[1]
+                assert np.linalg.norm(cube[:2] - cuboid[:2]) >= FINGER_REACH + CUBOID.footprint_radius
+                clutter = [b for b in range(p.getNumBodies(physicsClientId=env.scene.client))
+                           if b not in (env.scene.table, env.robot.body, env.episode.cube, env.episode.cuboid)]
+                if variant == "easy":
+                    assert clutter == []
+                    continue
+                assert 3 <= len(clutter) <= 6
+                for body in clutter:
+                    xy = env.scene.pose(body)[0][:2]
+                    assert CLUTTER_X[0] <= xy[0] <= CLUTTER_X[1] and CLUTTER_Y[0] <= xy[1] <= CLUTTER_Y[1]
+                    assert np.linalg.norm(xy - cube[:2]) > FINGER_REACH
+        finally:
+            env.close()
+
+
+def test_success_needs_the_cube_resting_on_the_cuboid(env):
+    env.reset(2)
+    scene, episode = env.scene, env.episode
+    assert not env.episode.success()
+    cuboid_position, cuboid_rotation = scene.pose(episode.cuboid)
+    quaternion = p.getBasePositionAndOrientation(episode.cuboid, physicsClientId=scene.client)[1]
+
+    def put_cube(position):
+        p.resetBasePositionAndOrientation(episode.cube, position.tolist(), quaternion, physicsClientId=scene.client)
+        for _ in range(10):
+            scene.step()
+
+    on_top = cuboid_position + np.array([0, 0, (CUBOID.height + CUBE.height) / 2 + 0.001])
+    put_cube(on_top)
+    assert episode.success()
+    put_cube(on_top + cuboid_rotation @ np.array([CUBOID.size[0] / 2 + 0.02, 0, 0]) - [0, 0, CUBOID.height])  # beside it
+    assert not episode.success()
+
+
+def test_expert_succeeds_on_easy_and_hard(workspace, env):
+    lengths = []
+    for seed in range(2):
+        success, steps = run_expert(env, seed)
+        assert success, f"easy seed {seed}"
+        lengths.append(steps)
+    hard = SimEnv.from_workspace(workspace, variant="hard", cameras=[])
+    try:
+        assert run_expert(hard, 0)[0]
+    finally:
+        hard.close()
+    assert all(100 <= n <= 170 for n in lengths)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", ["easy", "hard"])
+def test_expert_succeeds_on_95_percent_of_50_seeds(workspace, variant):
+    env = SimEnv.from_workspace(workspace, variant=variant, cameras=[])
+    try:
+        successes = sum(run_expert(env, seed)[0] for seed in range(50))
+    finally:
+        env.close()
+    assert successes >= 48
+
+
+# Task lookup ------------------------------------------------------------------------------
+
+
+def test_task_lookup_names_the_alternatives(workspace, tmp_path):
+    assert "stack_cube" in task_names()
+    with pytest.raises(UniactError, match=r"unknown task 'stak_cube'; tasks: .*stack_cube"):
+        get_task("stak_cube")
+    with pytest.raises(UniactError, match="no variant 'medium'; variants: easy, hard"):
+        get_task("stack_cube", workspace.robot, "medium")
+    panda = load_workspace(new_robot("panda", out=tmp_path / "panda"))
+    with pytest.raises(UniactError, match="does not support robot 'panda'; it supports: airbot"):
+        SimEnv.from_workspace(panda)
+    with pytest.raises(ValueError, match="registered twice"):
+        register_task(StackCube)
+
+
+def test_importing_the_package_registers_every_task_module():
+    """A new task is a new module: the package finds it without being told."""
+    code = "import uniact_adapt.sim.tasks as tasks; print(','.join(tasks.task_names()))"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60)
+    assert "stack_cube" in result.stdout.strip().split(",")
+
+
+def test_unknown_camera_is_refused(workspace):
+    with pytest.raises(UniactError, match="unknown camera 'top'"):
+        SimEnv.from_workspace(workspace, cameras=["top"])
+
+
+def test_actions_go_through_the_interface_and_its_safety_envelope(workspace):
+    env = SimEnv.from_workspace(workspace, interface="rel_joint", cameras=[])
+    try:
+        env.reset(0)
+        result = env.step(np.zeros(7))  # no motion, gripper closed
+        assert np.allclose(result.command.q, env.home) and result.command.gripper[0] == 0.0
+        big = np.zeros(7)
+        big[0] = 1.0  # 1 rad in one tick: beyond 3.14 rad/s at 20 Hz
+        result = env.step(big)
+        assert result.command.clamped and result.command.q[0] == pytest.approx(env.home[0] + 3.14 / 20)
+    finally:
+        env.close()
+
+
+# Videos -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("suffix", [".mp4", ".gif"])
+def test_video_writer_writes_a_complete_file_or_nothing(tmp_path, suffix):
+    frames = [np.full((33, 48, 3), 20 * i, dtype=np.uint8) for i in range(6)]
+    path = tmp_path / f"episodes{suffix}"
+    with VideoWriter(path, fps=20) as video:
+        for frame in frames:
+            video.append(frame)
+    assert list(tmp_path.iterdir()) == [path]
+    if suffix == ".mp4":
+        with av.open(str(path)) as container:
+            decoded = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+        assert len(decoded) == 6 and decoded[0].shape == (34, 48, 3)  # padded to even sizes
+    else:
+        assert Image.open(path).n_frames == 6
+    with pytest.raises(RuntimeError):
+        with VideoWriter(tmp_path / f"broken{suffix}", fps=20) as video:
+            video.append(frames[0])
+            raise RuntimeError("interrupted")
+    assert not (tmp_path / f"broken{suffix}").exists() and len(list(tmp_path.iterdir())) == 1
+    with VideoWriter(tmp_path / f"empty{suffix}", fps=20):
+        pass
+    assert not (tmp_path / f"empty{suffix}").exists()
+
+
+def test_video_refuses_unknown_formats_and_tiles_cameras(tmp_path):
+    with pytest.raises(UniactError, match=r"unknown format '\.avi'"):
+        VideoWriter(tmp_path / "x.avi", fps=20)
+    assert not list(tmp_path.iterdir())
+    tiled = tile([np.zeros((4, 5, 3), np.uint8), np.ones((6, 2, 3), np.uint8)])
+    assert tiled.shape == (6, 7, 3) and tiled[5, 0].sum() == 0 and tiled[5, 6].sum() == 3
+
+
+def test_cube_primitive_geometry():
+    assert CUBE.height == pytest.approx(0.03) and CUBE.footprint_radius == pytest.approx(0.03 * math.sqrt(2) / 2)
+    assert Primitive("sphere", (0.02,), (1, 1, 1, 1)).height == pytest.approx(0.04)
+    assert Primitive("cylinder", (0.02, 0.05), (1, 1, 1, 1)).footprint_radius == pytest.approx(0.02)

@@ -1,0 +1,115 @@
+"""Closed-loop evaluation in PyBullet: `uniact-adapt eval`.
+
+Each episode resets the workspace's task with its own seed, then loops camera images →
+policy → action → interface → joint command (safety envelope) → physics, until the task's
+success check holds or `max_steps` control steps pass. Reports the success rate with a Wilson
+95% interval, per-episode results and the policy's latency per control step.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from uniact_adapt.config import write_text_atomic
+from uniact_adapt.policy import Policy
+from uniact_adapt.sim.env import SimEnv
+from uniact_adapt.sim.video import VideoWriter, tile
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
+    """95% confidence interval of a success rate (Wilson score: sensible at 0% and 100% too)."""
+    if trials == 0:
+        return 0.0, 1.0
+    rate = successes / trials
+    centre = (rate + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z * math.sqrt(rate * (1 - rate) / trials + z * z / (4 * trials * trials)) / (1 + z * z / trials)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    seed: int
+    success: bool
+    steps: int
+    instruction: str
+    unreachable_steps: int  # steps whose action IK could not reach
+    clamped_steps: int  # steps the safety envelope changed
+
+
+@dataclass(frozen=True)
+class EvalReport:
+    task: str
+    variant: str
+    episodes: int
+    success_rate: float
+    ci95: tuple[float, float]
+    latency_ms: float
+    results_file: str
+    videos: list[str]
+    per_episode: list[EpisodeResult]
+
+    def summary(self) -> dict:
+        return {"success_rate": self.success_rate, "ci95": list(self.ci95), "episodes": self.episodes, "latency_ms": self.latency_ms,
+                "task": self.task, "variant": self.variant, "results_file": self.results_file, "videos": self.videos}
+
+
+def run_episode(env: SimEnv, policy: Policy, seed: int, max_steps: int, video: VideoWriter | None) -> EpisodeResult:
+    observation = env.reset(seed)
+    policy.reset()
+    unreachable = clamped = 0
+    for step in range(1, max_steps + 1):
+        if video is not None:
+            video.append(tile(list(observation.images.values())))
+        action = policy.act({"images": observation.images, "proprio": observation.state, "instruction": env.instruction})
+        result = env.step(action)
+        observation = result.observation
+        unreachable += not result.command.reachable
+        clamped += result.command.clamped
+        if result.success:
+            return EpisodeResult(seed, True, step, env.instruction, unreachable, clamped)
+    return EpisodeResult(seed, False, max_steps, env.instruction, unreachable, clamped)
+
+
+def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None = None, seed: int | None = None,
+             videos: int = 0, out: Path, max_steps: int | None = None, progress: bool = True) -> EvalReport:
+    from tqdm.auto import tqdm
+
+    workspace = policy.workspace
+    task = workspace.task
+    episodes, variant = episodes or task.episodes, variant or task.variant
+    seed = task.seed if seed is None else seed
+    max_steps = max_steps or task.max_steps
+    head = policy.metadata.head
+    env = SimEnv.from_workspace(workspace, variant=variant, cameras=list(dict.fromkeys([head.extractor_camera, *head.backbone_cameras])))
+    out = Path(out)
+    stem = f"eval-{task.task}-{variant}-seed{seed}"
+    results, video_paths = [], []
+    successes = 0
+    bar = tqdm(range(episodes), desc=f"eval {task.task} ({variant})", unit="episode", disable=not progress)
+    try:
+        for index in bar:
+            video = None
+            if index < videos:
+                video_paths.append(str(out / "videos" / f"{stem}-episode{index:03d}.mp4"))
+                video = VideoWriter(Path(video_paths[-1]), workspace.robot.control_rate_hz)
+            with video if video is not None else contextlib.nullcontext():
+                results.append(run_episode(env, policy, seed + index, max_steps, video))
+            successes += results[-1].success
+            bar.set_postfix(success=f"{successes}/{index + 1}")
+    finally:
+        env.close()
+    report = EvalReport(
+        task=task.task, variant=variant, episodes=episodes, success_rate=successes / episodes,
+        ci95=tuple(round(x, 4) for x in wilson_interval(successes, episodes)),
+        latency_ms=round(float(np.mean(policy.latencies_ms)), 3) if policy.latencies_ms else 0.0,
+        results_file=str(out / f"{stem}.json"), videos=video_paths, per_episode=results,
+    )
+    write_text_atomic(out / f"{stem}.json", json.dumps({**report.summary(), "execution": policy.execution,
+                                                         "per_episode": [asdict(r) for r in results]}, indent=2) + "\n")
+    return report

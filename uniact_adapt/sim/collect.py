@@ -1,0 +1,271 @@
+"""`uniact-adapt collect`: expert demonstrations of a workspace's task, recorded as a LeRobot dataset.
+
+Attempt k simulates seed `seed + k` with the task's scripted expert; only successful episodes
+are kept (unless `keep_failures`), in attempt order, until the dataset holds the requested
+number. Worker processes simulate and render attempts in parallel and send the episodes back as
+arrays; the parent alone writes the dataset, in attempt order, so the result does not depend on
+the number of workers. The dataset is committed every `commit_every` kept episodes and always
+loads (see `uniact_adapt.data.recording`); `resume` continues after the last committed episode
+and, since an attempt depends only on its seed, produces what an uninterrupted run would have.
+"""
+
+from __future__ import annotations
+
+import itertools
+import multiprocessing
+import signal
+import time
+from collections import deque
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pydantic
+from tqdm import tqdm
+
+from uniact_adapt.config import StrictModel
+from uniact_adapt.data.recording import DatasetInfo, DatasetWriter, EpisodeRecord, dataset_features, read_info, recover
+from uniact_adapt.errors import UniactError
+from uniact_adapt.sim.env import SimEnv
+from uniact_adapt.sim.scene import SceneConfig
+from uniact_adapt.sim.video import VideoWriter, tile
+from uniact_adapt.workspace import Workspace, load_workspace
+
+
+# Demonstrations use seeds from 0; evaluation starts at task.yaml's seed (100000 by default), so
+# a policy is never evaluated on the scenes it was trained on.
+DEFAULT_SEED = 0
+
+
+class CollectConfig(StrictModel):
+    """What to collect. An option left None takes the resumed dataset's value, else the default:
+    task and variant from the workspace's task.yaml, seed DEFAULT_SEED, every camera, no
+    randomization, only successful episodes kept."""
+
+    episodes: pydantic.PositiveInt
+    task: str | None = None
+    variant: str | None = None
+    seed: int | None = None
+    # Cameras to record; only these are rendered.
+    cameras: list[str] | None = None
+    scene: SceneConfig | None = None
+    keep_failures: bool | None = None
+    workers: pydantic.PositiveInt = 1
+    # Kept episodes per commit: what an interruption can lose at most.
+    commit_every: pydantic.PositiveInt = 10
+
+
+@dataclass(frozen=True)
+class CollectReport:
+    dataset: Path
+    episodes: int  # episodes in the dataset now
+    new_episodes: int  # of which this run added
+    attempts: int  # expert attempts the dataset's episodes took, over all runs
+    failures: int  # failed attempts among them
+    seconds: float  # this run
+    video: Path | None
+
+    @property
+    def success_rate(self) -> float:
+        """The expert's success rate over the attempts."""
+        return (self.attempts - self.failures) / self.attempts if self.attempts else 0.0
+
+    def to_json(self) -> dict:
+        return {
+            "dataset": str(self.dataset), "episodes": self.episodes, "new_episodes": self.new_episodes,
+            "attempts": self.attempts, "failures": self.failures, "success_rate": round(self.success_rate, 4),
+            "seconds": round(self.seconds, 2), "video": str(self.video) if self.video else None,
+        }
+
+
+def rollout_expert(env: SimEnv, seed: int) -> EpisodeRecord:
+    """One expert episode: each tick the expert's joint command is turned into an action of the
+    env's interface (relative to the command in force) and executed through the interface."""
+    observation = env.reset(seed)
+    start = env.q_commanded
+    images = {name: [] for name in observation.images}
+    state, tcp, q_commanded, gripper, actions = [], [], [], [], []
+    success = False
+    for command in env.expert():
+        action = env.interface.relabel(env.kinematics, command.q[None], command.gripper[None], env.q_commanded)[0]
+        for name, image in observation.images.items():
+            images[name].append(image)
+        state.append(observation.state)
+        tcp.append(observation.tcp_pose)
+        result = env.step(action)
+        actions.append(action)
+        q_commanded.append(result.command.q)
+        gripper.append(result.command.gripper)
+        observation, success = result.observation, result.success
+    return EpisodeRecord(
+        seed=seed, instruction=env.instruction, success=success, start_joints=start,
+        images={name: np.stack(frames) for name, frames in images.items()},
+        state=np.stack(state), tcp_pose=np.stack(tcp), commanded_joints=np.stack(q_commanded),
+        commanded_gripper=np.stack(gripper), action=np.stack(actions),
+    )
+
+
+@dataclass(frozen=True)
+class _EnvRecipe:
+    """What a worker process needs to build its own environment (picklable)."""
+
+    workspace: Path
+    task: str
+    variant: str
+    cameras: list[str]
+    scene: SceneConfig
+
+    def build(self) -> SimEnv:
+        return SimEnv.from_workspace(load_workspace(self.workspace), self.task, self.variant, cameras=self.cameras, scene_config=self.scene)
+
+
+# One environment per worker process, built once by the pool initializer.
+_worker_env: SimEnv | None = None
+
+
+def _start_worker(recipe: _EnvRecipe) -> None:
+    # Ctrl-C is the parent's to handle: it stops submitting and shuts the pool down.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    global _worker_env
+    _worker_env = recipe.build()
+
+
+def _simulate(seed: int) -> EpisodeRecord:
+    return rollout_expert(_worker_env, seed)
+
+
+def expert_episodes(recipe: _EnvRecipe, seeds: Iterator[int], workers: int) -> Iterator[EpisodeRecord]:
+    """Expert episodes for the seeds, in order. With several workers, at most two attempts per
+    worker are in flight, which bounds the memory held by finished but unconsumed episodes."""
+    if workers == 1:
+        env = recipe.build()
+        try:
+            for seed in seeds:
+                yield rollout_expert(env, seed)
+        finally:
+            env.close()
+        return
+    # fork: workers start in milliseconds and need none of the parent's heavy imports again.
+    context = multiprocessing.get_context("fork")
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker, initargs=(recipe,))
+    try:
+        in_flight = deque()
+        for seed in seeds:
+            in_flight.append(pool.submit(_simulate, seed))
+            if len(in_flight) >= 2 * workers:
+                yield in_flight.popleft().result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _attempts_done(info: DatasetInfo) -> tuple[int, int]:
+    """(attempts, failures) behind a dataset's episodes. Failed attempts after the last kept
+    episode were not recorded; a resumed run repeats them (same seeds, same outcome)."""
+    if not info.episodes:
+        return 0, 0
+    attempts = info.episodes[-1].seed - info.seed + 1
+    kept_failures = sum(not e.success for e in info.episodes)
+    return attempts, kept_failures if info.keep_failures else attempts - len(info.episodes)
+
+
+def _recording(workspace: Workspace, out: Path, config: CollectConfig, existing: DatasetInfo | None) -> DatasetInfo:
+    """What this run records: each option as given, else the resumed dataset's, else the default."""
+
+    def pick(given, field: str, default):
+        if given is not None:
+            return given
+        return getattr(existing, field) if existing else default
+
+    return DatasetInfo(
+        repo_id=existing.repo_id if existing else f"uniact-adapt/{out.name}",
+        robot=workspace.robot,
+        interface=workspace.robot.interface,
+        task=pick(config.task, "task", workspace.task.task),
+        variant=pick(config.variant, "variant", workspace.task.variant),
+        cameras=pick(config.cameras, "cameras", workspace.robot.camera_names),
+        seed=pick(config.seed, "seed", DEFAULT_SEED),
+        scene=pick(config.scene, "scene", SceneConfig()),
+        keep_failures=pick(config.keep_failures, "keep_failures", False),
+    )
+
+
+def _check_same_recording(existing: DatasetInfo, requested: DatasetInfo, root: Path) -> None:
+    for field in ("interface", "task", "variant", "cameras", "seed", "scene", "keep_failures"):
+        old, new = getattr(existing, field), getattr(requested, field)
+        if old != new:
+            raise UniactError(f"cannot resume {root}: it was recorded with {field} {_show(old)}, this run asks for {_show(new)}")
+    if existing.robot != requested.robot:
+        raise UniactError(f"cannot resume {root}: it was recorded with a different robot spec ({existing.robot.name}); collect into a new folder")
+
+
+def _show(value) -> str:
+    return repr(value.model_dump() if isinstance(value, StrictModel) else value)
+
+
+def collect(
+    workspace: Workspace,
+    out: Path,
+    config: CollectConfig,
+    *,
+    resume: bool = False,
+    video: Path | None = None,
+    progress: bool = True,
+) -> CollectReport:
+    """Collect until the dataset at `out` holds `config.episodes` episodes."""
+    started = time.monotonic()
+    out = Path(out)
+    recover(out)
+    existing = read_info(out) if resume and out.exists() else None
+    requested = _recording(workspace, out, config, existing)
+    if existing:
+        _check_same_recording(existing, requested, out)
+    recipe = _EnvRecipe(workspace.root, requested.task, requested.variant, requested.cameras, requested.scene)
+    # Building one environment checks task, robot, variant and cameras before anything is written.
+    recipe.build().close()
+    features = dataset_features(workspace.robot, workspace.interface(), requested.cameras)
+    writer = DatasetWriter.open(out, requested, features, workspace.urdf_path, resume=resume)
+    attempts, failures = _attempts_done(writer.info)
+    already = writer.episodes
+    # A broken expert should stop the run, not loop: more failures than wanted episodes.
+    max_failures = max(10, config.episodes)
+    video_writer = VideoWriter(video, workspace.robot.control_rate_hz) if video else None
+    bar = tqdm(total=config.episodes, initial=already, desc="collect", unit="episode", disable=not progress)
+    try:
+        if writer.episodes < config.episodes:
+            for record in expert_episodes(recipe, itertools.count(requested.seed + attempts), config.workers):
+                attempts += 1
+                failures += not record.success
+                if record.success or requested.keep_failures:
+                    writer.add(record)
+                    bar.update(1)
+                    if video_writer:
+                        for t in range(record.length):
+                            video_writer.append(tile([record.images[name][t] for name in requested.cameras]))
+                bar.set_postfix(failures=failures)
+                if writer.episodes >= config.episodes:
+                    break
+                if writer.uncommitted >= config.commit_every:
+                    writer.commit()
+                if failures > max_failures:
+                    writer.commit()
+                    raise UniactError(
+                        f"the {requested.task} expert failed {failures} of {attempts} attempts on {workspace.robot.name}; "
+                        f"{writer.episodes} episodes were kept in {out}"
+                    )
+        writer.commit()
+    except BaseException:
+        writer.discard()
+        if video_writer:
+            video_writer.abort()
+        raise
+    finally:
+        bar.close()
+    if video_writer:
+        video_writer.close()
+    return CollectReport(
+        dataset=out, episodes=writer.episodes, new_episodes=writer.episodes - already, attempts=attempts,
+        failures=failures, seconds=time.monotonic() - started,
+        video=video if video_writer and video_writer.frames else None,
+    )

@@ -1,0 +1,143 @@
+"""A simulated environment of a robot workspace: one task, actions in one control interface.
+
+    env = SimEnv.from_workspace(workspace)
+    observation = env.reset(seed=3)
+    result = env.step(action)        # an action of the interface, e.g. from a policy
+
+Actions go through `InterfaceExecutor` (IK for end-effector interfaces, relative actions on the
+commanded target, the safety envelope), exactly as on the real robot. An episode is a pure
+function of its seed: the seed drives the scene (randomization) and the task (object layout)
+through separate streams, so turning randomization on does not move the objects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from uniact_adapt.errors import UniactError
+from uniact_adapt.interfaces import InterfaceExecutor, JointCommand, RobotInterface
+from uniact_adapt.robot.kinematics import RobotKinematics
+from uniact_adapt.robot.spec import RobotSpec
+from uniact_adapt.sim.robot import SimRobot
+from uniact_adapt.sim.scene import Camera, Scene, SceneConfig
+from uniact_adapt.sim.tasks import Task, TaskEpisode, get_task
+from uniact_adapt.sim.waypoints import ExpertCommand
+from uniact_adapt.workspace import Workspace
+
+WORLD_POSE = (np.zeros(3), np.eye(3))
+
+
+@dataclass(frozen=True)
+class Observation:
+    images: dict[str, np.ndarray]  # camera name → (H, W, 3) uint8, only the rendered cameras
+    state: np.ndarray  # measured arm joints (arms concatenated), then one gripper opening per arm
+    tcp_pose: np.ndarray  # per arm: TCP x, y, z, qx, qy, qz, qw in the arm's base frame
+
+
+@dataclass(frozen=True)
+class StepResult:
+    observation: Observation
+    success: bool  # the task's goal holds after this step
+    command: JointCommand  # what the interface turned the action into
+
+
+class SimEnv:
+    def __init__(
+        self,
+        spec: RobotSpec,
+        urdf_path: Path,
+        kinematics: RobotKinematics,
+        task: Task,
+        variant: str,
+        interface: RobotInterface,
+        cameras: list[str] | None = None,
+        scene_config: SceneConfig = SceneConfig(),
+    ):
+        """`cameras`: the spec cameras to render (default all; [] renders none, for speed)."""
+        self.spec, self.urdf_path, self.kinematics = spec, urdf_path, kinematics
+        self.task, self.variant, self.interface = task, variant, interface
+        names = spec.camera_names if cameras is None else list(cameras)
+        unknown = [n for n in names if n not in spec.camera_names]
+        if unknown:
+            raise UniactError(f"unknown camera {unknown[0]!r}; {spec.name} has cameras: {', '.join(spec.camera_names)}")
+        self.camera_specs = [spec.camera(n) for n in names]
+        self.scene = Scene(scene_config, spec.control_rate_hz)
+        self.home = np.concatenate([arm.home for arm in spec.arms])
+        self.robot: SimRobot | None = None
+        self.episode: TaskEpisode | None = None
+        self.executor: InterfaceExecutor | None = None
+        self._cameras: list[Camera] = []
+        self._gripper = np.ones(len(spec.arms))
+
+    @classmethod
+    def from_workspace(
+        cls,
+        workspace: Workspace,
+        task: str | None = None,
+        variant: str | None = None,
+        interface: str | None = None,
+        cameras: list[str] | None = None,
+        scene_config: SceneConfig = SceneConfig(),
+    ) -> "SimEnv":
+        """The workspace's task (task.yaml) and interface unless named; checks that the task
+        exists, supports the robot and has the variant."""
+        task_name, variant = task or workspace.task.task, variant or workspace.task.variant
+        return cls(
+            workspace.robot, workspace.urdf_path, workspace.kinematics(),
+            get_task(task_name, workspace.robot, variant), variant, workspace.interface(interface), cameras, scene_config,
+        )
+
+    def close(self) -> None:
+        self.scene.close()
+
+    def reset(self, seed: int, start_joints: np.ndarray | None = None) -> Observation:
+        """Rebuild the world for this seed with the robot at `start_joints` (default: home),
+        gripper open; that posture is also the command in force before the first action."""
+        scene_rng, task_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+        q_start = self.home.copy() if start_joints is None else np.asarray(start_joints, dtype=float)
+        if q_start.shape != self.home.shape:
+            raise UniactError(f"start joints have shape {q_start.shape}, {self.spec.name} has {self.home.shape[0]} arm joints")
+        self.scene.reset(scene_rng)
+        self._cameras = self.scene.cameras(self.camera_specs, scene_rng)
+        self.robot = SimRobot(self.scene, self.spec, self.urdf_path)
+        self._gripper = np.ones(len(self.spec.arms))
+        self.robot.reset(q_start, self._gripper)
+        self.episode = self.task.build(self.scene, self.robot, self.variant, task_rng)
+        self.executor = InterfaceExecutor(self.interface, self.kinematics, q_start)
+        # Let the spawned objects settle on the table before the first observation.
+        for _ in range(2):
+            self.scene.step()
+        return self.observe()
+
+    @property
+    def instruction(self) -> str:
+        return self.episode.instruction
+
+    @property
+    def q_commanded(self) -> np.ndarray:
+        """The joint command in force (the base of relative actions)."""
+        return self.executor.q_commanded.copy()
+
+    def expert(self) -> Iterator[ExpertCommand]:
+        """The task's scripted expert for this episode, from the command in force."""
+        return self.episode.expert(self.kinematics, ExpertCommand(q=self.q_commanded, gripper=self._gripper.copy()))
+
+    def step(self, action: np.ndarray) -> StepResult:
+        command = self.executor.step(action)
+        self._gripper = command.gripper
+        self.robot.command(command.q, command.gripper)
+        self.scene.step()
+        return StepResult(observation=self.observe(), success=self.episode.success(), command=command)
+
+    def observe(self) -> Observation:
+        images = {}
+        for camera in self._cameras:
+            frame = camera.spec.frame
+            pose = WORLD_POSE if frame == "world" else self.robot.frame_pose(frame)
+            images[camera.spec.name] = self.scene.render(camera, *pose)
+        state = np.concatenate([self.robot.joint_positions(), self.robot.gripper_openings()])
+        return Observation(images=images, state=state, tcp_pose=self.robot.tcp_poses())
