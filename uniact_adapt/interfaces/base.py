@@ -17,6 +17,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from uniact_adapt.registry import Registry
 from uniact_adapt.robot.kinematics import ArmKinematics
 from uniact_adapt.robot.spec import ArmSpec
 
@@ -42,18 +43,12 @@ class ArmInterface(ABC):
         """One action → the joint target it asks for, and whether it was reachable (IK converged)."""
 
 
-_INTERFACES: dict[str, type[ArmInterface]] = {}
-
-
-def register_interface(cls: type[ArmInterface]) -> type[ArmInterface]:
-    if cls.name in _INTERFACES:
-        raise ValueError(f"interface {cls.name!r} is registered twice")
-    _INTERFACES[cls.name] = cls
-    return cls
+_INTERFACES: Registry[type[ArmInterface]] = Registry("interface")
+register_interface = _INTERFACES.register
 
 
 def arm_interface_names() -> list[str]:
-    return list(_INTERFACES)
+    return _INTERFACES.names()
 
 
 def arm_interface(name: str) -> ArmInterface:

@@ -18,6 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from uniact_adapt.errors import UniactError
+from uniact_adapt.registry import Registry
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.sim.robot import SimRobot
@@ -59,18 +60,12 @@ class Task(ABC):
         """Spawn this episode's objects (every random choice from `rng`) and return the episode."""
 
 
-_TASKS: dict[str, type[Task]] = {}
-
-
-def register_task(cls: type[Task]) -> type[Task]:
-    if cls.name in _TASKS:
-        raise ValueError(f"task {cls.name!r} is registered twice")
-    _TASKS[cls.name] = cls
-    return cls
+_TASKS: Registry[type[Task]] = Registry("task")
+register_task = _TASKS.register
 
 
 def task_names() -> list[str]:
-    return sorted(_TASKS)
+    return sorted(_TASKS.names())
 
 
 def get_task(name: str, spec: RobotSpec | None = None, variant: str | None = None) -> Task:
