@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from uniact_adapt.config import write_text_atomic
 from uniact_adapt.policy import Policy
@@ -59,6 +60,10 @@ class EvalReport:
                 "task": self.task, "variant": self.variant, "results_file": self.results_file, "videos": self.videos}
 
 
+def policy_device(policy) -> str:
+    return str(getattr(policy, "device", "cpu")).split(":")[0]
+
+
 def run_episode(env: SimEnv, policy: Policy, seed: int, max_steps: int, video: VideoWriter | None) -> EpisodeResult:
     observation = env.reset(seed)
     policy.reset()
@@ -91,6 +96,12 @@ def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None
     stem = f"eval-{task.task}-{variant}-seed{seed}"
     results, video_paths = [], []
     successes = 0
+    threads = torch.get_num_threads()
+    if policy_device(policy) == "cpu":
+        # Batch-1 inference of small CNNs is per-op overhead: extra threads only contend with the
+        # physics, the renderer and other processes (with torch's 2 threads a 2-core machine went
+        # from 4.7 to 118 s per episode once other jobs loaded it).
+        torch.set_num_threads(1)
     bar = tqdm(range(episodes), desc=f"eval {task.task} ({variant})", unit="episode", disable=not progress)
     try:
         for index in bar:
@@ -104,6 +115,7 @@ def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None
             bar.set_postfix(success=f"{successes}/{index + 1}")
     finally:
         env.close()
+        torch.set_num_threads(threads)
     report = EvalReport(
         task=task.task, variant=variant, episodes=episodes, success_rate=successes / episodes,
         ci95=tuple(round(x, 4) for x in wilson_interval(successes, episodes)),
