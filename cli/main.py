@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 
 from uniact_adapt.errors import UniactError
-from uniact_adapt_cli import model_commands, robot_commands, sim_commands, train_commands  # noqa: F401  (registers commands)
+from uniact_adapt_cli import model_commands, pretrain_commands, robot_commands, sim_commands, train_commands  # noqa: F401  (registers commands)
 from uniact_adapt_cli.app import app
 
 

@@ -7,14 +7,16 @@ control_rate_hz: 20.0
 arms:
   - name: arm
     base_frame: panda_link0
-    # panda_grasptarget: between the fingertips, z = approach direction.
+    # panda_grasptarget: between the fingertips (1.1 cm above their tips), z = approach direction,
+    # y = finger opening axis (the Panda's own frame; other templates put the fingers along x).
     tcp_frame: panda_grasptarget
     joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6, panda_joint7]
     lower: [-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671]
     upper: [2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671]
     max_speed: [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]
-    # The usual "ready" posture: gripper pointing down at about (0.31, 0, 0.49).
-    home: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+    # Gripper pointing down over the table, TCP at (0.5, 0, 0.2) (the "ready" posture's TCP is
+    # at 0.49 m, far above the tabletop tasks' objects).
+    home: [0.0, 0.042786, 0.0, -2.375259, 0.0, 2.418043, 0.785403]
     gripper:
       joints: [panda_finger_joint1, panda_finger_joint2]
       open: [0.04, 0.04]
@@ -22,8 +24,9 @@ arms:
 cameras:
   - name: primary
     frame: world
-    position: [1.3, 0.5, 0.7]
-    look_at: [0.45, 0.0, 0.1]
+    # In front of and beside the object region (ARM_REGIONS in uniact_adapt/sim/tasks/tabletop.py), looking at it.
+    position: [1.0, 0.3, 0.5]
+    look_at: [0.42, 0.0, 0.03]
     up: [0.0, 0.0, 1.0]
     width: 128
     height: 128

@@ -1,0 +1,63 @@
+# The shipped uniact-mini recipe: `uniact-adapt pretrain --config configs/pretrain/uniact-mini.yaml --ship`.
+#
+# Data: 5 arms (AIRBOT held out, as in the paper) x 2 control interfaces each = 10 domains, every
+# interface on 2-3 arms; each domain holds one dataset per task, written by `uniact-adapt collect`
+# (about 5K frames each, 200K in all) into runs/pretrain-data/<arm>_<interface>/<task>.
+# Paths are relative to this file. Budget (issue 5): data + training <= 3 h on 2 CPU cores,
+# <= 12 GB peak memory; `benchmarks/pretrain_speed.py` projects the training time of this recipe.
+out: ../../runs/pretrain/uniact-mini
+frame_dir: ../../runs/pretrain-frames
+domains:
+  - name: panda_rel_eef
+    arm: panda
+    interface: rel_eef
+    datasets: [../../runs/pretrain-data/panda_rel_eef/lift, ../../runs/pretrain-data/panda_rel_eef/pick_place, ../../runs/pretrain-data/panda_rel_eef/push, ../../runs/pretrain-data/panda_rel_eef/stack_colors]
+  - name: panda_abs_joint
+    arm: panda
+    interface: abs_joint
+    datasets: [../../runs/pretrain-data/panda_abs_joint/lift, ../../runs/pretrain-data/panda_abs_joint/pick_place, ../../runs/pretrain-data/panda_abs_joint/push, ../../runs/pretrain-data/panda_abs_joint/stack_colors]
+  - name: kuka_iiwa_abs_eef
+    arm: kuka_iiwa
+    interface: abs_eef
+    datasets: [../../runs/pretrain-data/kuka_iiwa_abs_eef/lift, ../../runs/pretrain-data/kuka_iiwa_abs_eef/pick_place, ../../runs/pretrain-data/kuka_iiwa_abs_eef/push, ../../runs/pretrain-data/kuka_iiwa_abs_eef/stack_colors]
+  - name: kuka_iiwa_rel_joint
+    arm: kuka_iiwa
+    interface: rel_joint
+    datasets: [../../runs/pretrain-data/kuka_iiwa_rel_joint/lift, ../../runs/pretrain-data/kuka_iiwa_rel_joint/pick_place, ../../runs/pretrain-data/kuka_iiwa_rel_joint/push, ../../runs/pretrain-data/kuka_iiwa_rel_joint/stack_colors]
+  - name: xarm6_rel_eef
+    arm: xarm6
+    interface: rel_eef
+    datasets: [../../runs/pretrain-data/xarm6_rel_eef/lift, ../../runs/pretrain-data/xarm6_rel_eef/pick_place, ../../runs/pretrain-data/xarm6_rel_eef/push, ../../runs/pretrain-data/xarm6_rel_eef/stack_colors]
+  - name: xarm6_abs_eef
+    arm: xarm6
+    interface: abs_eef
+    datasets: [../../runs/pretrain-data/xarm6_abs_eef/lift, ../../runs/pretrain-data/xarm6_abs_eef/pick_place, ../../runs/pretrain-data/xarm6_abs_eef/push, ../../runs/pretrain-data/xarm6_abs_eef/stack_colors]
+  - name: ur5_rel_joint
+    arm: ur5
+    interface: rel_joint
+    datasets: [../../runs/pretrain-data/ur5_rel_joint/lift, ../../runs/pretrain-data/ur5_rel_joint/pick_place, ../../runs/pretrain-data/ur5_rel_joint/push, ../../runs/pretrain-data/ur5_rel_joint/stack_colors]
+  - name: ur5_abs_eef
+    arm: ur5
+    interface: abs_eef
+    datasets: [../../runs/pretrain-data/ur5_abs_eef/lift, ../../runs/pretrain-data/ur5_abs_eef/pick_place, ../../runs/pretrain-data/ur5_abs_eef/push, ../../runs/pretrain-data/ur5_abs_eef/stack_colors]
+  - name: z1_abs_joint
+    arm: z1
+    interface: abs_joint
+    datasets: [../../runs/pretrain-data/z1_abs_joint/lift, ../../runs/pretrain-data/z1_abs_joint/pick_place, ../../runs/pretrain-data/z1_abs_joint/push, ../../runs/pretrain-data/z1_abs_joint/stack_colors]
+  - name: z1_rel_eef
+    arm: z1
+    interface: rel_eef
+    datasets: [../../runs/pretrain-data/z1_rel_eef/lift, ../../runs/pretrain-data/z1_rel_eef/pick_place, ../../runs/pretrain-data/z1_rel_eef/push, ../../runs/pretrain-data/z1_rel_eef/stack_colors]
+# The architecture is MiniConfig's default (extractors/mini.py): 96x96 input, 2.0M parameters.
+# 14000 steps x 64 = 4.5 epochs of 200K frames, about 1.1 h on an idle 2-core machine
+# (benchmarks/results/pretrain_speed.json: ~290 ms per step).
+model: {}
+steps: 14000
+batch_size: 64
+lr: 0.0005
+temperature_start: 2.0
+temperature_end: 0.5
+held_out_fraction: 0.05
+checkpoint_every: 500
+validate_every: 1000
+seed: 0

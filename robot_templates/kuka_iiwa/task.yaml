@@ -1,0 +1,2 @@
+task: pick_place
+variant: easy

@@ -1,0 +1,318 @@
+"""Pretraining uniact-mini: recipe checks, frame stores, per-domain heads and normalization, domain
+sampling, temperature, exact resume, codebook metrics, the model card and shipping."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from safetensors.torch import load_file
+from typer.testing import CliRunner
+
+from uniact_adapt.errors import ConfigError, UniactError
+from uniact_adapt.extractors.mini import MiniConfig, resize_to_input
+from uniact_adapt.extractors.registry import load_embedded
+from uniact_adapt.heads.checkpoint import load_head
+from uniact_adapt.pretraining import trainer as pretrain_trainer
+from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, ship
+from uniact_adapt.pretraining.config import load_pretrain_config
+from uniact_adapt.pretraining.frames import open_frame_store, read_dataset
+from uniact_adapt.pretraining.trainer import choose_domain, pretrain
+from uniact_adapt.training.demos import Demos, fingerprint_dataset
+from uniact_adapt.training.trainer import split_episodes
+
+from conftest import write_demo_dataset
+
+REPO = Path(__file__).resolve().parents[1]
+JOINT_NAMES = [f"joint{i}" for i in range(1, 7)] + ["gripper"]
+EEF_NAMES = ["x", "y", "z", "r11", "r21", "r31", "r12", "r22", "r32", "gripper"]
+SMALL = {"steps": 12, "batch_size": 8, "log_every": 2, "validate_every": 4, "checkpoint_every": 4, "held_out_fraction": 0.34,
+         "model": {"image_size": 32}}
+
+
+@pytest.fixture(scope="session")
+def datasets(tmp_path_factory) -> Path:
+    """Two domains with different action sizes; the second holds two datasets (two tasks)."""
+    root = tmp_path_factory.mktemp("pretrain-data")
+    write_demo_dataset(root / "panda_abs_joint", JOINT_NAMES, cameras=("primary",), episodes=3, frames=10, size=32)
+    (root / "panda_abs_joint" / "meta" / "uniact.json").write_text(json.dumps({"robot": {"name": "panda"}, "interface": "abs_joint", "task": "lift"}))
+    for seed, task in [(1, "push"), (2, "lift")]:
+        write_demo_dataset(root / "z1_abs_eef" / task, EEF_NAMES, cameras=("primary",), episodes=3, frames=10, size=32, seed=seed,
+                           action_fn=lambda episode, t, action: action * (1 + episode))
+    return root
+
+
+def write_recipe(folder: Path, datasets: Path, **overrides) -> Path:
+    recipe = {
+        "out": "run", "frame_dir": "frames",
+        "domains": [
+            {"name": "panda_abs_joint", "arm": "panda", "interface": "abs_joint", "datasets": [str(datasets / "panda_abs_joint")]},
+            {"name": "z1_abs_eef", "arm": "z1", "interface": "abs_eef", "weight": 2.0,
+             "datasets": [str(datasets / "z1_abs_eef" / "push"), str(datasets / "z1_abs_eef" / "lift")]},
+        ],
+        **SMALL, **overrides,
+    }
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "recipe.yaml"
+    path.write_text(yaml.safe_dump(recipe))
+    return path
+
+
+def run(recipe: Path, **kwargs):
+    return pretrain(load_pretrain_config(recipe), recipe, progress=False, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def finished(datasets, tmp_path_factory):
+    """One finished short run: (recipe path, result)."""
+    recipe = write_recipe(tmp_path_factory.mktemp("finished"), datasets)
+    return recipe, run(recipe)
+
+
+def test_recipe_errors_name_the_file_and_the_field(datasets, tmp_path):
+    def error_of(**overrides) -> str:
+        path = write_recipe(tmp_path, datasets, **overrides)
+        with pytest.raises(ConfigError) as caught:
+            load_pretrain_config(path)
+        return str(caught.value)
+
+    base = yaml.safe_load(write_recipe(tmp_path, datasets).read_text())
+    negative = [base["domains"][0], {**base["domains"][1], "weight": -1}]
+    assert error_of(domains=negative).startswith(f"{tmp_path / 'recipe.yaml'}: domains[1].weight: -1 is not allowed")
+    assert "domains[0].interface: 'velocity' is not allowed: allowed: abs_joint" in error_of(domains=[{**base["domains"][0], "interface": "velocity"}])
+    assert "domains: [" in error_of(domains=[base["domains"][0]] * 2) and "used twice" in error_of(domains=[base["domains"][0]] * 2)
+    assert "recipe.yaml: model: " in (message := error_of(model={"trunk_channels": [12, 32, 64, 128, 256]})) and "multiple of 8" in message
+    assert "lr_schedule: unknown field" in error_of(lr_schedule="cosine")
+
+    missing = write_recipe(tmp_path / "missing", datasets, domains=[{**base["domains"][1], "datasets": ["nowhere"]}])
+    with pytest.raises(ConfigError, match=r"recipe.yaml: domains\[0\].datasets\[0\]: .*nowhere: not a LeRobot v3 dataset"):
+        run(missing)
+    wrong_arm = write_recipe(tmp_path / "arm", datasets, domains=[{**base["domains"][0], "arm": "z1"}])
+    with pytest.raises(ConfigError, match=r"domains\[0\].datasets\[0\]: .* recorded with arm 'panda', the domain says 'z1'"):
+        run(wrong_arm)
+
+
+def test_the_shipped_recipe_holds_out_airbot_and_mixes_interfaces():
+    recipe = load_pretrain_config(REPO / "configs" / "pretrain" / "uniact-mini.yaml")
+    arms = {d.arm for d in recipe.domains}
+    assert len(arms) >= 5 and not any(arm.startswith("airbot") for arm in arms)
+    assert {d.interface for d in recipe.domains} == {"abs_joint", "rel_joint", "abs_eef", "rel_eef"}
+    assert all(path.is_relative_to(REPO / "runs" / "pretrain-data") for d in recipe.domains for path in d.datasets)
+    assert recipe.model == MiniConfig()  # the recipe trains the architecture the package loads by default
+    assert (recipe.temperature_start, recipe.temperature_end) == (2.0, 0.5)
+
+
+def test_frame_store_holds_resized_frames_and_resumes_an_interrupted_build(datasets, tmp_path, monkeypatch):
+    source = datasets / "z1_abs_eef" / "push"
+    decoded = []
+    original = Demos.episode_images
+
+    def counting(self, frames, camera):
+        decoded.append(int(self.episode_index[frames[0]]))
+        if len(decoded) == 2 and fail:
+            raise KeyboardInterrupt  # killed while decoding the second episode
+        return original(self, frames, camera)
+
+    monkeypatch.setattr(Demos, "episode_images", counting)
+    fail = True
+    with pytest.raises(KeyboardInterrupt):
+        open_frame_store(source, tmp_path, 24, "observation.images.primary", "action", progress=False)
+    assert [p.suffix for p in tmp_path.iterdir()] == [".partial"]
+    fail, decoded[:] = False, []
+    store = open_frame_store(source, tmp_path, 24, "observation.images.primary", "action", progress=False)
+    assert decoded == [1, 2]  # the first episode was kept, not decoded again
+    assert open_frame_store(source, tmp_path, 24, "observation.images.primary", "action", progress=False).folder == store.folder
+    assert decoded == [1, 2]  # a complete store is only opened
+
+    demos, names = read_dataset(source, "observation.images.primary", "action", fingerprint_dataset(source))
+    expected = (resize_to_input(original(demos, demos.episodes[1], "primary"), 24) * 255).round().to(torch.uint8)
+    assert store.frames.shape == (30, 3, 24, 24) and names == EEF_NAMES == store.action_names
+    torch.testing.assert_close(torch.from_numpy(np.asarray(store.frames[10:20])), expected, rtol=0, atol=0)
+    np.testing.assert_allclose(store.actions, demos.actions)
+    assert store.instructions == ["stack the small cube on the cuboid", "pick up the cube"]
+    assert open_frame_store(source, tmp_path, 32, "observation.images.primary", "action", progress=False).folder != store.folder
+
+
+def test_each_domain_has_its_own_head_and_normalization(finished, datasets):
+    recipe, result = finished
+    config = load_pretrain_config(recipe)
+    out = config.out
+    for domain, names, sources in [("panda_abs_joint", JOINT_NAMES, [datasets / "panda_abs_joint"]),
+                                   ("z1_abs_eef", EEF_NAMES, [datasets / "z1_abs_eef" / "push", datasets / "z1_abs_eef" / "lift"])]:
+        loaded = load_head(out / "heads", domain)
+        head, metadata = loaded.head, loaded.metadata
+        assert metadata.action_names == names and head.action_dim == len(names)
+        assert metadata.robot == domain.split("_")[0] and metadata.interface == domain.split("_", 1)[1]
+        # Fitted on this domain's training episodes only (numbered across its datasets).
+        actions = [read_dataset(s, "observation.images.primary", "action", "")[0] for s in sources]
+        all_actions = np.concatenate([a.actions for a in actions])
+        episode = np.concatenate([a.episode_index + 3 * i for i, a in enumerate(actions)])
+        train_episodes, _ = split_episodes(3 * len(sources), config.held_out_fraction, config.seed)
+        mean = all_actions[np.isin(episode, train_episodes)].mean(0)
+        np.testing.assert_allclose(metadata.normalization.action["offset"][:-1], mean[:-1], rtol=1e-6)
+        assert metadata.normalization.action["offset"][-1] == 0.5  # grippers map [0, 1] to [-1, 1]
+    card = json.loads((out / "card.json").read_text())
+    assert card["data_mix"]["frames"] == 90 and card["data_mix"]["episodes"] == 9
+    assert card["data_mix"]["arms"] == ["panda", "z1"] and card["data_mix"]["tasks"] == ["lift"]
+    z1 = card["data_mix"]["domains"][1]
+    assert z1["sampling_probability"] == pytest.approx(2 / 3) and len(z1["datasets"]) == 2 and z1["held_out_episodes"] == 2
+    assert set(card["loss"]) == {"panda_abs_joint", "z1_abs_eef"} and all(v["validation"] > 0 for v in card["loss"].values())
+    assert card["training"]["steps"] == 12 and result.steps == 12 and card["training"]["wall_seconds"] > 0
+    assert (card["config"]["out"], card["config"]["frame_dir"]) == ("run", "frames")  # no machine-specific paths in a card
+    header = (out / "curves.csv").read_text().splitlines()[0].split(",")
+    assert {"train_loss/z1_abs_eef", "validation_loss/panda_abs_joint", "temperature", "batch_codes_used"} <= set(header)
+    assert (out / "curves.png").read_bytes()[:4] == (out / "domain_curves.png").read_bytes()[:4] == b"\x89PNG"
+    assert "| z1_abs_eef | z1 | abs_eef | 0.667 | 60 | 6 (2) |" in (out / "card.md").read_text()
+
+
+def test_codebook_numbers_in_the_card_are_the_held_out_hard_codes(finished):
+    recipe, result = finished
+    card = json.loads((load_pretrain_config(recipe).out / "card.json").read_text())
+    codebook = card["codebook"]
+    assert codebook["frames"] == 30 and sum(d["frames"] for d in codebook["per_domain"].values()) == 30
+    assert result.codes_used == codebook["codes_used"] <= 30 and 1.0 <= result.perplexity <= codebook["codes_used"]
+
+
+def test_domains_are_drawn_by_weight_and_alike_from_equal_seeds():
+    probabilities = torch.tensor([0.2, 0.3, 0.5], dtype=torch.float64)
+    draws = [choose_domain(probabilities, torch.Generator().manual_seed(7)) for _ in range(3)]
+    assert len(set(draws)) == 1  # every process, seeded alike, trains the same domain
+    generator = torch.Generator().manual_seed(0)
+    counts = np.bincount([choose_domain(probabilities, generator) for _ in range(4000)], minlength=3)
+    np.testing.assert_allclose(counts / 4000, [0.2, 0.3, 0.5], atol=0.03)
+
+
+def test_temperature_decays_linearly_from_start_to_end(finished):
+    recipe, _ = finished
+    rows = (load_pretrain_config(recipe).out / "curves.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    step, temperature = header.index("step"), header.index("temperature")
+    points = [(int(r.split(",")[step]), float(r.split(",")[temperature])) for r in rows[1:]]
+    # The temperature of a row is the one its last step trained at: 2.0 at step 1, 0.5 after all 12 steps.
+    assert points == [(s, pytest.approx(2.0 - 1.5 * (s - 1) / 12)) for s in range(2, 13, 2)]
+
+
+def test_resume_continues_exactly(datasets, tmp_path, monkeypatch):
+    straight = write_recipe(tmp_path / "straight", datasets, steps=8)
+    run(straight)
+    split = write_recipe(tmp_path / "split", datasets, steps=8)
+    original = pretrain_trainer.save_state
+
+    def killed_after_step_4(folder, step, *args, **kwargs):
+        original(folder, step, *args, **kwargs)
+        if step == 4:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(pretrain_trainer, "save_state", killed_after_step_4)
+    with pytest.raises(KeyboardInterrupt):
+        run(split)
+    monkeypatch.undo()
+    with pytest.raises(UniactError, match="already holds a pretraining run; pass --resume"):
+        run(split)
+    run(split, resume=True)
+    for name in ["extractor.safetensors", "heads/panda_abs_joint.safetensors", "heads/z1_abs_eef.safetensors"]:
+        expected, resumed = load_file(tmp_path / "straight" / "run" / name), load_file(tmp_path / "split" / "run" / name)
+        for key, value in expected.items():
+            torch.testing.assert_close(resumed[key], value, rtol=0, atol=0)
+    assert (tmp_path / "split" / "run" / "curves.csv").read_text() == (tmp_path / "straight" / "run" / "curves.csv").read_text()
+
+    for change in [{"lr": 1e-3}, {"model": {"image_size": 32, "feature_dim": 128}}]:
+        changed = write_recipe(tmp_path / "split", datasets, steps=8, **change)
+        with pytest.raises(UniactError, match="used other settings or data"):
+            run(changed, resume=True)
+
+
+def test_codebook_usage_counts_distinct_codes_and_perplexity():
+    assert codebook_usage(np.array([0, 0, 1, 1])).to_json() == {"frames": 4, "codes_used": 2, "perplexity": pytest.approx(2.0)}
+    even = codebook_usage(np.repeat(np.arange(64), 3))
+    assert (even.codes_used, even.perplexity) == (64, pytest.approx(64.0))
+    assert (codebook_usage(np.full(10, 17)).codes_used, codebook_usage(np.full(10, 17)).perplexity) == (1, pytest.approx(1.0))
+    skewed = codebook_usage(np.array([5, 5, 5, 9]))
+    assert skewed.perplexity == pytest.approx(math.exp(-(0.75 * math.log(0.75) + 0.25 * math.log(0.25))))
+
+
+def test_ship_writes_weights_the_loader_verifies(finished, tmp_path):
+    recipe, result = finished
+    out = load_pretrain_config(recipe).out
+    report = ship(out, tmp_path)
+    weights, card = tmp_path / "uniact-mini.safetensors", tmp_path / "uniact-mini.json"
+    assert report.weights == str(weights) and weights.stat().st_size <= MAX_SHIPPED_BYTES
+    model = load_embedded(weights, card)
+    assert model.config == MiniConfig(image_size=32)
+    assert not any(key.startswith("heads.") for key in load_file(weights))
+    # The pretraining heads name exactly these weights, so they run on the shipped extractor.
+    assert load_head(out / "heads", "z1_abs_eef").metadata.extractor == model.identity()
+    meta = json.loads(card.read_text())
+    assert meta["card"]["codebook"]["codes_used"] == result.codes_used and "## Data mix" in (tmp_path / "uniact-mini.md").read_text()
+
+    damaged = bytearray(weights.read_bytes())
+    damaged[-1] ^= 0xFF
+    weights.write_bytes(bytes(damaged))
+    with pytest.raises(UniactError, match="SHA-256 differs from uniact-mini.json"):
+        load_embedded(weights, card)
+    with pytest.raises(UniactError, match="no finished pretraining run to ship"):
+        ship(tmp_path / "empty", tmp_path)
+
+
+def test_cli_redoes_the_end_of_a_finished_run_and_ships(finished, tmp_path):
+    from uniact_adapt_cli.main import app
+
+    recipe, result = finished
+    runner = CliRunner()
+    invoked = runner.invoke(app, ["pretrain", "--config", str(recipe), "--resume", "--ship", "--ship-dir", str(tmp_path), "--json"])
+    assert invoked.exit_code == 0, invoked.output
+    report = json.loads(invoked.stdout.strip().splitlines()[-1])
+    assert report["steps"] == result.steps and report["codes_used"] == result.codes_used
+    assert report["shipped"]["weights"] == str(tmp_path / "uniact-mini.safetensors")
+    refused = runner.invoke(app, ["pretrain", "--config", str(recipe)])
+    assert isinstance(refused.exception, UniactError) and "pass --resume" in str(refused.exception)
+
+
+def test_shipped_recipe_fits_the_time_budget_and_the_policy_the_latency_budget(tmp_path):
+    """Issue 5: training <= 2 h of the 3 h on 2 cores, i.e. <= 4 core-hours of work (asserted with a
+    margin for imperfect 2-thread scaling: <= 3); a control step <= 15 ms at batch 1. Timed with the
+    benchmark's own code and measures that other load on a shared machine does not inflate: a
+    training step's CPU time on one thread, and the median control step on one thread."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("pretrain_speed", REPO / "benchmarks" / "pretrain_speed.py")
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+    recipe = load_pretrain_config(benchmark.RECIPE)
+    training, model, domain = benchmark.time_training(recipe, tmp_path, frames_per_domain=200, steps=1, warmup=1, cpu_steps=3)
+    policy = benchmark.time_policy_step(model, domain, calls=30)
+    assert training["batch_size"] == 64 and training["recipe_epochs_of_200k"] >= 3
+    assert training["recipe_core_hours"] <= 3.0, training
+    assert policy["policy_step_ms_median_one_thread"] <= 15.0, policy
+
+
+def domains_per_step(run_folder: Path, domains: list[str]) -> list[str]:
+    """Which domain each step trained, read off curves logged every step."""
+    with open(run_folder / "curves.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    return [next(name for name in domains if row[f"train_loss/{name}"]) for row in rows]
+
+
+@pytest.mark.slow
+def test_two_cpu_processes_train_the_same_domains(datasets, tmp_path):
+    recipe = write_recipe(tmp_path / "two", datasets, steps=6, log_every=1)
+    launched = subprocess.run(
+        [sys.executable, "-m", "accelerate.commands.launch", "--cpu", "--num_processes", "2", "--num_machines", "1",
+         "--mixed_precision", "no", "--dynamo_backend", "no", "-m", "uniact_adapt_cli.main", "pretrain", "--config", str(recipe), "--json"],
+        env={**os.environ, "HF_HUB_OFFLINE": "1"}, capture_output=True, text=True, timeout=600,
+    )
+    assert launched.returncode == 0, launched.stderr[-3000:]
+    single = write_recipe(tmp_path / "one", datasets, steps=6, log_every=1)
+    run(single)
+    names = ["panda_abs_joint", "z1_abs_eef"]
+    assert domains_per_step(tmp_path / "two" / "run", names) == domains_per_step(tmp_path / "one" / "run", names)
+    assert json.loads((tmp_path / "two" / "run" / "card.json").read_text())["training"]["steps"] == 6

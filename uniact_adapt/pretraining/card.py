@@ -1,0 +1,172 @@
+"""The model card of a pretraining run, and shipping the model with it into the package.
+
+At the end of a run the card records the data mix, the training (steps, wall time, per-domain
+loss), the full config and how the codebook is used on held-out frames in HARD mode (what
+adaptation sees): distinct codes and the perplexity exp(H) of the code histogram — 256 for a
+perfectly even use of every code, 1 for a collapsed codebook.
+
+`ship` copies the run's extractor (trunk, codebook, vision backbone; no heads) into
+`uniact_adapt/extractors/embedded/` as `uniact-mini.safetensors`, `uniact-mini.json` (config,
+weights SHA-256, card: what `registry.load_embedded` verifies) and `uniact-mini.md`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file
+
+from uniact_adapt.config import write_safetensors_atomic, write_text_atomic
+from uniact_adapt.errors import UniactError
+from uniact_adapt.extractors.codebook import NUM_CODES
+from uniact_adapt.extractors.mini import MiniConfig, MiniExtractor
+from uniact_adapt.extractors.registry import EMBEDDED_DIR, file_sha256
+from uniact_adapt.extractors.weights import first_line, load_strict
+from uniact_adapt.pretraining.frames import DomainFrames
+
+CARD_JSON = "card.json"
+CARD_MARKDOWN = "card.md"
+EXTRACTOR_FILE = "extractor.safetensors"
+EMBEDDED_NAME = "uniact-mini"
+MAX_SHIPPED_BYTES = 50 * 1024 * 1024  # the package must stay installable offline and small
+CODE_BATCH = 256
+
+
+@dataclass(frozen=True)
+class CodebookUsage:
+    frames: int
+    codes_used: int  # distinct codes chosen at least once
+    perplexity: float  # exp(entropy of the code histogram)
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def codebook_usage(code_index: np.ndarray, num_codes: int = NUM_CODES) -> CodebookUsage:
+    counts = np.bincount(np.asarray(code_index, dtype=np.int64), minlength=num_codes)
+    total = int(counts.sum())
+    if total == 0:
+        return CodebookUsage(frames=0, codes_used=0, perplexity=0.0)
+    p = counts[counts > 0] / total
+    return CodebookUsage(frames=total, codes_used=int((counts > 0).sum()), perplexity=float(math.exp(-(p * np.log(p)).sum())))
+
+
+@torch.no_grad()
+def hard_codes(extractor: MiniExtractor, domain: DomainFrames, frames: np.ndarray) -> np.ndarray:
+    """The HARD-mode code of each given frame (no augmentation, no noise)."""
+    device = next(extractor.parameters()).device
+    codes = [
+        extractor(domain.images(frames[start:start + CODE_BATCH]).to(device), domain.instructions_of(frames[start:start + CODE_BATCH]),
+                  mode="hard").code_index.cpu().numpy()
+        for start in range(0, len(frames), CODE_BATCH)
+    ]
+    return np.concatenate(codes) if codes else np.zeros(0, dtype=np.int64)
+
+
+def _number(value) -> str:
+    if value is None:
+        return "–"
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+
+def card_markdown(card: dict) -> str:
+    """The card as a Markdown page (what `uniact-mini.md` ships)."""
+    mix, training, codebook = card["data_mix"], card["training"], card["codebook"]
+    lines = [
+        f"# {card['name']}: model card",
+        "",
+        "A UniAct universal-action extractor pretrained with `uniact-adapt pretrain` "
+        f"({training['steps']} steps, batch {training['batch_size']}, {training['wall_seconds'] / 3600:.2f} h of training).",
+        "",
+        "## Data mix",
+        "",
+        f"{mix['frames']} frames in {mix['episodes']} episodes; arms: {', '.join(mix['arms'])}; "
+        f"interfaces: {', '.join(mix['interfaces'])}; tasks: {', '.join(mix['tasks']) or '–'}.",
+        "",
+        "| domain | arm | interface | sampling | frames | episodes (held out) | instructions | train loss | validation loss | codes used |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for domain in mix["domains"]:
+        loss = card["loss"][domain["name"]]
+        codes = codebook["per_domain"][domain["name"]]
+        lines.append(
+            f"| {domain['name']} | {domain['arm']} | {domain['interface']} | {domain['sampling_probability']:.3f} | {domain['frames']} "
+            f"| {domain['episodes']} ({domain['held_out_episodes']}) | {len(domain['instructions'])} | {_number(loss['train'])} "
+            f"| {_number(loss['validation'])} | {codes['codes_used']} |"
+        )
+    lines += [
+        "",
+        "## Codebook on held-out frames (hard mode)",
+        "",
+        f"{codebook['codes_used']} of {NUM_CODES} codes used on {codebook['frames']} held-out frames; "
+        f"perplexity {codebook['perplexity']:.1f}.",
+        "",
+        "## Training",
+        "",
+        f"- steps: {training['steps']} (batch {training['batch_size']}, {training['epochs']:.2f} epochs of the training frames)",
+        f"- wall time: {training['wall_seconds']:.0f} s ({training['seconds_per_step'] * 1000:.0f} ms per step)",
+        f"- Gumbel-softmax temperature: {training['temperature_start']} → {training['temperature_end']}",
+        "",
+        "## Config",
+        "",
+        "The recipe, its paths relative to its own folder:",
+        "",
+        "```json",
+        json.dumps(card["config"], indent=2),
+        "```",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_card(folder: Path, card: dict) -> None:
+    write_text_atomic(Path(folder) / CARD_JSON, json.dumps(card, indent=2) + "\n")
+    write_text_atomic(Path(folder) / CARD_MARKDOWN, card_markdown(card))
+
+
+@dataclass(frozen=True)
+class ShipReport:
+    weights: str
+    weights_file_sha256: str
+    megabytes: float
+    codes_used: int
+    perplexity: float
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
+    """Publish a finished run's extractor as the embedded uniact-mini (weights, then JSON: an
+    interruption between the two leaves a hash mismatch that loading refuses, never a silent mix)."""
+    run = Path(run)
+    weights_path, card_path = run / EXTRACTOR_FILE, run / CARD_JSON
+    if not (weights_path.is_file() and card_path.is_file()):
+        raise UniactError(f"{run}: no finished pretraining run to ship (needs {EXTRACTOR_FILE} and {CARD_JSON}); run `uniact-adapt pretrain` first")
+    card = json.loads(card_path.read_text())
+    config = MiniConfig(**card["config"]["model"])
+    try:
+        tensors = load_file(weights_path)
+    except (SafetensorError, OSError) as error:
+        raise UniactError(f"{weights_path}: not a readable safetensors file ({first_line(error)})") from None
+    load_strict(MiniExtractor(config), tensors, str(weights_path))  # refuse weights that do not fit the card's config
+    size = sum(t.numel() * t.element_size() for t in tensors.values())
+    if size > MAX_SHIPPED_BYTES:
+        raise UniactError(f"{weights_path}: {size / 2**20:.1f} MB of weights; the embedded model must stay under {MAX_SHIPPED_BYTES // 2**20} MB")
+
+    embedded_dir = Path(embedded_dir)
+    target = embedded_dir / f"{EMBEDDED_NAME}.safetensors"
+    write_safetensors_atomic(tensors, target)
+    digest = file_sha256(target)
+    meta = {"name": EMBEDDED_NAME, "weights_file_sha256": digest, "config": config.model_dump(mode="json"), "card": card}
+    write_text_atomic(embedded_dir / f"{EMBEDDED_NAME}.json", json.dumps(meta, indent=2) + "\n")
+    write_text_atomic(embedded_dir / f"{EMBEDDED_NAME}.md", card_markdown(card))
+    codebook = card["codebook"]
+    return ShipReport(weights=str(target), weights_file_sha256=digest, megabytes=round(target.stat().st_size / 2**20, 2),
+                      codes_used=codebook["codes_used"], perplexity=codebook["perplexity"])

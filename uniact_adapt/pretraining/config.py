@@ -1,0 +1,140 @@
+"""The pretraining recipe (`uniact-adapt pretrain --config CONFIG`): data mix, model, optimization.
+
+A YAML file; relative paths in it are relative to the file itself, so a recipe and its data can
+move together. Example (the shipped recipe is `configs/pretrain/uniact-mini.yaml`):
+
+    out: ../../runs/pretrain/uniact-mini        # checkpoints, curves, card, pretraining heads
+    frame_dir: ../../runs/pretrain-frames       # decoded frame stores, reusable across runs
+    domains:                                    # one (arm, control interface) pair each
+      - name: panda_rel_eef
+        arm: panda
+        interface: rel_eef
+        datasets: [../../runs/pretrain-data/panda_rel_eef/lift, ../../runs/pretrain-data/panda_rel_eef/push]
+      - {name: z1_abs_joint, arm: z1, interface: abs_joint, datasets: [../../runs/pretrain-data/z1_abs_joint/lift], weight: 2.0}
+    model: {image_size: 96}                     # MiniConfig
+    steps: 14000
+    batch_size: 64
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pydantic
+
+from uniact_adapt.config import StrictModel, load_model
+from uniact_adapt.data.normalization import MODES
+from uniact_adapt.extractors.mini import MiniConfig
+from uniact_adapt.heads.config import MLPHeadConfig
+from uniact_adapt.interfaces import interface_names
+
+# Domain names become head names (heads/checkpoint.py) and column names of the curves.
+DOMAIN_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+
+
+def _resolve(path: Path, info: pydantic.ValidationInfo) -> Path:
+    """A relative path is relative to the config file (the validation context's `base`)."""
+    base = (info.context or {}).get("base")
+    return path if path.is_absolute() or base is None else (Path(base) / path).resolve()
+
+
+class DomainConfig(StrictModel):
+    """One pretraining domain: a robot arm driven through one control interface, with its own
+    MLP head and its own action normalization."""
+
+    name: str = pydantic.Field(pattern=DOMAIN_NAME_PATTERN)
+    arm: str = pydantic.Field(min_length=1)
+    interface: str
+    # LeRobot v3 dataset folders (from `uniact-adapt collect`, e.g. one per task), all with this
+    # arm, interface and action layout; they are read as one.
+    datasets: list[Path] = pydantic.Field(min_length=1)
+    # Relative sampling weight: each step trains on one domain, drawn with probability weight / sum.
+    weight: pydantic.PositiveFloat = 1.0
+    # Action chunk the head predicts: the current action and chunk_length - 1 future ones (official: 4).
+    chunk_length: pydantic.PositiveInt = 4
+    camera_key: str = "observation.images.primary"
+    action_key: str = "action"
+
+    @pydantic.field_validator("interface")
+    @classmethod
+    def _known_interface(cls, name: str) -> str:
+        if name not in interface_names():
+            raise ValueError(f"allowed: {', '.join(interface_names())}")
+        return name
+
+    @pydantic.field_validator("datasets")
+    @classmethod
+    def _relative_to_config(cls, paths: list[Path], info: pydantic.ValidationInfo) -> list[Path]:
+        return [_resolve(path, info) for path in paths]
+
+
+class PretrainConfig(StrictModel):
+    out: Path
+    frame_dir: Path
+    domains: list[DomainConfig] = pydantic.Field(min_length=1)
+    model: MiniConfig = MiniConfig()
+    head: MLPHeadConfig = MLPHeadConfig()
+    steps: pydantic.PositiveInt = 14_000
+    batch_size: pydantic.PositiveInt = 64
+    lr: pydantic.PositiveFloat = 5e-4
+    betas: tuple[float, float] = (0.9, 0.95)
+    weight_decay: pydantic.NonNegativeFloat = 0.0
+    grad_clip: pydantic.PositiveFloat = 1.0
+    # Gumbel-softmax temperature, linear from start to end over the run (official: 2.0 → 0.5).
+    temperature_start: pydantic.PositiveFloat = 2.0
+    temperature_end: pydantic.PositiveFloat = 0.5
+    # Huber threshold on normalized actions (official: 0.1).
+    huber_delta: pydantic.PositiveFloat = 0.1
+    normalization: str = "mean_std"
+    # The official image augmentation (random resized crop, colour jitter; training/augment.py) on training batches.
+    augment: bool = True
+    # Whole episodes of every domain kept out of training, for validation and the codebook card.
+    held_out_fraction: float = pydantic.Field(0.05, ge=0.0, lt=0.5)
+    # Held-out frames per domain scored at each validation (evenly spaced; the card uses all).
+    validation_frames: pydantic.PositiveInt = 512
+    log_every: pydantic.PositiveInt = 50
+    validate_every: pydantic.PositiveInt = 1000
+    checkpoint_every: pydantic.PositiveInt = 500
+    seed: int = 0
+
+    @pydantic.field_validator("out", "frame_dir")
+    @classmethod
+    def _relative_to_config(cls, path: Path, info: pydantic.ValidationInfo) -> Path:
+        return _resolve(path, info)
+
+    @pydantic.field_validator("normalization")
+    @classmethod
+    def _known_mode(cls, mode: str) -> str:
+        if mode not in MODES:
+            raise ValueError(f"allowed: {', '.join(MODES)}")
+        return mode
+
+    @pydantic.field_validator("domains")
+    @classmethod
+    def _unique_names(cls, domains: list[DomainConfig]) -> list[DomainConfig]:
+        names = [d.name for d in domains]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"domain name {repeated[0]!r} is used twice")
+        return domains
+
+    def resume_relevant(self) -> dict:
+        """What a resumed run must share with the saved one: everything that changes the result
+        (logging and checkpoint intervals, and where outputs and frame stores live, may change)."""
+        return self.model_dump(mode="json", exclude={"log_every", "validate_every", "checkpoint_every", "out", "frame_dir"})
+
+    def as_written(self, base: Path) -> dict:
+        """The recipe as JSON with its paths relative to `base` (the recipe's folder), as a model card shows it:
+        no machine-specific absolute paths in a shipped card."""
+        data = self.model_dump(mode="json")
+        data["out"], data["frame_dir"] = os.path.relpath(self.out, base), os.path.relpath(self.frame_dir, base)
+        for written, domain in zip(data["domains"], self.domains):
+            written["datasets"] = [os.path.relpath(path, base) for path in domain.datasets]
+        return data
+
+
+def load_pretrain_config(path: Path) -> PretrainConfig:
+    """Load and validate a recipe; errors name the file and the field."""
+    path = Path(path)
+    return load_model(PretrainConfig, path, context={"base": path.resolve().parent})

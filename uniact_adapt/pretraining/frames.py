@@ -1,0 +1,247 @@
+"""Frame stores: every primary-camera frame of a dataset, decoded once, at the model's size.
+
+Pretraining draws random batches from 200K frames for hours; decoding AV1 video for every sample
+would cost more than the model. A frame store decodes each frame once, resizes it exactly as the
+model resizes a camera image (`mini.resize_to_input`) and keeps it as uint8 in a memory-mapped
+`.npy` array, so a random batch is a cheap array gather. It also holds what training needs per
+frame: the action, the episode and the instruction.
+
+A store is keyed by everything that decides its content (the dataset's content fingerprint, the
+camera and action keys, the image size), so an edited dataset or another resolution gets a new
+store. Layout: `<frame_dir>/<key>/` with `frames.npy` (N, 3, S, S), `arrays.safetensors` (actions,
+episode_index, instruction_index) and `store.json`. It is built in `<key>.partial/` one episode
+at a time, recording progress after each, so an interrupted build resumes where it stopped; the
+folder is renamed to `<key>` only once complete. `DomainFrames` reads a domain's stores (one per
+dataset, e.g. per task) as one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.numpy import load_file, save_file
+
+from uniact_adapt.config import write_text_atomic
+from uniact_adapt.errors import UniactError
+from uniact_adapt.extractors.mini import resize_to_input
+from uniact_adapt.training.demos import VIDEO_BACKEND, Demos, fingerprint_dataset
+
+STORE_FORMAT = 1
+FRAMES_FILE = "frames.npy"
+ARRAYS_FILE = "arrays.safetensors"
+META_FILE = "store.json"
+PROGRESS_FILE = "progress.json"
+
+
+@dataclass(frozen=True)
+class FrameStore:
+    folder: Path
+    frames: np.ndarray  # (N, 3, S, S) uint8, memory-mapped read-only
+    actions: np.ndarray  # (N, A) float64
+    episode_index: np.ndarray  # (N,) int64, the dataset's episode ids
+    instruction_index: np.ndarray  # (N,) int64 into `instructions`
+    instructions: list[str]
+    action_names: list[str]
+    dataset_fingerprint: str
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.actions)
+
+    @property
+    def num_episodes(self) -> int:
+        return len(np.unique(self.episode_index))
+
+
+@dataclass(frozen=True)
+class DomainFrames:
+    """Several frame stores of one domain (e.g. one dataset per task) read as one: frames, episodes
+    and instructions are numbered across the stores, in the order given."""
+
+    stores: list[FrameStore]
+    actions: np.ndarray  # (N, A)
+    episode_index: np.ndarray  # (N,) numbered across the stores
+    instruction_index: np.ndarray  # (N,) into `instructions`
+    instructions: list[str]
+    action_names: list[str]
+    store_of: np.ndarray  # (N,) which store holds each frame
+    row_in_store: np.ndarray  # (N,) the frame's row in its store
+
+    @classmethod
+    def join(cls, stores: list[FrameStore]) -> "DomainFrames":
+        for store in stores[1:]:
+            if store.action_names != stores[0].action_names:
+                raise UniactError(f"frame store {store.folder}: action names {store.action_names} differ from "
+                                  f"{stores[0].action_names} of the domain's first dataset")
+        instructions = list(dict.fromkeys(text for store in stores for text in store.instructions))
+        numbering = {text: i for i, text in enumerate(instructions)}
+        episode_offsets = np.cumsum([0] + [store.num_episodes for store in stores[:-1]])
+        return cls(
+            stores=stores,
+            actions=np.concatenate([store.actions for store in stores]),
+            # Dense per store first: a store's episode ids need not start at 0 or be consecutive.
+            episode_index=np.concatenate([np.unique(s.episode_index, return_inverse=True)[1] + o for s, o in zip(stores, episode_offsets)]),
+            instruction_index=np.concatenate([np.array([numbering[t] for t in s.instructions], dtype=np.int64)[s.instruction_index]
+                                              for s in stores]),
+            instructions=instructions,
+            action_names=stores[0].action_names,
+            store_of=np.concatenate([np.full(s.num_frames, i, dtype=np.int64) for i, s in enumerate(stores)]),
+            row_in_store=np.concatenate([np.arange(s.num_frames) for s in stores]),
+        )
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.actions)
+
+    @cached_property
+    def episodes(self) -> list[np.ndarray]:
+        """Frame indices of each episode."""
+        boundaries = np.flatnonzero(np.diff(self.episode_index)) + 1
+        return np.split(np.arange(self.num_frames), boundaries)
+
+    def images(self, index: np.ndarray) -> torch.Tensor:
+        """(B, 3, S, S) uint8 frames, in the order of `index`."""
+        index = np.asarray(index)
+        first = self.stores[0].frames
+        images = np.empty((len(index), *first.shape[1:]), dtype=first.dtype)
+        for position in np.unique(self.store_of[index]):
+            chosen = self.store_of[index] == position
+            images[chosen] = self.stores[position].frames[self.row_in_store[index[chosen]]]
+        return torch.from_numpy(images)
+
+    def instructions_of(self, index: np.ndarray) -> list[str]:
+        return [self.instructions[i] for i in self.instruction_index[np.asarray(index)]]
+
+
+def check_is_dataset(root: Path) -> Path:
+    """The dataset's `meta/info.json`, or an error saying the folder is not a LeRobot v3 dataset."""
+    info_path = Path(root) / "meta" / "info.json"
+    if not info_path.is_file():
+        raise UniactError(f"{root}: not a LeRobot v3 dataset (no meta/info.json)")
+    return info_path
+
+
+def read_dataset(root: Path, camera_key: str, action_key: str, fingerprint: str) -> tuple[Demos, list[str]]:
+    """A LeRobot v3 dataset as Demos (one camera, no proprio), and its action names."""
+    root = Path(root)
+    features = json.loads(check_is_dataset(root).read_text())["features"]
+    available = ", ".join(k for k in features if not k.endswith("index") and k != "timestamp")
+    for key, what in [(camera_key, "camera"), (action_key, "action")]:
+        if key not in features:
+            raise UniactError(f"{root}: dataset has no {what} key {key!r} (keys: {available})")
+    if features[camera_key].get("dtype") not in ("video", "image"):
+        raise UniactError(f"{root}: {camera_key!r} is a {features[camera_key].get('dtype')} feature, not a camera")
+    names = features[action_key].get("names")
+    if isinstance(names, dict):  # lerobot allows {"axes": [...]} style
+        names = next(iter(names.values()), None)
+    width = int(np.prod(features[action_key].get("shape", (0,))))
+    action_names = list(names) if isinstance(names, list) and len(names) == width else [f"{action_key}{i}" for i in range(width)]
+
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    dataset = LeRobotDataset(f"local/{root.name}", root=root, video_backend=VIDEO_BACKEND)
+    columns = dataset.hf_dataset.with_format("numpy")
+    actions = np.asarray(columns[action_key], dtype=np.float64).reshape(-1, width)
+    episode_index = np.asarray(columns["episode_index"], dtype=np.int64)
+    bad = ~np.isfinite(actions).all(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        frame = int(np.asarray(columns["frame_index"])[first])
+        raise UniactError(f"{root}: action is NaN or inf in episode {episode_index[first]} frame {frame} ({int(bad.sum())} frames)")
+    task_names = dataset.meta.tasks.index.tolist()
+    instructions = [task_names[int(t)] for t in columns["task_index"]]
+    demos = Demos(root=root, dataset=dataset, actions=actions, proprio=None, episode_index=episode_index,
+                  instructions=instructions, camera_keys={"primary": camera_key}, fingerprint=fingerprint)
+    return demos, action_names
+
+
+def store_key(fingerprint: str, camera_key: str, action_key: str, image_size: int) -> tuple[str, dict]:
+    description = {"format": STORE_FORMAT, "dataset_fingerprint": fingerprint, "camera_key": camera_key,
+                   "action_key": action_key, "image_size": image_size}
+    return hashlib.sha256(json.dumps(description, sort_keys=True).encode()).hexdigest()[:32], description
+
+
+def open_frame_store(dataset: Path, frame_dir: Path, image_size: int, camera_key: str, action_key: str,
+                     progress: bool = True) -> FrameStore:
+    """The dataset's frame store, building (or finishing) it first if needed."""
+    check_is_dataset(dataset)
+    key, description = store_key(fingerprint_dataset(dataset), camera_key, action_key, image_size)
+    folder = Path(frame_dir) / key
+    if not (folder / META_FILE).is_file():
+        _build(Path(dataset), folder, description, progress)
+    return _load(folder, description)
+
+
+def _build(dataset: Path, folder: Path, description: dict, progress: bool) -> None:
+    from tqdm.auto import tqdm
+
+    demos, action_names = read_dataset(dataset, description["camera_key"], description["action_key"], description["dataset_fingerprint"])
+    size = description["image_size"]
+    partial = folder.with_name(folder.name + ".partial")
+    done = _episodes_done(partial, description)
+    shape = (demos.num_frames, 3, size, size)
+    if done == 0:
+        shutil.rmtree(partial, ignore_errors=True)
+        partial.mkdir(parents=True)
+        frames = np.lib.format.open_memmap(partial / FRAMES_FILE, mode="w+", dtype=np.uint8, shape=shape)
+    else:
+        frames = np.load(partial / FRAMES_FILE, mmap_mode="r+")
+    episodes = demos.episodes
+    bar = tqdm(total=demos.num_frames, initial=sum(len(e) for e in episodes[:done]), unit="frame",
+               desc=f"decoding {dataset.parent.name}/{dataset.name}", disable=not progress)
+    for position in range(done, len(episodes)):
+        index = episodes[position]
+        images = resize_to_input(demos.episode_images(index, "primary"), size)
+        frames[index[0]:index[-1] + 1] = (images * 255).round().clamp(0, 255).to(torch.uint8).numpy()
+        # Frames reach the file before the progress that counts them: a kill never skips an episode.
+        frames.flush()
+        write_text_atomic(partial / PROGRESS_FILE, json.dumps({"description": description, "episodes_done": position + 1}))
+        bar.update(len(index))
+    bar.close()
+    del frames
+
+    numbering = {text: i for i, text in enumerate(dict.fromkeys(demos.instructions))}
+    instruction_index = np.array([numbering[text] for text in demos.instructions], dtype=np.int64)
+    save_file({"actions": demos.actions, "episode_index": demos.episode_index, "instruction_index": instruction_index},
+              str(partial / ARRAYS_FILE))
+    meta = {**description, "dataset": str(dataset), "frames": demos.num_frames, "episodes": len(episodes),
+            "instructions": list(numbering), "action_names": action_names}
+    write_text_atomic(partial / META_FILE, json.dumps(meta, indent=2) + "\n")
+    (partial / PROGRESS_FILE).unlink()
+    shutil.rmtree(folder, ignore_errors=True)
+    os.replace(partial, folder)
+
+
+def _episodes_done(partial: Path, description: dict) -> int:
+    """Episodes an interrupted build of this store already wrote (0: start over)."""
+    try:
+        state = json.loads((partial / PROGRESS_FILE).read_text())
+    except (OSError, json.JSONDecodeError):
+        return 0
+    return state["episodes_done"] if state.get("description") == description and (partial / FRAMES_FILE).is_file() else 0
+
+
+def _load(folder: Path, description: dict) -> FrameStore:
+    damaged = f"frame store {folder} is damaged; delete the folder to rebuild it"
+    try:
+        meta = json.loads((folder / META_FILE).read_text())
+        arrays = load_file(str(folder / ARRAYS_FILE))
+        frames = np.load(folder / FRAMES_FILE, mmap_mode="r")
+    except (OSError, ValueError, SafetensorError):
+        raise UniactError(damaged) from None
+    size = description["image_size"]
+    if ({k: meta.get(k) for k in description} != description or frames.shape != (meta["frames"], 3, size, size)
+            or any(len(arrays[k]) != meta["frames"] for k in ("actions", "episode_index", "instruction_index"))):
+        raise UniactError(damaged)
+    return FrameStore(folder=folder, frames=frames, actions=arrays["actions"], episode_index=arrays["episode_index"],
+                      instruction_index=arrays["instruction_index"], instructions=meta["instructions"],
+                      action_names=meta["action_names"], dataset_fingerprint=meta["dataset_fingerprint"])

@@ -1,0 +1,432 @@
+"""Pretraining uniact-mini on several domains: `uniact-adapt pretrain --config CONFIG`.
+
+The paper's scheme: every step draws ONE domain by weight (from a generator seeded alike on every
+process, so all processes agree), a batch of its training frames, runs the extractor in SOFT mode
+(Gumbel-softmax at the scheduled temperature, 2.0 → 0.5 over the run) and the shared vision
+backbone, and decodes with that domain's own MLP head, which sees the backbone's pooled tokens ⊕
+u* like the official MLP head. Loss: Huber on the domain's normalized actions (each domain has
+its own normalization, fitted on its training episodes at the start), masked past the episode
+end; AdamW, gradient clipping 1.0. Training batches get the official image augmentation
+(`training/augment.py`). Extractor, codebook and backbone learn on every step; a head only on its
+domain's steps.
+
+Outputs in `out`: `.state/` (resumable exactly on a CPU: weights, optimizer, generators; `--resume`
+continues a killed run as if it had not stopped), `curves.csv` / `curves.png` (mean over domains)
+/ `domain_curves.png`, and at the end `extractor.safetensors`, `heads/` (each domain's head as a
+head checkpoint, for the language-following check) and the model card `card.json` / `card.md`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from uniact_adapt.config import write_safetensors_atomic
+from uniact_adapt.data.normalization import Normalizer, fit_normalization
+from uniact_adapt.errors import ConfigError, UniactError
+from uniact_adapt.extractors.base import Extractor
+from uniact_adapt.extractors.codebook import NUM_CODES, CodeMode, TemperatureSchedule, UniversalAction
+from uniact_adapt.extractors.mini import MiniExtractor
+from uniact_adapt.heads.base import HeadOutput
+from uniact_adapt.heads.checkpoint import HeadMetadata, Normalization, build_head, save_head
+from uniact_adapt.heads.config import HeadConfig
+from uniact_adapt.heads.loss import head_loss
+from uniact_adapt.interfaces.robot_interface import GRIPPER
+from uniact_adapt.pretraining import card as model_card
+from uniact_adapt.pretraining.config import DomainConfig, PretrainConfig
+from uniact_adapt.pretraining.frames import DomainFrames, check_is_dataset, open_frame_store
+from uniact_adapt.training.augment import augment_views
+from uniact_adapt.training.demos import action_chunks
+from uniact_adapt.training.state import load_state_meta, restore_state, save_state
+from uniact_adapt.training.trainer import split_episodes, write_curves
+
+STATE_DIR = ".state"
+HEADS_DIR = "heads"
+RECORDING_INFO = "meta/uniact.json"  # written by `uniact-adapt collect`: robot, interface, task
+VALIDATION_BATCH = 256
+
+
+@dataclass
+class Domain:
+    """A domain ready to train on: its frames, split, normalized targets and head settings."""
+
+    config: DomainConfig
+    frames: DomainFrames
+    train_frames: np.ndarray
+    held_out_frames: np.ndarray
+    targets: torch.Tensor  # (N, chunk, A) normalized actions, zero past the episode end
+    past_end: torch.Tensor  # (N, chunk) bool
+    normalization: Normalization
+    head_config: HeadConfig
+    tasks: list[str]  # the simulated tasks its datasets record, where they say
+
+    @property
+    def name(self) -> str:
+        return self.config.name
+
+    def summary(self, probability: float, recipe_dir: Path) -> dict:
+        """This domain's row of the card's data mix (dataset paths relative to the recipe's folder)."""
+        held_out = len(np.unique(self.frames.episode_index[self.held_out_frames]))
+        return {
+            "name": self.name, "arm": self.config.arm, "interface": self.config.interface, "weight": self.config.weight,
+            "sampling_probability": probability,
+            "datasets": [{"path": os.path.relpath(path, recipe_dir), "fingerprint": store.dataset_fingerprint, "frames": store.num_frames}
+                         for path, store in zip(self.config.datasets, self.frames.stores)],
+            "frames": self.frames.num_frames, "episodes": len(self.frames.episodes), "held_out_episodes": held_out,
+            "action_names": self.frames.action_names, "chunk_length": self.config.chunk_length, "tasks": self.tasks,
+            "instructions": self.frames.instructions,
+        }
+
+    @property
+    def fingerprints(self) -> list[str]:
+        return [store.dataset_fingerprint for store in self.frames.stores]
+
+
+def _recorded_task(domain: DomainConfig, dataset: Path, field: str, config_path: Path) -> str | None:
+    """The task a collected dataset records; the arm and interface it records must be the config's."""
+    path = dataset / RECORDING_INFO
+    if not path.is_file():
+        return None
+    recording = json.loads(path.read_text())
+    recorded = {"arm": recording.get("robot", {}).get("name"), "interface": recording.get("interface")}
+    for name, value in recorded.items():
+        if value is not None and value != getattr(domain, name):
+            raise ConfigError(str(config_path), field, f"{dataset} was recorded with {name} {value!r}, the domain says {getattr(domain, name)!r}")
+    return recording.get("task")
+
+
+def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progress: bool) -> Domain:
+    domain = config.domains[index]
+    tasks, stores = set(), []
+    for position, dataset in enumerate(domain.datasets):
+        field = f"domains[{index}].datasets[{position}]"
+        try:
+            check_is_dataset(dataset)
+        except UniactError as error:
+            raise ConfigError(str(config_path), field, str(error)) from None
+        tasks.add(_recorded_task(domain, dataset, field, config_path))
+        stores.append(open_frame_store(dataset, config.frame_dir, config.model.image_size, domain.camera_key, domain.action_key, progress))
+    return build_domain(config, domain, DomainFrames.join(stores), sorted(t for t in tasks if t))
+
+
+def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFrames, tasks: list[str]) -> Domain:
+    """Split a domain's episodes, fit its normalization on the training ones and build its targets."""
+    train_episodes, held_out_episodes = split_episodes(len(frames.episodes), config.held_out_fraction, config.seed)
+    if len(train_episodes) == 0:
+        raise UniactError(f"domain {domain.name!r} has no episode left for training (its datasets hold {len(frames.episodes)})")
+
+    def frames_of(episodes: np.ndarray) -> np.ndarray:
+        return np.concatenate([frames.episodes[e] for e in episodes]) if len(episodes) else np.zeros(0, dtype=np.int64)
+
+    train_frames = frames_of(train_episodes)
+    names = frames.action_names
+    gripper_dims = [i for i, name in enumerate(names) if name == GRIPPER or name.endswith(f".{GRIPPER}")]
+    normalization, floored = fit_normalization(config.normalization, frames.actions[train_frames], gripper_dims)
+    if floored:
+        warnings.warn(f"domain {domain.name}: action dimensions {', '.join(names[d] for d in floored)} are "
+                      "nearly constant in the training episodes; their scale was raised to the floor", stacklevel=2)
+    targets, past_end = action_chunks(frames.actions, frames.episode_index, domain.chunk_length)
+    normalized = torch.as_tensor(Normalizer(normalization).normalize_actions(targets), dtype=torch.float32)
+    past_end = torch.as_tensor(past_end)
+    head_config = HeadConfig(type="mlp", chunk_length=domain.chunk_length, huber_delta=config.huber_delta, mlp=config.head)
+    return Domain(config=domain, frames=frames, train_frames=train_frames, held_out_frames=frames_of(held_out_episodes),
+                  targets=normalized.masked_fill(past_end[..., None], 0.0), past_end=past_end,
+                  normalization=normalization, head_config=head_config, tasks=tasks)
+
+
+class PretrainModel(nn.Module):
+    """The extractor (with its codebook and vision backbone) and one MLP head per domain."""
+
+    def __init__(self, extractor: Extractor, heads: dict[str, nn.Module]):
+        super().__init__()
+        self.extractor = extractor
+        self.heads = nn.ModuleDict(heads)
+
+    def forward(self, images: torch.Tensor, instructions: list[str], domain: str, mode: CodeMode,
+                temperature: float) -> tuple[HeadOutput, UniversalAction]:
+        universal = self.extractor(images, instructions, mode=mode, temperature=temperature)
+        vision = self.extractor.encode_views(images[:, None])  # the primary camera is the backbone's one view
+        return self.heads[domain](vision.tokens, universal.u), universal
+
+
+def build_model(config: PretrainConfig, action_dims: dict[str, int], head_configs: dict[str, HeadConfig]) -> PretrainModel:
+    torch.manual_seed(config.seed)
+    extractor = MiniExtractor(config.model)
+    return PretrainModel(extractor, {name: build_head(head_configs[name], dim) for name, dim in action_dims.items()})
+
+
+def choose_domain(probabilities: torch.Tensor, generator: torch.Generator) -> int:
+    """One domain index drawn by weight; every process draws the same from equally seeded generators."""
+    return int(torch.multinomial(probabilities, 1, generator=generator))
+
+
+def domain_loss(model: nn.Module, domain: Domain, index: np.ndarray, images: torch.Tensor, mode: CodeMode,
+                temperature: float) -> tuple[torch.Tensor, UniversalAction]:
+    """The masked Huber loss of the domain's head on these frames (images already on the device)."""
+    output, universal = model(images, domain.frames.instructions_of(index), domain.name, mode, temperature)
+    rows = torch.as_tensor(index)
+    targets, past_end = domain.targets[rows].to(images.device), domain.past_end[rows].to(images.device)
+    return head_loss(output, targets, past_end, domain.head_config).total, universal
+
+
+def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelerator, domains: list[Domain],
+                  probabilities: torch.Tensor, generator: torch.Generator, config: PretrainConfig,
+                  temperature: float) -> tuple[Domain, float, UniversalAction]:
+    """One optimizer step on one domain drawn by weight. Every process draws the same domain and
+    global batch from its equally seeded generator and trains on its own slice of the batch."""
+    domain = domains[choose_domain(probabilities, generator)]
+    index = domain.train_frames[torch.randint(len(domain.train_frames), (config.batch_size,), generator=generator).numpy()]
+    images = domain.frames.images(index)
+    images = augment_views(images[:, None], generator)[:, 0] if config.augment else images
+    local = config.batch_size // accelerator.num_processes
+    mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
+    loss, universal = domain_loss(trained, domain, index[mine], images[mine].to(accelerator.device), "soft", temperature)
+    optimizer.zero_grad(set_to_none=True)
+    accelerator.backward(loss)
+    accelerator.clip_grad_norm_(trained.parameters(), config.grad_clip)
+    optimizer.step()
+    return domain, loss.item(), universal
+
+
+@torch.no_grad()
+def validation_loss(model: PretrainModel, domain: Domain, max_frames: int) -> float | None:
+    """Mean loss on (evenly spaced) held-out frames, in HARD mode: what frozen adaptation sees."""
+    frames = domain.held_out_frames
+    if len(frames) == 0:
+        return None
+    frames = frames[np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round().astype(np.int64)]
+    device = next(model.parameters()).device
+    total = 0.0
+    for start in range(0, len(frames), VALIDATION_BATCH):
+        index = frames[start:start + VALIDATION_BATCH]
+        images = domain.frames.images(index).to(device)
+        loss, _ = domain_loss(model, domain, index, images, "hard", 1.0)
+        total += float(loss) * len(index)
+    return total / len(frames)
+
+
+@dataclass
+class IntervalStats:
+    """Training losses and chosen codes since the last curve row (saved with the state, so a resumed
+    run logs exactly what an uninterrupted one would)."""
+
+    loss_sum: dict[str, float] = field(default_factory=dict)
+    steps: dict[str, int] = field(default_factory=dict)
+    kl_sum: float = 0.0
+    codes: list[int] = field(default_factory=list)
+
+    def add(self, domain: str, loss: float, universal: UniversalAction) -> None:
+        self.loss_sum[domain] = self.loss_sum.get(domain, 0.0) + loss
+        self.steps[domain] = self.steps.get(domain, 0) + 1
+        self.kl_sum += float(universal.kl_to_uniform.detach())
+        self.codes = sorted(set(self.codes) | set(universal.code_logits.argmax(dim=-1).tolist()))
+
+    def row(self, step: int, temperature: float, domains: list[str]) -> dict:
+        total_steps = sum(self.steps.values())
+        row = {
+            "step": step,
+            "train_loss": sum(self.loss_sum.values()) / max(total_steps, 1),
+            "validation_loss": None,
+            "temperature": round(temperature, 6),
+            "kl_to_uniform": self.kl_sum / max(total_steps, 1),
+            # Distinct argmax codes over the interval's training batches: an early warning of collapse.
+            "batch_codes_used": len(self.codes),
+        }
+        for name in domains:
+            row[f"train_loss/{name}"] = self.loss_sum[name] / self.steps[name] if self.steps.get(name) else None
+        for name in domains:
+            row[f"validation_loss/{name}"] = None
+        return row
+
+
+def write_domain_curves(folder: Path, rows: list[dict], domains: list[str]) -> None:
+    """domain_curves.png: every domain's training loss (left) and held-out loss (right)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for kind, axis in zip(("train_loss", "validation_loss"), axes):
+        for name in domains:
+            points = [(r["step"], r[f"{kind}/{name}"]) for r in rows if r[f"{kind}/{name}"] is not None]
+            if points:
+                axis.plot(*zip(*points), "o-" if kind == "validation_loss" else "-", label=name, markersize=3)
+        axis.set_title("held out (hard codes)" if kind == "validation_loss" else "training (soft codes)")
+        axis.set_xlabel("step")
+        axis.set_yscale("log")
+    axes[0].set_ylabel("masked Huber loss (normalized actions)")
+    axes[1].legend(fontsize=7)
+    figure.tight_layout()
+    tmp = folder / ".domain_curves.png.tmp"
+    figure.savefig(tmp, format="png", dpi=100)
+    plt.close(figure)
+    tmp.replace(folder / "domain_curves.png")
+
+
+@dataclass(frozen=True)
+class PretrainResult:
+    out: str
+    steps: int
+    train_seconds: float
+    frames: int
+    loss: dict  # domain → {"train": ..., "validation": ...}
+    codes_used: int
+    perplexity: float
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False, progress: bool = True,
+             accelerator=None) -> PretrainResult | None:
+    """Train (or continue) the run of this recipe and finish it; the result on the main process, None on the others."""
+    from accelerate import Accelerator
+    from accelerate.utils import DistributedDataParallelKwargs
+    from tqdm.auto import tqdm
+
+    if accelerator is None:
+        on_gpu = torch.cuda.is_available()
+        # Each step trains one domain's head: the others get no gradient, which DDP must be told.
+        accelerator = Accelerator(cpu=not on_gpu, mixed_precision="bf16" if on_gpu else "no",
+                                  kwargs_handlers=[DistributedDataParallelKwargs(find_unused_parameters=True)])
+    out = Path(config.out)
+    state_folder = out / STATE_DIR
+    if not resume and (load_state_meta(state_folder) is not None or (out / model_card.CARD_JSON).exists()):
+        raise UniactError(f"{out} already holds a pretraining run; pass --resume to continue it, or set another `out` in {config_path}")
+    if config.batch_size % accelerator.num_processes:
+        raise UniactError(f"batch size {config.batch_size} is not divisible by {accelerator.num_processes} processes")
+
+    # The main process decodes frame stores; the others open them once complete.
+    domains = []
+    for index in range(len(config.domains)):
+        if accelerator.is_main_process:
+            domains.append(prepare_domain(config, index, config_path, progress))
+        accelerator.wait_for_everyone()
+        if not accelerator.is_main_process:
+            domains.append(prepare_domain(config, index, config_path, progress=False))
+    names = [d.name for d in domains]
+    fingerprints = {d.name: d.fingerprints for d in domains}
+
+    model = build_model(config, {d.name: len(d.frames.action_names) for d in domains}, {d.name: d.head_config for d in domains})
+    model = model.to(accelerator.device)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay)
+    generator = torch.Generator().manual_seed(config.seed)
+    step, rows, interval, train_seconds = 0, [], IntervalStats(), 0.0
+    saved = load_state_meta(state_folder) if resume else None
+    if saved is not None:
+        # Compared before loading: weights of another architecture would not even load.
+        if saved["config"] != config.resume_relevant() or saved["data"] != fingerprints:
+            raise UniactError(f"{state_folder}: the saved run used other settings or data; set another `out` in {config_path} instead of --resume")
+        meta = restore_state(state_folder, model, optimizer, generator)
+        step, rows, train_seconds = meta["step"], meta["rows"], meta["train_seconds"]
+        interval = IntervalStats(**meta["interval"])
+    schedule = TemperatureSchedule(config.steps, config.temperature_start, config.temperature_end, steps_done=step)
+    probabilities = torch.tensor([d.config.weight for d in domains], dtype=torch.float64)
+    probabilities /= probabilities.sum()
+    trained, optimizer = accelerator.prepare(model, optimizer)
+
+    def checkpoint(at_step: int, seconds: float) -> None:
+        if accelerator.is_main_process:
+            save_state(state_folder, at_step, accelerator.unwrap_model(trained), optimizer, generator,
+                       {"config": config.resume_relevant(), "data": fingerprints, "rows": rows, "train_seconds": seconds,
+                        "interval": asdict(interval)})
+            if rows:
+                write_curves(out, rows)
+                write_domain_curves(out, rows, names)
+        accelerator.wait_for_everyone()
+
+    trained.train()
+    session_started = time.perf_counter()
+    bar = tqdm(total=config.steps, initial=step, desc="pretraining", unit="step", disable=not (progress and accelerator.is_main_process))
+    while step < config.steps:
+        temperature = schedule.temperature
+        domain, loss, universal = training_step(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature)
+        schedule.step()
+        step += 1
+        interval.add(domain.name, loss, universal)
+        if step % config.log_every == 0 or step == config.steps:
+            row = interval.row(step, temperature, names)
+            if step % config.validate_every == 0 or step == config.steps:
+                unwrapped = accelerator.unwrap_model(trained)
+                losses = {d.name: validation_loss(unwrapped, d, config.validation_frames) for d in domains}
+                row |= {f"validation_loss/{name}": value for name, value in losses.items()}
+                scored = [v for v in losses.values() if v is not None]
+                row["validation_loss"] = sum(scored) / len(scored) if scored else None
+                trained.train()
+            rows.append(row)
+            interval = IntervalStats()
+            bar.set_postfix(loss=f"{row['train_loss']:.4f}", tau=f"{temperature:.2f}", codes=row["batch_codes_used"])
+        bar.update(1)
+        if step % config.checkpoint_every == 0 and step < config.steps:
+            checkpoint(step, train_seconds + time.perf_counter() - session_started)
+    bar.close()
+    train_seconds += time.perf_counter() - session_started
+    checkpoint(step, train_seconds)
+
+    model = accelerator.unwrap_model(trained).cpu().eval()
+    result = None
+    if accelerator.is_main_process:
+        result = finish_run(config, Path(config_path).resolve().parent, model, domains, rows, step, train_seconds, probabilities.tolist())
+    accelerator.wait_for_everyone()
+    return result
+
+
+def finish_run(config: PretrainConfig, recipe_dir: Path, model: PretrainModel, domains: list[Domain], rows: list[dict],
+               steps: int, train_seconds: float, probabilities: list[float]) -> PretrainResult:
+    """Extractor weights, one head checkpoint per domain, and the model card (its paths relative to the recipe)."""
+    out = Path(config.out)
+    extractor = model.extractor
+    tensors = {key: value.detach().contiguous() for key, value in extractor.state_dict().items()}
+    write_safetensors_atomic(tensors, out / model_card.EXTRACTOR_FILE)
+    identity = extractor.identity()
+    for domain in domains:
+        head = model.heads[domain.name]
+        metadata = HeadMetadata.for_head(head, robot=domain.config.arm, interface=domain.config.interface,
+                                         action_names=domain.frames.action_names, normalization=domain.normalization, extractor=identity)
+        save_head(out / HEADS_DIR, domain.name, head, metadata)
+
+    codes = {d.name: model_card.hard_codes(extractor, d.frames, d.held_out_frames) for d in domains}
+    usage = model_card.codebook_usage(np.concatenate(list(codes.values())))
+
+    def last(key: str):
+        return next((r[key] for r in reversed(rows) if r[key] is not None), None)
+
+    loss = {d.name: {"train": last(f"train_loss/{d.name}"), "validation": last(f"validation_loss/{d.name}")} for d in domains}
+    summaries = [d.summary(p, recipe_dir) for d, p in zip(domains, probabilities)]
+    train_frames = sum(len(d.train_frames) for d in domains)
+    card = {
+        "name": extractor.name,
+        "weights_sha256": identity.weights_sha256,
+        "parameters": sum(p.numel() for p in extractor.parameters()),
+        "data_mix": {
+            "domains": summaries,
+            "frames": sum(s["frames"] for s in summaries),
+            "episodes": sum(s["episodes"] for s in summaries),
+            "arms": sorted({s["arm"] for s in summaries}),
+            "interfaces": sorted({s["interface"] for s in summaries}),
+            "tasks": sorted({task for s in summaries for task in s["tasks"]}),
+            "instructions": sorted({text for s in summaries for text in s["instructions"]}),
+        },
+        "training": {
+            "steps": steps, "batch_size": config.batch_size, "samples": steps * config.batch_size,
+            "epochs": steps * config.batch_size / max(train_frames, 1), "wall_seconds": round(train_seconds, 1),
+            "seconds_per_step": train_seconds / max(steps, 1), "temperature_start": config.temperature_start,
+            "temperature_end": config.temperature_end,
+        },
+        "loss": loss,
+        "codebook": {**usage.to_json(), "num_codes": NUM_CODES,
+                     "per_domain": {name: model_card.codebook_usage(c).to_json() for name, c in codes.items()}},
+        "config": config.as_written(recipe_dir),
+    }
+    model_card.write_card(out, card)
+    return PretrainResult(out=str(out), steps=steps, train_seconds=round(train_seconds, 3), frames=card["data_mix"]["frames"],
+                          loss=loss, codes_used=usage.codes_used, perplexity=round(usage.perplexity, 3))
