@@ -33,7 +33,7 @@ from safetensors.numpy import load_file, save_file
 from uniact_adapt.config import write_text_atomic
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.mini import resize_to_input
-from uniact_adapt.training.demos import VIDEO_BACKEND, Demos, fingerprint_dataset
+from uniact_adapt.training.demos import VIDEO_BACKEND, Demos, fingerprint_dataset, split_episodes_of
 
 STORE_FORMAT = 1
 FRAMES_FILE = "frames.npy"
@@ -105,8 +105,7 @@ class DomainFrames:
     @cached_property
     def episodes(self) -> list[np.ndarray]:
         """Frame indices of each episode."""
-        boundaries = np.flatnonzero(np.diff(self.episode_index)) + 1
-        return np.split(np.arange(self.num_frames), boundaries)
+        return split_episodes_of(self.episode_index)
 
     def images(self, index: np.ndarray) -> torch.Tensor:
         """(B, 3, S, S) uint8 frames, in the order of `index`."""

@@ -42,8 +42,7 @@ class Demos:
     @cached_property
     def episodes(self) -> list[np.ndarray]:
         """Frame indices of each episode, in dataset order."""
-        boundaries = np.flatnonzero(np.diff(self.episode_index)) + 1
-        return np.split(np.arange(self.num_frames), boundaries)
+        return split_episodes_of(self.episode_index)
 
     def episode_images(self, frames: np.ndarray, camera: str) -> torch.Tensor:
         """(T, 3, H, W) float images in [0, 1] of one camera for consecutive frames of one episode."""
@@ -59,6 +58,12 @@ class Demos:
         timestamps = [start + float(t) for t in dataset.hf_dataset.select(frames.tolist())["timestamp"]]
         video = dataset.root / dataset.meta.get_video_file_path(episode, key)
         return decode_video_frames(video, timestamps, dataset.tolerance_s, VIDEO_BACKEND)
+
+
+def split_episodes_of(episode_index: np.ndarray) -> list[np.ndarray]:
+    """Frame indices of each run of equal episode numbers, in order."""
+    boundaries = np.flatnonzero(np.diff(episode_index)) + 1
+    return np.split(np.arange(len(episode_index)), boundaries)
 
 
 def load_views(demos: Demos, cameras: list[str]) -> torch.Tensor:
