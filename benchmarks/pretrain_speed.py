@@ -13,18 +13,22 @@ and reports:
   measure of the work that other load on the machine does not inflate;
 - policy latency per control step: extractor (hard code) + backbone + head at batch 1, from a
   camera image at the templates' 128² resolution (the instruction embedding is cached, as in a
-  control loop), with torch's default threads and with one;
+  control loop), on one thread;
 - peak resident memory of this process, and the frame stores' size on disk for the recipe's
   200K frames (memory-mapped: the page cache holds what fits).
 Other load on this shared machine inflates wall times: the load average is recorded with them,
-and the best step shows what an idle machine gives.
+and the best step shows what an idle machine gives. OpenMP waits passively, as in `pretrain`.
 """
 
 from __future__ import annotations
 
+import os
+
+# What `uniact-adapt pretrain` sets (cli/pretrain_commands.py), before torch loads OpenMP.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 import argparse
 import json
-import os
 import platform
 import resource
 import statistics
@@ -128,28 +132,24 @@ def time_training(config: PretrainConfig, folder: Path, frames_per_domain: int, 
 
 @torch.no_grad()
 def time_policy_step(model, domain, calls: int) -> dict:
-    """Extractor (hard) + backbone + head at batch 1, as `Policy.act` runs them each control step, with
-    torch's default threads and with one (at batch 1 a second thread gains little and, on a loaded
-    machine, waits for its peer: one thread keeps the latency steady)."""
+    """Extractor (hard) + backbone + head at batch 1, as `Policy.act` runs them each control step, on
+    one thread: at batch 1 a second thread gains little, and on a loaded machine it makes the
+    latency jump (waiting for a descheduled peer), while one thread stays steady."""
     extractor, head = model.extractor.eval(), model.heads[domain.name].eval()
     camera = torch.randint(0, 256, (1, 3, CAMERA_SIZE, CAMERA_SIZE), dtype=torch.uint8)
     instruction = [INSTRUCTIONS[0]]
     threads = torch.get_num_threads()
-    numbers = {}
-    for label, count in [("", threads), ("_one_thread", 1)]:
-        torch.set_num_threads(count)
-        seconds = []
-        for call in range(calls + 10):
-            started = time.perf_counter()
-            universal = extractor(camera, instruction, mode="hard")
-            head(extractor.encode_views(camera[:, None]).tokens, universal.u)
-            if call >= 10:
-                seconds.append(time.perf_counter() - started)
-        numbers |= {f"policy_step_ms_median{label}": round(statistics.median(seconds) * 1000, 2),
-                    f"policy_step_ms_best{label}": round(min(seconds) * 1000, 2),
-                    f"policy_step_ms_p90{label}": round(float(np.quantile(seconds, 0.9)) * 1000, 2)}
+    torch.set_num_threads(1)
+    seconds = []
+    for call in range(calls + 10):
+        started = time.perf_counter()
+        universal = extractor(camera, instruction, mode="hard")
+        head(extractor.encode_views(camera[:, None]).tokens, universal.u)
+        if call >= 10:
+            seconds.append(time.perf_counter() - started)
     torch.set_num_threads(threads)
-    return numbers
+    return {"threads": 1, "policy_step_ms_median": round(statistics.median(seconds) * 1000, 2),
+            "policy_step_ms_best": round(min(seconds) * 1000, 2), "policy_step_ms_p90": round(float(np.quantile(seconds, 0.9)) * 1000, 2)}
 
 
 def main() -> None:
@@ -191,7 +191,7 @@ def main() -> None:
     else:
         print(f"{training['step_ms_median']:.0f} ms per step at batch {training['batch_size']} (best {training['step_ms_best']:.0f}); "
               f"recipe: {training['recipe_steps']} steps ≈ {training['projected_training_hours']:.2f} h; "
-              f"policy step {policy['policy_step_ms_median']:.1f} ms ({policy['policy_step_ms_median_one_thread']:.1f} ms on one thread); peak RSS {result['memory']['peak_rss_gb']} GB")
+              f"policy step {policy['policy_step_ms_median']:.1f} ms (one thread); peak RSS {result['memory']['peak_rss_gb']} GB")
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Optional
 
@@ -20,6 +21,10 @@ def pretrain_command(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Pretrain extractor, codebook and vision backbone on several domains (one head each), then write the model card."""
+    # Before torch loads OpenMP: with the default spin-waiting, a 2-thread step on a machine that also
+    # runs other work waits for a descheduled peer (measured 3.0-5.0 s per step instead of 0.35-0.7 s
+    # with passive waiting, while another process kept one of the 2 cores busy).
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     from uniact_adapt.extractors.registry import EMBEDDED_DIR
     from uniact_adapt.pretraining.card import ship as ship_run
     from uniact_adapt.pretraining.config import load_pretrain_config

@@ -70,10 +70,16 @@ class DomainConfig(StrictModel):
 
 
 class PretrainConfig(StrictModel):
+    """A pretraining recipe. Most likely changed: `domains` (the data mix and its weights), `steps`,
+    `batch_size` and `lr`; the defaults are the shipped recipe's."""
+
+    # The run: resumable state, curves, extractor weights, pretraining heads, model card.
     out: Path
+    # Decoded frame stores (frames.py), shared by every run that reads the same datasets.
     frame_dir: Path
     domains: list[DomainConfig] = pydantic.Field(min_length=1)
     model: MiniConfig = MiniConfig()
+    # Every domain's MLP head (official: one hidden layer of 112).
     head: MLPHeadConfig = MLPHeadConfig()
     steps: pydantic.PositiveInt = 14_000
     batch_size: pydantic.PositiveInt = 64
