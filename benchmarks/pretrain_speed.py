@@ -17,7 +17,7 @@ and reports:
 - peak resident memory of this process, and the frame stores' size on disk for the recipe's
   200K frames (memory-mapped: the page cache holds what fits).
 Other load on this shared machine inflates wall times: the load average is recorded with them,
-and the best step shows what an idle machine gives. OpenMP waits passively, as in `pretrain`.
+and the best step shows what an idle machine gives. OpenMP spins briefly, as in `pretrain`.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from __future__ import annotations
 import os
 
 # What `uniact-adapt pretrain` sets (cli/pretrain_commands.py), before torch loads OpenMP.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+os.environ.setdefault("GOMP_SPINCOUNT", "20000")
 
 import argparse
 import json

@@ -21,10 +21,12 @@ def pretrain_command(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Pretrain extractor, codebook and vision backbone on several domains (one head each), then write the model card."""
-    # Before torch loads OpenMP: with the default spin-waiting, a 2-thread step on a machine that also
-    # runs other work waits for a descheduled peer (measured 3.0-5.0 s per step instead of 0.35-0.7 s
-    # with passive waiting, while another process kept one of the 2 cores busy).
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    # Before torch loads OpenMP (libgomp): its threads spin ~300K rounds waiting for each other, so on
+    # a machine that also runs other work a 2-thread step waits for a descheduled peer. Measured with
+    # another process busy on one of the 2 cores: 5.0 s per step by default, 0.69 s with a short spin
+    # (and 0.75 s with no spin, OMP_WAIT_POLICY=PASSIVE, which costs 25% on an idle machine; the short
+    # spin costs nothing there: 237 vs 230 ms).
+    os.environ.setdefault("GOMP_SPINCOUNT", "20000")
     from uniact_adapt.extractors.registry import EMBEDDED_DIR
     from uniact_adapt.pretraining.card import ship as ship_run
     from uniact_adapt.pretraining.config import load_pretrain_config
