@@ -30,6 +30,8 @@ def train_command(
     rebuild_cache: bool = typer.Option(False, "--rebuild-cache", help="Recompute the feature cache."),
     train_vision_backbone: bool = typer.Option(False, "--train-vision-backbone",
                                                help="Official recipe: train a copy of the vision backbone with the head, on augmented images (no vision cache)."),
+    no_universal_action: bool = typer.Option(False, "--no-universal-action",
+                                             help="Ablation: feed the head zeros instead of u* (vision features only)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a new head on the frozen extractor and codebook, from cached features."""
@@ -41,6 +43,7 @@ def train_command(
     config = TrainConfig.defaults_for(
         loaded.head.type, steps=steps, batch_size=batch_size, lr=lr, normalization=normalization,
         checkpoint_every=checkpoint_every, seed=seed, train_vision_backbone=train_vision_backbone or None,
+        universal_action=False if no_universal_action else None,
     )
     model = load_extractor(extractor, checkpoint, processor)
     result = train_head(loaded, dataset, out or workspace / "heads", model, config, head_name=name, resume=resume,

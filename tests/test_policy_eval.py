@@ -144,3 +144,21 @@ def test_evaluate_counts_successes_of_a_replayed_expert(airbot_workspace, tmp_pa
     assert [e["success"] for e in stored["per_episode"]] == [True, True]
     assert stored["per_episode"][0]["steps"] <= len(recorded[0])
     assert (tmp_path / "eval" / "videos" / f"eval-stack_cube-easy-seed{seed}-episode000.mp4").stat().st_size > 1000
+
+
+def test_without_universal_action_the_head_sees_zeros_and_ignores_the_instruction(airbot_workspace, demo_dataset, random_extractor, tmp_path):
+    heads = tmp_path / "ablation"
+    config = TrainConfig(steps=20, batch_size=8, universal_action=False)
+    train_head(airbot_workspace, demo_dataset, heads, random_extractor, config, progress=False)
+    policy = Policy.load(airbot_workspace, heads)
+    assert policy.metadata.universal_action is False
+    obs = observation(airbot_workspace)
+    with torch.no_grad():
+        primary = torch.as_tensor(obs["images"]["primary"]).permute(2, 0, 1)[None]
+        tokens = policy.extractor.encode_views(primary[None]).tokens.mean(dim=2, keepdim=True)
+        expected = policy.head(tokens, torch.zeros(1, 128)).actions[0].double().numpy()
+    scale = np.asarray(policy.metadata.normalization.action["scale"])
+    offset = np.asarray(policy.metadata.normalization.action["offset"])
+    np.testing.assert_allclose(policy.predict_chunk(obs), expected * scale + offset, rtol=1e-5, atol=1e-6)
+    other = policy.predict_chunk({**obs, "instruction": "put the red cube in the blue tray"})
+    np.testing.assert_allclose(other, policy.predict_chunk(obs))

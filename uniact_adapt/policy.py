@@ -130,7 +130,10 @@ class Policy:
         def tensor(image) -> torch.Tensor:
             return torch.as_tensor(np.ascontiguousarray(image)).permute(2, 0, 1)[None].to(self.device)
 
-        universal = self.extractor(tensor(images[head_config.extractor_camera]), [observation["instruction"]], mode="hard")
+        if self.metadata.universal_action:
+            universal = self.extractor(tensor(images[head_config.extractor_camera]), [observation["instruction"]], mode="hard").u
+        else:
+            universal = torch.zeros(1, self.extractor.codebook.embed.embedding_dim, device=self.device)
         views = torch.stack([tensor(images[c])[0] for c in head_config.backbone_cameras])[None]
         tokens = self.vision_backbone(views).tokens
         if head_config.type == "mlp":
@@ -141,7 +144,7 @@ class Policy:
             if raw.shape != (self.metadata.inputs.proprio_dim,):
                 raise UniactError(f"proprio has shape {raw.shape}, the head expects ({self.metadata.inputs.proprio_dim},)")
             proprio = torch.as_tensor(self.normalizer.normalize_proprio(raw), dtype=torch.float32, device=self.device)[None]
-        output = self.head(tokens.float(), universal.u.float(), proprio)
+        output = self.head(tokens.float(), universal.float(), proprio)
         return self.normalizer.denormalize_actions(output.actions[0].double().cpu().numpy())
 
     def act(self, observation: dict) -> np.ndarray:

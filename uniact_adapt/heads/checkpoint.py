@@ -67,6 +67,8 @@ class HeadMetadata(StrictModel):
     # "extractor": the head reads the extractor's frozen vision backbone; "fine-tuned": it was
     # trained with its own copy (`train --train-vision-backbone`), stored in the head's weights file.
     vision_backbone: Literal["extractor", "fine-tuned"] = "extractor"
+    # False: trained with `--no-universal-action` (an ablation); the head is fed zeros for u*.
+    universal_action: bool = True
 
     @classmethod
     def for_head(

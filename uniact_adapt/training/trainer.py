@@ -54,6 +54,9 @@ class TrainConfig(StrictModel):
     # The official recipe: a copy of the vision backbone trains with the head, on augmented
     # images; only u* is cached. Default: the backbone stays frozen and its features are cached.
     train_vision_backbone: bool = False
+    # An ablation (`--no-universal-action`): the head sees zeros in place of u*, which measures
+    # what the universal action adds over the vision features alone.
+    universal_action: bool = True
 
     @pydantic.field_validator("normalization")
     @classmethod
@@ -263,7 +266,7 @@ def train_head(
     device = accelerator.device
     tensors = TrainingTensors(
         vision=(load_views(demos, workspace.head.backbone_cameras) if config.train_vision_backbone else cached.vision).to(device),
-        u=cached.u.to(device),
+        u=(cached.u if config.universal_action else torch.zeros_like(cached.u)).to(device),
         proprio=torch.as_tensor(normalizer.normalize_proprio(demos.proprio), dtype=torch.float32, device=device) if demos.proprio is not None else None,
         targets=torch.as_tensor(normalizer.normalize_actions(targets), dtype=torch.float32, device=device).masked_fill(torch.as_tensor(past_end, device=device)[..., None], 0.0),
         past_end=torch.as_tensor(past_end, device=device),
@@ -345,7 +348,8 @@ def train_head(
         metadata = HeadMetadata.for_head(
             trained.head, robot=workspace.robot.name, interface=interface.name, action_names=interface.action_names,
             normalization=normalization, extractor=identity,
-        ).model_copy(update={"vision_backbone": "fine-tuned" if backbone is not None else "extractor"})
+        ).model_copy(update={"vision_backbone": "fine-tuned" if backbone is not None else "extractor",
+                             "universal_action": config.universal_action})
         save_head(out, head_name, trained.head, metadata, vision_backbone=trained.vision_backbone)
     accelerator.wait_for_everyone()
     result = TrainResult(
