@@ -39,26 +39,22 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
+    from benchmark_setup import default_extractor_name, workspace_at
     from lerobot_act_baseline import ACTAdapter, train_act
 
     from uniact_adapt.data.relabel import relabel
     from uniact_adapt.evaluation import evaluate
-    from uniact_adapt.extractors.registry import EMBEDDED_WEIGHTS, load_extractor
+    from uniact_adapt.extractors.registry import load_extractor
     from uniact_adapt.policy import Policy
-    from uniact_adapt.scaffold import new_robot
     from uniact_adapt.sim.collect import CollectConfig, collect
     from uniact_adapt.training.trainer import TrainConfig, train_head
-    from uniact_adapt.workspace import ROBOT_FILE, load_workspace
 
-    extractor_name = args.extractor or ("uniact-mini" if EMBEDDED_WEIGHTS.is_file() else "uniact-mini-random")
+    extractor_name = default_extractor_name(args.extractor)
     extractor = load_extractor(extractor_name)
     quiet = args.json
 
     def workspace_for(interface: str, variant: str):
-        folder = args.work / f"airbot_{interface}_{variant}"
-        if not (folder / ROBOT_FILE).is_file():
-            new_robot("airbot", interface=interface, out=folder)
-        return load_workspace(folder)
+        return workspace_at(args.work / f"airbot_{interface}_{variant}", "airbot", interface=interface)
 
     success, budgets, commands = {}, {}, []
     for variant in VARIANTS:

@@ -32,6 +32,8 @@ def train_command(
                                                help="Official recipe: train a copy of the vision backbone with the head, on augmented images (no vision cache)."),
     no_universal_action: bool = typer.Option(False, "--no-universal-action",
                                              help="Ablation: feed the head zeros instead of u* (vision features only)."),
+    extractor_lora: Optional[int] = typer.Option(None, "--extractor-lora", metavar="R",
+                                                 help="Train PEFT LoRA adapters of rank R on the extractor with the head (u* recomputed every step, no u* cache)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a new head on the frozen extractor and codebook, from cached features."""
@@ -43,7 +45,7 @@ def train_command(
     config = TrainConfig.defaults_for(
         loaded.head.type, steps=steps, batch_size=batch_size, lr=lr, normalization=normalization,
         checkpoint_every=checkpoint_every, seed=seed, train_vision_backbone=train_vision_backbone or None,
-        universal_action=False if no_universal_action else None,
+        universal_action=False if no_universal_action else None, extractor_lora_rank=extractor_lora,
     )
     model = load_extractor(extractor, checkpoint, processor)
     result = train_head(loaded, dataset, out or workspace / "heads", model, config, head_name=name, resume=resume,

@@ -33,7 +33,8 @@ from uniact_adapt.data.normalization import Normalizer
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.registry import load_extractor
 from uniact_adapt.extractors.weights import load_strict
-from uniact_adapt.heads.checkpoint import list_heads, load_head
+from uniact_adapt.heads.checkpoint import list_heads, load_extractor_lora_state, load_head
+from uniact_adapt.training.lora import ExtractorLora
 from uniact_adapt.workspace import Workspace, load_workspace
 
 ExecutionMode = Literal["replan", "open_loop", "ensemble"]
@@ -104,6 +105,9 @@ class Policy:
                 f"head {name!r} was trained on extractor {wanted.name} ({wanted.weights_sha256[:12]}), "
                 f"but {identity.name} ({identity.weights_sha256[:12]}) is loaded; retrain the head or load that extractor"
             )
+        if loaded.metadata.extractor_lora is not None:  # trained with --extractor-lora: adapt this fresh extractor alike
+            adapters = ExtractorLora(model, loaded.metadata.extractor_lora)
+            load_strict(adapters, load_extractor_lora_state(folder, name, device), f"{folder / name}.safetensors")
         if execution is None:
             execution = "ensemble" if loaded.metadata.head.type == "act" else "replan"
         policy = cls(workspace, loaded.head, loaded.metadata, model, execution, open_loop_steps, device)

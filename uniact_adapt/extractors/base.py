@@ -32,6 +32,9 @@ class ExtractorIdentity(StrictModel):
 
 class Extractor(nn.Module, ABC):
     name: ClassVar[str]
+    # The feature network's layers `train --extractor-lora` adapts: a regex that must match a
+    # module's whole path (peft's rule). Never the codebook or the vision backbone. None: no LoRA.
+    lora_target_modules: ClassVar[str | None] = None
 
     def __init__(self, feature_dim: int, vision_backbone: nn.Module | None = None):
         """`vision_backbone` maps (B, V, 3, H, W) views to VisionFeatures of 512-wide tokens;

@@ -69,6 +69,14 @@ def kl_to_uniform(logits: torch.Tensor) -> torch.Tensor:
     return (log_p.exp() * (log_p + math.log(logits.shape[-1]))).sum(dim=-1).mean()
 
 
+def codebook_usage_penalty(logits: torch.Tensor) -> torch.Tensor:
+    """log(num_codes) − H(batch mean of softmax(logits)): 0 when the batch spreads evenly over all
+    codes, log(num_codes) when every frame picks the same one. Penalizing it (a diversity loss, as
+    wav2vec 2.0's) keeps the codebook from collapsing onto a few codes early in pretraining."""
+    mean = logits.float().softmax(dim=-1).mean(dim=0)
+    return math.log(logits.shape[-1]) + (mean * mean.clamp_min(1e-12).log()).sum()
+
+
 @dataclass
 class TemperatureSchedule:
     """Gumbel-softmax temperature of soft-mode training: linear from `start` to `end` over

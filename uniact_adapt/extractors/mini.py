@@ -156,6 +156,8 @@ class SentenceEmbedder:
 
 class MiniExtractor(Extractor):
     name = "uniact-mini"
+    # Every convolution of the trunk, the FiLM projections and the feature projection.
+    lora_target_modules = r"trunk\.\d+\.(down|residual\.\d+\.1)|film\.\d+|project\.[02]"
 
     def __init__(self, config: MiniConfig | None = None):
         config = config or MiniConfig()

@@ -87,6 +87,9 @@ def official_vlm_config() -> LlavaOnevisionConfig:
 
 class UniAct05B(Extractor):
     name = "uniact-0.5b"
+    # The language model's attention and MLP projections (the usual VLM LoRA recipe); SigLIP and the
+    # projector stay as they are.
+    lora_target_modules = r"vlm\.model\.language_model\.layers\.\d+\.(self_attn\.[qkvo]_proj|mlp\.(gate|up|down)_proj)"
 
     def __init__(
         self,

@@ -52,6 +52,14 @@ class HeadInputs(StrictModel):
     proprio_dim: pydantic.NonNegativeInt  # 0 when the head does not read proprio
 
 
+class ExtractorLoraSpec(StrictModel):
+    """The extractor's LoRA adapters (`train --extractor-lora R`), stored in the head's weights file."""
+
+    rank: pydantic.PositiveInt
+    alpha: pydantic.PositiveFloat
+    target_modules: str = pydantic.Field(min_length=1)  # regex over module paths, as peft matches it
+
+
 class HeadMetadata(StrictModel):
     """The JSON half of a head checkpoint."""
 
@@ -69,6 +77,8 @@ class HeadMetadata(StrictModel):
     vision_backbone: Literal["extractor", "fine-tuned"] = "extractor"
     # False: trained with `--no-universal-action` (an ablation); the head is fed zeros for u*.
     universal_action: bool = True
+    # Set when the head was trained with LoRA adapters on the extractor: u* comes from the adapted extractor.
+    extractor_lora: ExtractorLoraSpec | None = None
 
     @classmethod
     def for_head(
@@ -114,6 +124,7 @@ class HeadMetadata(StrictModel):
 
 
 BACKBONE_PREFIX = "vision_backbone."
+EXTRACTOR_LORA_PREFIX = "extractor_lora."
 
 
 class LoadedHead(NamedTuple):
@@ -122,19 +133,24 @@ class LoadedHead(NamedTuple):
     vision_backbone_state: dict[str, torch.Tensor] | None = None  # the fine-tuned backbone, if the head has one
 
 
-def save_head(folder: Path, name: str, head: Head, metadata: HeadMetadata, vision_backbone: torch.nn.Module | None = None) -> None:
+def save_head(folder: Path, name: str, head: Head, metadata: HeadMetadata, vision_backbone: torch.nn.Module | None = None,
+              extractor_lora: torch.nn.Module | None = None) -> None:
     """Write head `name` into `folder` (created if needed), replacing a head of that name; a
-    fine-tuned vision backbone goes into the same weights file."""
+    fine-tuned vision backbone and extractor LoRA adapters go into the same weights file."""
     _check_name(name)
     if (metadata.head, metadata.inputs, len(metadata.action_names)) != (head.config, _inputs_of(head), head.action_dim):
         raise UniactError(f"head {name!r}: metadata does not describe this head (build it with HeadMetadata.for_head)")
     if (vision_backbone is not None) != (metadata.vision_backbone == "fine-tuned"):
         raise UniactError(f"head {name!r}: metadata.vision_backbone is {metadata.vision_backbone!r}, which does not fit the backbone given")
+    if (extractor_lora is not None) != (metadata.extractor_lora is not None):
+        raise UniactError(f"head {name!r}: metadata.extractor_lora does not fit the extractor adapters given")
     folder = Path(folder)
     # Weights, then metadata: a new head is listed (its JSON exists) only once its weights are complete.
     state = dict(head.state_dict())
     if vision_backbone is not None:
         state |= {BACKBONE_PREFIX + key: value for key, value in vision_backbone.state_dict().items()}
+    if extractor_lora is not None:
+        state |= {EXTRACTOR_LORA_PREFIX + key: value for key, value in extractor_lora.state_dict().items()}
     tensors = {key: tensor.detach().cpu().contiguous() for key, tensor in state.items()}
     write_safetensors_atomic(tensors, folder / f"{name}{WEIGHTS_SUFFIX}")
     write_text_atomic(folder / f"{name}{METADATA_SUFFIX}", metadata.model_dump_json(indent=2) + "\n")
@@ -161,21 +177,39 @@ def load_metadata(folder: Path, name: str) -> HeadMetadata:
     return parse_model(HeadMetadata, data, str(path))
 
 
-def load_head(folder: Path, name: str, device: str | torch.device = "cpu") -> LoadedHead:
-    """Rebuild head `name` of `folder` from its metadata and load its weights strictly."""
+def _read_weights(folder: Path, name: str, device: str | torch.device) -> tuple[HeadMetadata, dict[str, torch.Tensor], Path]:
     metadata = load_metadata(folder, name)
     path = Path(folder) / f"{name}{WEIGHTS_SUFFIX}"
     try:
-        tensors = load_file(path, device=str(device))
+        return metadata, load_file(path, device=str(device)), path
     except (SafetensorError, OSError) as error:
         raise UniactError(f"{path}: not a readable safetensors file ({first_line(error)})") from None
+
+
+def _with_prefix(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+    return {k.removeprefix(prefix): v for k, v in tensors.items() if k.startswith(prefix)}
+
+
+def load_head(folder: Path, name: str, device: str | torch.device = "cpu") -> LoadedHead:
+    """Rebuild head `name` of `folder` from its metadata and load its weights strictly."""
+    metadata, tensors, path = _read_weights(folder, name, device)
     head = build_head(metadata.head, len(metadata.action_names), metadata.inputs.proprio_dim).to(device)
-    backbone = {k.removeprefix(BACKBONE_PREFIX): v for k, v in tensors.items() if k.startswith(BACKBONE_PREFIX)}
+    backbone = _with_prefix(tensors, BACKBONE_PREFIX)
     if bool(backbone) != (metadata.vision_backbone == "fine-tuned"):
         raise UniactError(f"{path}: fine-tuned backbone weights are {'present' if backbone else 'missing'}, "
                           f"but the JSON says vision_backbone {metadata.vision_backbone!r}")
-    load_strict(head, {k: v for k, v in tensors.items() if not k.startswith(BACKBONE_PREFIX)}, str(path))
+    adapters = _with_prefix(tensors, EXTRACTOR_LORA_PREFIX)
+    if bool(adapters) != (metadata.extractor_lora is not None):
+        raise UniactError(f"{path}: extractor LoRA weights are {'present' if adapters else 'missing'}, "
+                          f"but the JSON {'has no' if metadata.extractor_lora is None else 'has an'} extractor_lora entry")
+    load_strict(head, {k: v for k, v in tensors.items() if not k.startswith((BACKBONE_PREFIX, EXTRACTOR_LORA_PREFIX))}, str(path))
     return LoadedHead(head=head.eval(), metadata=metadata, vision_backbone_state=backbone or None)
+
+
+def load_extractor_lora_state(folder: Path, name: str, device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
+    """The extractor LoRA adapters of head `name` (for `ExtractorLora.load_state_dict`); load_head
+    has checked that they are there. Kept out of LoadedHead, whose three fields callers unpack."""
+    return _with_prefix(_read_weights(folder, name, device)[1], EXTRACTOR_LORA_PREFIX)
 
 
 def is_head_checkpoint(path: Path) -> bool:

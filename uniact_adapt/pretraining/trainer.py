@@ -33,7 +33,7 @@ from uniact_adapt.config import write_safetensors_atomic
 from uniact_adapt.data.normalization import Normalizer, fit_normalization
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.base import Extractor
-from uniact_adapt.extractors.codebook import NUM_CODES, CodeMode, TemperatureSchedule, UniversalAction
+from uniact_adapt.extractors.codebook import NUM_CODES, CodeMode, TemperatureSchedule, UniversalAction, codebook_usage_penalty
 from uniact_adapt.extractors.mini import MiniExtractor
 from uniact_adapt.heads.base import HeadOutput
 from uniact_adapt.heads.checkpoint import HeadMetadata, Normalization, build_head, save_head
@@ -189,8 +189,9 @@ def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelera
     local = config.batch_size // accelerator.num_processes
     mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
     loss, universal = domain_loss(trained, domain, index[mine], images[mine].to(accelerator.device), "soft", temperature)
+    total = loss + config.codebook_usage_weight * codebook_usage_penalty(universal.code_logits) if config.codebook_usage_weight else loss
     optimizer.zero_grad(set_to_none=True)
-    accelerator.backward(loss)
+    accelerator.backward(total)
     accelerator.clip_grad_norm_(trained.parameters(), config.grad_clip)
     optimizer.step()
     return domain, loss.item(), universal

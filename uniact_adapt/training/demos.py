@@ -19,7 +19,7 @@ import torch
 
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface
-from uniact_adapt.workspace import FEATURES_FILE, Workspace
+from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, Workspace
 
 VIDEO_BACKEND = "pyav"  # torchcodec breaks in forked workers once the parent has decoded (lerobot bug)
 
@@ -130,11 +130,14 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
 
     check_action_feature(_feature(info, mapping.action, root, "action", fix), interface, root, mapping.action)
     cameras = list(dict.fromkeys([head.extractor_camera, *head.backbone_cameras]))
+    # A missing camera usually means the demos were recorded with fewer cameras than head.yaml reads.
+    camera_fix = (f"the head reads {', '.join(cameras)} ({workspace.root / HEAD_FILE}): collect with `--cameras {','.join(cameras)}` "
+                  f"or map the key in {workspace.root / FEATURES_FILE}")
     camera_keys = {}
     for camera in cameras:
         if camera not in mapping.cameras:
             raise UniactError(f"{workspace.root / FEATURES_FILE}: cameras: no dataset key for camera {camera!r} used by head.yaml")
-        feature = _feature(info, mapping.cameras[camera], root, f"camera {camera!r}", fix)
+        feature = _feature(info, mapping.cameras[camera], root, f"camera {camera!r}", camera_fix)
         if feature.get("dtype") not in ("video", "image"):
             raise UniactError(f"{root}: {mapping.cameras[camera]!r} is a {feature.get('dtype')} feature, not a camera")
         camera_keys[camera] = mapping.cameras[camera]
@@ -142,8 +145,9 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
         state = _feature(info, mapping.state, root, "state", fix)
         if tuple(state.get("shape", ())) != (proprio_size(interface),):
             raise UniactError(
-                f"{root}: state {mapping.state!r} has shape {tuple(state.get('shape', ()))}, the ACT head of "
-                f"{workspace.robot.name} expects ({proprio_size(interface)},): joint positions then gripper openings"
+                f"{root}: state {mapping.state!r} has shape {tuple(state.get('shape', ()))}, the {head.type.upper()} head of "
+                f"{workspace.robot.name} ({len(workspace.robot.arms)} arm(s)) expects ({proprio_size(interface)},): "
+                f"joint positions then gripper openings, arms in {ROBOT_FILE} order"
             )
 
     from lerobot.datasets.lerobot_dataset import LeRobotDataset

@@ -1,10 +1,12 @@
 """Head training on a frozen extractor: `uniact-adapt train`.
 
 The extractor, codebook and vision backbone stay frozen (hard codes), so a head's inputs are
-computed once into the feature cache and training only runs the head. `accelerate` runs the same
-code on a CPU, one GPU (bf16) or several processes (`accelerate launch`): every process draws the
-same global batch from one seeded generator and takes its own slice, so N processes compute
-exactly the gradient of one process with the whole batch.
+computed once into the feature cache and training only runs the head; `--train-vision-backbone`
+(a backbone copy) and `--extractor-lora` (adapters on the extractor) train with it and compute
+their part of the inputs every step. `accelerate` runs the same code on a CPU, one GPU (bf16) or
+several processes (`accelerate launch`): every process draws the same global batch from one seeded
+generator and takes its own slice, so N processes compute exactly the gradient of one process
+with the whole batch.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import pydantic
 import torch
 from torch import nn
 
-from uniact_adapt.config import StrictModel, write_text_atomic
+from uniact_adapt.config import StrictModel, parse_model, write_text_atomic
 from uniact_adapt.data.normalization import MODES, Normalizer, fit_normalization
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
@@ -31,6 +33,7 @@ from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.training import feature_cache
 from uniact_adapt.training.augment import augment_views
 from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos
+from uniact_adapt.training.lora import ExtractorLora, lora_spec
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
 from uniact_adapt.workspace import Workspace
 
@@ -57,6 +60,9 @@ class TrainConfig(StrictModel):
     # An ablation (`--no-universal-action`): the head sees zeros in place of u*, which measures
     # what the universal action adds over the vision features alone.
     universal_action: bool = True
+    # `--extractor-lora R`: PEFT LoRA adapters of rank R on the extractor's feature network train
+    # with the head, so u* is recomputed every step (never cached). The codebook stays frozen.
+    extractor_lora_rank: pydantic.PositiveInt | None = None
 
     @pydantic.field_validator("normalization")
     @classmethod
@@ -64,6 +70,12 @@ class TrainConfig(StrictModel):
         if mode not in MODES:
             raise ValueError(f"allowed: {', '.join(MODES)}")
         return mode
+
+    @pydantic.model_validator(mode="after")
+    def _lora_needs_universal_action(self) -> "TrainConfig":
+        if self.extractor_lora_rank is not None and not self.universal_action:
+            raise ValueError("--extractor-lora adapts u*, which --no-universal-action replaces by zeros; choose one")
+        return self
 
     def resume_relevant(self) -> dict:
         """The settings a resumed run must share with the saved one (the length and the logging
@@ -74,7 +86,7 @@ class TrainConfig(StrictModel):
     def defaults_for(cls, head_type: str, **overrides) -> "TrainConfig":
         """ACT: a 21M-parameter transformer wants a smaller step size and batch on a CPU."""
         base = {"batch_size": 64, "lr": 1e-4, "steps": 20_000} if head_type == "act" else {}
-        return cls(**{**base, **{k: v for k, v in overrides.items() if v is not None}})
+        return parse_model(cls, {**base, **{k: v for k, v in overrides.items() if v is not None}}, "train options")
 
 
 @dataclass(frozen=True)
@@ -98,21 +110,29 @@ class TrainResult:
 @dataclass(frozen=True)
 class TrainingTensors:
     vision: torch.Tensor  # cached features (N, V, n, 512), or uint8 views (N, V, 3, H, W) when the backbone trains
-    u: torch.Tensor
+    u: torch.Tensor | None  # cached u* (N, 128); None when the extractor trains (extractor LoRA)
     proprio: torch.Tensor | None
     targets: torch.Tensor  # (N, chunk, A) normalized
     past_end: torch.Tensor  # (N, chunk) bool
+    # With extractor LoRA, what u* is computed from: uint8 primary-camera images (N, 3, H, W) and instructions.
+    primary: torch.Tensor | None = None
+    instructions: list[str] | None = None
 
 
 class TrainedModel(nn.Module):
-    """What the optimizer updates: the head and, with train_vision_backbone, its own backbone copy."""
+    """What the optimizer updates: the head and, with train_vision_backbone, its own backbone copy;
+    with extractor LoRA, the adapters on a copy of the extractor."""
 
-    def __init__(self, head: nn.Module, vision_backbone: nn.Module | None):
+    def __init__(self, head: nn.Module, vision_backbone: nn.Module | None, extractor_lora: ExtractorLora | None = None):
         super().__init__()
         self.head = head
         self.vision_backbone = vision_backbone
+        self.extractor_lora = extractor_lora
 
     def forward(self, vision, u, proprio, targets, past_end):
+        """`u`: u* (B, 128), or with extractor LoRA the (images, instructions) it is computed from."""
+        if self.extractor_lora is not None:
+            u = self.extractor_lora(*u)
         if self.vision_backbone is not None:
             tokens = self.vision_backbone(vision).tokens
             vision = tokens.mean(dim=2, keepdim=True) if self.head.config.type == "mlp" else tokens
@@ -167,7 +187,8 @@ def _loss_of(model, tensors: TrainingTensors, index: torch.Tensor, config, augme
     vision = tensors.vision[index]
     if augment is not None:
         vision = augment_views(vision.cpu(), augment).to(vision.device)
-    output = model(vision, tensors.u[index], proprio, targets, past_end)
+    u = tensors.u[index] if tensors.u is not None else (tensors.primary[index], [tensors.instructions[i] for i in index.tolist()])
+    output = model(vision, u, proprio, targets, past_end)
     return head_loss(output, targets, past_end, config).total
 
 
@@ -253,6 +274,8 @@ def train_head(
     identity = extractor.identity()
     started = time.perf_counter()
     mode = feature_cache.vision_mode(workspace.head, config.train_vision_backbone)
+    # Built with extractor LoRA too: its vision features are still used (unless the backbone trains)
+    # and its key, which covers the extractor and the data, is what --resume checks.
     cached, cache_hit = build_features(extractor, identity, demos, workspace, mode, accelerator, rebuild_cache, progress)
     cache_seconds = time.perf_counter() - started
 
@@ -264,12 +287,15 @@ def train_head(
     normalizer = Normalizer(normalization)
     targets, past_end = action_chunks(demos.actions, demos.episode_index, workspace.head.chunk_length)
     device = accelerator.device
+    extractor_trains = config.extractor_lora_rank is not None
     tensors = TrainingTensors(
         vision=(load_views(demos, workspace.head.backbone_cameras) if config.train_vision_backbone else cached.vision).to(device),
-        u=(cached.u if config.universal_action else torch.zeros_like(cached.u)).to(device),
+        u=None if extractor_trains else (cached.u if config.universal_action else torch.zeros_like(cached.u)).to(device),
         proprio=torch.as_tensor(normalizer.normalize_proprio(demos.proprio), dtype=torch.float32, device=device) if demos.proprio is not None else None,
         targets=torch.as_tensor(normalizer.normalize_actions(targets), dtype=torch.float32, device=device).masked_fill(torch.as_tensor(past_end, device=device)[..., None], 0.0),
         past_end=torch.as_tensor(past_end, device=device),
+        primary=load_views(demos, [workspace.head.extractor_camera])[:, 0].to(device) if extractor_trains else None,
+        instructions=demos.instructions if extractor_trains else None,
     )
     train_episodes, validation_episodes = split_episodes(len(demos.episodes), config.validation_fraction, config.seed)
     train_frames = torch.as_tensor(_frames_of(demos, train_episodes), device=device)
@@ -278,7 +304,10 @@ def train_head(
     torch.manual_seed(config.seed)
     proprio_dim = demos.proprio.shape[1] if demos.proprio is not None else 0
     backbone = copy.deepcopy(extractor.vision_backbone).float().train() if config.train_vision_backbone else None
-    model = TrainedModel(build_head(workspace.head, interface.action_dim, proprio_dim), backbone).to(device)
+    head = build_head(workspace.head, interface.action_dim, proprio_dim)
+    # On a copy, so the caller's extractor stays as it was; the copy's base weights stay in eval mode.
+    extractor_lora = ExtractorLora(copy.deepcopy(extractor), lora_spec(extractor, config.extractor_lora_rank)) if extractor_trains else None
+    model = TrainedModel(head, backbone, extractor_lora).to(device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay)
     generator = torch.Generator().manual_seed(config.seed)
 
@@ -309,7 +338,7 @@ def train_head(
 
     model.train()
     threads = torch.get_num_threads()
-    if device.type == "cpu" and workspace.head.type == "mlp" and not config.train_vision_backbone:
+    if device.type == "cpu" and workspace.head.type == "mlp" and not (config.train_vision_backbone or extractor_trains):
         # A 75K-parameter MLP is dominated by per-op overhead: threads only contend (measured 2 ms/step
         # with one thread vs 60 ms with two on a loaded 2-core machine).
         torch.set_num_threads(1)
@@ -349,8 +378,10 @@ def train_head(
             trained.head, robot=workspace.robot.name, interface=interface.name, action_names=interface.action_names,
             normalization=normalization, extractor=identity,
         ).model_copy(update={"vision_backbone": "fine-tuned" if backbone is not None else "extractor",
-                             "universal_action": config.universal_action})
-        save_head(out, head_name, trained.head, metadata, vision_backbone=trained.vision_backbone)
+                             "universal_action": config.universal_action,
+                             "extractor_lora": extractor_lora.spec if extractor_lora is not None else None})
+        save_head(out, head_name, trained.head, metadata, vision_backbone=trained.vision_backbone,
+                  extractor_lora=trained.extractor_lora)
     accelerator.wait_for_everyone()
     result = TrainResult(
         head_folder=str(out), head_name=head_name, steps=step, train_seconds=round(train_seconds, 3),

@@ -1,0 +1,48 @@
+"""What the adaptation benchmarks share: the default extractor and workspaces scaffolded once."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def default_extractor_name(requested: str | None) -> str:
+    """The requested extractor, else the shipped uniact-mini, else its untrained stand-in."""
+    from uniact_adapt.extractors.registry import EMBEDDED_WEIGHTS
+
+    return requested or ("uniact-mini" if EMBEDDED_WEIGHTS.is_file() else "uniact-mini-random")
+
+
+def workspace_at(folder: Path, robot: str, **new_robot_options):
+    """The workspace in `folder`, written by `new-robot` on the first run and reused by reruns."""
+    from uniact_adapt.scaffold import new_robot
+    from uniact_adapt.workspace import ROBOT_FILE, load_workspace
+
+    if not (folder / ROBOT_FILE).is_file():
+        new_robot(robot, out=folder, **new_robot_options)
+    return load_workspace(folder)
+
+
+def workspace_for_task(folder: Path, robot: str, *, task: str, variant: str, episodes: int, **new_robot_options):
+    """workspace_at, with task.yaml set to run `task` / `variant` for `episodes` evaluation episodes."""
+    from uniact_adapt.config import dump_model, write_text_atomic
+    from uniact_adapt.workspace import TASK_FILE, load_workspace
+
+    scaffolded = workspace_at(folder, robot, **new_robot_options)
+    task_config = scaffolded.task.model_copy(update={"task": task, "variant": variant, "episodes": episodes})
+    write_text_atomic(folder / TASK_FILE, dump_model(task_config, "Task run by `uniact-adapt collect` and `uniact-adapt eval`."))
+    return load_workspace(folder)
+
+
+def reuse_or_run(path: Path, settings: dict, run):
+    """run()'s result, saved in `path` with the settings it was made with; reused by a rerun with the same settings."""
+    import json
+
+    from uniact_adapt.config import write_text_atomic
+
+    if path.is_file():
+        saved = json.loads(path.read_text())
+        if saved["settings"] == settings:
+            return saved["result"]
+    result = run()
+    write_text_atomic(path, json.dumps({"settings": settings, "result": result}, indent=2) + "\n")
+    return result

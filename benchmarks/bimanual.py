@@ -1,0 +1,151 @@
+"""Bimanual AIRBOT with the ACT head, end to end on both bimanual tasks; and ACT vs MLP on
+single-arm AIRBOT `stack_cube` hard.
+
+    python benchmarks/bimanual.py --json                   # writes benchmarks/results/bimanual.json
+    python benchmarks/bimanual.py --demos 2 --eval-episodes 1 --steps 5 --work /tmp/bim-quick --results /tmp/bim-quick.json  # a quick check
+
+For `transport_pen` and `cup_on_plate`: `new-robot airbot_bimanual --interface bimanual_abs_joint
+--head act` (top camera to the extractor; top and both wrist cameras to the vision backbone;
+14-d proprio; 14-d actions) → collect scripted demos with those three cameras → train the ACT
+head on the frozen extractor (per-view vision tokens cached) → evaluate with ACT's temporal
+ensembling, writing 2 videos. `act_step_ms` is those trainings' time per step (the head alone,
+on cached features); `adaptation_seconds` is feature caching + head training, as in adaptation.py.
+
+ACT vs MLP: `new-robot airbot --interface abs_joint`, once with `--head act` and once with the
+default MLP head, both trained on the same `stack_cube` hard demos (recorded with every camera
+either head reads).
+
+Everything resumes when rerun: demos continue after their last saved episode, an interrupted
+training continues from its last checkpoint (its times then count only the resumed part), and a
+finished training or evaluation is reused while its settings are unchanged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+BIMANUAL_TASKS = ("transport_pen", "cup_on_plate")
+BIMANUAL_VARIANT = "easy"
+BIMANUAL_INTERFACE = "bimanual_abs_joint"
+BIMANUAL_VIDEOS = 2
+COMPARISON_TASK, COMPARISON_VARIANT = "stack_cube", "hard"
+COMPARED_HEADS = ("act", "mlp")
+RUN_KEYS = {
+    "train": ("steps", "steps_run", "train_seconds", "cache_seconds", "validation_loss"),
+    "eval": ("success_rate", "ci95", "episodes", "execution", "latency_ms", "results_file", "videos"),
+}
+
+
+def head_cameras(head) -> list[str]:
+    """Every camera a head reads: the extractor's, then the backbone's."""
+    return list(dict.fromkeys([head.extractor_camera, *head.backbone_cameras]))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-bimanual")
+    parser.add_argument("--demos", type=int, default=100)
+    parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--steps", type=int, default=None, help="training steps of every head (default: the head's, ACT 20000, MLP 10000)")
+    parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
+    parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "bimanual.json",
+                        help="where to write the JSON (point quick checks elsewhere)")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+    from benchmark_setup import default_extractor_name, reuse_or_run, workspace_for_task
+
+    from uniact_adapt.evaluation import evaluate
+    from uniact_adapt.extractors.registry import load_extractor
+    from uniact_adapt.policy import Policy
+    from uniact_adapt.sim.collect import DEFAULT_SEED, CollectConfig, collect
+    from uniact_adapt.training.state import load_state_meta
+    from uniact_adapt.training.trainer import TRAIN_STATE_DIR, TrainConfig, train_head
+
+    extractor_name = default_extractor_name(args.extractor)
+    extractor = load_extractor(extractor_name)
+    quiet = args.json
+    commands: list[str] = []
+
+    def workspace(name: str, robot: str, interface: str, head: str, task: str, variant: str):
+        """A scaffolded workspace whose task.yaml runs this task and variant for --eval-episodes."""
+        folder = args.work / name
+        scaffolded = workspace_for_task(folder, robot, interface=interface, head=head, task=task, variant=variant,
+                                        episodes=args.eval_episodes)
+        commands.append(f"uniact-adapt new-robot {robot} --interface {interface} --head {head} --out {folder}"
+                        f"  # then task.yaml: task {task}, variant {variant}, episodes {args.eval_episodes}")
+        return scaffolded
+
+    def collect_demos(workspace, cameras: list[str], out: Path) -> None:
+        collect(workspace, out, CollectConfig(episodes=args.demos, workers=2, cameras=cameras), resume=out.exists(), progress=not quiet)
+        commands.append(f"uniact-adapt collect {workspace.root} --episodes {args.demos} --workers 2 --cameras {','.join(cameras)} --out {out}")
+
+    def adapt(workspace, demos: Path, videos: int = 0) -> dict:
+        """Train the workspace's head on the demos, then evaluate it with its default execution."""
+        heads = workspace.root / "heads"
+        head_name = f"{workspace.robot.name}_{workspace.robot.interface}"
+        config = TrainConfig.defaults_for(workspace.head.type, steps=args.steps)
+        settings = {"demos": str(demos), "episodes": args.demos, "extractor": extractor_name, "steps": config.steps}
+
+        def train() -> dict:
+            saved = load_state_meta(heads / TRAIN_STATE_DIR / head_name)
+            result = train_head(workspace, demos, heads, extractor, config, head_name=head_name, resume=heads.exists(), progress=not quiet)
+            # The steps this call ran (a resumed training starts at its checkpoint), for the time per step.
+            return {**result.to_json(), "steps_run": result.steps - (saved["step"] if saved else 0)}
+
+        def run_eval() -> dict:
+            policy = Policy.load(workspace, heads, head_name=head_name)
+            report = evaluate(policy, episodes=args.eval_episodes, videos=videos, out=heads, progress=not quiet)
+            return {**report.summary(), "execution": policy.execution}
+
+        trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
+        evaluated = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes, "videos": videos}, run_eval)
+        commands.append(f"uniact-adapt train {workspace.root} --dataset {demos} --extractor {extractor_name} --steps {config.steps}")
+        commands.append(f"uniact-adapt eval {workspace.root} --head {heads} --episodes {args.eval_episodes} "
+                        f"--execution {evaluated['execution']}" + (f" --video {videos}" if videos else ""))
+        return {**{k: trained[k] for k in RUN_KEYS["train"]}, **{k: evaluated[k] for k in RUN_KEYS["eval"]}}
+
+    runs = {}
+    for task in BIMANUAL_TASKS:
+        bimanual = workspace(f"airbot_bimanual_{task}", "airbot_bimanual", BIMANUAL_INTERFACE, "act", task, BIMANUAL_VARIANT)
+        demos = args.work / f"demos_{task}"
+        collect_demos(bimanual, head_cameras(bimanual.head), demos)
+        runs[task] = adapt(bimanual, demos, videos=BIMANUAL_VIDEOS)
+
+    comparison = f"{COMPARISON_TASK}_{COMPARISON_VARIANT}"
+    compared = {head: workspace(f"airbot_{head}_{comparison}", "airbot", "abs_joint", head, COMPARISON_TASK, COMPARISON_VARIANT)
+                for head in COMPARED_HEADS}
+    demos = args.work / f"demos_{comparison}"
+    collect_demos(compared["act"], list(dict.fromkeys(c for w in compared.values() for c in head_cameras(w.head))), demos)
+    for head, head_workspace in compared.items():
+        runs[f"{head}/{comparison}"] = adapt(head_workspace, demos)
+
+    bimanual_runs = [runs[task] for task in BIMANUAL_TASKS]
+    steps_run = sum(run["steps_run"] for run in bimanual_runs)
+    result = {
+        "tasks": {task: runs[task]["success_rate"] for task in BIMANUAL_TASKS},
+        "act_step_ms": round(1000 * sum(run["train_seconds"] for run in bimanual_runs) / steps_run, 2) if steps_run else None,
+        "adaptation_seconds": {task: round(runs[task]["cache_seconds"] + runs[task]["train_seconds"], 1) for task in BIMANUAL_TASKS},
+        f"act_vs_mlp_{comparison}": {head: runs[f"{head}/{comparison}"]["success_rate"] for head in COMPARED_HEADS},
+        "extractor": extractor_name,
+        "demos": args.demos,
+        "eval_episodes": args.eval_episodes,
+        "runs": runs,
+        "commands": commands,
+        "seeds": {"demos": f"{DEFAULT_SEED}..", "eval": f"{compared['act'].task.seed}.."},
+    }
+    args.results.parent.mkdir(parents=True, exist_ok=True)
+    args.results.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result) if args.json else json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()

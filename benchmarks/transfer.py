@@ -1,0 +1,168 @@
+"""Does pretraining transfer? The embedded uniact-mini on AIRBOT, a robot it never saw.
+
+    python benchmarks/transfer.py --json                  # writes benchmarks/results/transfer.json
+    python benchmarks/transfer.py --demos 100 20 --eval-episodes 50 --steps 10000   # the defaults
+    python benchmarks/transfer.py --demos 4 --eval-episodes 1 --steps 20 --language-episodes 1 \\
+        --work /tmp/transfer-quick --results /tmp/transfer-quick.json             # a quick check
+
+AIRBOT `stack_cube` easy, `abs_joint`, an MLP head trained for the same step budget in three
+settings, at each demo count (the first N episodes of one seeded collection):
+
+- `pretrained`: frozen uniact-mini, u* and its frozen vision backbone (the toolkit's default);
+- `backbone_only`: the same frozen vision backbone, u* replaced by zeros (`--no-universal-action`):
+  what the universal action adds;
+- `scratch`: the same backbone architecture randomly initialized and trained with the head on
+  augmented images (`--extractor uniact-mini-random --train-vision-backbone --no-universal-action`):
+  no pretraining at all.
+
+Language: a two-cube task where only the instruction names the cube (`lift` easy, on a
+pretraining domain), run with the pretrained model and its own pretraining head; an episode
+counts as following the instruction when the named cube is lifted and the other stays down.
+
+Codebook usage is the model card's (held-out pretraining frames), plus the codes the AIRBOT demos
+use. Everything resumes when rerun: finished heads and evaluations are reused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+TASK, VARIANT, INTERFACE = "stack_cube", "easy", "abs_joint"
+SETTINGS = {
+    "pretrained": {"extractor": "uniact-mini", "train": {}, "flags": ""},
+    "backbone_only": {"extractor": "uniact-mini", "train": {"universal_action": False}, "flags": " --no-universal-action"},
+    "scratch": {"extractor": "uniact-mini-random", "train": {"universal_action": False, "train_vision_backbone": True},
+                "flags": " --train-vision-backbone --no-universal-action"},
+}
+LANGUAGE_TASK = "lift"
+EVAL_SEED = 100000
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-transfer")
+    parser.add_argument("--demos", type=int, nargs="+", default=[100, 20])
+    parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS))
+    parser.add_argument("--language-domain", default="panda_abs_joint", help="pretraining domain whose head runs the language test")
+    parser.add_argument("--language-episodes", type=int, default=50)
+    parser.add_argument("--pretrain-run", type=Path, default=ROOT / "runs" / "pretrain" / "uniact-mini",
+                        help="the finished pretraining run that was shipped (its heads run the language test)")
+    parser.add_argument("--workers", type=int, default=2, help="collection processes")
+    parser.add_argument("--collect-only", action="store_true", help="only collect the demos (they need no extractor)")
+    parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "transfer.json")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+    from benchmark_setup import reuse_or_run, workspace_for_task
+
+    from uniact_adapt.errors import UniactError
+    from uniact_adapt.evaluation import evaluate
+    from uniact_adapt.extractors.registry import EMBEDDED_WEIGHTS, load_extractor
+    from uniact_adapt.pretraining.card import codebook_usage
+    from uniact_adapt.policy import Policy
+    from uniact_adapt.sim.collect import CollectConfig, collect
+    from uniact_adapt.training import feature_cache
+    from uniact_adapt.training.demos import open_demos
+    from uniact_adapt.training.trainer import TrainConfig, train_head
+
+    quiet = args.json
+
+    def workspace(name: str, robot: str, interface: str, task: str):
+        return workspace_for_task(args.work / name, robot, interface=interface, task=task, variant=VARIANT, episodes=args.eval_episodes)
+
+    airbot = workspace("airbot", "airbot", INTERFACE, TASK)
+    commands, success, runs = [], {}, {}
+    for count in args.demos:  # demos first: they need no extractor
+        demos = args.work / f"demos_{count}"
+        collect(airbot, demos, CollectConfig(episodes=count, variant=VARIANT, workers=args.workers, cameras=["primary"]),
+                resume=demos.exists(), progress=not quiet)
+        commands.append(f"uniact-adapt collect {airbot.root} --episodes {count} --variant {VARIANT} --cameras primary --out {demos}  # seeds 0..{count - 1}")
+    if args.collect_only:
+        return
+    if not EMBEDDED_WEIGHTS.is_file():
+        raise SystemExit("no embedded uniact-mini: run `uniact-adapt pretrain --config configs/pretrain/uniact-mini.yaml --ship` first")
+    extractors = {name: load_extractor(name) for name in {SETTINGS[s]["extractor"] for s in args.settings}}
+    for count in args.demos:
+        demos = args.work / f"demos_{count}"
+        for setting in args.settings:
+            spec = SETTINGS[setting]
+            key = f"{setting}/{count}"
+            heads = args.work / "heads" / f"{setting}_{count}"
+            config = TrainConfig(steps=args.steps, **spec["train"])
+            settings = {"demos": count, "extractor": spec["extractor"], "train": config.model_dump(mode="json")}
+
+            def train() -> dict:
+                return train_head(airbot, demos, heads, extractors[spec["extractor"]], config, resume=heads.exists(), progress=not quiet).to_json()
+
+            def run_eval() -> dict:
+                return evaluate(Policy.load(airbot, heads), episodes=args.eval_episodes, variant=VARIANT, seed=EVAL_SEED, out=heads,
+                                progress=not quiet).summary()
+
+            trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
+            commands.append(f"uniact-adapt train {airbot.root} --dataset {demos} --extractor {spec['extractor']} --steps {args.steps} --seed 0 --out {heads}{spec['flags']}")
+            report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
+            commands.append(f"uniact-adapt eval {airbot.root} --head {heads} --episodes {args.eval_episodes} --variant {VARIANT} --seed {EVAL_SEED}")
+            success[key] = report["success_rate"]
+            runs[key] = {"success_rate": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
+                         "train_seconds": trained["train_seconds"], "cache_seconds": trained["cache_seconds"],
+                         "validation_loss": trained["validation_loss"], "results_file": report["results_file"]}
+
+    # Codes the pretrained extractor picks on the AIRBOT demos (never seen in pretraining).
+    mini = extractors.get("uniact-mini") or load_extractor("uniact-mini")
+    demos = open_demos(args.work / f"demos_{max(args.demos)}", airbot, airbot.interface())
+    key, description = feature_cache.cache_key(mini.identity().weights_sha256, demos, airbot.head,
+                                               feature_cache.vision_mode(airbot.head, False))
+    cached = feature_cache.load_cached(key, description, feature_cache.cache_dir())
+    airbot_codes = codebook_usage(cached.codes.numpy()).to_json() if cached is not None else None
+    card = json.loads(EMBEDDED_WEIGHTS.with_suffix(".json").read_text())["card"]
+
+    language = None
+    if args.language_episodes:
+        domain = next((d for d in card["data_mix"]["domains"] if d["name"] == args.language_domain), None)
+        if domain is None:
+            raise UniactError(f"uniact-mini was not pretrained on domain {args.language_domain!r}")
+        heads = args.pretrain_run / "heads"
+        if not (heads / f"{args.language_domain}.json").is_file():
+            raise UniactError(f"{heads}: no pretraining head {args.language_domain!r}; pass --pretrain-run of the shipped run")
+        target = workspace(f"language_{args.language_domain}", domain["arm"], domain["interface"], LANGUAGE_TASK)
+        out = args.work / "language"
+
+        def run_language() -> dict:
+            policy = Policy.load(target, heads, head_name=args.language_domain)
+            return evaluate(policy, episodes=args.language_episodes, variant=VARIANT, seed=EVAL_SEED, videos=2, out=out, progress=not quiet).summary()
+
+        report = reuse_or_run(out / "benchmark-eval.json", {"domain": args.language_domain, "extractor": mini.identity().weights_sha256,
+                                                             "episodes": args.language_episodes}, run_language)
+        language = {"task": f"{LANGUAGE_TASK}/{VARIANT} (two cubes; only the instruction names the one to lift)",
+                    "domain": args.language_domain, "follows_instruction": report["success_rate"], "ci95": report["ci95"],
+                    "episodes": report["episodes"], "chance": 0.5, "results_file": report["results_file"], "videos": report["videos"]}
+        commands.append(f"uniact-adapt eval {target.root} --head {heads} --head-name {args.language_domain} --episodes {args.language_episodes} --variant {VARIANT} --seed {EVAL_SEED} --video 2")
+
+    result = {
+        "success": success,
+        "runs": runs,
+        "codes_used": card["codebook"]["codes_used"],
+        "perplexity": card["codebook"]["perplexity"],
+        "codebook_airbot_demos": airbot_codes,
+        "language": language,
+        "extractor_sha256": mini.identity().weights_sha256,
+        "task": f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head", "steps": args.steps, "eval_episodes": args.eval_episodes,
+        "seeds": {"demos": "0..N-1", "eval": f"{EVAL_SEED}..", "training": 0},
+        "commands": commands,
+    }
+    args.results.parent.mkdir(parents=True, exist_ok=True)
+    args.results.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result) if args.json else json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
