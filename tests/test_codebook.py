@@ -173,14 +173,16 @@ def test_backbone_refuses_images_of_another_dtype_or_layout(extractor):
         extractor.encode_views(torch.zeros(1, 3, 224, 224))
 
 
-def test_codebook_usage_penalty_is_zero_when_spread_and_log_n_when_collapsed():
-    from uniact_adapt.extractors.codebook import codebook_usage_penalty
+def test_codebook_usage_penalty_is_zero_when_sure_and_spread_and_highest_when_collapsed():
+    from uniact_adapt.extractors.codebook import FRAME_ENTROPY_WEIGHT, codebook_usage_penalty
 
     spread = torch.eye(256) * 50.0  # frame i is sure of code i: the batch uses every code once
     assert codebook_usage_penalty(spread).item() == pytest.approx(0.0, abs=1e-4)
     collapsed = torch.zeros(8, 256)
     collapsed[:, 3] = 50.0
     assert codebook_usage_penalty(collapsed).item() == pytest.approx(math.log(256), rel=1e-4)
+    flat = codebook_usage_penalty(torch.zeros(8, 256)).item()
+    assert flat == pytest.approx(FRAME_ENTROPY_WEIGHT * math.log(256), rel=1e-4)
     logits = torch.randn(16, 256, requires_grad=True)
     codebook_usage_penalty(logits).backward()
     assert logits.grad.abs().sum() > 0  # it trains the logits

@@ -49,10 +49,10 @@ domains:
     interface: rel_eef
     datasets: [../../runs/pretrain-data/z1_rel_eef/lift, ../../runs/pretrain-data/z1_rel_eef/pick_place, ../../runs/pretrain-data/z1_rel_eef/push, ../../runs/pretrain-data/z1_rel_eef/stack_colors]
 # The architecture is MiniConfig's default (extractors/mini.py): 96x96 input, 2.0M parameters.
-# 14000 steps x 64 = 4.5 epochs of 200K frames, about 1.1 h on an idle 2-core machine
-# (benchmarks/results/pretrain_speed.json: ~290 ms per step).
+# 11000 steps x 64 = 3.4 epochs of 207K frames, about 45 min on an idle 2-core machine
+# (benchmarks/results/pretrain_speed.json: ~240 ms per step).
 model: {}
-steps: 14000
+steps: 11000
 batch_size: 64
 lr: 0.0005
 temperature_start: 2.0

@@ -90,8 +90,8 @@ class PretrainConfig(StrictModel):
     # Gumbel-softmax temperature, linear from start to end over the run (official: 2.0 → 0.5).
     temperature_start: pydantic.PositiveFloat = 2.0
     temperature_end: pydantic.PositiveFloat = 0.5
-    # Weight of the codebook diversity term (extractors/codebook.py: codebook_usage_penalty) added
-    # to the action loss; not in the paper. Without it the first few hundred steps put nearly every
+    # Weight of the codebook usage term (extractors/codebook.py: codebook_usage_penalty) added to
+    # the action loss; not in the paper. Without it the first few hundred steps put nearly every
     # frame on 3-9 codes (measured on this recipe), and hard codes then carry little information.
     codebook_usage_weight: pydantic.NonNegativeFloat = 0.02
     # Huber threshold on normalized actions (official: 0.1).
