@@ -64,6 +64,7 @@ def main() -> None:
 
     from benchmark_setup import reuse_or_run, workspace_for_task
 
+    from uniact_adapt.config import write_text_atomic
     from uniact_adapt.errors import UniactError
     from uniact_adapt.evaluation import evaluate
     from uniact_adapt.extractors.registry import EMBEDDED_WEIGHTS, load_extractor
@@ -91,42 +92,34 @@ def main() -> None:
     if not EMBEDDED_WEIGHTS.is_file():
         raise SystemExit("no embedded uniact-mini: run `uniact-adapt pretrain --config configs/pretrain/uniact-mini.yaml --ship` first")
     extractors = {name: load_extractor(name) for name in {SETTINGS[s]["extractor"] for s in args.settings}}
-    for count in args.demos:
-        demos = args.work / f"demos_{count}"
-        for setting in args.settings:
-            spec = SETTINGS[setting]
-            key = f"{setting}/{count}"
-            heads = args.work / "heads" / f"{setting}_{count}"
-            config = TrainConfig(steps=args.steps, **spec["train"])
-            settings = {"demos": count, "extractor": spec["extractor"], "train": config.model_dump(mode="json")}
-
-            def train() -> dict:
-                return train_head(airbot, demos, heads, extractors[spec["extractor"]], config, resume=heads.exists(), progress=not quiet).to_json()
-
-            def run_eval() -> dict:
-                return evaluate(Policy.load(airbot, heads), episodes=args.eval_episodes, variant=VARIANT, seed=EVAL_SEED, out=heads,
-                                progress=not quiet).summary()
-
-            trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
-            commands.append(f"uniact-adapt train {airbot.root} --dataset {demos} --extractor {spec['extractor']} --steps {args.steps} --seed 0 --out {heads}{spec['flags']}")
-            report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
-            commands.append(f"uniact-adapt eval {airbot.root} --head {heads} --episodes {args.eval_episodes} --variant {VARIANT} --seed {EVAL_SEED}")
-            success[key] = report["success_rate"]
-            runs[key] = {"success_rate": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
-                         "train_seconds": trained["train_seconds"], "cache_seconds": trained["cache_seconds"],
-                         "validation_loss": trained["validation_loss"], "results_file": report["results_file"]}
-
-    # Codes the pretrained extractor picks on the AIRBOT demos (never seen in pretraining).
     mini = extractors.get("uniact-mini") or load_extractor("uniact-mini")
-    demos = open_demos(args.work / f"demos_{max(args.demos)}", airbot, airbot.interface())
-    key, description = feature_cache.cache_key(mini.identity().weights_sha256, demos, airbot.head,
-                                               feature_cache.vision_mode(airbot.head, False))
-    cached = feature_cache.load_cached(key, description, feature_cache.cache_dir())
-    airbot_codes = codebook_usage(cached.codes.numpy()).to_json() if cached is not None else None
     card = json.loads(EMBEDDED_WEIGHTS.with_suffix(".json").read_text())["card"]
-
     language = None
-    if args.language_episodes:
+
+    def adapt(setting: str, count: int) -> None:
+        spec, demos = SETTINGS[setting], args.work / f"demos_{count}"
+        heads = args.work / "heads" / f"{setting}_{count}"
+        config = TrainConfig(steps=args.steps, **spec["train"])
+        settings = {"demos": count, "extractor": spec["extractor"], "train": config.model_dump(mode="json")}
+
+        def train() -> dict:
+            return train_head(airbot, demos, heads, extractors[spec["extractor"]], config, resume=heads.exists(), progress=not quiet).to_json()
+
+        def run_eval() -> dict:
+            return evaluate(Policy.load(airbot, heads), episodes=args.eval_episodes, variant=VARIANT, seed=EVAL_SEED, out=heads,
+                            progress=not quiet).summary()
+
+        trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
+        report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
+        commands.append(f"uniact-adapt train {airbot.root} --dataset {demos} --extractor {spec['extractor']} --steps {args.steps} --seed 0 --out {heads}{spec['flags']}")
+        commands.append(f"uniact-adapt eval {airbot.root} --head {heads} --episodes {args.eval_episodes} --variant {VARIANT} --seed {EVAL_SEED}")
+        success[f"{setting}/{count}"] = report["success_rate"]
+        runs[f"{setting}/{count}"] = {"success_rate": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
+                                      "train_seconds": trained["train_seconds"], "cache_seconds": trained["cache_seconds"],
+                                      "validation_loss": trained["validation_loss"], "results_file": report["results_file"]}
+
+    def language_test() -> dict:
+        """The pretraining head of one domain on a task where only the instruction names the cube."""
         domain = next((d for d in card["data_mix"]["domains"] if d["name"] == args.language_domain), None)
         if domain is None:
             raise UniactError(f"uniact-mini was not pretrained on domain {args.language_domain!r}")
@@ -142,26 +135,50 @@ def main() -> None:
 
         report = reuse_or_run(out / "benchmark-eval.json", {"domain": args.language_domain, "extractor": mini.identity().weights_sha256,
                                                              "episodes": args.language_episodes}, run_language)
-        language = {"task": f"{LANGUAGE_TASK}/{VARIANT} (two cubes; only the instruction names the one to lift)",
-                    "domain": args.language_domain, "follows_instruction": report["success_rate"], "ci95": report["ci95"],
-                    "episodes": report["episodes"], "chance": 0.5, "results_file": report["results_file"], "videos": report["videos"]}
         commands.append(f"uniact-adapt eval {target.root} --head {heads} --head-name {args.language_domain} --episodes {args.language_episodes} --variant {VARIANT} --seed {EVAL_SEED} --video 2")
+        return {"task": f"{LANGUAGE_TASK}/{VARIANT} (two cubes; only the instruction names the one to lift)",
+                "domain": args.language_domain, "follows_instruction": report["success_rate"], "ci95": report["ci95"],
+                "episodes": report["episodes"], "chance": 0.5, "results_file": report["results_file"], "videos": report["videos"]}
 
-    result = {
-        "success": success,
-        "runs": runs,
-        "codes_used": card["codebook"]["codes_used"],
-        "perplexity": card["codebook"]["perplexity"],
-        "codebook_airbot_demos": airbot_codes,
-        "language": language,
-        "extractor_sha256": mini.identity().weights_sha256,
-        "task": f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head", "steps": args.steps, "eval_episodes": args.eval_episodes,
-        "seeds": {"demos": "0..N-1", "eval": f"{EVAL_SEED}..", "training": 0},
-        "commands": commands,
-    }
-    args.results.parent.mkdir(parents=True, exist_ok=True)
-    args.results.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result) if args.json else json.dumps(result, indent=2))
+    def airbot_codes() -> dict | None:
+        """Codes the pretrained extractor picks on the AIRBOT demos (a robot it never saw), from the feature cache."""
+        demos = open_demos(args.work / f"demos_{max(args.demos)}", airbot, airbot.interface())
+        key, description = feature_cache.cache_key(mini.identity().weights_sha256, demos, airbot.head,
+                                                   feature_cache.vision_mode(airbot.head, False))
+        cached = feature_cache.load_cached(key, description, feature_cache.cache_dir())
+        return codebook_usage(cached.codes.numpy()).to_json() if cached is not None else None
+
+    def write_results() -> None:
+        """After every run, so that a long benchmark reports what it has so far."""
+        result = {
+            "success": success,
+            "runs": runs,
+            "codes_used": card["codebook"]["codes_used"],
+            "perplexity": card["codebook"]["perplexity"],
+            "codebook_airbot_demos": airbot_codes(),
+            "language": language,
+            "extractor_sha256": mini.identity().weights_sha256,
+            "task": f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head", "steps": args.steps, "eval_episodes": args.eval_episodes,
+            "seeds": {"demos": "0..N-1", "eval": f"{EVAL_SEED}..", "training": 0},
+            "commands": commands,
+        }
+        write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
+        if not quiet:
+            print(f"{args.results}: {json.dumps(success)}")
+
+    # Cheapest first: frozen-extractor heads train in seconds; the scratch backbone trains for the whole budget.
+    for setting in args.settings:
+        if setting == "scratch" and args.language_episodes and language is None:
+            language = language_test()
+            write_results()
+        for count in args.demos:
+            adapt(setting, count)
+            write_results()
+    if args.language_episodes and language is None:
+        language = language_test()
+    write_results()
+    if quiet:
+        print(args.results.read_text())
 
 
 if __name__ == "__main__":

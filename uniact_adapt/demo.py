@@ -4,8 +4,9 @@
     extractor (cached features) → eval 50 closed-loop episodes (easy) → success rate + video
 
 Every step is resumable: rerunning continues the collection and the training where they stopped.
-Until the pretrained uniact-mini ships inside the package, the job runs on its untrained
-stand-in (`uniact-mini-random`) and says so in its output.
+Heads are kept per extractor (`heads/<extractor>`), so a rerun with another extractor trains anew.
+Without the embedded weights (a checkout that lacks them) the job runs on the untrained stand-in
+`uniact-mini-random` and says so in its output.
 """
 
 from __future__ import annotations
@@ -31,13 +32,13 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--steps", type=int, default=10_000, help="head training steps")
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--extractor", default=None, help="default: uniact-mini, or its stand-in while no weights ship")
+    parser.add_argument("--extractor", default=None, help="default: uniact-mini (embedded), or its untrained stand-in when the weights are missing")
     args = parser.parse_args()
 
     started = time.monotonic()
     extractor_name = args.extractor or ("uniact-mini" if EMBEDDED_WEIGHTS.is_file() else "uniact-mini-random")
     if extractor_name == "uniact-mini-random":
-        print("note: the pretrained uniact-mini is not shipped in this version; using its untrained stand-in uniact-mini-random")
+        print("note: the embedded uniact-mini weights are missing; using the untrained stand-in uniact-mini-random")
     folder = args.out / "airbot"
     if not (folder / ROBOT_FILE).is_file():
         new_robot("airbot", interface="abs_joint", out=folder)
@@ -49,7 +50,7 @@ def main() -> None:
                      resume=demos.exists())
     print(f"[2/4] {report.episodes} demos in {demos} (expert success {report.success_rate:.0%}, {report.seconds:.0f} s)")
 
-    heads = folder / "heads"
+    heads = folder / "heads" / extractor_name
     extractor = load_extractor(extractor_name)
     trained = train_head(workspace, demos, heads, extractor, TrainConfig(steps=args.steps), resume=heads.exists())
     print(f"[3/4] head {trained.head_name} trained in {trained.train_seconds:.0f} s "

@@ -19,15 +19,25 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+import pydantic
 import torch
 
+from uniact_adapt.config import StrictModel
 from uniact_adapt.errors import UniactError
-from uniact_adapt.heads.checkpoint import Normalization
 
 NormalizationMode = Literal["mean_std", "min_max", "quantile"]
 MODES: tuple[str, ...] = ("mean_std", "min_max", "quantile")
 SCALE_FLOOR = 1e-3  # rad or m: below this a dimension is treated as constant
 _GRIPPER_OFFSET, _GRIPPER_SCALE = 0.5, 0.5
+
+
+class Normalization(StrictModel):
+    """How actions (and proprio) were normalized for training, as a head checkpoint stores it; the
+    head predicts normalized actions."""
+
+    mode: str = pydantic.Field(min_length=1)  # e.g. "mean_std"; its meaning belongs to this module
+    action: dict[str, list[float]]  # statistic name → one value per action dimension
+    proprio: dict[str, list[float]] = {}  # statistic name → one value per proprio dimension
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file
 
 from uniact_adapt.config import StrictModel, parse_model, write_safetensors_atomic, write_text_atomic
+from uniact_adapt.data.normalization import Normalization
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.base import ExtractorIdentity
 from uniact_adapt.extractors.weights import first_line, load_strict
@@ -37,14 +38,6 @@ def build_head(config: HeadConfig, action_dim: int, proprio_dim: int = 0) -> Hea
     """A freshly initialized head of the config's type for a robot with these action and proprio sizes."""
     head_class = {"mlp": MLPHead, "act": ACTHead}[config.type]
     return head_class(config, action_dim, proprio_dim)
-
-
-class Normalization(StrictModel):
-    """How actions (and proprio) were normalized for training; the head predicts normalized actions."""
-
-    mode: str = pydantic.Field(min_length=1)  # e.g. "mean_std"; its meaning belongs to the normalization code
-    action: dict[str, list[float]]  # statistic name → one value per action dimension
-    proprio: dict[str, list[float]] = {}  # statistic name → one value per proprio dimension
 
 
 class HeadInputs(StrictModel):

@@ -30,13 +30,13 @@ import torch
 from torch import nn
 
 from uniact_adapt.config import write_safetensors_atomic
-from uniact_adapt.data.normalization import Normalizer, fit_normalization
+from uniact_adapt.data.normalization import Normalization, Normalizer, fit_normalization
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.base import Extractor
 from uniact_adapt.extractors.codebook import NUM_CODES, CodeMode, TemperatureSchedule, UniversalAction, codebook_usage_penalty
 from uniact_adapt.extractors.mini import MiniExtractor
 from uniact_adapt.heads.base import HeadOutput
-from uniact_adapt.heads.checkpoint import HeadMetadata, Normalization, build_head, save_head
+from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
 from uniact_adapt.heads.config import HeadConfig
 from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.interfaces.robot_interface import GRIPPER
