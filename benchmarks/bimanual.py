@@ -5,11 +5,12 @@ single-arm AIRBOT `stack_cube` hard.
     python benchmarks/bimanual.py --demos 2 --eval-episodes 1 --steps 5 --work /tmp/bim-quick --results /tmp/bim-quick.json  # a quick check
 
 For `transport_pen` and `cup_on_plate`: `new-robot airbot_bimanual --interface bimanual_abs_joint
---head act` (top camera to the extractor; top and both wrist cameras to the vision backbone;
-14-d proprio; 14-d actions) → collect scripted demos with those three cameras → train the ACT
-head on the frozen extractor (per-view vision tokens cached) → evaluate with ACT's temporal
-ensembling, writing 2 videos. `act_step_ms` is those trainings' time per step (the head alone,
-on cached features); `adaptation_seconds` is feature caching + head training, as in adaptation.py.
+--head act --act-size cpu` (top camera to the extractor; top and both wrist cameras to the vision
+backbone; 14-d proprio; 14-d actions; the ACT size that trains on a CPU, recorded as `act_config`)
+→ collect scripted demos with those three cameras → train the ACT head on the frozen extractor
+(per-view vision tokens cached) → evaluate with ACT's temporal ensembling, writing 2 videos.
+`act_step_ms` is those trainings' time per step (the head alone, on cached features);
+`adaptation_seconds` is feature caching + head training, as in adaptation.py.
 
 ACT vs MLP: `new-robot airbot --interface abs_joint`, once with `--head act` and once with the
 default MLP head, both trained on the same `stack_cube` hard demos (recorded with every camera
@@ -53,7 +54,8 @@ def main() -> None:
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-bimanual")
     parser.add_argument("--demos", type=int, default=100)
     parser.add_argument("--eval-episodes", type=int, default=50)
-    parser.add_argument("--steps", type=int, default=None, help="training steps of every head (default: the head's, ACT 20000, MLP 10000)")
+    parser.add_argument("--steps", type=int, default=None, help="training steps of every head (default: the head's, ACT 5000, MLP 10000)")
+    parser.add_argument("--act-size", choices=("cpu", "paper"), default="cpu", help="new-robot --act-size of the ACT workspaces")
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "bimanual.json",
                         help="where to write the JSON (point quick checks elsewhere)")
@@ -63,9 +65,11 @@ def main() -> None:
 
     from benchmark_setup import default_extractor_name, reuse_or_run, workspace_for_task
 
+    from uniact_adapt.errors import UniactError
     from uniact_adapt.evaluation import evaluate
     from uniact_adapt.extractors.registry import load_extractor
     from uniact_adapt.policy import Policy
+    from uniact_adapt.scaffold import ACT_SIZES
     from uniact_adapt.sim.collect import DEFAULT_SEED, CollectConfig, collect
     from uniact_adapt.training.state import load_state_meta
     from uniact_adapt.training.trainer import TRAIN_STATE_DIR, TrainConfig, train_head
@@ -78,10 +82,14 @@ def main() -> None:
     def workspace(name: str, robot: str, interface: str, head: str, task: str, variant: str):
         """A scaffolded workspace whose task.yaml runs this task and variant for --eval-episodes."""
         folder = args.work / name
-        scaffolded = workspace_for_task(folder, robot, interface=interface, head=head, task=task, variant=variant,
-                                        episodes=args.eval_episodes)
-        commands.append(f"uniact-adapt new-robot {robot} --interface {interface} --head {head} --out {folder}"
-                        f"  # then task.yaml: task {task}, variant {variant}, episodes {args.eval_episodes}")
+        scaffolded = workspace_for_task(folder, robot, interface=interface, head=head, act_size=args.act_size, task=task,
+                                        variant=variant, episodes=args.eval_episodes)
+        # A workspace from an earlier run is reused as it is: it must hold the ACT size asked for.
+        if head == "act" and scaffolded.head.act != ACT_SIZES[args.act_size]:
+            raise UniactError(f"{folder}/head.yaml holds another act: size than --act-size {args.act_size}; remove {folder} or choose another --work")
+        commands.append(f"uniact-adapt new-robot {robot} --interface {interface} --head {head}"
+                        + (f" --act-size {args.act_size}" if head == "act" else "")
+                        + f" --out {folder}  # then task.yaml: task {task}, variant {variant}, episodes {args.eval_episodes}")
         return scaffolded
 
     def collect_demos(workspace, cameras: list[str], out: Path) -> None:
@@ -135,6 +143,8 @@ def main() -> None:
         "act_step_ms": round(1000 * sum(run["train_seconds"] for run in bimanual_runs) / steps_run, 2) if steps_run else None,
         "adaptation_seconds": {task: round(runs[task]["cache_seconds"] + runs[task]["train_seconds"], 1) for task in BIMANUAL_TASKS},
         f"act_vs_mlp_{comparison}": {head: runs[f"{head}/{comparison}"]["success_rate"] for head in COMPARED_HEADS},
+        "act_config": {"act_size": args.act_size, **ACT_SIZES[args.act_size].model_dump(mode="json"),
+                       **TrainConfig.defaults_for("act", steps=args.steps).model_dump(mode="json", include={"steps", "batch_size", "lr"})},
         "extractor": extractor_name,
         "demos": args.demos,
         "eval_episodes": args.eval_episodes,

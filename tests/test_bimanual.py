@@ -113,3 +113,33 @@ def test_tiny_act_head_trains_on_three_views_and_acts_with_temporal_ensembling(t
     without_wrist = {camera: image for camera, image in images.items() if camera != "right_wrist"}
     with pytest.raises(UniactError, match="no image from camera"):
         policy.act({**observation, "images": without_wrist})
+
+
+CPU_ACT = {"d_model": 256, "n_heads": 8, "encoder_layers": 2, "decoder_layers": 1, "feedforward": 1024}
+PAPER_ACT = {"d_model": 512, "n_heads": 8, "encoder_layers": 4, "decoder_layers": 2, "feedforward": 2048}
+
+
+@pytest.mark.parametrize(("act_size", "sizes", "note"), [(None, CPU_ACT, "act: a CPU size"), ("paper", PAPER_ACT, "act: UniAct's decoder size")],
+                         ids=["default_cpu", "paper"])
+def test_new_robot_writes_an_explicit_act_block_of_the_chosen_size(tmp_path, monkeypatch, capsys, act_size, sizes, note):
+    import yaml
+
+    folder = tmp_path / "bi"
+    size_option = ["--act-size", act_size] if act_size else []
+    status, stderr = run_cli(monkeypatch, capsys, "new-robot", "airbot_bimanual", "--interface", "bimanual_abs_joint", "--head", "act",
+                             *size_option, "--out", str(folder))
+    assert status == 0, stderr
+    text = (folder / HEAD_FILE).read_text()
+    assert f"# {note}" in text  # the header says which size is written and how to get the other
+    assert {key: yaml.safe_load(text)["act"][key] for key in sizes} == sizes  # written out, not left to defaults
+    head = load_workspace(folder).head
+    assert head.act.model_dump(include=set(sizes)) == sizes
+
+
+def test_new_robot_refuses_an_unknown_act_size(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    status, stderr = run_cli(monkeypatch, capsys, "new-robot", "airbot_bimanual", "--interface", "bimanual_abs_joint", "--head", "act",
+                             "--act-size", "huge")
+    assert status == 1
+    assert stderr.startswith("error: ") and stderr.count("\n") == 1 and "unknown ACT size 'huge'; valid: paper, cpu" in stderr
+    assert list(tmp_path.iterdir()) == []

@@ -17,7 +17,7 @@ import numpy as np
 from uniact_adapt.config import dump_model, parse_model, umask, write_text_atomic
 from uniact_adapt.data.features import FeatureMapping
 from uniact_adapt.errors import ConfigError, UniactError
-from uniact_adapt.heads.config import HeadConfig
+from uniact_adapt.heads.config import ACTHeadConfig, HeadConfig
 from uniact_adapt.interfaces import interface_names
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import CameraSpec, Intrinsics, RobotSpec
@@ -28,6 +28,17 @@ from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, TASK_FI
 
 DEFAULT_TASK = "stack_cube"
 DEFAULT_SPEED = math.pi  # rad/s, for URDF joints that declare no velocity limit
+# The sizes `--act-size` writes into head.yaml's `act:` block: UniAct's decoder (ACTHeadConfig's
+# defaults, about 21M parameters) for a GPU, and a CPU size that trains within about 25 minutes
+# on 2 CPU cores (benchmarks/act_speed.py measures both).
+ACT_SIZES = {
+    "paper": ACTHeadConfig(),
+    "cpu": ACTHeadConfig(d_model=256, n_heads=8, encoder_layers=2, decoder_layers=1, feedforward=1024),
+}
+ACT_SIZE_NOTES = {
+    "paper": "act: UniAct's decoder size (about 21M parameters), for a GPU; `new-robot --act-size cpu` writes one for a CPU.",
+    "cpu": "act: a CPU size (about 2.8M parameters, trains on 2 cores); `new-robot --act-size paper` writes UniAct's, for a GPU.",
+}
 
 
 @dataclass(frozen=True)
@@ -135,6 +146,7 @@ def new_robot(
     template: str | None = None,
     urdf: UrdfArm | None = None,
     head: str = "mlp",
+    act_size: str = "cpu",
     out: Path | None = None,
     force: bool = False,
 ) -> Path:
@@ -143,6 +155,8 @@ def new_robot(
         raise ConfigError("--interface", "", f"unknown interface {interface!r}; valid: {', '.join(interface_names())}")
     if head not in ("mlp", "act"):
         raise ConfigError("--head", "", f"unknown head {head!r}; valid: mlp, act")
+    if act_size not in ACT_SIZES:
+        raise ConfigError("--act-size", "", f"unknown ACT size {act_size!r}; valid: {', '.join(ACT_SIZES)}")
     if template and urdf:
         raise UniactError("give either --template or --urdf, not both")
     if template is None and urdf is None:
@@ -168,6 +182,7 @@ def new_robot(
     urdf_info: UrdfInfo = validate_robot(spec, base_dir, source)
 
     head_config = HeadConfig.default_for(head, spec.camera_names, primary=spec.cameras[0].name)
+    head_config = head_config.model_copy(update={"act": ACT_SIZES[act_size]})
     features = FeatureMapping.default_for(spec.camera_names)
     folder = Path(out) if out is not None else Path(name)
     check_cameras(spec, head_config, features, folder)
@@ -182,7 +197,8 @@ def new_robot(
             shutil.copy2(urdf_info.path, staging / urdf_info.path.name)
             spec = spec.model_copy(update={"urdf": urdf_info.path.name})
         write_text_atomic(staging / ROBOT_FILE, dump_model(spec, f"Robot spec of {name}. Units: m, rad, rad/s. See README.md."))
-        write_text_atomic(staging / HEAD_FILE, dump_model(head_config, "Head config: which head decodes universal actions, and what it sees."))
+        head_header = f"Head config: which head decodes universal actions, and what it sees.\n{ACT_SIZE_NOTES[act_size]}"
+        write_text_atomic(staging / HEAD_FILE, dump_model(head_config, head_header))
         write_text_atomic(staging / TASK_FILE, dump_model(task, "Task run by `uniact-adapt collect` and `uniact-adapt eval`."))
         write_text_atomic(staging / FEATURES_FILE, dump_model(features, "LeRobot dataset keys for each input (defaults: what `collect` writes)."))
         write_text_atomic(staging / "README.md", _workspace_readme(spec, head_config, task, folder))

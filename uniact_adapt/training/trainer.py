@@ -84,8 +84,10 @@ class TrainConfig(StrictModel):
 
     @classmethod
     def defaults_for(cls, head_type: str, **overrides) -> "TrainConfig":
-        """ACT: a 21M-parameter transformer wants a smaller step size and batch on a CPU."""
-        base = {"batch_size": 64, "lr": 1e-4, "steps": 20_000} if head_type == "act" else {}
+        """ACT: sized for head.yaml's CPU size (`new-robot --act-size cpu`, 2.8M parameters), whose
+        5000 steps of batch 64 take about 20 minutes on 2 CPU cores (benchmarks/act_speed.py); the
+        paper size (21M) on a GPU may want more steps and a smaller lr (--steps, --lr)."""
+        base = {"batch_size": 64, "lr": 3e-4, "steps": 5_000} if head_type == "act" else {}
         return parse_model(cls, {**base, **{k: v for k, v in overrides.items() if v is not None}}, "train options")
 
 
