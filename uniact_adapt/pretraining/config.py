@@ -28,6 +28,7 @@ from uniact_adapt.data.normalization import MODES
 from uniact_adapt.extractors.mini import MiniConfig
 from uniact_adapt.heads.config import MLPHeadConfig
 from uniact_adapt.interfaces import interface_names
+from uniact_adapt.training.optimizer import OptimizerSettings
 
 # Domain names become head names (heads/checkpoint.py) and column names of the curves.
 DOMAIN_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
@@ -69,7 +70,7 @@ class DomainConfig(StrictModel):
         return [_resolve(path, info) for path in paths]
 
 
-class PretrainConfig(StrictModel):
+class PretrainConfig(OptimizerSettings):
     """A pretraining recipe. Most likely changed: `domains` (the data mix and its weights), `steps`,
     `batch_size` and `lr`; the defaults are the shipped recipe's."""
 
@@ -81,12 +82,9 @@ class PretrainConfig(StrictModel):
     model: MiniConfig = MiniConfig()
     # Every domain's MLP head (official: one hidden layer of 112).
     head: MLPHeadConfig = MLPHeadConfig()
-    steps: pydantic.PositiveInt = 14_000
+    steps: pydantic.PositiveInt = 11_000
     batch_size: pydantic.PositiveInt = 64
     lr: pydantic.PositiveFloat = 5e-4
-    betas: tuple[float, float] = (0.9, 0.95)
-    weight_decay: pydantic.NonNegativeFloat = 0.0
-    grad_clip: pydantic.PositiveFloat = 1.0
     # Gumbel-softmax temperature, linear from start to end over the run (official: 2.0 → 0.5).
     temperature_start: pydantic.PositiveFloat = 2.0
     temperature_end: pydantic.PositiveFloat = 0.5

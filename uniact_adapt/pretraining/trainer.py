@@ -319,7 +319,7 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
 
     model = build_model(config, {d.name: len(d.frames.action_names) for d in domains}, {d.name: d.head_config for d in domains})
     model = model.to(accelerator.device)
-    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay)
+    optimizer = config.adamw(model.parameters())
     generator = torch.Generator().manual_seed(config.seed)
     step, rows, interval, train_seconds = 0, [], IntervalStats(), 0.0
     saved = load_state_meta(state_folder) if resume else None

@@ -25,7 +25,7 @@ import pydantic
 import torch
 from torch import nn
 
-from uniact_adapt.config import StrictModel, parse_model, write_text_atomic
+from uniact_adapt.config import parse_model, write_text_atomic
 from uniact_adapt.data.normalization import MODES, Normalizer, fit_normalization
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
@@ -34,21 +34,19 @@ from uniact_adapt.training import feature_cache
 from uniact_adapt.training.augment import augment_views
 from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos
 from uniact_adapt.training.lora import ExtractorLora, lora_spec
+from uniact_adapt.training.optimizer import OptimizerSettings
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
 from uniact_adapt.workspace import Workspace
 
 TRAIN_STATE_DIR = ".train_state"
 
 
-class TrainConfig(StrictModel):
-    """Optimization settings. MLP defaults are the paper's fast-adaptation recipe."""
+class TrainConfig(OptimizerSettings):
+    """Head training settings. MLP defaults are the paper's fast-adaptation recipe."""
 
     steps: pydantic.PositiveInt = 10_000
     batch_size: pydantic.PositiveInt = 128
     lr: pydantic.PositiveFloat = 3e-4
-    betas: tuple[float, float] = (0.9, 0.95)
-    weight_decay: pydantic.NonNegativeFloat = 0.0
-    grad_clip: pydantic.PositiveFloat = 1.0
     normalization: str = "mean_std"
     checkpoint_every: pydantic.PositiveInt = 1000
     validate_every: pydantic.PositiveInt = 500
@@ -310,7 +308,7 @@ def train_head(
     # On a copy, so the caller's extractor stays as it was; the copy's base weights stay in eval mode.
     extractor_lora = ExtractorLora(copy.deepcopy(extractor), lora_spec(extractor, config.extractor_lora_rank)) if extractor_trains else None
     model = TrainedModel(head, backbone, extractor_lora).to(device)
-    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay)
+    optimizer = config.adamw(model.parameters())
     generator = torch.Generator().manual_seed(config.seed)
 
     def augmentation(at_step: int) -> torch.Generator | None:
