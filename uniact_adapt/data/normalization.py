@@ -16,7 +16,7 @@ gets the floor instead, with a warning naming it.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 import pydantic
@@ -27,6 +27,16 @@ from uniact_adapt.errors import UniactError
 
 NormalizationMode = Literal["mean_std", "min_max", "quantile"]
 MODES: tuple[str, ...] = ("mean_std", "min_max", "quantile")
+
+
+def _known_mode(mode: str) -> str:
+    if mode not in MODES:
+        raise ValueError(f"allowed: {', '.join(MODES)}")
+    return mode
+
+
+# A config field naming a normalization mode (head training and pretraining recipes).
+ModeField = Annotated[str, pydantic.AfterValidator(_known_mode)]
 SCALE_FLOOR = 1e-3  # rad or m: below this a dimension is treated as constant
 _GRIPPER_OFFSET, _GRIPPER_SCALE = 0.5, 0.5
 

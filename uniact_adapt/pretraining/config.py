@@ -24,7 +24,7 @@ from pathlib import Path
 import pydantic
 
 from uniact_adapt.config import StrictModel, load_model
-from uniact_adapt.data.normalization import MODES
+from uniact_adapt.data.normalization import ModeField
 from uniact_adapt.extractors.mini import MiniConfig
 from uniact_adapt.heads.config import MLPHeadConfig
 from uniact_adapt.interfaces import interface_names
@@ -94,7 +94,7 @@ class PretrainConfig(OptimizerSettings):
     codebook_usage_weight: pydantic.NonNegativeFloat = 0.02
     # Huber threshold on normalized actions (official: 0.1).
     huber_delta: pydantic.PositiveFloat = 0.1
-    normalization: str = "mean_std"
+    normalization: ModeField = "mean_std"
     # The official image augmentation (random resized crop, colour jitter; training/augment.py) on training batches.
     augment: bool = True
     # Whole episodes of every domain kept out of training, for validation and the codebook card.
@@ -110,13 +110,6 @@ class PretrainConfig(OptimizerSettings):
     @classmethod
     def _relative_to_config(cls, path: Path, info: pydantic.ValidationInfo) -> Path:
         return _resolve(path, info)
-
-    @pydantic.field_validator("normalization")
-    @classmethod
-    def _known_mode(cls, mode: str) -> str:
-        if mode not in MODES:
-            raise ValueError(f"allowed: {', '.join(MODES)}")
-        return mode
 
     @pydantic.field_validator("domains")
     @classmethod

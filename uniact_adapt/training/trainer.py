@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from uniact_adapt.config import parse_model, write_text_atomic
-from uniact_adapt.data.normalization import MODES, Normalizer, fit_normalization
+from uniact_adapt.data.normalization import ModeField, Normalizer, fit_normalization
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
 from uniact_adapt.heads.loss import head_loss
@@ -47,7 +47,7 @@ class TrainConfig(OptimizerSettings):
     steps: pydantic.PositiveInt = 10_000
     batch_size: pydantic.PositiveInt = 128
     lr: pydantic.PositiveFloat = 3e-4
-    normalization: str = "mean_std"
+    normalization: ModeField = "mean_std"
     checkpoint_every: pydantic.PositiveInt = 1000
     validate_every: pydantic.PositiveInt = 500
     validation_fraction: float = pydantic.Field(0.1, ge=0.0, lt=1.0)
@@ -61,13 +61,6 @@ class TrainConfig(OptimizerSettings):
     # `--extractor-lora R`: PEFT LoRA adapters of rank R on the extractor's feature network train
     # with the head, so u* is recomputed every step (never cached). The codebook stays frozen.
     extractor_lora_rank: pydantic.PositiveInt | None = None
-
-    @pydantic.field_validator("normalization")
-    @classmethod
-    def _known_mode(cls, mode: str) -> str:
-        if mode not in MODES:
-            raise ValueError(f"allowed: {', '.join(MODES)}")
-        return mode
 
     @pydantic.model_validator(mode="after")
     def _lora_needs_universal_action(self) -> "TrainConfig":
