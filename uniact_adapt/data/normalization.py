@@ -10,7 +10,10 @@ Modes (per dimension):
 Gripper dimensions are openings in [0, 1] in every interface; they always map [0, 1] to [-1, 1]
 whatever the mode, so a gripper that barely moves in the demos cannot blow up. A dimension whose
 scale falls below `SCALE_FLOOR` (nearly constant in the data, e.g. a joint the task never uses)
-gets the floor instead, with a warning naming it.
+gets the floor instead, with a warning naming it. Proprio gets a larger floor,
+`PROPRIO_SCALE_FLOOR`: a measured joint the demos hold still still jitters by a few mrad under
+contact and tracking at run time, and a 1 mrad scale would turn that jitter into several standard
+deviations of input the head never saw.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ def _known_mode(mode: str) -> str:
 # A config field naming a normalization mode (head training and pretraining recipes).
 ModeField = Annotated[str, pydantic.AfterValidator(_known_mode)]
 SCALE_FLOOR = 1e-3  # rad or m: below this a dimension is treated as constant
+PROPRIO_SCALE_FLOOR = 1e-2  # rad or m, for measured proprio (see the module docstring)
 _GRIPPER_OFFSET, _GRIPPER_SCALE = 0.5, 0.5
 
 
@@ -58,8 +62,8 @@ class FittedStats:
     summary: dict[str, np.ndarray]  # mean, std, min, max, q01, q99 of the data
 
 
-def fit_stats(values: np.ndarray, mode: str, gripper_dims: list[int]) -> FittedStats:
-    """Offsets and scales of (N, D) values."""
+def fit_stats(values: np.ndarray, mode: str, gripper_dims: list[int], floor: float = SCALE_FLOOR) -> FittedStats:
+    """Offsets and scales of (N, D) values; no scale below `floor`."""
     if mode not in MODES:
         raise UniactError(f"normalization mode {mode!r} is not one of {', '.join(MODES)}")
     values = np.asarray(values, dtype=np.float64)
@@ -74,8 +78,8 @@ def fit_stats(values: np.ndarray, mode: str, gripper_dims: list[int]) -> FittedS
         offset, scale = (low + high) / 2, (high - low) / 2
     offset, scale = offset.copy(), scale.copy()
     offset[gripper_dims], scale[gripper_dims] = _GRIPPER_OFFSET, _GRIPPER_SCALE
-    floored = [d for d in range(values.shape[1]) if d not in gripper_dims and scale[d] < SCALE_FLOOR]
-    scale[floored] = SCALE_FLOOR
+    floored = [d for d in range(values.shape[1]) if d not in gripper_dims and scale[d] < floor]
+    scale[floored] = floor
     return FittedStats(offset=offset, scale=scale, floored=floored, summary=summary)
 
 
@@ -92,7 +96,7 @@ def fit_normalization(
 ) -> tuple[Normalization, list[int]]:
     """The checkpoint's Normalization for these actions (and proprio); also the floored action dims."""
     action_stats = fit_stats(actions, mode, action_gripper_dims)
-    proprio_stats = {} if proprio is None else _stats_dict(fit_stats(proprio, mode, proprio_gripper_dims or []))
+    proprio_stats = {} if proprio is None else _stats_dict(fit_stats(proprio, mode, proprio_gripper_dims or [], PROPRIO_SCALE_FLOOR))
     return Normalization(mode=mode, action=_stats_dict(action_stats), proprio=proprio_stats), action_stats.floored
 
 
