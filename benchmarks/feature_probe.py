@@ -47,6 +47,12 @@ def cross_validated_r2(features: np.ndarray, targets: np.ndarray, ridge: float) 
     return 1.0 - ((predicted - targets) ** 2).sum(0) / np.maximum(variance, 1e-12)
 
 
+def display_path(path: Path) -> str:
+    """Repository-relative where possible, so the committed results name no machine's folders."""
+    path = path.resolve()
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
 def grasp_poses(actions_per_episode: list[np.ndarray], joints: int) -> np.ndarray:
     """The arm command of each episode at the first step whose gripper command is below fully open."""
     poses = []
@@ -116,7 +122,7 @@ def main() -> None:
             }
     results = {
         "question": "R² of the grasp pose (arm command when the gripper starts closing) from the first frame's feature",
-        "dataset": str(args.dataset), "episodes": len(starts), "camera": args.camera, "folds": FOLDS,
+        "dataset": display_path(args.dataset), "episodes": len(starts), "camera": args.camera, "folds": FOLDS,
         "ridge_grid": list(RIDGE_GRID), "r2": r2,
         "commands": [*commands, "python benchmarks/feature_probe.py --json"],
     }
