@@ -34,6 +34,8 @@ def train_command(
                                              help="Ablation: feed the head zeros instead of u* (vision features only)."),
     extractor_lora: Optional[int] = typer.Option(None, "--extractor-lora", metavar="R",
                                                  help="Train PEFT LoRA adapters of rank R on the extractor with the head (u* recomputed every step, no u* cache)."),
+    proprio_noise: Optional[float] = typer.Option(None, metavar="STD",
+                                                  help="Std (rad or m) of Gaussian noise on proprio in training (heads with use_proprio; default 0)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a new head on the frozen extractor and codebook, from cached features."""
@@ -46,6 +48,7 @@ def train_command(
         loaded.head.type, steps=steps, batch_size=batch_size, lr=lr, normalization=normalization,
         checkpoint_every=checkpoint_every, seed=seed, train_vision_backbone=train_vision_backbone or None,
         universal_action=False if no_universal_action else None, extractor_lora_rank=extractor_lora,
+        proprio_noise=proprio_noise,
     )
     model = load_extractor(extractor, checkpoint, processor)
     result = train_head(loaded, dataset, out or workspace / "heads", model, config, head_name=name, resume=resume,

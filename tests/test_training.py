@@ -73,21 +73,59 @@ def test_damaged_cache_is_refused_with_the_way_out(airbot_workspace, demo_datase
     assert not result.cache_hit
 
 
-def test_resume_continues_exactly(airbot_workspace, demo_dataset, random_extractor, tmp_path):
+def proprio_workspace(workspace):
+    """The workspace with its MLP head reading proprio."""
+    from uniact_adapt.workspace import load_workspace
+
+    head_file = workspace.root / "head.yaml"
+    head_file.write_text(head_file.read_text().replace("use_proprio: false", "use_proprio: true"))
+    loaded = load_workspace(workspace.root)
+    assert loaded.head.use_proprio
+    return loaded
+
+
+@pytest.mark.parametrize("proprio_noise", [0.0, 0.05])
+def test_resume_continues_exactly(airbot_workspace, demo_dataset, random_extractor, tmp_path, proprio_noise):
+    workspace = proprio_workspace(airbot_workspace) if proprio_noise else airbot_workspace
+    config = {**QUICK, "proprio_noise": proprio_noise}
     straight = tmp_path / "straight"
-    train_head(airbot_workspace, demo_dataset, straight, random_extractor, TrainConfig(**QUICK), progress=False)
+    train_head(workspace, demo_dataset, straight, random_extractor, TrainConfig(**config), progress=False)
     split = tmp_path / "split"
-    train_head(airbot_workspace, demo_dataset, split, random_extractor, TrainConfig(**QUICK), progress=False)
+    train_head(workspace, demo_dataset, split, random_extractor, TrainConfig(**config), progress=False)
     # Rewind the split run to its step-20 state, as if it had been killed there.
     state = split / ".train_state" / "airbot_abs_joint"
     half = tmp_path / "half"
-    train_head(airbot_workspace, demo_dataset, half, random_extractor, TrainConfig(**{**QUICK, "steps": 20}), progress=False)
+    train_head(workspace, demo_dataset, half, random_extractor, TrainConfig(**{**config, "steps": 20}), progress=False)
     shutil.rmtree(state)
     shutil.copytree(half / ".train_state" / "airbot_abs_joint", state)
     (split / "airbot_abs_joint.json").unlink()
-    train_head(airbot_workspace, demo_dataset, split, random_extractor, TrainConfig(**QUICK), progress=False, resume=True)
+    train_head(workspace, demo_dataset, split, random_extractor, TrainConfig(**config), progress=False, resume=True)
     for key, value in weights(straight).items():
         torch.testing.assert_close(weights(split)[key], value, rtol=0, atol=0)
+
+
+def test_proprio_noise_perturbs_training_batches_by_its_std_in_raw_units():
+    from uniact_adapt.heads.base import HeadOutput
+    from uniact_adapt.heads.config import HeadConfig
+    from uniact_adapt.training.trainer import Augmentation, TrainingTensors, _loss_of
+
+    seen = []
+
+    class Recorder(torch.nn.Module):
+        def forward(self, vision, u, proprio, targets, past_end):
+            seen.append(proprio)
+            return HeadOutput(actions=targets)
+
+    frames, scale = 4000, torch.tensor([0.5, 0.01])  # rad per normalized unit of each proprio dimension
+    tensors = TrainingTensors(vision=torch.zeros(frames, 1, 1, 4), u=torch.zeros(frames, 8), proprio=torch.zeros(frames, 2),
+                              targets=torch.zeros(frames, 4, 3), past_end=torch.zeros(frames, 4, dtype=torch.bool))
+    head = HeadConfig()
+    index = torch.arange(frames)
+    _loss_of(Recorder(), tensors, index, head, Augmentation(torch.Generator().manual_seed(0), images=False, proprio_noise=0.05 / scale))
+    _loss_of(Recorder(), tensors, index, head)  # validation batches are never perturbed
+    raw_std = seen[0].std(dim=0) * scale
+    torch.testing.assert_close(raw_std, torch.tensor([0.05, 0.05]), rtol=0.05, atol=0)
+    assert torch.equal(seen[1], tensors.proprio)
 
 
 def test_existing_head_is_not_overwritten_without_resume(airbot_workspace, demo_dataset, random_extractor, tmp_path):

@@ -61,6 +61,10 @@ class TrainConfig(OptimizerSettings):
     # `--extractor-lora R`: PEFT LoRA adapters of rank R on the extractor's feature network train
     # with the head, so u* is recomputed every step (never cached). The codebook stays frozen.
     extractor_lora_rank: pydantic.PositiveInt | None = None
+    # Std (rad or m, per proprio dimension) of Gaussian noise added to the proprio of every training
+    # batch. A head that reads proprio otherwise learns to trust it exactly, and in closed loop its
+    # own small errors feed back through proprio and run away (see README, "proprio noise").
+    proprio_noise: float = pydantic.Field(0.0, ge=0.0)
 
     @pydantic.model_validator(mode="after")
     def _lora_needs_universal_action(self) -> "TrainConfig":
@@ -173,13 +177,25 @@ def build_features(extractor, identity, demos: Demos, workspace: Workspace, mode
     return feature_cache.load_cached(key, description, folder), False
 
 
-def _loss_of(model, tensors: TrainingTensors, index: torch.Tensor, config, augment: torch.Generator | None = None) -> torch.Tensor:
-    """Loss on the frames `index`; with `augment` (a generator) the views of a trained backbone are augmented."""
+@dataclass(frozen=True)
+class Augmentation:
+    """What one training step perturbs, drawn from its own generator."""
+
+    generator: torch.Generator
+    images: bool  # crop/colour-jitter the views of a trained backbone
+    proprio_noise: torch.Tensor | None  # per-dimension std in normalized proprio units
+
+
+def _loss_of(model, tensors: TrainingTensors, index: torch.Tensor, config, augment: Augmentation | None = None) -> torch.Tensor:
+    """Loss on the frames `index`, on inputs perturbed as `augment` says (training batches only)."""
     proprio = tensors.proprio[index] if tensors.proprio is not None else None
     targets, past_end = tensors.targets[index], tensors.past_end[index]
     vision = tensors.vision[index]
-    if augment is not None:
-        vision = augment_views(vision.cpu(), augment).to(vision.device)
+    if augment is not None and augment.images:
+        vision = augment_views(vision.cpu(), augment.generator).to(vision.device)
+    if augment is not None and augment.proprio_noise is not None and proprio is not None:
+        noise = torch.randn(proprio.shape, generator=augment.generator) * augment.proprio_noise
+        proprio = proprio + noise.to(proprio.device)
     u = tensors.u[index] if tensors.u is not None else (tensors.primary[index], [tensors.instructions[i] for i in index.tolist()])
     output = model(vision, u, proprio, targets, past_end)
     return head_loss(output, targets, past_end, config).total
@@ -304,12 +320,17 @@ def train_head(
     optimizer = config.adamw(model.parameters())
     generator = torch.Generator().manual_seed(config.seed)
 
-    def augmentation(at_step: int) -> torch.Generator | None:
+    proprio_noise = None
+    if config.proprio_noise > 0 and tensors.proprio is not None:
+        proprio_noise = config.proprio_noise / torch.as_tensor(normalization.proprio["scale"], dtype=torch.float32)
+
+    def augmentation(at_step: int) -> Augmentation | None:
         """A generator per step and process: augmentation never shifts the shared batch stream,
-        and a resumed run draws the same crops without saving any augmentation state."""
-        if not config.train_vision_backbone:
+        and a resumed run draws the same crops and noise without saving any augmentation state."""
+        if not config.train_vision_backbone and proprio_noise is None:
             return None
-        return torch.Generator().manual_seed(hash((config.seed, at_step, accelerator.process_index)) & 0x7FFFFFFF)
+        generator = torch.Generator().manual_seed(hash((config.seed, at_step, accelerator.process_index)) & 0x7FFFFFFF)
+        return Augmentation(generator, images=config.train_vision_backbone, proprio_noise=proprio_noise)
     step, rows = 0, []
     if resume and load_state_meta(state_folder) is not None:
         meta = restore_state(state_folder, model, optimizer, generator)
