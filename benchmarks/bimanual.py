@@ -44,11 +44,6 @@ RUN_KEYS = {
 }
 
 
-def head_cameras(head) -> list[str]:
-    """Every camera a head reads: the extractor's, then the backbone's."""
-    return list(dict.fromkeys([head.extractor_camera, *head.backbone_cameras]))
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-bimanual")
@@ -125,14 +120,14 @@ def main() -> None:
     for task in BIMANUAL_TASKS:
         bimanual = workspace(f"airbot_bimanual_{task}", "airbot_bimanual", BIMANUAL_INTERFACE, "act", task, BIMANUAL_VARIANT)
         demos = args.work / f"demos_{task}"
-        collect_demos(bimanual, head_cameras(bimanual.head), demos)
+        collect_demos(bimanual, bimanual.head.cameras, demos)
         runs[task] = adapt(bimanual, demos, videos=BIMANUAL_VIDEOS)
 
     comparison = f"{COMPARISON_TASK}_{COMPARISON_VARIANT}"
     compared = {head: workspace(f"airbot_{head}_{comparison}", "airbot", "abs_joint", head, COMPARISON_TASK, COMPARISON_VARIANT)
                 for head in COMPARED_HEADS}
     demos = args.work / f"demos_{comparison}"
-    collect_demos(compared["act"], list(dict.fromkeys(c for w in compared.values() for c in head_cameras(w.head))), demos)
+    collect_demos(compared["act"], list(dict.fromkeys(c for w in compared.values() for c in w.head.cameras)), demos)
     for head, head_workspace in compared.items():
         runs[f"{head}/{comparison}"] = adapt(head_workspace, demos)
 

@@ -97,7 +97,8 @@ def main() -> None:
         workspace = workspace_at(args.workspace, "airbot", interface="abs_joint")
         collect(workspace, args.dataset, CollectConfig(episodes=100, variant="easy", workers=2, cameras=[args.camera]))
         commands.append(f"uniact-adapt collect {args.workspace} --episodes 100 --variant easy --cameras {args.camera} --out {args.dataset}")
-    if read_info(args.dataset).interface != "abs_joint":
+    info = read_info(args.dataset)
+    if info.interface != "abs_joint":
         raise SystemExit(f"{args.dataset}: the probe reads grasp poses in joint space, so it needs an abs_joint dataset")
     with quiet_c_output():
         dataset = open_dataset(args.dataset)
@@ -122,7 +123,8 @@ def main() -> None:
             }
     results = {
         "question": "R² of the grasp pose (arm command when the gripper starts closing) from the first frame's feature",
-        "dataset": display_path(args.dataset), "episodes": len(starts), "camera": args.camera, "folds": FOLDS,
+        "dataset": display_path(args.dataset), "episodes": len(starts), "camera": args.camera,
+        "camera_pose": info.robot.camera(args.camera).model_dump(mode="json", include={"frame", "position", "look_at"}), "folds": FOLDS,
         "ridge_grid": list(RIDGE_GRID), "r2": r2,
         "commands": [*commands, "python benchmarks/feature_probe.py --json"],
     }

@@ -11,9 +11,14 @@ settings, at each demo count (the first N episodes of one seeded collection):
 - `pretrained`: frozen uniact-mini, u* and its frozen vision backbone (the toolkit's default);
 - `backbone_only`: the same frozen vision backbone, u* replaced by zeros (`--no-universal-action`):
   what the universal action adds;
+- `random_frozen`: the same networks with random weights, frozen (`--extractor uniact-mini-random`):
+  what pretraining adds at all, at the cost of a frozen run;
 - `scratch`: the same backbone architecture randomly initialized and trained with the head on
   augmented images (`--extractor uniact-mini-random --train-vision-backbone --no-universal-action`):
   no pretraining at all.
+
+The head is the AIRBOT workspace's default (`new-robot airbot`: the closed-loop MLP recipe, every
+camera and proprio in, trained with the default proprio noise).
 
 Language: a two-cube task where only the instruction names the cube (`lift` easy, on a
 pretraining domain), run with the pretrained model and its own pretraining head; an episode
@@ -37,6 +42,7 @@ TASK, VARIANT, INTERFACE = "stack_cube", "easy", "abs_joint"
 SETTINGS = {
     "pretrained": {"extractor": "uniact-mini", "train": {}, "flags": ""},
     "backbone_only": {"extractor": "uniact-mini", "train": {"universal_action": False}, "flags": " --no-universal-action"},
+    "random_frozen": {"extractor": "uniact-mini-random", "train": {}, "flags": ""},
     "scratch": {"extractor": "uniact-mini-random", "train": {"universal_action": False, "train_vision_backbone": True},
                 "flags": " --train-vision-backbone --no-universal-action"},
 }
@@ -84,9 +90,10 @@ def main() -> None:
     commands, success, runs = [], {}, {}
     for count in args.demos:  # demos first: they need no extractor
         demos = args.work / f"demos_{count}"
-        collect(airbot, demos, CollectConfig(episodes=count, variant=VARIANT, workers=args.workers, cameras=["primary"]),
+        collect(airbot, demos, CollectConfig(episodes=count, variant=VARIANT, workers=args.workers, cameras=airbot.head.cameras),
                 resume=demos.exists(), progress=not quiet)
-        commands.append(f"uniact-adapt collect {airbot.root} --episodes {count} --variant {VARIANT} --cameras primary --out {demos}  # seeds 0..{count - 1}")
+        commands.append(f"uniact-adapt collect {airbot.root} --episodes {count} --variant {VARIANT} --cameras {','.join(airbot.head.cameras)} "
+                        f"--out {demos}  # seeds 0..{count - 1}")
     if args.collect_only:
         return
     if not EMBEDDED_WEIGHTS.is_file():
@@ -158,7 +165,8 @@ def main() -> None:
             "codebook_airbot_demos": airbot_codes(),
             "language": language,
             "extractor_sha256": mini.identity().weights_sha256,
-            "task": f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head", "steps": args.steps, "eval_episodes": args.eval_episodes,
+            "task": f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head", "head": airbot.head.model_dump(mode="json", exclude={"act"}),
+            "steps": args.steps, "eval_episodes": args.eval_episodes,
             "seeds": {"demos": "0..N-1", "eval": f"{EVAL_SEED}..", "training": 0},
             "commands": commands,
         }

@@ -28,6 +28,7 @@ def new_robot_command(
     gripper_joints: Optional[str] = typer.Option(None, help="With --urdf: finger joints, comma-separated."),
     head: str = typer.Option("mlp", help="Head type: mlp or act."),
     act_size: str = typer.Option("cpu", help="Sizes of head.yaml's act: block: cpu (trains on a laptop CPU) or paper (UniAct's, for a GPU)."),
+    mlp_recipe: str = typer.Option("closed_loop", help="MLP head.yaml: closed_loop (every camera + proprio, 512-512, 16-step chunks, ensembling) or paper (the official UniAct MLP head)."),
     out: Optional[Path] = typer.Option(None, help="Workspace folder (default: ./NAME)."),
     force: bool = typer.Option(False, "--force", help="Rewrite the workspace files of an existing folder."),
 ) -> None:
@@ -40,7 +41,7 @@ def new_robot_command(
         urdf_arm = UrdfArm(urdf=urdf, tcp_frame=tcp_frame, arm_joints=_names(arm_joints), gripper_joints=_names(gripper_joints))
     elif tcp_frame or arm_joints or gripper_joints:
         raise typer.BadParameter("--tcp-frame, --arm-joints and --gripper-joints go with --urdf")
-    folder = new_robot(name, interface=interface, template=template, urdf=urdf_arm, head=head, act_size=act_size, out=out, force=force)
+    folder = new_robot(name, interface=interface, template=template, urdf=urdf_arm, head=head, act_size=act_size, mlp_recipe=mlp_recipe, out=out, force=force)
     typer.echo(f"wrote robot workspace {folder} (next steps: {folder / 'README.md'})")
 
 

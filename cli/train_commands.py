@@ -35,7 +35,7 @@ def train_command(
     extractor_lora: Optional[int] = typer.Option(None, "--extractor-lora", metavar="R",
                                                  help="Train PEFT LoRA adapters of rank R on the extractor with the head (u* recomputed every step, no u* cache)."),
     proprio_noise: Optional[float] = typer.Option(None, metavar="STD",
-                                                  help="Std (rad or m) of Gaussian noise on proprio in training (heads with use_proprio; default 0)."),
+                                                  help="Std (rad or m) of Gaussian noise on proprio in training (heads with use_proprio; default 0.05)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a new head on the frozen extractor and codebook, from cached features."""
@@ -69,7 +69,7 @@ def eval_command(
     variant: Optional[str] = typer.Option(None, help="Task variant, e.g. easy or hard (default: task.yaml)."),
     seed: Optional[int] = typer.Option(None, help="Seed of the first episode (default: task.yaml)."),
     video: int = typer.Option(0, "--video", help="Write MP4s of the first K episodes."),
-    execution: Optional[str] = typer.Option(None, help="replan (MLP default), open_loop or ensemble (ACT default)."),
+    execution: Optional[str] = typer.Option(None, help="replan, open_loop or ensemble (default: head.yaml's execution; unset: ensemble for ACT, replan for MLP)."),
     open_loop_steps: Optional[int] = typer.Option(None, help="Actions executed per chunk with --execution open_loop."),
     extractor: Optional[str] = typer.Option(None, help="Extractor (default: the one the head was trained on)."),
     checkpoint: Optional[Path] = typer.Option(None, help="basemodel.pt for uniact-0.5b."),

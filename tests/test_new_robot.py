@@ -34,9 +34,19 @@ def test_airbot_workspace_for_each_interface(tmp_path, interface):
     workspace = load_workspace(folder)
     assert workspace.robot.interface == interface
     assert workspace.interface().action_names[-1] == "gripper"
-    assert workspace.head.type == "mlp" and workspace.head.backbone_cameras == ["primary"]
+    head = workspace.head  # the closed-loop MLP recipe
+    assert head.type == "mlp" and head.backbone_cameras == ["primary", "wrist"] and head.use_proprio
+    assert head.chunk_length == 16 and head.mlp.hidden_sizes == [512, 512] and head.default_execution == "ensemble"
     assert workspace.task.task == "stack_cube"
     assert workspace.features.cameras == {"primary": "observation.images.primary", "wrist": "observation.images.wrist"}
+
+
+def test_paper_mlp_recipe_is_the_official_head(tmp_path):
+    head = load_workspace(new_robot("airbot", mlp_recipe="paper", out=tmp_path / "airbot")).head
+    assert head.backbone_cameras == ["primary"] and not head.use_proprio
+    assert head.chunk_length == 4 and head.mlp.hidden_sizes == [112] and head.default_execution == "replan"
+    with pytest.raises(UniactError, match="--mlp-recipe.*closed_loop, paper"):
+        new_robot("airbot", mlp_recipe="official", out=tmp_path / "other")
 
 
 @pytest.mark.parametrize("interface", ["bimanual_abs_joint", "bimanual_rel_joint", "bimanual_abs_eef", "bimanual_rel_eef"])

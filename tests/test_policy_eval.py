@@ -18,9 +18,12 @@ from uniact_adapt.workspace import load_workspace
 
 
 @pytest.fixture()
-def trained(airbot_workspace, demo_dataset, random_extractor, tmp_path):
-    train_head(airbot_workspace, demo_dataset, tmp_path / "heads", random_extractor, TrainConfig(steps=20, batch_size=8), progress=False)
-    return airbot_workspace, tmp_path / "heads"
+def trained(demo_dataset, random_extractor, tmp_path):
+    """A head of the official layout (primary camera, no proprio, 4-step chunks, re-planned), whose
+    outputs these tests recompute by hand."""
+    workspace = load_workspace(new_robot("airbot", mlp_recipe="paper", out=tmp_path / "airbot"))
+    train_head(workspace, demo_dataset, tmp_path / "heads", random_extractor, TrainConfig(steps=20, batch_size=8), progress=False)
+    return workspace, tmp_path / "heads"
 
 
 def observation(workspace, seed=0):
@@ -146,13 +149,14 @@ def test_evaluate_counts_successes_of_a_replayed_expert(airbot_workspace, tmp_pa
     assert (tmp_path / "eval" / "videos" / f"eval-stack_cube-easy-seed{seed}-episode000.mp4").stat().st_size > 1000
 
 
-def test_without_universal_action_the_head_sees_zeros_and_ignores_the_instruction(airbot_workspace, demo_dataset, random_extractor, tmp_path):
+def test_without_universal_action_the_head_sees_zeros_and_ignores_the_instruction(demo_dataset, random_extractor, tmp_path):
+    workspace = load_workspace(new_robot("airbot", mlp_recipe="paper", out=tmp_path / "airbot"))
     heads = tmp_path / "ablation"
     config = TrainConfig(steps=20, batch_size=8, universal_action=False)
-    train_head(airbot_workspace, demo_dataset, heads, random_extractor, config, progress=False)
-    policy = Policy.load(airbot_workspace, heads)
+    train_head(workspace, demo_dataset, heads, random_extractor, config, progress=False)
+    policy = Policy.load(workspace, heads)
     assert policy.metadata.universal_action is False
-    obs = observation(airbot_workspace)
+    obs = observation(workspace)
     with torch.no_grad():
         primary = torch.as_tensor(obs["images"]["primary"]).permute(2, 0, 1)[None]
         tokens = policy.extractor.encode_views(primary[None]).tokens.mean(dim=2, keepdim=True)
@@ -162,3 +166,10 @@ def test_without_universal_action_the_head_sees_zeros_and_ignores_the_instructio
     np.testing.assert_allclose(policy.predict_chunk(obs), expected * scale + offset, rtol=1e-5, atol=1e-6)
     other = policy.predict_chunk({**obs, "instruction": "put the red cube in the blue tray"})
     np.testing.assert_allclose(other, policy.predict_chunk(obs))
+
+
+def test_head_yaml_execution_is_the_default_and_a_flag_overrides_it(airbot_workspace, demo_dataset, random_extractor, tmp_path):
+    assert airbot_workspace.head.execution == "ensemble"  # the closed-loop MLP recipe of `new-robot`
+    train_head(airbot_workspace, demo_dataset, tmp_path / "heads", random_extractor, TrainConfig(steps=5, batch_size=8), progress=False)
+    assert Policy.load(airbot_workspace, tmp_path / "heads").execution == "ensemble"
+    assert Policy.load(airbot_workspace, tmp_path / "heads", execution="replan").execution == "replan"

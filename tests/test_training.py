@@ -73,20 +73,10 @@ def test_damaged_cache_is_refused_with_the_way_out(airbot_workspace, demo_datase
     assert not result.cache_hit
 
 
-def proprio_workspace(workspace):
-    """The workspace with its MLP head reading proprio."""
-    from uniact_adapt.workspace import load_workspace
-
-    head_file = workspace.root / "head.yaml"
-    head_file.write_text(head_file.read_text().replace("use_proprio: false", "use_proprio: true"))
-    loaded = load_workspace(workspace.root)
-    assert loaded.head.use_proprio
-    return loaded
-
-
 @pytest.mark.parametrize("proprio_noise", [0.0, 0.05])
 def test_resume_continues_exactly(airbot_workspace, demo_dataset, random_extractor, tmp_path, proprio_noise):
-    workspace = proprio_workspace(airbot_workspace) if proprio_noise else airbot_workspace
+    workspace = airbot_workspace
+    assert workspace.head.use_proprio  # the default MLP recipe reads proprio, so the noise applies
     config = {**QUICK, "proprio_noise": proprio_noise}
     straight = tmp_path / "straight"
     train_head(workspace, demo_dataset, straight, random_extractor, TrainConfig(**config), progress=False)

@@ -46,7 +46,7 @@ def main() -> None:
     print(f"[1/4] workspace {folder}: {workspace.robot.name}, {workspace.robot.interface}, task {workspace.task.task}")
 
     demos = folder / "demos"
-    report = collect(workspace, demos, CollectConfig(episodes=args.episodes, workers=args.workers, cameras=["primary"]),
+    report = collect(workspace, demos, CollectConfig(episodes=args.episodes, workers=args.workers, cameras=workspace.head.cameras),
                      resume=demos.exists())
     print(f"[2/4] {report.episodes} demos in {demos} (expert success {report.success_rate:.0%}, {report.seconds:.0f} s)")
 

@@ -91,7 +91,7 @@ def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None
     seed = task.seed if seed is None else seed
     max_steps = max_steps or task.max_steps
     head = policy.metadata.head
-    env = SimEnv.from_workspace(workspace, variant=variant, cameras=list(dict.fromkeys([head.extractor_camera, *head.backbone_cameras])))
+    env = SimEnv.from_workspace(workspace, variant=variant, cameras=head.cameras)
     out = Path(out)
     stem = f"eval-{task.task}-{variant}-seed{seed}"
     results, video_paths = [], []

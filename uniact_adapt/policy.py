@@ -11,10 +11,11 @@ the workspace interface's layout (`policy.action_names`). Turn it into a joint c
 `uniact_adapt.interfaces.InterfaceExecutor`, which applies the safety envelope of `robot.yaml`;
 on a real robot, send that command to your joint position controller.
 
-Execution modes: `replan` (default for MLP heads, as the official code: predict a chunk every
-step, execute its first action), `open_loop` (execute `open_loop_steps` actions of a chunk before
-predicting again), `ensemble` (ACT temporal ensembling: average every chunk's prediction for the
-current step with exponential weights, oldest first; default for ACT heads).
+Execution modes: `replan` (as the official code: predict a chunk every step, execute its first
+action), `open_loop` (execute `open_loop_steps` actions of a chunk before predicting again),
+`ensemble` (ACT temporal ensembling: average every chunk's prediction for the current step with
+exponential weights, oldest first). The default is head.yaml's `execution`; unset, ensemble for
+ACT heads and replan for MLP heads.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import get_args
 
 import numpy as np
 import torch
@@ -34,11 +35,11 @@ from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.registry import load_extractor
 from uniact_adapt.extractors.weights import load_strict
 from uniact_adapt.heads.checkpoint import list_heads, load_extractor_lora_state, load_head
+from uniact_adapt.heads.config import ExecutionMode
 from uniact_adapt.training.lora import ExtractorLora
 from uniact_adapt.workspace import Workspace, load_workspace
 
-ExecutionMode = Literal["replan", "open_loop", "ensemble"]
-EXECUTION_MODES = ("replan", "open_loop", "ensemble")
+EXECUTION_MODES = get_args(ExecutionMode)
 ENSEMBLE_DECAY = 0.01  # ACT's exponential weight exp(-0.01 * i), i = 0 for the oldest prediction
 
 
@@ -109,7 +110,7 @@ class Policy:
             adapters = ExtractorLora(model, loaded.metadata.extractor_lora)
             load_strict(adapters, load_extractor_lora_state(folder, name, device), f"{folder / name}.safetensors")
         if execution is None:
-            execution = "ensemble" if loaded.metadata.head.type == "act" else "replan"
+            execution = loaded.metadata.head.default_execution
         policy = cls(workspace, loaded.head, loaded.metadata, model, execution, open_loop_steps, device)
         if loaded.vision_backbone_state is not None:  # trained with --train-vision-backbone
             backbone = copy.deepcopy(model.vision_backbone)
@@ -127,7 +128,7 @@ class Policy:
         """(chunk, A) de-normalized actions for this observation."""
         head_config = self.metadata.head
         images = observation["images"]
-        missing = [c for c in {head_config.extractor_camera, *head_config.backbone_cameras} if c not in images]
+        missing = [c for c in head_config.cameras if c not in images]
         if missing:
             raise UniactError(f"observation has no image from camera(s) {', '.join(missing)}")
 

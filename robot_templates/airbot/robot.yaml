@@ -23,8 +23,10 @@ arms:
 cameras:
   - name: primary
     frame: world
-    position: [0.85, 0.35, 0.45]
-    look_at: [0.28, 0.0, 0.05]
+    # 0.5 m from the object region, which then fills the view as in uniact-mini's pretraining
+    # frames; from 0.8 m the 3 cm cube was 3 px wide at 96² (benchmarks/feature_probe.py).
+    position: [0.62, 0.24, 0.40]
+    look_at: [0.27, 0.0, 0.02]
     up: [0.0, 0.0, 1.0]
     width: 128
     height: 128

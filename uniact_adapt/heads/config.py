@@ -37,6 +37,16 @@ class ACTHeadConfig(StrictModel):
         return self
 
 
+ExecutionMode = Literal["replan", "open_loop", "ensemble"]
+# `new-robot --mlp-recipe`: which MLP head head.yaml starts from.
+# - closed_loop (default): what measured best in closed loop on AIRBOT stack_cube
+#   (README, "Training a head"): every camera and proprio in, a 512-512 MLP, 16-step chunks
+#   executed with temporal ensembling.
+# - paper: the official UniAct MLP head (primary camera only, no proprio, one hidden layer of 112,
+#   4-step chunks, re-plan every step), the layout of the released heads.
+MLP_RECIPES = ("closed_loop", "paper")
+
+
 class HeadConfig(StrictModel):
     """What a head is and which inputs it uses. Cameras are names from the robot spec."""
 
@@ -52,6 +62,18 @@ class HeadConfig(StrictModel):
     huber_delta: pydantic.PositiveFloat = 0.1
     mlp: MLPHeadConfig = MLPHeadConfig()
     act: ACTHeadConfig = ACTHeadConfig()
+    # How `eval` and `Policy` execute the chunks unless told otherwise; unset: ensemble for ACT
+    # heads, replan (the official MLP execution) for MLP heads.
+    execution: ExecutionMode | None = None
+
+    @property
+    def cameras(self) -> list[str]:
+        """Every camera the head needs, the extractor's first."""
+        return list(dict.fromkeys([self.extractor_camera, *self.backbone_cameras]))
+
+    @property
+    def default_execution(self) -> str:
+        return self.execution or ("ensemble" if self.type == "act" else "replan")
 
     @pydantic.field_validator("backbone_cameras")
     @classmethod
@@ -63,9 +85,13 @@ class HeadConfig(StrictModel):
         return cameras
 
     @classmethod
-    def default_for(cls, head_type: str, cameras: list[str], primary: str) -> "HeadConfig":
-        """Defaults as the official recipes use them: MLP sees the primary camera and no proprio;
-        ACT sees every camera and proprio."""
+    def default_for(cls, head_type: str, cameras: list[str], primary: str, mlp_recipe: str = "closed_loop") -> "HeadConfig":
+        """ACT as the official recipe: every camera and proprio. MLP per `mlp_recipe` (MLP_RECIPES)."""
         if head_type == "act":
             return cls(type="act", extractor_camera=primary, backbone_cameras=list(cameras), use_proprio=True)
-        return cls(type="mlp", extractor_camera=primary, backbone_cameras=[primary], use_proprio=False)
+        if mlp_recipe == "paper":
+            return cls(type="mlp", extractor_camera=primary, backbone_cameras=[primary], use_proprio=False)
+        if mlp_recipe != "closed_loop":
+            raise ValueError(f"unknown MLP recipe {mlp_recipe!r}; valid: {', '.join(MLP_RECIPES)}")
+        return cls(type="mlp", chunk_length=16, extractor_camera=primary, backbone_cameras=list(cameras), use_proprio=True,
+                   mlp=MLPHeadConfig(hidden_sizes=[512, 512]), execution="ensemble")

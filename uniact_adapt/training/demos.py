@@ -129,7 +129,7 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
     fix = f"edit {workspace.root / FEATURES_FILE}"
 
     check_action_feature(_feature(info, mapping.action, root, "action", fix), interface, root, mapping.action)
-    cameras = list(dict.fromkeys([head.extractor_camera, *head.backbone_cameras]))
+    cameras = head.cameras
     # A missing camera usually means the demos were recorded with fewer cameras than head.yaml reads.
     camera_fix = (f"the head reads {', '.join(cameras)} ({workspace.root / HEAD_FILE}): collect with `--cameras {','.join(cameras)}` "
                   f"or map the key in {workspace.root / FEATURES_FILE}")

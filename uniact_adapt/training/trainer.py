@@ -62,9 +62,10 @@ class TrainConfig(OptimizerSettings):
     # with the head, so u* is recomputed every step (never cached). The codebook stays frozen.
     extractor_lora_rank: pydantic.PositiveInt | None = None
     # Std (rad or m, per proprio dimension) of Gaussian noise added to the proprio of every training
-    # batch. A head that reads proprio otherwise learns to trust it exactly, and in closed loop its
-    # own small errors feed back through proprio and run away (see README, "proprio noise").
-    proprio_noise: float = pydantic.Field(0.0, ge=0.0)
+    # batch (heads that read proprio). Without it a head learns to trust proprio exactly, and in
+    # closed loop its own small errors feed back through proprio and run away: on AIRBOT
+    # stack_cube 0.05 measured best of 0 / 0.02 / 0.05 / 0.1 (README, "Training a head").
+    proprio_noise: float = pydantic.Field(0.05, ge=0.0)
 
     @pydantic.model_validator(mode="after")
     def _lora_needs_universal_action(self) -> "TrainConfig":
