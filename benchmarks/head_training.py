@@ -1,7 +1,8 @@
 """Head-adaptation speed and memory on this machine (issue: `train` and `eval`).
 
 Measures, on AIRBOT stack_cube demos (collected here if missing):
-- train_seconds_10k: the MLP head, 10K steps x batch 128, from cached features (`uniact-adapt train`);
+- train_seconds_10k: the paper's MLP head (`new-robot --mlp-recipe paper`, the head the paper's
+  "1 h on 4 A100s" trained), 10K steps x batch 128, from cached features (`uniact-adapt train`);
 - speedup_vs_uncached: the same step with the extractor and vision backbone run on the batch's
   images every step (what training without the cache costs), timed over a few steps and
   extrapolated to 10K;
@@ -89,7 +90,7 @@ def main() -> None:
     extractor = args.extractor or ("uniact-mini" if EMBEDDED_WEIGHTS.is_file() else "uniact-mini-random")
     folder = args.work / "airbot"
     if not (folder / ROBOT_FILE).is_file():
-        new_robot("airbot", out=folder)
+        new_robot("airbot", mlp_recipe="paper", out=folder)
     workspace = load_workspace(folder)
     dataset = folder / "demos"
     collect(workspace, dataset, CollectConfig(episodes=args.episodes, workers=2, cameras=["primary"]), resume=dataset.exists(), progress=not args.json)
