@@ -126,7 +126,7 @@ def main() -> None:
         "dataset": display_path(args.dataset), "episodes": len(starts), "camera": args.camera,
         "camera_pose": info.robot.camera(args.camera).model_dump(mode="json", include={"frame", "position", "look_at"}), "folds": FOLDS,
         "ridge_grid": list(RIDGE_GRID), "r2": r2,
-        "commands": [*commands, "python benchmarks/feature_probe.py --json"],
+        "commands": [*commands, " ".join(["python benchmarks/feature_probe.py", *sys.argv[1:]])],
     }
     args.results.parent.mkdir(parents=True, exist_ok=True)
     temporary = args.results.with_suffix(".tmp")
