@@ -60,9 +60,10 @@ def main() -> None:
     for variant in VARIANTS:
         base = workspace_for("abs_joint", variant)
         demos = args.work / f"demos_{variant}"
-        collect(base, demos, CollectConfig(episodes=args.demos, variant=variant, workers=2, cameras=["primary"]),
+        collect(base, demos, CollectConfig(episodes=args.demos, variant=variant, workers=2, cameras=base.head.cameras),
                 resume=demos.exists(), progress=not quiet)
-        commands.append(f"uniact-adapt collect {base.root} --episodes {args.demos} --variant {variant} --workers 2 --cameras primary --out {demos}")
+        commands.append(f"uniact-adapt collect {base.root} --episodes {args.demos} --variant {variant} --workers 2 "
+                        f"--cameras {','.join(base.head.cameras)} --out {demos}")
         for interface in INTERFACES:
             workspace = workspace_for(interface, variant)
             dataset = demos if interface == "abs_joint" else args.work / f"demos_{variant}_{interface}"

@@ -15,6 +15,8 @@ from types import SimpleNamespace
 import numpy as np
 import torch
 
+from uniact_adapt.heads.config import HeadConfig
+
 
 def train_act(dataset: Path, seconds: float, seed: int = 0, batch_size: int = 8):
     """Train ACTPolicy on `dataset` for `seconds` of wall time; returns (policy, pre, post, steps)."""
@@ -60,7 +62,7 @@ class ACTAdapter:
 
     def __init__(self, workspace, policy, pre, post):
         self.workspace = workspace
-        self.metadata = SimpleNamespace(head=SimpleNamespace(extractor_camera="primary", backbone_cameras=["primary"]))
+        self.metadata = SimpleNamespace(head=HeadConfig(extractor_camera="primary", backbone_cameras=["primary"]))  # the cameras it renders
         self.policy, self.pre, self.post = policy, pre, post
         self.latencies_ms: list[float] = []
 

@@ -94,7 +94,7 @@ def test_resume_continues_exactly(airbot_workspace, demo_dataset, random_extract
         torch.testing.assert_close(weights(split)[key], value, rtol=0, atol=0)
 
 
-def test_proprio_noise_perturbs_training_batches_by_its_std_in_raw_units():
+def test_proprio_noise_perturbs_training_batches_only():
     from uniact_adapt.heads.base import HeadOutput
     from uniact_adapt.heads.config import HeadConfig
     from uniact_adapt.training.trainer import Augmentation, TrainingTensors, _loss_of
@@ -111,10 +111,10 @@ def test_proprio_noise_perturbs_training_batches_by_its_std_in_raw_units():
                               targets=torch.zeros(frames, 4, 3), past_end=torch.zeros(frames, 4, dtype=torch.bool))
     head = HeadConfig()
     index = torch.arange(frames)
-    _loss_of(Recorder(), tensors, index, head, Augmentation(torch.Generator().manual_seed(0), images=False, proprio_noise=0.05 / scale))
+    offset = torch.randn(frames, 2, generator=torch.Generator().manual_seed(0)) * (0.05 / scale)
+    _loss_of(Recorder(), tensors, index, head, Augmentation(images=None, proprio_offset=offset))
     _loss_of(Recorder(), tensors, index, head)  # validation batches are never perturbed
-    raw_std = seen[0].std(dim=0) * scale
-    torch.testing.assert_close(raw_std, torch.tensor([0.05, 0.05]), rtol=0.05, atol=0)
+    torch.testing.assert_close(seen[0], tensors.proprio + offset)
     assert torch.equal(seen[1], tensors.proprio)
 
 

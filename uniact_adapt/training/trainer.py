@@ -180,11 +180,10 @@ def build_features(extractor, identity, demos: Demos, workspace: Workspace, mode
 
 @dataclass(frozen=True)
 class Augmentation:
-    """What one training step perturbs, drawn from its own generator."""
+    """What one training step perturbs in this process's slice of the batch."""
 
-    generator: torch.Generator
-    images: bool  # crop/colour-jitter the views of a trained backbone
-    proprio_noise: torch.Tensor | None  # per-dimension std in normalized proprio units
+    images: torch.Generator | None  # draws the crops/colour jitter of a trained backbone's views
+    proprio_offset: torch.Tensor | None  # (slice, P) noise added to normalized proprio
 
 
 def _loss_of(model, tensors: TrainingTensors, index: torch.Tensor, config, augment: Augmentation | None = None) -> torch.Tensor:
@@ -192,11 +191,10 @@ def _loss_of(model, tensors: TrainingTensors, index: torch.Tensor, config, augme
     proprio = tensors.proprio[index] if tensors.proprio is not None else None
     targets, past_end = tensors.targets[index], tensors.past_end[index]
     vision = tensors.vision[index]
-    if augment is not None and augment.images:
-        vision = augment_views(vision.cpu(), augment.generator).to(vision.device)
-    if augment is not None and augment.proprio_noise is not None and proprio is not None:
-        noise = torch.randn(proprio.shape, generator=augment.generator) * augment.proprio_noise
-        proprio = proprio + noise.to(proprio.device)
+    if augment is not None and augment.images is not None:
+        vision = augment_views(vision.cpu(), augment.images).to(vision.device)
+    if augment is not None and augment.proprio_offset is not None:
+        proprio = proprio + augment.proprio_offset.to(proprio.device)
     u = tensors.u[index] if tensors.u is not None else (tensors.primary[index], [tensors.instructions[i] for i in index.tolist()])
     output = model(vision, u, proprio, targets, past_end)
     return head_loss(output, targets, past_end, config).total
@@ -325,13 +323,20 @@ def train_head(
     if config.proprio_noise > 0 and tensors.proprio is not None:
         proprio_noise = config.proprio_noise / torch.as_tensor(normalization.proprio["scale"], dtype=torch.float32)
 
-    def augmentation(at_step: int) -> Augmentation | None:
-        """A generator per step and process: augmentation never shifts the shared batch stream,
-        and a resumed run draws the same crops and noise without saving any augmentation state."""
+    def augmentation(at_step: int, batch_slice: slice) -> Augmentation | None:
+        """Generators per step: augmentation never shifts the shared batch stream, and a resumed run
+        draws the same crops and noise without saving any augmentation state. Proprio noise is drawn
+        for the whole batch and sliced, so N processes add exactly the noise one process adds."""
         if not config.train_vision_backbone and proprio_noise is None:
             return None
-        generator = torch.Generator().manual_seed(hash((config.seed, at_step, accelerator.process_index)) & 0x7FFFFFFF)
-        return Augmentation(generator, images=config.train_vision_backbone, proprio_noise=proprio_noise)
+        images = None
+        if config.train_vision_backbone:
+            images = torch.Generator().manual_seed(hash((config.seed, at_step, accelerator.process_index)) & 0x7FFFFFFF)
+        offset = None
+        if proprio_noise is not None:
+            generator = torch.Generator().manual_seed(hash((config.seed, at_step, -1)) & 0x7FFFFFFF)  # ints: the same in every process
+            offset = (torch.randn(config.batch_size, len(proprio_noise), generator=generator) * proprio_noise)[batch_slice]
+        return Augmentation(images=images, proprio_offset=offset)
     step, rows = 0, []
     if resume and load_state_meta(state_folder) is not None:
         meta = restore_state(state_folder, model, optimizer, generator)
@@ -364,7 +369,8 @@ def train_head(
     last_loss = rows[-1]["train_loss"] if rows else math.nan
     while step < config.steps:
         index = train_frames[torch.randint(len(train_frames), (config.batch_size,), generator=generator)]
-        loss = _loss_of(model, tensors, index[rank * local:(rank + 1) * local], workspace.head, augmentation(step))
+        mine = slice(rank * local, (rank + 1) * local)
+        loss = _loss_of(model, tensors, index[mine], workspace.head, augmentation(step, mine))
         optimizer.zero_grad(set_to_none=True)
         accelerator.backward(loss)
         accelerator.clip_grad_norm_(model.parameters(), config.grad_clip)
