@@ -225,3 +225,19 @@ def test_training_the_vision_backbone_stores_it_with_the_head(airbot_workspace, 
     assert policy.vision_backbone is not policy.extractor.vision_backbone
     for key, value in policy.vision_backbone.state_dict().items():
         torch.testing.assert_close(value, backbone[key])
+
+
+def test_proprio_noise_is_given_in_raw_units():
+    from uniact_adapt.data.normalization import fit_normalization
+    from uniact_adapt.training.trainer import normalized_proprio_noise
+
+    rng = np.random.default_rng(0)
+    proprio = np.stack([rng.normal(0, 0.5, 1000), rng.normal(0, 0.02, 1000)], axis=1)  # a wide and a narrow joint
+    with_proprio, _ = fit_normalization("mean_std", proprio, [], proprio=proprio)
+    noise = normalized_proprio_noise(0.05, with_proprio)
+    scale = torch.tensor(with_proprio.proprio["scale"], dtype=torch.float32)
+    torch.testing.assert_close(noise * scale, torch.full((2,), 0.05))  # 0.05 rad on every joint, however wide
+    assert noise[1] > 10 * noise[0]
+    assert normalized_proprio_noise(0.0, with_proprio) is None
+    without_proprio, _ = fit_normalization("mean_std", proprio, [])
+    assert normalized_proprio_noise(0.05, without_proprio) is None

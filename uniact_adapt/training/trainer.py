@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from uniact_adapt.config import parse_model, write_text_atomic
-from uniact_adapt.data.normalization import ModeField, Normalizer, fit_normalization
+from uniact_adapt.data.normalization import ModeField, Normalization, Normalizer, fit_normalization
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
 from uniact_adapt.heads.loss import head_loss
@@ -186,6 +186,13 @@ class Augmentation:
     proprio_offset: torch.Tensor | None  # (slice, P) noise added to normalized proprio
 
 
+def normalized_proprio_noise(std: float, normalization: Normalization) -> torch.Tensor | None:
+    """`--proprio-noise` (rad or m) as a per-dimension std of normalized proprio; None for no noise."""
+    if std <= 0 or not normalization.proprio:
+        return None
+    return std / torch.as_tensor(normalization.proprio["scale"], dtype=torch.float32)
+
+
 def _loss_of(model, tensors: TrainingTensors, index: torch.Tensor, config, augment: Augmentation | None = None) -> torch.Tensor:
     """Loss on the frames `index`, on inputs perturbed as `augment` says (training batches only)."""
     proprio = tensors.proprio[index] if tensors.proprio is not None else None
@@ -319,9 +326,7 @@ def train_head(
     optimizer = config.adamw(model.parameters())
     generator = torch.Generator().manual_seed(config.seed)
 
-    proprio_noise = None
-    if config.proprio_noise > 0 and tensors.proprio is not None:
-        proprio_noise = config.proprio_noise / torch.as_tensor(normalization.proprio["scale"], dtype=torch.float32)
+    proprio_noise = normalized_proprio_noise(config.proprio_noise, normalization) if tensors.proprio is not None else None
 
     def augmentation(at_step: int, batch_slice: slice) -> Augmentation | None:
         """Generators per step: augmentation never shifts the shared batch stream, and a resumed run
