@@ -66,9 +66,10 @@ def grasp_poses(actions_per_episode: list[np.ndarray], joints: int) -> np.ndarra
 def first_frame_features(extractor, images: torch.Tensor, instructions: list[str]) -> dict[str, np.ndarray]:
     """(N, 3, H, W) uint8 first frames → each feature a head can get, flattened per episode."""
     tokens = extractor.vision_backbone(images[:, None]).tokens[:, 0]
+    feature = extractor.features(images, instructions)
     return {
-        "u": extractor(images, instructions, mode="hard").u.numpy(),
-        "extractor_feature": extractor.features(images, instructions).numpy(),
+        "u": extractor.codebook(feature, "hard").u.numpy(),
+        "extractor_feature": feature.numpy(),
         "backbone_mean": tokens.mean(1).numpy(),
         "backbone_tokens": tokens.flatten(1).numpy(),
     }

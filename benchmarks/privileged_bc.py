@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +32,6 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 CHUNK = 16
 EVAL_SEED = 100000
 TRAIN_STEPS, BATCH, LR = 6000, 256, 1e-3
-INPUT_SCALE_FLOOR = 1e-2  # as the toolkit's proprio floor: a joint held still in the demos jitters in closed loop
 
 
 def object_state(env) -> np.ndarray:
@@ -62,8 +62,10 @@ def replayed_inputs(env, dataset, info) -> tuple[np.ndarray, np.ndarray]:
 
 def train_mlp(inputs: np.ndarray, chunks: np.ndarray, proprio_dims: int, proprio_noise: float, seed: int = 0):
     """The closed-loop recipe's MLP on these inputs; returns a function input → (CHUNK, A) actions."""
+    from uniact_adapt.data.normalization import PROPRIO_SCALE_FLOOR  # a joint held still in the demos jitters in closed loop
+
     torch.manual_seed(seed)
-    in_mean, in_scale = inputs.mean(0), np.maximum(inputs.std(0), INPUT_SCALE_FLOOR)
+    in_mean, in_scale = inputs.mean(0), np.maximum(inputs.std(0), PROPRIO_SCALE_FLOOR)
     out_mean, out_scale = chunks.mean(0), chunks.std(0) + 1e-3
     x = torch.tensor((inputs - in_mean) / in_scale, dtype=torch.float32)
     y = torch.tensor((chunks - out_mean) / out_scale, dtype=torch.float32)
@@ -90,16 +92,14 @@ def train_mlp(inputs: np.ndarray, chunks: np.ndarray, proprio_dims: int, proprio
 
 def closed_loop_success(env, predict, episodes: int, max_steps: int) -> int:
     """Episodes solved with temporal ensembling of the predicted chunks (the policy's weights)."""
-    from uniact_adapt.policy import ENSEMBLE_DECAY
+    from uniact_adapt.policy import ChunkPrediction, ensembled_action
 
     successes = 0
     for episode in range(episodes):
-        observation, chunks = env.reset(EVAL_SEED + episode), []
+        observation, predictions = env.reset(EVAL_SEED + episode), deque(maxlen=CHUNK)
         for step in range(max_steps):
-            chunks.append((step, predict(np.concatenate([object_state(env), observation.state]))))
-            current = [chunk[step - made] for made, chunk in chunks[-CHUNK:] if step - made < CHUNK]
-            action = np.average(np.stack(current), axis=0, weights=np.exp(-ENSEMBLE_DECAY * np.arange(len(current))))
-            result = env.step(action)
+            predictions.append(ChunkPrediction(predict(np.concatenate([object_state(env), observation.state])), step))
+            result = env.step(ensembled_action(predictions, step))
             observation = result.observation
             if result.success:
                 successes += 1

@@ -147,13 +147,19 @@ def main() -> None:
                 "domain": args.language_domain, "follows_instruction": report["success_rate"], "ci95": report["ci95"],
                 "episodes": report["episodes"], "chance": 0.5, "results_file": report["results_file"], "videos": report["videos"]}
 
+    airbot_demos = open_demos(args.work / f"demos_{max(args.demos)}", airbot, airbot.interface())
+    codes_found: dict = {}
+
     def airbot_codes() -> dict | None:
-        """Codes the pretrained extractor picks on the AIRBOT demos (a robot it never saw), from the feature cache."""
-        demos = open_demos(args.work / f"demos_{max(args.demos)}", airbot, airbot.interface())
-        key, description = feature_cache.cache_key(mini.identity().weights_sha256, demos, airbot.head,
-                                                   feature_cache.vision_mode(airbot.head, False))
-        cached = feature_cache.load_cached(key, description, feature_cache.cache_dir())
-        return codebook_usage(cached.codes.numpy()).to_json() if cached is not None else None
+        """Codes the pretrained extractor picks on the AIRBOT demos (a robot it never saw), from the
+        feature cache once a pretrained run has built it."""
+        if not codes_found:
+            key, description = feature_cache.cache_key(mini.identity().weights_sha256, airbot_demos, airbot.head,
+                                                       feature_cache.vision_mode(airbot.head, False))
+            cached = feature_cache.load_cached(key, description, feature_cache.cache_dir())
+            if cached is not None:
+                codes_found.update(codebook_usage(cached.codes.numpy()).to_json())
+        return codes_found or None
 
     def write_results() -> None:
         """After every run, so that a long benchmark reports what it has so far."""

@@ -44,9 +44,16 @@ ENSEMBLE_DECAY = 0.01  # ACT's exponential weight exp(-0.01 * i), i = 0 for the 
 
 
 @dataclass
-class _Prediction:
+class ChunkPrediction:
     actions: np.ndarray  # (chunk, A), de-normalized
     made_at: int  # control step of the prediction
+
+
+def ensembled_action(predictions, step: int) -> np.ndarray:
+    """ACT temporal ensembling: every prediction's action for `step` (oldest first; those whose
+    chunk has passed `step` are skipped), averaged with weights exp(-ENSEMBLE_DECAY * i)."""
+    current = [p.actions[step - p.made_at] for p in predictions if step - p.made_at < len(p.actions)]
+    return np.average(np.stack(current), axis=0, weights=np.exp(-ENSEMBLE_DECAY * np.arange(len(current))))
 
 
 def resolve_head(path: Path, name: str | None, workspace: Workspace) -> tuple[Path, str]:
@@ -121,7 +128,7 @@ class Policy:
     def reset(self) -> None:
         """Forget the predictions of the previous episode."""
         self._step = 0
-        self._predictions: deque[_Prediction] = deque(maxlen=self.chunk_length)
+        self._predictions: deque[ChunkPrediction] = deque(maxlen=self.chunk_length)
 
     @torch.no_grad()
     def predict_chunk(self, observation: dict) -> np.ndarray:
@@ -160,14 +167,12 @@ class Policy:
             action = self.predict_chunk(observation)[0]
         elif self.execution == "open_loop":
             if not self._predictions or step - self._predictions[-1].made_at >= self.open_loop_steps:
-                self._predictions.append(_Prediction(self.predict_chunk(observation), step))
+                self._predictions.append(ChunkPrediction(self.predict_chunk(observation), step))
             latest = self._predictions[-1]
             action = latest.actions[step - latest.made_at]
         else:
-            self._predictions.append(_Prediction(self.predict_chunk(observation), step))
-            current = [p.actions[step - p.made_at] for p in self._predictions if step - p.made_at < self.chunk_length]
-            weights = np.exp(-ENSEMBLE_DECAY * np.arange(len(current)))
-            action = np.average(np.stack(current), axis=0, weights=weights)
+            self._predictions.append(ChunkPrediction(self.predict_chunk(observation), step))
+            action = ensembled_action(self._predictions, step)
         self._step += 1
         self.latencies_ms.append((time.perf_counter() - started) * 1000)
         return action

@@ -80,8 +80,8 @@ def codebook_usage_penalty(logits: torch.Tensor) -> torch.Tensor:
     frame's code distribution): 0 when every frame is sure of its code and the batch spreads evenly
     over the codes; log(num_codes) when every frame picks the same code (collapse), and
     FRAME_ENTROPY_WEIGHT × log(num_codes) when every frame is unsure of all codes."""
-    p = logits.float().softmax(dim=-1)
     log_p = logits.float().log_softmax(dim=-1)
+    p = log_p.exp()
     mean = p.mean(dim=0)
     marginal_entropy = -(mean * mean.clamp_min(1e-12).log()).sum()
     frame_entropy = -(p * log_p).sum(dim=-1).mean()

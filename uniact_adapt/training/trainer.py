@@ -326,7 +326,7 @@ def train_head(
     optimizer = config.adamw(model.parameters())
     generator = torch.Generator().manual_seed(config.seed)
 
-    proprio_noise = normalized_proprio_noise(config.proprio_noise, normalization) if tensors.proprio is not None else None
+    proprio_noise = normalized_proprio_noise(config.proprio_noise, normalization)
 
     def augmentation(at_step: int, batch_slice: slice) -> Augmentation | None:
         """Generators per step: augmentation never shifts the shared batch stream, and a resumed run
@@ -339,8 +339,8 @@ def train_head(
             images = torch.Generator().manual_seed(hash((config.seed, at_step, accelerator.process_index)) & 0x7FFFFFFF)
         offset = None
         if proprio_noise is not None:
-            generator = torch.Generator().manual_seed(hash((config.seed, at_step, -1)) & 0x7FFFFFFF)  # ints: the same in every process
-            offset = (torch.randn(config.batch_size, len(proprio_noise), generator=generator) * proprio_noise)[batch_slice]
+            noise = torch.Generator().manual_seed(hash((config.seed, at_step, -1)) & 0x7FFFFFFF)  # ints: the same in every process
+            offset = (torch.randn(config.batch_size, len(proprio_noise), generator=noise) * proprio_noise)[batch_slice]
         return Augmentation(images=images, proprio_offset=offset)
     step, rows = 0, []
     if resume and load_state_meta(state_folder) is not None:
