@@ -7,7 +7,10 @@ whole adaptation run (feature caching + head training).
     python benchmarks/adaptation.py --demos 4 --eval-episodes 1 --steps 50 --work /tmp/quick --results /tmp/quick.json  # a quick check
 
 Demos are collected once per variant (abs_joint) and relabelled into the other interfaces, so
-every interface learns from the same trajectories. Everything resumes when rerun.
+every interface learns from the same trajectories. Everything resumes when rerun: finished heads
+and evaluations are reused. The feature cache lives in `<work>/feature-cache` (unless
+`$UNIACT_ADAPT_CACHE` is set), so the first run pays for its own caching and the LeRobot budget
+includes it.
 """
 
 from __future__ import annotations
@@ -38,8 +41,9 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    os.environ.setdefault("UNIACT_ADAPT_CACHE", str(args.work / "feature-cache"))
 
-    from benchmark_setup import default_extractor_name, workspace_at
+    from benchmark_setup import default_extractor_name, reuse_or_run, workspace_at
     from lerobot_act_baseline import ACTAdapter, train_act
 
     from uniact_adapt.data.relabel import relabel
@@ -56,7 +60,7 @@ def main() -> None:
     def workspace_for(interface: str, variant: str):
         return workspace_at(args.work / f"airbot_{interface}_{variant}", "airbot", interface=interface)
 
-    success, budgets, commands = {}, {}, []
+    success, ci95, budgets, commands = {}, {}, {}, []
     for variant in VARIANTS:
         base = workspace_for("abs_joint", variant)
         demos = args.work / f"demos_{variant}"
@@ -70,27 +74,44 @@ def main() -> None:
             if not dataset.exists():
                 relabel(demos, interface, dataset, progress=not quiet)
             heads = workspace.root / "heads"
-            trained = train_head(workspace, dataset, heads, extractor, TrainConfig(steps=args.steps), resume=heads.exists(), progress=not quiet)
-            # Our adaptation run's wall time: feature caching + head training (a fresh run; a rerun
-            # that finds the head finished measures only what it redid).
-            budgets[f"{interface}/{variant}"] = trained.cache_seconds + trained.train_seconds
-            report = evaluate(Policy.load(workspace, heads), episodes=args.eval_episodes, variant=variant, out=heads, progress=not quiet)
-            success[f"{interface}/{variant}"] = report.success_rate
-            commands.append(f"uniact-adapt train {workspace.root} --dataset {dataset} --extractor {extractor_name} --steps {args.steps}")
+            config = TrainConfig(steps=args.steps)
+            settings = {"demos": args.demos, "extractor": extractor_name, "train": config.model_dump(mode="json")}
+
+            def train() -> dict:
+                return train_head(workspace, dataset, heads, extractor, config, resume=heads.exists(), progress=not quiet).to_json()
+
+            def run_eval() -> dict:
+                return evaluate(Policy.load(workspace, heads), episodes=args.eval_episodes, variant=variant, out=heads,
+                                progress=not quiet).summary()
+
+            trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
+            # Our adaptation run's wall time: feature caching + head training, as first measured.
+            budgets[f"{interface}/{variant}"] = trained["cache_seconds"] + trained["train_seconds"]
+            report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
+            success[f"{interface}/{variant}"] = report["success_rate"]
+            ci95[f"{interface}/{variant}"] = report["ci95"]
+            commands.append(f"uniact-adapt train {workspace.root} --dataset {dataset} --extractor {extractor_name} --steps {args.steps} --out {heads}")
             commands.append(f"uniact-adapt eval {workspace.root} --head {heads} --episodes {args.eval_episodes} --variant {variant}")
 
     if not args.skip_lerobot:
         workspace = workspace_for("abs_joint", "easy")
         budget = budgets["abs_joint/easy"]
-        policy, pre, post, steps = train_act(args.work / "demos_easy", budget)
-        report = evaluate(ACTAdapter(workspace, policy, pre, post), episodes=args.eval_episodes, variant="easy",
-                          out=args.work / "lerobot_act", progress=not quiet)
-        success["lerobot_act/abs_joint/easy"] = report.success_rate
+
+        def train_and_eval_act() -> dict:
+            policy, pre, post, steps = train_act(args.work / "demos_easy", budget)
+            report = evaluate(ACTAdapter(workspace, policy, pre, post), episodes=args.eval_episodes, variant="easy",
+                              out=args.work / "lerobot_act", progress=not quiet)
+            return {"success_rate": report.success_rate, "steps": steps}
+
+        act = reuse_or_run(args.work / "lerobot_act" / "benchmark.json",
+                           {"budget_seconds": round(budget, 1), "eval_episodes": args.eval_episodes}, train_and_eval_act)
+        success["lerobot_act/abs_joint/easy"] = act["success_rate"]
         budgets["lerobot_act/abs_joint/easy"] = budget
-        commands.append(f"lerobot ACTPolicy (defaults, pretrained_backbone_weights=None), {steps} steps in {budget:.0f} s wall clock")
+        commands.append(f"lerobot ACTPolicy (defaults, pretrained_backbone_weights=None), {act['steps']} steps in {budget:.0f} s wall clock")
 
     result = {
         "success": success,
+        "ci95": ci95,
         "budget_seconds": {k: round(v, 1) for k, v in budgets.items()},
         "extractor": extractor_name,
         "demos": args.demos, "eval_episodes": args.eval_episodes, "steps": args.steps,

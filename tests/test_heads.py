@@ -12,7 +12,8 @@ from uniact_adapt.heads.base import HeadOutput
 from uniact_adapt.heads.checkpoint import build_head
 from uniact_adapt.heads.config import ACTHeadConfig, HeadConfig, MLPHeadConfig
 from uniact_adapt.heads.loss import head_loss, masked_huber_loss
-from uniact_adapt.heads.mlp import MLPHead
+from uniact_adapt.heads.mlp import MLPHead, pool_vision
+from uniact_adapt.training.feature_cache import vision_mode
 
 AIRBOT_CAMERAS = ["primary", "wrist"]
 BIMANUAL_CAMERAS = ["primary", "left_wrist", "right_wrist"]
@@ -47,6 +48,42 @@ def test_mlp_head_reads_the_mean_of_all_view_tokens_and_u():
         shuffled = tokens.flatten(1, 2)[:, torch.randperm(98)].view(2, 2, 49, 512)
         torch.testing.assert_close(head(shuffled, u).actions, actions)  # only the mean of the tokens matters
         assert not torch.allclose(head(tokens, u + 1).actions, actions)
+
+
+def test_view_mean_pooling_keeps_views_apart():
+    tokens, _, _ = inputs(2, 2)
+    pooled = pool_vision(tokens, "view_mean")
+    torch.testing.assert_close(pooled, torch.cat([tokens[:, 0].mean(1), tokens[:, 1].mean(1)], dim=-1))
+    swapped = pool_vision(tokens.flip(1), "view_mean")
+    assert not torch.allclose(swapped, pooled)  # the plain mean cannot tell the views apart
+    torch.testing.assert_close(pool_vision(tokens.flip(1), "mean"), pool_vision(tokens, "mean"))
+
+
+def test_grid_pooling_keeps_where_each_token_is():
+    tokens = torch.randn(2, 2, 9, 512)  # uniact-mini: 3×3 tokens per view, row-major
+    torch.testing.assert_close(pool_vision(tokens, "grid"), tokens.flatten(1))
+    official = torch.zeros(1, 1, 49, 512)  # the official backbone's 7×7 tokens
+    official[0, 0, 0] = 1.0  # top-left token only
+    grid = pool_vision(official, "grid").view(9, 512)
+    assert grid[0, 0] > 0 and torch.count_nonzero(grid[1:]) == 0  # lands in the top-left cell alone
+    with pytest.raises(UniactError, match="square layout"):
+        pool_vision(torch.randn(1, 1, 8, 512), "grid")
+
+
+def test_mlp_head_input_width_follows_the_pooling():
+    for pooling, width in (("mean", 512), ("view_mean", 1024), ("grid", 2 * 9 * 512)):
+        config = HeadConfig(backbone_cameras=AIRBOT_CAMERAS, mlp=MLPHeadConfig(vision_pooling=pooling))
+        head = MLPHead(config, action_dim=7)
+        assert head.layers[0].in_features == width + 128
+        assert head(torch.randn(3, 2, 9, 512), torch.randn(3, 128)).actions.shape == (3, 4, 7)
+
+
+def test_only_grid_pooling_needs_every_token_cached():
+    assert vision_mode(HeadConfig()) == "pooled"
+    assert vision_mode(HeadConfig(mlp=MLPHeadConfig(vision_pooling="view_mean"))) == "pooled"
+    assert vision_mode(HeadConfig(mlp=MLPHeadConfig(vision_pooling="grid"))) == "tokens"
+    assert vision_mode(HeadConfig(type="act")) == "tokens"
+    assert vision_mode(HeadConfig(mlp=MLPHeadConfig(vision_pooling="grid")), backbone_trained=True) == "none"
 
 
 def test_mlp_head_sizes_come_from_the_config():

@@ -148,8 +148,6 @@ class Policy:
             universal = torch.zeros(1, self.extractor.codebook.embed.embedding_dim, device=self.device)
         views = torch.stack([tensor(images[c])[0] for c in head_config.backbone_cameras])[None]
         tokens = self.vision_backbone(views).tokens
-        if head_config.type == "mlp":
-            tokens = tokens.mean(dim=2, keepdim=True)
         proprio = None
         if self.metadata.inputs.proprio_dim:
             raw = np.asarray(observation["proprio"], dtype=np.float64)

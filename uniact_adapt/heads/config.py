@@ -9,10 +9,19 @@ import pydantic
 from uniact_adapt.config import StrictModel
 
 
+# How the MLP head turns the vision tokens (views × tokens × 512) into its input vector:
+# - mean (official): the mean over every token of every view, 512-d;
+# - view_mean: each view's mean, concatenated, so views are not blended (views × 512);
+# - grid: each view's tokens as a 3×3 grid (uniact-mini's own; the official backbone's 7×7 is
+#   average-pooled to it), concatenated, so where a thing is in each view survives (views × 9 × 512).
+VisionPooling = Literal["mean", "view_mean", "grid"]
+
+
 class MLPHeadConfig(StrictModel):
-    """Official UniAct MLP head: mean-pooled vision tokens ⊕ u* → hidden layers → (chunk, action_dim)."""
+    """Official UniAct MLP head: pooled vision tokens ⊕ u* (⊕ proprio) → hidden layers → (chunk, action_dim)."""
 
     hidden_sizes: list[pydantic.PositiveInt] = [112]
+    vision_pooling: VisionPooling = "mean"
 
 
 class ACTHeadConfig(StrictModel):

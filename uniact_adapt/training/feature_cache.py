@@ -3,8 +3,8 @@
 With the extractor, codebook and vision backbone frozen, a head's inputs never change during
 training, so they are computed once and read back for every step. A cache is keyed by everything
 that determines its content: the extractor's weights hash, the dataset's content fingerprint, the
-cameras and what the head reads (per-view mean features for an MLP head, all tokens for an ACT
-head). Any change gives a new key, so an edited dataset or new weights never reuse old features.
+cameras and what the head reads (per-view mean features for an MLP head that pools by mean, all
+tokens for an ACT head or a grid-pooling MLP head). Any change gives a new key, so an edited dataset or new weights never reuse old features.
 
 Files: `<cache dir>/<key>.safetensors` (u, codes, vision) and `<key>.json` (what the key stands for).
 The cache dir is `$UNIACT_ADAPT_CACHE` or `~/.cache/uniact-adapt/features`.
@@ -37,11 +37,11 @@ def cache_dir() -> Path:
 
 
 def vision_mode(head: HeadConfig, backbone_trained: bool = False) -> str:
-    """An MLP head only reads the mean of each view's tokens, an ACT head every token; when the
-    backbone itself is trained, only u* can be cached."""
+    """A mean-pooling MLP head only reads the mean of each view's tokens, an ACT head or a
+    grid-pooling MLP head every token; when the backbone itself is trained, only u* can be cached."""
     if backbone_trained:
         return "none"
-    return "tokens" if head.type == "act" else "pooled"
+    return "pooled" if head.type == "mlp" and head.mlp.vision_pooling != "grid" else "tokens"
 
 
 @dataclass(frozen=True)

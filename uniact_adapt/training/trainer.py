@@ -132,8 +132,7 @@ class TrainedModel(nn.Module):
         if self.extractor_lora is not None:
             u = self.extractor_lora(*u)
         if self.vision_backbone is not None:
-            tokens = self.vision_backbone(vision).tokens
-            vision = tokens.mean(dim=2, keepdim=True) if self.head.config.type == "mlp" else tokens
+            vision = self.vision_backbone(vision).tokens
         return self.head(vision.float(), u, proprio, targets, past_end)
 
 
