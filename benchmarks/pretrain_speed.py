@@ -82,7 +82,7 @@ def time_training(config: PretrainConfig, folder: Path, frames_per_domain: int, 
     for position, domain in enumerate(config.domains):
         names = RobotInterface(domain.interface, load_template(domain.arm)[0]).action_names
         domains.append(build_domain(config, domain, synthetic_frames(folder, config, names, frames_per_domain, position), []))
-    model = build_model(config, {d.name: len(d.frames.action_names) for d in domains}, {d.name: d.head_config for d in domains})
+    model = build_model(config, domains)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay)
     trained, optimizer = accelerator.prepare(model, optimizer)
     probabilities = torch.tensor([d.config.weight for d in domains], dtype=torch.float64)

@@ -25,7 +25,7 @@ from uniact_adapt.heads.checkpoint import load_head
 from uniact_adapt.pretraining import trainer as pretrain_trainer
 from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, ship
 from uniact_adapt.pretraining.config import load_pretrain_config
-from uniact_adapt.pretraining.frames import open_frame_store, read_dataset
+from uniact_adapt.pretraining.frames import open_frame_store, read_dataset, read_proprio
 from uniact_adapt.pretraining.trainer import choose_domain, pretrain
 from uniact_adapt.training.demos import Demos, fingerprint_dataset
 from uniact_adapt.training.trainer import split_episodes
@@ -201,10 +201,11 @@ def test_temperature_decays_linearly_from_start_to_end(finished):
     assert points == [(s, pytest.approx(2.0 - 1.5 * (s - 1) / 12)) for s in range(2, 13, 2)]
 
 
-def test_resume_continues_exactly(datasets, tmp_path, monkeypatch):
-    straight = write_recipe(tmp_path / "straight", datasets, steps=8)
+@pytest.mark.parametrize("proprio", [{}, {"use_proprio": True, "proprio_noise": 0.05}], ids=["paper", "proprio"])
+def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, proprio):
+    straight = write_recipe(tmp_path / "straight", datasets, steps=8, **proprio)
     run(straight)
-    split = write_recipe(tmp_path / "split", datasets, steps=8)
+    split = write_recipe(tmp_path / "split", datasets, steps=8, **proprio)
     original = pretrain_trainer.save_state
 
     def killed_after_step_4(folder, step, *args, **kwargs):
@@ -225,10 +226,35 @@ def test_resume_continues_exactly(datasets, tmp_path, monkeypatch):
             torch.testing.assert_close(resumed[key], value, rtol=0, atol=0)
     assert (tmp_path / "split" / "run" / "curves.csv").read_text() == (tmp_path / "straight" / "run" / "curves.csv").read_text()
 
-    for change in [{"lr": 1e-3}, {"model": {"image_size": 32, "feature_dim": 128}}]:
-        changed = write_recipe(tmp_path / "split", datasets, steps=8, **change)
+    for change in [{"lr": 1e-3}, {"model": {"image_size": 32, "feature_dim": 128}}, {"use_proprio": not proprio}]:
+        changed = write_recipe(tmp_path / "split", datasets, steps=8, **{**proprio, **change})
         with pytest.raises(UniactError, match="used other settings or data"):
             run(changed, resume=True)
+
+
+def test_proprio_heads_read_the_state_normalized_on_training_episodes(datasets, tmp_path):
+    recipe = write_recipe(tmp_path, datasets, steps=4, use_proprio=True, proprio_noise=0.05)
+    config = load_pretrain_config(recipe)
+    run(recipe)
+    loaded = load_head(config.out / "heads", "panda_abs_joint")
+    assert loaded.metadata.inputs.proprio_dim == 7 and loaded.metadata.head.use_proprio
+    state = read_proprio(datasets / "panda_abs_joint", "observation.state")[0]
+    episodes = read_dataset(datasets / "panda_abs_joint", "observation.images.primary", "action", "")[0].episode_index
+    train_episodes, _ = split_episodes(3, config.held_out_fraction, config.seed)
+    np.testing.assert_allclose(loaded.metadata.normalization.proprio["offset"], state[np.isin(episodes, train_episodes)].mean(0), rtol=1e-6)
+    head = loaded.head.eval()
+    tokens, u, proprio = torch.randn(2, 1, 4, 512), torch.randn(2, 128), torch.randn(2, 7)
+    with torch.no_grad():
+        assert not torch.allclose(head(tokens, u, proprio).actions, head(tokens, u, proprio + 1).actions)
+
+
+def test_missing_proprio_is_refused_naming_the_field(datasets, tmp_path):
+    recipe = write_recipe(tmp_path, datasets, use_proprio=True)
+    data = yaml.safe_load(recipe.read_text())
+    data["domains"][0]["proprio_key"] = "observation.joints"
+    recipe.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"domains\[0\]\.proprio_key.*no proprio key 'observation.joints'"):
+        run(recipe)
 
 
 def test_codebook_usage_counts_distinct_codes_and_perplexity():

@@ -56,6 +56,8 @@ class DomainConfig(StrictModel):
     chunk_length: pydantic.PositiveInt = 4
     camera_key: str = "observation.images.primary"
     action_key: str = "action"
+    # The arm's state (joints, then gripper opening), read only when the recipe sets use_proprio.
+    proprio_key: str = "observation.state"
 
     @pydantic.field_validator("interface")
     @classmethod
@@ -82,6 +84,12 @@ class PretrainConfig(OptimizerSettings):
     model: MiniConfig = MiniConfig()
     # Every domain's MLP head (official: one hidden layer of 112).
     head: MLPHeadConfig = MLPHeadConfig()
+    # Heads also read the domain's proprio (not in the paper). The arm's pose is then an input, so
+    # what the backbone must add is where the objects are; without it, most of an absolute
+    # action's variance is the arm's own pose, which the image shows.
+    use_proprio: bool = False
+    # Std (rad or m) of Gaussian noise on the training proprio, as `train --proprio-noise`.
+    proprio_noise: pydantic.NonNegativeFloat = 0.0
     steps: pydantic.PositiveInt = 11_000
     batch_size: pydantic.PositiveInt = 64
     lr: pydantic.PositiveFloat = 5e-4

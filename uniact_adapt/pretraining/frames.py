@@ -163,6 +163,29 @@ def read_dataset(root: Path, camera_key: str, action_key: str, fingerprint: str)
     return demos, action_names
 
 
+def read_proprio(root: Path, proprio_key: str) -> tuple[np.ndarray, list[str]]:
+    """(N, P) float64 proprio of every frame, in dataset order (a frame store's row order), and its
+    names. Read from the dataset's tables, not its videos, so a store need not be rebuilt for it."""
+    root = Path(root)
+    features = json.loads(check_is_dataset(root).read_text())["features"]
+    if proprio_key not in features:
+        available = ", ".join(k for k in features if not k.endswith("index") and k != "timestamp")
+        raise UniactError(f"{root}: dataset has no proprio key {proprio_key!r} (keys: {available})")
+    width = int(np.prod(features[proprio_key].get("shape", (0,))))
+    names = features[proprio_key].get("names")
+    names = list(names) if isinstance(names, list) and len(names) == width else [f"{proprio_key}{i}" for i in range(width)]
+
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    columns = LeRobotDataset(f"local/{root.name}", root=root, video_backend=VIDEO_BACKEND).hf_dataset.with_format("numpy")
+    proprio = np.asarray(columns[proprio_key], dtype=np.float64).reshape(-1, width)
+    if not np.isfinite(proprio).all():
+        first = int(np.flatnonzero(~np.isfinite(proprio).all(axis=1))[0])
+        raise UniactError(f"{root}: {proprio_key} is NaN or inf in episode {int(np.asarray(columns['episode_index'])[first])} "
+                          f"frame {int(np.asarray(columns['frame_index'])[first])}")
+    return proprio, names
+
+
 def store_key(fingerprint: str, camera_key: str, action_key: str, image_size: int) -> tuple[str, dict]:
     description = {"format": STORE_FORMAT, "dataset_fingerprint": fingerprint, "camera_key": camera_key,
                    "action_key": action_key, "image_size": image_size}

@@ -42,11 +42,11 @@ from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.interfaces.robot_interface import GRIPPER
 from uniact_adapt.pretraining import card as model_card
 from uniact_adapt.pretraining.config import DomainConfig, PretrainConfig
-from uniact_adapt.pretraining.frames import DomainFrames, check_is_dataset, open_frame_store
+from uniact_adapt.pretraining.frames import DomainFrames, check_is_dataset, open_frame_store, read_proprio
 from uniact_adapt.training.augment import augment_views
 from uniact_adapt.training.demos import action_chunks
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
-from uniact_adapt.training.trainer import split_episodes, write_curves
+from uniact_adapt.training.trainer import normalized_proprio_noise, split_episodes, write_curves
 
 STATE_DIR = ".state"
 HEADS_DIR = "heads"
@@ -67,6 +67,12 @@ class Domain:
     normalization: Normalization
     head_config: HeadConfig
     tasks: list[str]  # the simulated tasks its datasets record, where they say
+    proprio: torch.Tensor | None = None  # (N, P) normalized proprio, when the recipe's heads read it
+    proprio_noise: torch.Tensor | None = None  # (P,) std of training noise on normalized proprio
+
+    @property
+    def proprio_dim(self) -> int:
+        return 0 if self.proprio is None else self.proprio.shape[1]
 
     @property
     def name(self) -> str:
@@ -105,7 +111,7 @@ def _recorded_task(domain: DomainConfig, dataset: Path, field: str, config_path:
 
 def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progress: bool) -> Domain:
     domain = config.domains[index]
-    tasks, stores = set(), []
+    tasks, stores, proprio = set(), [], []
     for position, dataset in enumerate(domain.datasets):
         field = f"domains[{index}].datasets[{position}]"
         try:
@@ -114,11 +120,25 @@ def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progre
             raise ConfigError(str(config_path), field, str(error)) from None
         tasks.add(_recorded_task(domain, dataset, field, config_path))
         stores.append(open_frame_store(dataset, config.frame_dir, config.model.image_size, domain.camera_key, domain.action_key, progress))
-    return build_domain(config, domain, DomainFrames.join(stores), sorted(t for t in tasks if t))
+        if config.use_proprio:
+            try:
+                proprio.append(read_proprio(dataset, domain.proprio_key))
+            except UniactError as error:
+                raise ConfigError(str(config_path), f"domains[{index}].proprio_key", str(error)) from None
+            if proprio[-1][1] != proprio[0][1]:
+                raise ConfigError(str(config_path), field, f"proprio names {proprio[-1][1]} differ from {proprio[0][1]} of the domain's first dataset")
+    joined = (np.concatenate([values for values, _ in proprio]), proprio[0][1]) if proprio else None
+    return build_domain(config, domain, DomainFrames.join(stores), sorted(t for t in tasks if t), joined)
 
 
-def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFrames, tasks: list[str]) -> Domain:
-    """Split a domain's episodes, fit its normalization on the training ones and build its targets."""
+def gripper_dimensions(names: list[str]) -> list[int]:
+    return [i for i, name in enumerate(names) if name == GRIPPER or name.endswith(f".{GRIPPER}")]
+
+
+def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFrames, tasks: list[str],
+                 proprio: tuple[np.ndarray, list[str]] | None = None) -> Domain:
+    """Split a domain's episodes, fit its normalization on the training ones and build its targets.
+    `proprio`: (N, P) values and their names, needed when the recipe's heads read proprio."""
     train_episodes, held_out_episodes = split_episodes(len(frames.episodes), config.held_out_fraction, config.seed)
     if len(train_episodes) == 0:
         raise UniactError(f"domain {domain.name!r} has no episode left for training (its datasets hold {len(frames.episodes)})")
@@ -128,18 +148,26 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
 
     train_frames = frames_of(train_episodes)
     names = frames.action_names
-    gripper_dims = [i for i, name in enumerate(names) if name == GRIPPER or name.endswith(f".{GRIPPER}")]
-    normalization, floored = fit_normalization(config.normalization, frames.actions[train_frames], gripper_dims)
+    if config.use_proprio and (proprio is None or len(proprio[0]) != frames.num_frames):
+        raise UniactError(f"domain {domain.name!r}: its heads read proprio, which needs one proprio row per frame")
+    train_proprio, proprio_grippers = (proprio[0][train_frames], gripper_dimensions(proprio[1])) if config.use_proprio else (None, None)
+    normalization, floored = fit_normalization(config.normalization, frames.actions[train_frames], gripper_dimensions(names),
+                                               train_proprio, proprio_grippers)
     if floored:
         warnings.warn(f"domain {domain.name}: action dimensions {', '.join(names[d] for d in floored)} are "
                       "nearly constant in the training episodes; their scale was raised to the floor", stacklevel=2)
     targets, past_end = action_chunks(frames.actions, frames.episode_index, domain.chunk_length)
     normalized = torch.as_tensor(Normalizer(normalization).normalize_actions(targets), dtype=torch.float32)
     past_end = torch.as_tensor(past_end)
-    head_config = HeadConfig(type="mlp", chunk_length=domain.chunk_length, huber_delta=config.huber_delta, mlp=config.head)
+    head_config = HeadConfig(type="mlp", chunk_length=domain.chunk_length, huber_delta=config.huber_delta, mlp=config.head,
+                             use_proprio=config.use_proprio)
+    normalized_proprio = None
+    if config.use_proprio:
+        normalized_proprio = torch.as_tensor(Normalizer(normalization).normalize_proprio(proprio[0]), dtype=torch.float32)
     return Domain(config=domain, frames=frames, train_frames=train_frames, held_out_frames=frames_of(held_out_episodes),
                   targets=normalized.masked_fill(past_end[..., None], 0.0), past_end=past_end,
-                  normalization=normalization, head_config=head_config, tasks=tasks)
+                  normalization=normalization, head_config=head_config, tasks=tasks, proprio=normalized_proprio,
+                  proprio_noise=normalized_proprio_noise(config.proprio_noise, normalization) if config.use_proprio else None)
 
 
 class PretrainModel(nn.Module):
@@ -151,16 +179,16 @@ class PretrainModel(nn.Module):
         self.heads = nn.ModuleDict(heads)
 
     def forward(self, images: torch.Tensor, instructions: list[str], domain: str, mode: CodeMode,
-                temperature: float) -> tuple[HeadOutput, UniversalAction]:
+                temperature: float, proprio: torch.Tensor | None = None) -> tuple[HeadOutput, UniversalAction]:
         universal = self.extractor(images, instructions, mode=mode, temperature=temperature)
         vision = self.extractor.encode_views(images[:, None])  # the primary camera is the backbone's one view
-        return self.heads[domain](vision.tokens, universal.u), universal
+        return self.heads[domain](vision.tokens, universal.u, proprio), universal
 
 
-def build_model(config: PretrainConfig, action_dims: dict[str, int], head_configs: dict[str, HeadConfig]) -> PretrainModel:
+def build_model(config: PretrainConfig, domains: list[Domain]) -> PretrainModel:
     torch.manual_seed(config.seed)
     extractor = MiniExtractor(config.model)
-    return PretrainModel(extractor, {name: build_head(head_configs[name], dim) for name, dim in action_dims.items()})
+    return PretrainModel(extractor, {d.name: build_head(d.head_config, len(d.frames.action_names), d.proprio_dim) for d in domains})
 
 
 def choose_domain(probabilities: torch.Tensor, generator: torch.Generator) -> int:
@@ -169,10 +197,15 @@ def choose_domain(probabilities: torch.Tensor, generator: torch.Generator) -> in
 
 
 def domain_loss(model: nn.Module, domain: Domain, index: np.ndarray, images: torch.Tensor, mode: CodeMode,
-                temperature: float) -> tuple[torch.Tensor, UniversalAction]:
-    """The masked Huber loss of the domain's head on these frames (images already on the device)."""
-    output, universal = model(images, domain.frames.instructions_of(index), domain.name, mode, temperature)
+                temperature: float, proprio_offset: torch.Tensor | None = None) -> tuple[torch.Tensor, UniversalAction]:
+    """The masked Huber loss of the domain's head on these frames (images already on the device);
+    `proprio_offset` (B, P) is training noise added to the normalized proprio."""
     rows = torch.as_tensor(index)
+    proprio = None
+    if domain.proprio is not None:
+        proprio = domain.proprio[rows] if proprio_offset is None else domain.proprio[rows] + proprio_offset
+        proprio = proprio.to(images.device)
+    output, universal = model(images, domain.frames.instructions_of(index), domain.name, mode, temperature, proprio)
     targets, past_end = domain.targets[rows].to(images.device), domain.past_end[rows].to(images.device)
     return head_loss(output, targets, past_end, domain.head_config).total, universal
 
@@ -186,9 +219,12 @@ def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelera
     index = domain.train_frames[torch.randint(len(domain.train_frames), (config.batch_size,), generator=generator).numpy()]
     images = domain.frames.images(index)
     images = augment_views(images[:, None], generator)[:, 0] if config.augment else images
+    # Drawn for the whole batch from the shared generator, then sliced: N processes add what one adds.
+    offset = None if domain.proprio_noise is None else torch.randn(config.batch_size, domain.proprio_dim, generator=generator) * domain.proprio_noise
     local = config.batch_size // accelerator.num_processes
     mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
-    loss, universal = domain_loss(trained, domain, index[mine], images[mine].to(accelerator.device), "soft", temperature)
+    loss, universal = domain_loss(trained, domain, index[mine], images[mine].to(accelerator.device), "soft", temperature,
+                                  None if offset is None else offset[mine])
     total = loss + config.codebook_usage_weight * codebook_usage_penalty(universal.code_logits) if config.codebook_usage_weight else loss
     optimizer.zero_grad(set_to_none=True)
     accelerator.backward(total)
@@ -317,7 +353,7 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
     names = [d.name for d in domains]
     fingerprints = {d.name: d.fingerprints for d in domains}
 
-    model = build_model(config, {d.name: len(d.frames.action_names) for d in domains}, {d.name: d.head_config for d in domains})
+    model = build_model(config, domains)
     model = model.to(accelerator.device)
     optimizer = config.adamw(model.parameters())
     generator = torch.Generator().manual_seed(config.seed)
