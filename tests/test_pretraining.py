@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.mini import MiniConfig, resize_to_input
-from uniact_adapt.extractors.registry import load_embedded
+from uniact_adapt.extractors.registry import load_embedded, load_extractor
 from uniact_adapt.heads.checkpoint import load_head
 from uniact_adapt.pretraining import trainer as pretrain_trainer
 from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, ship
@@ -264,6 +264,19 @@ def test_codebook_usage_counts_distinct_codes_and_perplexity():
     assert (codebook_usage(np.full(10, 17)).codes_used, codebook_usage(np.full(10, 17)).perplexity) == (1, pytest.approx(1.0))
     skewed = codebook_usage(np.array([5, 5, 5, 9]))
     assert skewed.perplexity == pytest.approx(math.exp(-(0.75 * math.log(0.75) + 0.25 * math.log(0.25))))
+
+
+def test_a_finished_run_loads_as_uniact_mini_without_shipping(finished, tmp_path):
+    recipe, _ = finished
+    out = load_pretrain_config(recipe).out
+    loaded = load_extractor("uniact-mini", checkpoint=out)
+    saved = load_file(out / "extractor.safetensors")
+    assert loaded.config.image_size == 32 and loaded.state_dict().keys() == saved.keys()
+    for key, value in loaded.state_dict().items():
+        torch.testing.assert_close(value, saved[key], rtol=0, atol=0)
+    assert loaded.identity() == load_extractor("uniact-mini", checkpoint=out / "extractor.safetensors").identity()
+    with pytest.raises(UniactError, match="not a finished pretraining run"):
+        load_extractor("uniact-mini", checkpoint=tmp_path)
 
 
 def test_ship_writes_weights_the_loader_verifies(finished, tmp_path):

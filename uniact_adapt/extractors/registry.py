@@ -1,7 +1,9 @@
 """Choosing an extractor by name, as `--extractor NAME [--checkpoint P --processor P]` does.
 
 - `uniact-mini` (default): the embedded pretrained model shipped in this package; its weights
-  are verified against the SHA-256 recorded in its JSON before use.
+  are verified against the SHA-256 recorded in its JSON before use. With `--checkpoint RUN`, the
+  extractor of a finished `uniact-adapt pretrain` run instead (its folder, or its
+  `extractor.safetensors` with `card.json` beside it), without shipping it.
 - `uniact-0.5b`: the official UniAct-0.5B from a local `basemodel.pt` (`--checkpoint`) and the
   LLaVA-OneVision processor files (`--processor`), both downloaded by the user.
 - `uniact-mini-random`: uniact-mini's architecture with seeded random weights: a stand-in for
@@ -15,18 +17,21 @@ import json
 from pathlib import Path
 
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file
 
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.base import Extractor
 from uniact_adapt.extractors.mini import MiniConfig, MiniExtractor
-from uniact_adapt.extractors.weights import load_strict
+from uniact_adapt.extractors.weights import first_line, load_strict
 
 DEFAULT_EXTRACTOR = "uniact-mini"
 EXTRACTORS = ("uniact-mini", "uniact-0.5b", "uniact-mini-random")
 EMBEDDED_DIR = Path(__file__).parent / "embedded"
 EMBEDDED_WEIGHTS = EMBEDDED_DIR / "uniact-mini.safetensors"
 EMBEDDED_CARD = EMBEDDED_DIR / "uniact-mini.json"
+# What `uniact-adapt pretrain` leaves in its `out` folder (pretraining/card.py writes them).
+RUN_WEIGHTS, RUN_CARD = "extractor.safetensors", "card.json"
 
 
 def file_sha256(path: Path) -> str:
@@ -61,11 +66,29 @@ def load_embedded(weights: Path = EMBEDDED_WEIGHTS, card: Path = EMBEDDED_CARD) 
     return model.eval()
 
 
+def load_pretraining_run(path: Path) -> MiniExtractor:
+    """The extractor of a finished pretraining run: its folder or its weights file, the run's card beside them."""
+    path = Path(path)
+    weights = path / RUN_WEIGHTS if path.is_dir() else path
+    card = weights.parent / RUN_CARD
+    if not (weights.is_file() and card.is_file()):
+        raise UniactError(f"{path}: not a finished pretraining run (needs {RUN_WEIGHTS} and {RUN_CARD}); "
+                          "--checkpoint with uniact-mini takes the `out` folder of `uniact-adapt pretrain`")
+    try:
+        config = MiniConfig(**json.loads(card.read_text())["config"]["model"])
+        tensors = load_file(weights)
+    except (OSError, ValueError, KeyError, TypeError, SafetensorError) as error:
+        raise UniactError(f"{path}: unreadable pretraining run ({first_line(error)})") from None
+    model = MiniExtractor(config)
+    load_strict(model, tensors, str(weights))
+    return model.eval()
+
+
 def load_extractor(name: str = DEFAULT_EXTRACTOR, checkpoint: Path | None = None, processor: Path | None = None,
                    device: str | torch.device = "cpu") -> Extractor:
     if name == "uniact-mini":
-        model = load_embedded()
-    elif name == "uniact-mini-random":
+        return (load_embedded() if checkpoint is None else load_pretraining_run(checkpoint)).to(device)
+    if name == "uniact-mini-random":
         model = random_mini()
     elif name == "uniact-0.5b":
         if checkpoint is None:
@@ -77,5 +100,5 @@ def load_extractor(name: str = DEFAULT_EXTRACTOR, checkpoint: Path | None = None
     else:
         raise UniactError(f"unknown extractor {name!r}; valid: {', '.join(EXTRACTORS)}")
     if checkpoint is not None:
-        raise UniactError(f"--checkpoint is only for --extractor uniact-0.5b, not {name}")
+        raise UniactError(f"--checkpoint is for --extractor uniact-0.5b or uniact-mini, not {name}")
     return model.to(device)

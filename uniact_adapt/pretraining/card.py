@@ -19,20 +19,17 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors import SafetensorError
-from safetensors.torch import load_file
 
 from uniact_adapt.config import write_safetensors_atomic, write_text_atomic
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.codebook import NUM_CODES
-from uniact_adapt.extractors.mini import MiniConfig, MiniExtractor
-from uniact_adapt.extractors.registry import EMBEDDED_DIR, file_sha256
-from uniact_adapt.extractors.weights import first_line, load_strict
+from uniact_adapt.extractors.mini import MiniExtractor
+from uniact_adapt.extractors.registry import EMBEDDED_DIR, RUN_CARD, RUN_WEIGHTS, file_sha256, load_pretraining_run
 from uniact_adapt.pretraining.frames import DomainFrames
 
-CARD_JSON = "card.json"
+CARD_JSON = RUN_CARD
 CARD_MARKDOWN = "card.md"
-EXTRACTOR_FILE = "extractor.safetensors"
+EXTRACTOR_FILE = RUN_WEIGHTS
 EMBEDDED_NAME = "uniact-mini"
 MAX_SHIPPED_BYTES = 50 * 1024 * 1024  # the package must stay installable offline and small
 CODE_BATCH = 256
@@ -146,16 +143,12 @@ def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
     """Publish a finished run's extractor as the embedded uniact-mini (weights, then JSON: an
     interruption between the two leaves a hash mismatch that loading refuses, never a silent mix)."""
     run = Path(run)
-    weights_path, card_path = run / EXTRACTOR_FILE, run / CARD_JSON
-    if not (weights_path.is_file() and card_path.is_file()):
+    weights_path = run / EXTRACTOR_FILE
+    if not (weights_path.is_file() and (run / CARD_JSON).is_file()):
         raise UniactError(f"{run}: no finished pretraining run to ship (needs {EXTRACTOR_FILE} and {CARD_JSON}); run `uniact-adapt pretrain` first")
-    card = json.loads(card_path.read_text())
-    config = MiniConfig(**card["config"]["model"])
-    try:
-        tensors = load_file(weights_path)
-    except (SafetensorError, OSError) as error:
-        raise UniactError(f"{weights_path}: not a readable safetensors file ({first_line(error)})") from None
-    load_strict(MiniExtractor(config), tensors, str(weights_path))  # refuse weights that do not fit the card's config
+    model = load_pretraining_run(run)  # refuses weights that do not fit the card's config
+    card = json.loads((run / CARD_JSON).read_text())
+    tensors = {key: value.contiguous() for key, value in model.state_dict().items()}
     size = sum(t.numel() * t.element_size() for t in tensors.values())
     if size > MAX_SHIPPED_BYTES:
         raise UniactError(f"{weights_path}: {size / 2**20:.1f} MB of weights; the embedded model must stay under {MAX_SHIPPED_BYTES // 2**20} MB")
@@ -164,7 +157,7 @@ def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
     target = embedded_dir / f"{EMBEDDED_NAME}.safetensors"
     write_safetensors_atomic(tensors, target)
     digest = file_sha256(target)
-    meta = {"name": EMBEDDED_NAME, "weights_file_sha256": digest, "config": config.model_dump(mode="json"), "card": card}
+    meta = {"name": EMBEDDED_NAME, "weights_file_sha256": digest, "config": model.config.model_dump(mode="json"), "card": card}
     write_text_atomic(embedded_dir / f"{EMBEDDED_NAME}.json", json.dumps(meta, indent=2) + "\n")
     write_text_atomic(embedded_dir / f"{EMBEDDED_NAME}.md", card_markdown(card))
     codebook = card["codebook"]
