@@ -79,7 +79,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", type=Path, default=ROOT / "runs" / "bench-transfer" / "demos_100")
     parser.add_argument("--workspace", type=Path, default=ROOT / "runs" / "bench-transfer" / "airbot")
-    parser.add_argument("--extractors", nargs="+", default=["uniact-mini", "uniact-mini-random"])
+    parser.add_argument("--extractors", nargs="+", default=["uniact-mini", "uniact-mini-random"],
+                        help="extractor names; uniact-mini@RUN is a pretraining run's extractor (`--checkpoint RUN`)")
     parser.add_argument("--camera", default="primary")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "feature_probe.json")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
@@ -114,7 +115,8 @@ def main() -> None:
 
     r2: dict[str, dict] = {}
     for name in args.extractors:
-        extractor = load_extractor(name, None, None, "cpu").eval()
+        base, _, run = name.partition("@")
+        extractor = load_extractor(base, Path(run) if run else None, None, "cpu").eval()
         for feature, values in first_frame_features(extractor, images, instructions).items():
             values = values.astype(np.float64)
             scores = max((cross_validated_r2(values, targets[:, moving], ridge) for ridge in RIDGE_GRID), key=np.mean)

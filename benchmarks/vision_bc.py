@@ -1,0 +1,146 @@
+"""Which frozen vision features let the closed-loop MLP solve AIRBOT stack_cube? The perception side
+of `benchmarks/privileged_bc.py`.
+
+    python benchmarks/vision_bc.py --json        # writes benchmarks/results/vision_bc.json
+    python benchmarks/vision_bc.py --settings uniact-mini:keypoints --eval-episodes 10 --results /tmp/v.json
+
+privileged_bc.py gives the MLP the true object poses; here the same MLP, training and execution
+(512-512, 16-step chunks, proprio noise 0.05, temporal ensembling) get, instead, features of the
+primary and wrist views from a frozen uniact-mini vision backbone, plus the measured joints and
+gripper. Each setting is `EXTRACTOR:FEATURES`:
+- `mean`: each view's mean token (512 per view), what the toolkit's MLP head reads;
+- `keypoints`: the expected image position (x, y) of every channel of the backbone's first two
+  stages (48² and 24² maps, 16 + 32 channels) under a spatial softmax, 96 numbers per view:
+  coordinates of whatever each channel responds to, which a linear layer can turn into object
+  positions.
+EXTRACTOR is `uniact-mini` (pretrained) or `uniact-mini-random` (the same network, random weights).
+Each setting is one training run (seed 0) and `--eval-episodes` closed-loop episodes (seeds 100000..);
+finished settings are reused when rerun.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+CAMERAS = ("primary", "wrist")
+KEYPOINT_STAGES = (0, 1)
+PROPRIO_NOISE = 0.05
+FEATURES = ("mean", "keypoints")
+
+
+def spatial_soft_argmax(maps: torch.Tensor) -> torch.Tensor:
+    """(B, C, H, W) → (B, 2C): per channel, the softmax-weighted mean x, then y, in [-1, 1]."""
+    batch, channels, height, width = maps.shape
+    weights = F.softmax(maps.flatten(2), dim=-1).view(batch, channels, height, width)
+    xs = torch.linspace(-1.0, 1.0, width).view(1, 1, 1, width)
+    ys = torch.linspace(-1.0, 1.0, height).view(1, 1, height, 1)
+    return torch.cat([(weights * xs).sum((2, 3)), (weights * ys).sum((2, 3))], dim=1)
+
+
+@torch.no_grad()
+def view_features(backbone, images: torch.Tensor, kind: str) -> torch.Tensor:
+    """(B, 3, H, W) images of one view → (B, F) features of that kind (uniact-mini's backbone)."""
+    from uniact_adapt.extractors.mini import _network_input
+
+    x = _network_input(images, backbone.image_size, backbone.widen.weight)
+    keypoints = []
+    for index, stage in enumerate(backbone.stages):
+        x = stage(x)
+        if kind == "keypoints" and index in KEYPOINT_STAGES:
+            keypoints.append(spatial_soft_argmax(x))
+    if kind == "keypoints":
+        return torch.cat(keypoints, dim=1)
+    return F.gelu(backbone.widen(x)).mean(dim=(2, 3))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", type=Path, default=ROOT / "runs" / "bench-transfer" / "demos_100")
+    parser.add_argument("--workspace", type=Path, default=ROOT / "runs" / "bench-transfer" / "airbot")
+    parser.add_argument("--settings", nargs="+", default=["uniact-mini:mean", "uniact-mini:keypoints", "uniact-mini-random:keypoints"])
+    parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "vision_bc.json")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+
+    from benchmark_setup import reuse_or_run, workspace_at
+    from privileged_bc import CHUNK, EVAL_SEED, TRAIN_STEPS, train_mlp
+
+    from uniact_adapt.config import write_text_atomic
+    from uniact_adapt.data.recording import read_info
+    from uniact_adapt.extractors.registry import load_extractor
+    from uniact_adapt.policy import ChunkPrediction, ensembled_action
+    from uniact_adapt.robot.urdf import quiet_c_output
+    from uniact_adapt.sim.collect import CollectConfig, collect
+    from uniact_adapt.sim.env import SimEnv
+    from uniact_adapt.training.demos import open_demos
+
+    for setting in args.settings:
+        if setting.partition(":")[2] not in FEATURES or setting.partition(":")[0] not in ("uniact-mini", "uniact-mini-random"):
+            raise SystemExit(f"setting {setting!r}: give EXTRACTOR:FEATURES, EXTRACTOR uniact-mini or uniact-mini-random, FEATURES one of {FEATURES}")
+    torch.set_num_threads(1)
+    workspace = workspace_at(args.workspace, "airbot", interface="abs_joint")
+    if not (args.dataset / "meta" / "info.json").exists():
+        collect(workspace, args.dataset, CollectConfig(episodes=100, variant="easy", workers=2, cameras=list(CAMERAS)))
+    info = read_info(args.dataset)
+    with quiet_c_output():
+        demos = open_demos(args.dataset, workspace)
+    future = [np.minimum(e[:, None] + np.arange(CHUNK)[None], e[-1]) for e in demos.episodes]
+    chunks = np.concatenate([demos.actions[f] for f in future])
+    states = np.concatenate([demos.proprio[e] for e in demos.episodes])
+    success, runs = {}, {}
+
+    def run(setting: str) -> dict:
+        extractor_name, _, kind = setting.partition(":")
+        backbone = load_extractor(extractor_name).eval().vision_backbone
+        per_view = [np.concatenate([view_features(backbone, demos.episode_images(e, camera), kind).numpy() for e in demos.episodes])
+                    for camera in CAMERAS]
+        predict = train_mlp(np.concatenate([*per_view, states], axis=1), chunks, states.shape[1], PROPRIO_NOISE)
+        env = SimEnv.from_workspace(workspace, info.task, info.variant, cameras=list(CAMERAS))
+        solved = []
+        try:
+            for episode in range(args.eval_episodes):
+                observation, predictions = env.reset(EVAL_SEED + episode), deque(maxlen=CHUNK)
+                for step in range(workspace.task.max_steps):
+                    views = [view_features(backbone, torch.as_tensor(np.ascontiguousarray(observation.images[c])).permute(2, 0, 1)[None], kind)[0]
+                             for c in CAMERAS]
+                    predictions.append(ChunkPrediction(predict(np.concatenate([*[v.numpy() for v in views], observation.state])), step))
+                    result = env.step(ensembled_action(predictions, step))
+                    observation = result.observation
+                    if result.success:
+                        break
+                solved.append(bool(result.success))
+        finally:
+            env.close()
+        return {"success_rate": sum(solved) / len(solved), "solved": sum(solved), "episodes": len(solved),
+                "feature_width_per_view": int(per_view[0].shape[1])}
+
+    for setting in args.settings:
+        runs[setting] = reuse_or_run(args.dataset.parent / "vision_bc" / f"{setting.replace(':', '_')}.json",
+                                     {"setting": setting, "eval_episodes": args.eval_episodes, "dataset": demos.fingerprint}, lambda: run(setting))
+        success[setting] = runs[setting]["success_rate"]
+        results = {
+            "success": success, "runs": runs, "eval_episodes": args.eval_episodes, "demos": len(demos.episodes), "frames": demos.num_frames,
+            "cameras": list(CAMERAS), "chunk": CHUNK, "proprio_noise": PROPRIO_NOISE,
+            "train": {"steps": TRAIN_STEPS, "seed": 0, "hidden": [512, 512], "as": "benchmarks/privileged_bc.py"},
+            "seeds": {"demos": "0..99", "eval": f"{EVAL_SEED}.."}, "command": "python benchmarks/vision_bc.py --json",
+        }
+        write_text_atomic(args.results, json.dumps(results, indent=2) + "\n")
+        if not args.json:
+            print(f"{setting}: {runs[setting]['solved']}/{args.eval_episodes}", flush=True)
+    if args.json:
+        print(json.dumps(results))
+
+
+if __name__ == "__main__":
+    main()
