@@ -47,6 +47,7 @@ def test_paper_mlp_recipe_is_the_official_head(tmp_path):
     assert head.chunk_length == 4 and head.mlp.hidden_sizes == [112] and head.default_execution == "replan"
     with pytest.raises(UniactError, match="--mlp-recipe.*closed_loop, paper"):
         new_robot("airbot", mlp_recipe="official", out=tmp_path / "other")
+    assert not (tmp_path / "other").exists()
 
 
 @pytest.mark.parametrize("interface", ["bimanual_abs_joint", "bimanual_rel_joint", "bimanual_abs_eef", "bimanual_rel_eef"])

@@ -17,7 +17,7 @@ import numpy as np
 from uniact_adapt.config import dump_model, parse_model, umask, write_text_atomic
 from uniact_adapt.data.features import FeatureMapping
 from uniact_adapt.errors import ConfigError, UniactError
-from uniact_adapt.heads.config import MLP_RECIPES, ACTHeadConfig, HeadConfig
+from uniact_adapt.heads.config import ACTHeadConfig, HeadConfig
 from uniact_adapt.interfaces import interface_names
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import CameraSpec, Intrinsics, RobotSpec
@@ -158,8 +158,6 @@ def new_robot(
         raise ConfigError("--head", "", f"unknown head {head!r}; valid: mlp, act")
     if act_size not in ACT_SIZES:
         raise ConfigError("--act-size", "", f"unknown ACT size {act_size!r}; valid: {', '.join(ACT_SIZES)}")
-    if mlp_recipe not in MLP_RECIPES:
-        raise ConfigError("--mlp-recipe", "", f"unknown MLP recipe {mlp_recipe!r}; valid: {', '.join(MLP_RECIPES)}")
     if template and urdf:
         raise UniactError("give either --template or --urdf, not both")
     if template is None and urdf is None:
@@ -184,7 +182,10 @@ def new_robot(
     source = f"{template_dir(template) / ROBOT_FILE}" if template else "--urdf"
     urdf_info: UrdfInfo = validate_robot(spec, base_dir, source)
 
-    head_config = HeadConfig.default_for(head, spec.camera_names, primary=spec.cameras[0].name, mlp_recipe=mlp_recipe)
+    try:
+        head_config = HeadConfig.default_for(head, spec.camera_names, primary=spec.cameras[0].name, mlp_recipe=mlp_recipe)
+    except ValueError as error:  # an unknown recipe: nothing is written yet
+        raise ConfigError("--mlp-recipe", "", str(error)) from None
     head_config = head_config.model_copy(update={"act": ACT_SIZES[act_size]})
     features = FeatureMapping.default_for(spec.camera_names)
     folder = Path(out) if out is not None else Path(name)
