@@ -187,9 +187,15 @@ def open_dataset(root: Path, **kwargs):
     return LeRobotDataset(info.repo_id, root=Path(root), video_backend=VIDEO_BACKEND, **kwargs)
 
 
+def table_columns(dataset: LeRobotDataset, keys: list[str]) -> dict[str, np.ndarray]:
+    """The named non-video columns of every frame, in one read of the table (iterating a column
+    formats it row by row: about 100 times slower on 13K frames)."""
+    return dataset.hf_dataset.select_columns(list(dict.fromkeys(keys))).with_format("numpy")[:]
+
+
 def episode_columns(dataset: LeRobotDataset, keys: list[str]) -> list[dict[str, np.ndarray]]:
     """Per episode, the named non-video columns as (T, width) arrays (videos are not decoded)."""
-    table = dataset.hf_dataset.select_columns(["episode_index", *keys]).with_format("numpy")[:]
+    table = table_columns(dataset, keys)
     episodes = []
     for start, stop in zip(dataset.meta.episodes["dataset_from_index"], dataset.meta.episodes["dataset_to_index"]):
         # LeRobot stores one-element vectors as scalars: give every column a width again.

@@ -147,8 +147,10 @@ def read_dataset(root: Path, camera_key: str, action_key: str, fingerprint: str)
 
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from uniact_adapt.data.recording import table_columns
+
     dataset = LeRobotDataset(f"local/{root.name}", root=root, video_backend=VIDEO_BACKEND)
-    columns = dataset.hf_dataset.with_format("numpy")
+    columns = table_columns(dataset, [action_key, "episode_index", "frame_index", "task_index"])
     actions = np.asarray(columns[action_key], dtype=np.float64).reshape(-1, width)
     episode_index = np.asarray(columns["episode_index"], dtype=np.int64)
     bad = ~np.isfinite(actions).all(axis=1)
@@ -177,7 +179,10 @@ def read_proprio(root: Path, proprio_key: str) -> tuple[np.ndarray, list[str]]:
 
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    columns = LeRobotDataset(f"local/{root.name}", root=root, video_backend=VIDEO_BACKEND).hf_dataset.with_format("numpy")
+    from uniact_adapt.data.recording import table_columns
+
+    dataset = LeRobotDataset(f"local/{root.name}", root=root, video_backend=VIDEO_BACKEND)
+    columns = table_columns(dataset, [proprio_key, "episode_index", "frame_index"])
     proprio = np.asarray(columns[proprio_key], dtype=np.float64).reshape(-1, width)
     if not np.isfinite(proprio).all():
         first = int(np.flatnonzero(~np.isfinite(proprio).all(axis=1))[0])

@@ -152,8 +152,10 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
 
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from uniact_adapt.data.recording import table_columns
+
     dataset = LeRobotDataset(f"local/{root.name}", root=root, video_backend=VIDEO_BACKEND)
-    columns = dataset.hf_dataset.with_format("numpy")
+    columns = table_columns(dataset, [mapping.action, "episode_index", "frame_index", "task_index", *([mapping.state] if head.use_proprio else [])])
     actions = np.asarray(columns[mapping.action], dtype=np.float64)
     episode_index = np.asarray(columns["episode_index"], dtype=np.int64)
     frame_index = np.asarray(columns["frame_index"], dtype=np.int64)
