@@ -52,15 +52,15 @@ def view_features(backbone, images: torch.Tensor, kind: str) -> torch.Tensor:
     """(B, 3, H, W) images of one view → (B, F) features of that kind (uniact-mini's backbone)."""
     from uniact_adapt.extractors.mini import _network_input
 
+    if kind == "mean":
+        return backbone(images[:, None]).tokens[:, 0].mean(dim=1)
     x = _network_input(images, backbone.image_size, backbone.widen.weight)
     keypoints = []
-    for index, stage in enumerate(backbone.stages):
-        x = stage(x)
-        if kind == "keypoints" and index in KEYPOINT_STAGES:
+    for index in range(max(KEYPOINT_STAGES) + 1):
+        x = backbone.stages[index](x)
+        if index in KEYPOINT_STAGES:
             keypoints.append(spatial_soft_argmax(x))
-    if kind == "keypoints":
-        return torch.cat(keypoints, dim=1)
-    return F.gelu(backbone.widen(x)).mean(dim=(2, 3))
+    return torch.cat(keypoints, dim=1)
 
 
 def main() -> None:
