@@ -44,6 +44,11 @@ def object_state(env) -> np.ndarray:
     return np.asarray(features)
 
 
+def privileged_inputs(env, observation) -> np.ndarray:
+    """The MLP's input: object state and measured state."""
+    return np.concatenate([object_state(env), observation.state])
+
+
 def replayed_inputs(env, dataset, info) -> tuple[np.ndarray, np.ndarray]:
     """Per demo frame: [object state, measured state] inputs and 16-step chunks of the recorded actions."""
     from uniact_adapt.data.recording import episode_columns
@@ -53,11 +58,15 @@ def replayed_inputs(env, dataset, info) -> tuple[np.ndarray, np.ndarray]:
         env.reset(meta.seed, np.array(meta.start_joints))
         actions, states = columns["action"], columns["observation.state"]
         for t, action in enumerate(actions):
-            inputs.append(np.concatenate([object_state(env), states[t]]))
+            inputs.append(np.concatenate([object_state(env), states[t]]))  # privileged_inputs of the replayed frame
             env.step(action)
-        future = np.minimum(np.arange(len(actions))[:, None] + np.arange(CHUNK)[None], len(actions) - 1)
-        chunks.append(actions[future])
+        chunks.append(clamped_chunks(actions))
     return np.asarray(inputs), np.concatenate(chunks)
+
+
+def clamped_chunks(actions: np.ndarray) -> np.ndarray:
+    """One episode's (T, A) actions → (T, CHUNK, A) chunks of the next CHUNK, the last action repeated past the end."""
+    return actions[np.minimum(np.arange(len(actions))[:, None] + np.arange(CHUNK)[None], len(actions) - 1)]
 
 
 def train_mlp(inputs: np.ndarray, chunks: np.ndarray, proprio_dims: int, proprio_noise: float, seed: int = 0):
@@ -90,15 +99,16 @@ def train_mlp(inputs: np.ndarray, chunks: np.ndarray, proprio_dims: int, proprio
     return predict
 
 
-def closed_loop_success(env, predict, episodes: int, max_steps: int) -> int:
-    """Episodes solved with temporal ensembling of the predicted chunks (the policy's weights)."""
+def closed_loop_success(env, predict, inputs_of, episodes: int, max_steps: int) -> int:
+    """Episodes solved with temporal ensembling of the predicted chunks (the policy's weights);
+    `inputs_of(env, observation)` is the MLP's input row at each step."""
     from uniact_adapt.policy import ChunkPrediction, ensembled_action
 
     successes = 0
     for episode in range(episodes):
         observation, predictions = env.reset(EVAL_SEED + episode), deque(maxlen=CHUNK)
         for step in range(max_steps):
-            predictions.append(ChunkPrediction(predict(np.concatenate([object_state(env), observation.state])), step))
+            predictions.append(ChunkPrediction(predict(inputs_of(env, observation)), step))
             result = env.step(ensembled_action(predictions, step))
             observation = result.observation
             if result.success:
@@ -138,7 +148,8 @@ def main() -> None:
         proprio_dims = dataset.meta.features["observation.state"]["shape"][0]
         success = {}
         for noise in args.proprio_noise:
-            solved = closed_loop_success(env, train_mlp(inputs, chunks, proprio_dims, noise), args.eval_episodes, workspace.task.max_steps)
+            solved = closed_loop_success(env, train_mlp(inputs, chunks, proprio_dims, noise), privileged_inputs,
+                                         args.eval_episodes, workspace.task.max_steps)
             success[f"proprio_noise={noise:g}"] = solved / args.eval_episodes
             results = {
                 "success": success, "eval_episodes": args.eval_episodes, "demos": len(info.episodes), "frames": len(inputs),

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -74,12 +73,11 @@ def main() -> None:
     args = parser.parse_args()
 
     from benchmark_setup import reuse_or_run, workspace_at
-    from privileged_bc import CHUNK, EVAL_SEED, TRAIN_STEPS, train_mlp
+    from privileged_bc import CHUNK, EVAL_SEED, TRAIN_STEPS, clamped_chunks, closed_loop_success, train_mlp
 
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.data.recording import read_info
     from uniact_adapt.extractors.registry import load_extractor
-    from uniact_adapt.policy import ChunkPrediction, ensembled_action
     from uniact_adapt.robot.urdf import quiet_c_output
     from uniact_adapt.sim.collect import CollectConfig, collect
     from uniact_adapt.sim.env import SimEnv
@@ -95,9 +93,8 @@ def main() -> None:
     info = read_info(args.dataset)
     with quiet_c_output():
         demos = open_demos(args.dataset, workspace)
-    future = [np.minimum(e[:, None] + np.arange(CHUNK)[None], e[-1]) for e in demos.episodes]
-    chunks = np.concatenate([demos.actions[f] for f in future])
-    states = np.concatenate([demos.proprio[e] for e in demos.episodes])
+    chunks = np.concatenate([clamped_chunks(demos.actions[e]) for e in demos.episodes])
+    states = demos.proprio  # episodes are consecutive frames in dataset order, as the chunks
     success, runs = {}, {}
 
     def run(setting: str) -> dict:
@@ -106,23 +103,17 @@ def main() -> None:
         per_view = [np.concatenate([view_features(backbone, demos.episode_images(e, camera), kind).numpy() for e in demos.episodes])
                     for camera in CAMERAS]
         predict = train_mlp(np.concatenate([*per_view, states], axis=1), chunks, states.shape[1], PROPRIO_NOISE)
+
+        def inputs_of(env, observation) -> np.ndarray:
+            images = [torch.as_tensor(np.ascontiguousarray(observation.images[c])).permute(2, 0, 1)[None] for c in CAMERAS]
+            return np.concatenate([*(view_features(backbone, view, kind)[0].numpy() for view in images), observation.state])
+
         env = SimEnv.from_workspace(workspace, info.task, info.variant, cameras=list(CAMERAS))
-        solved = []
         try:
-            for episode in range(args.eval_episodes):
-                observation, predictions = env.reset(EVAL_SEED + episode), deque(maxlen=CHUNK)
-                for step in range(workspace.task.max_steps):
-                    views = [view_features(backbone, torch.as_tensor(np.ascontiguousarray(observation.images[c])).permute(2, 0, 1)[None], kind)[0]
-                             for c in CAMERAS]
-                    predictions.append(ChunkPrediction(predict(np.concatenate([*[v.numpy() for v in views], observation.state])), step))
-                    result = env.step(ensembled_action(predictions, step))
-                    observation = result.observation
-                    if result.success:
-                        break
-                solved.append(bool(result.success))
+            solved = closed_loop_success(env, predict, inputs_of, args.eval_episodes, workspace.task.max_steps)
         finally:
             env.close()
-        return {"success_rate": sum(solved) / len(solved), "solved": sum(solved), "episodes": len(solved),
+        return {"success_rate": solved / args.eval_episodes, "solved": solved, "episodes": args.eval_episodes,
                 "feature_width_per_view": int(per_view[0].shape[1])}
 
     for setting in args.settings:

@@ -363,8 +363,8 @@ def train_head(
     model.train()
     threads = torch.get_num_threads()
     if device.type == "cpu" and workspace.head.type == "mlp" and not (config.train_vision_backbone or extractor_trains):
-        # A 75K-parameter MLP is dominated by per-op overhead: threads only contend (measured 2 ms/step
-        # with one thread vs 60 ms with two on a loaded 2-core machine).
+        # An MLP step is small: a second thread gains little (the closed-loop head: 7 vs 5 ms idle) and
+        # costs much when the machine is shared (the paper head: 2 ms with one thread, 60 ms with two).
         torch.set_num_threads(1)
     train_started = time.perf_counter()
     bar = tqdm(total=config.steps, initial=step, desc=f"training {head_name}", unit="step",
