@@ -10,11 +10,16 @@ backbone; 14-d proprio; 14-d actions; the ACT size that trains on a CPU, recorde
 → collect scripted demos with those three cameras → train the ACT head on the frozen extractor
 (per-view vision tokens cached) → evaluate with ACT's temporal ensembling, writing 2 videos.
 `act_step_ms` is those trainings' time per step (the head alone, on cached features);
-`adaptation_seconds` is feature caching + head training, as in adaptation.py.
+`adaptation_seconds` is feature caching + head training, as in adaptation.py, for a training that
+ran uninterrupted on a cache it built (null otherwise: a resumed run times only its own part).
 
 ACT vs MLP: `new-robot airbot --interface abs_joint`, once with `--head act` and once with the
 default MLP head, both trained on the same `stack_cube` hard demos (recorded with every camera
 either head reads).
+
+`--parts bimanual` or `--parts comparison` runs one half (two processes can share a `--work`
+folder, one half each, on a machine with a core for each); the JSON is written by a run of both,
+which reuses what either half finished.
 
 Everything resumes when rerun: demos continue after their last saved episode, an interrupted
 training continues from its last checkpoint (its times then count only the resumed part), and a
@@ -38,8 +43,9 @@ BIMANUAL_INTERFACE = "bimanual_abs_joint"
 BIMANUAL_VIDEOS = 2
 COMPARISON_TASK, COMPARISON_VARIANT = "stack_cube", "hard"
 COMPARED_HEADS = ("act", "mlp")
+PARTS = ("bimanual", "comparison")
 RUN_KEYS = {
-    "train": ("steps", "steps_run", "train_seconds", "cache_seconds", "validation_loss"),
+    "train": ("steps", "steps_run", "train_seconds", "cache_seconds", "cache_hit", "validation_loss"),
     "eval": ("success_rate", "ci95", "episodes", "execution", "latency_ms", "results_file", "videos"),
 }
 
@@ -54,6 +60,8 @@ def main() -> None:
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "bimanual.json",
                         help="where to write the JSON (point quick checks elsewhere)")
+    parser.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS),
+                        help="run only these halves; the JSON needs both (a run of both reuses what a partial run finished)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -96,7 +104,8 @@ def main() -> None:
         heads = workspace.root / "heads"
         head_name = f"{workspace.robot.name}_{workspace.robot.interface}"
         config = TrainConfig.defaults_for(workspace.head.type, steps=args.steps)
-        settings = {"demos": str(demos), "episodes": args.demos, "extractor": extractor_name, "steps": config.steps}
+        settings = {"demos": str(demos), "episodes": args.demos, "extractor": extractor_name, "steps": config.steps,
+                    "head": workspace.head.model_dump(mode="json")}
 
         def train() -> dict:
             saved = load_state_meta(heads / TRAIN_STATE_DIR / head_name)
@@ -117,26 +126,34 @@ def main() -> None:
         return {**{k: trained[k] for k in RUN_KEYS["train"]}, **{k: evaluated[k] for k in RUN_KEYS["eval"]}}
 
     runs = {}
-    for task in BIMANUAL_TASKS:
-        bimanual = workspace(f"airbot_bimanual_{task}", "airbot_bimanual", BIMANUAL_INTERFACE, "act", task, BIMANUAL_VARIANT)
-        demos = args.work / f"demos_{task}"
-        collect_demos(bimanual, bimanual.head.cameras, demos)
-        runs[task] = adapt(bimanual, demos, videos=BIMANUAL_VIDEOS)
+    if "bimanual" in args.parts:
+        for task in BIMANUAL_TASKS:
+            bimanual = workspace(f"airbot_bimanual_{task}", "airbot_bimanual", BIMANUAL_INTERFACE, "act", task, BIMANUAL_VARIANT)
+            demos = args.work / f"demos_{task}"
+            collect_demos(bimanual, bimanual.head.cameras, demos)
+            runs[task] = adapt(bimanual, demos, videos=BIMANUAL_VIDEOS)
 
     comparison = f"{COMPARISON_TASK}_{COMPARISON_VARIANT}"
-    compared = {head: workspace(f"airbot_{head}_{comparison}", "airbot", "abs_joint", head, COMPARISON_TASK, COMPARISON_VARIANT)
-                for head in COMPARED_HEADS}
-    demos = args.work / f"demos_{comparison}"
-    collect_demos(compared["act"], list(dict.fromkeys(c for w in compared.values() for c in w.head.cameras)), demos)
-    for head, head_workspace in compared.items():
-        runs[f"{head}/{comparison}"] = adapt(head_workspace, demos)
+    if "comparison" in args.parts:
+        compared = {head: workspace(f"airbot_{head}_{comparison}", "airbot", "abs_joint", head, COMPARISON_TASK, COMPARISON_VARIANT)
+                    for head in COMPARED_HEADS}
+        demos = args.work / f"demos_{comparison}"
+        collect_demos(compared["act"], list(dict.fromkeys(c for w in compared.values() for c in w.head.cameras)), demos)
+        for head, head_workspace in compared.items():
+            runs[f"{head}/{comparison}"] = adapt(head_workspace, demos)
+    if set(args.parts) != set(PARTS):
+        print(json.dumps({"parts": args.parts, "runs": runs}, indent=2))
+        return
 
     bimanual_runs = [runs[task] for task in BIMANUAL_TASKS]
     steps_run = sum(run["steps_run"] for run in bimanual_runs)
     result = {
         "tasks": {task: runs[task]["success_rate"] for task in BIMANUAL_TASKS},
         "act_step_ms": round(1000 * sum(run["train_seconds"] for run in bimanual_runs) / steps_run, 2) if steps_run else None,
-        "adaptation_seconds": {task: round(runs[task]["cache_seconds"] + runs[task]["train_seconds"], 1) for task in BIMANUAL_TASKS},
+        # One uninterrupted run's caching + training; None where the cache already existed or the training resumed.
+        "adaptation_seconds": {task: round(runs[task]["cache_seconds"] + runs[task]["train_seconds"], 1)
+                               if runs[task]["steps_run"] == runs[task]["steps"] and not runs[task]["cache_hit"] else None
+                               for task in BIMANUAL_TASKS},
         f"act_vs_mlp_{comparison}": {head: runs[f"{head}/{comparison}"]["success_rate"] for head in COMPARED_HEADS},
         "act_config": {"act_size": args.act_size, **ACT_SIZES[args.act_size].model_dump(mode="json"),
                        **TrainConfig.defaults_for("act", steps=args.steps).model_dump(mode="json", include={"steps", "batch_size", "lr"})},

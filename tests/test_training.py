@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -116,6 +117,21 @@ def test_proprio_noise_perturbs_training_batches_only():
     _loss_of(Recorder(), tensors, index, head)  # validation batches are never perturbed
     torch.testing.assert_close(seen[0], tensors.proprio + offset)
     assert torch.equal(seen[1], tensors.proprio)
+
+
+@pytest.mark.parametrize("edit, refused", [({"chunk_length": 8}, True), ({"huber_delta": 1.0}, True), ({"execution": "replan"}, False)])
+def test_resume_refuses_a_run_of_another_head_config(airbot_workspace, demo_dataset, random_extractor, tmp_path, edit, refused):
+    """Another chunk gives tensors of other shapes, another loss the same shapes trained otherwise: both are
+    refused before anything loads. The execution mode is the policy's and may change."""
+    out, config = tmp_path / "h", TrainConfig(steps=2, batch_size=8)
+    train_head(airbot_workspace, demo_dataset, out, random_extractor, config, progress=False)
+    edited = dataclasses.replace(airbot_workspace, head=airbot_workspace.head.model_copy(update=edit))
+    longer = config.model_copy(update={"steps": 4})
+    if refused:
+        with pytest.raises(UniactError, match="saved run trained another head.yaml; start a new --out"):
+            train_head(edited, demo_dataset, out, random_extractor, longer, progress=False, resume=True)
+    else:
+        assert train_head(edited, demo_dataset, out, random_extractor, longer, progress=False, resume=True).steps == 4
 
 
 def test_existing_head_is_not_overwritten_without_resume(airbot_workspace, demo_dataset, random_extractor, tmp_path):

@@ -187,6 +187,11 @@ def open_dataset(root: Path, **kwargs):
     return LeRobotDataset(info.repo_id, root=Path(root), video_backend=VIDEO_BACKEND, **kwargs)
 
 
+def open_any_dataset(root: Path) -> LeRobotDataset:
+    """Any LeRobot dataset at `root` (ours or a user's, with or without our info file), loaded offline."""
+    return LeRobotDataset(f"local/{Path(root).name}", root=Path(root), video_backend=VIDEO_BACKEND)
+
+
 def table_columns(dataset: LeRobotDataset, keys: list[str]) -> dict[str, np.ndarray]:
     """The named non-video columns of every frame, in one read of the table (iterating a column
     formats it row by row: about 100 times slower on 13K frames)."""

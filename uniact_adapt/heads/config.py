@@ -95,9 +95,11 @@ class HeadConfig(StrictModel):
 
     @classmethod
     def default_for(cls, head_type: str, cameras: list[str], primary: str, mlp_recipe: str = "closed_loop") -> "HeadConfig":
-        """ACT as the official recipe: every camera and proprio. MLP per `mlp_recipe` (MLP_RECIPES)."""
+        """ACT as the official recipe (every camera and proprio), with the closed-loop MLP's 16-step
+        chunks: with the official 4, ensembled, the CPU-size ACT stalled on bimanual `transport_pen`
+        and scored 0/50 on AIRBOT `stack_cube` hard (README, Bimanual). MLP per `mlp_recipe` (MLP_RECIPES)."""
         if head_type == "act":
-            return cls(type="act", extractor_camera=primary, backbone_cameras=list(cameras), use_proprio=True)
+            return cls(type="act", chunk_length=16, extractor_camera=primary, backbone_cameras=list(cameras), use_proprio=True)
         if mlp_recipe == "paper":
             return cls(type="mlp", extractor_camera=primary, backbone_cameras=[primary], use_proprio=False)
         if mlp_recipe != "closed_loop":

@@ -33,7 +33,7 @@ from safetensors.numpy import load_file, save_file
 from uniact_adapt.config import write_text_atomic
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.mini import resize_to_input
-from uniact_adapt.training.demos import VIDEO_BACKEND, Demos, fingerprint_dataset, split_episodes_of
+from uniact_adapt.training.demos import Demos, fingerprint_dataset, split_episodes_of
 
 STORE_FORMAT = 1
 FRAMES_FILE = "frames.npy"
@@ -145,11 +145,9 @@ def read_dataset(root: Path, camera_key: str, action_key: str, fingerprint: str)
     width = int(np.prod(features[action_key].get("shape", (0,))))
     action_names = list(names) if isinstance(names, list) and len(names) == width else [f"{action_key}{i}" for i in range(width)]
 
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from uniact_adapt.data.recording import open_any_dataset, table_columns
 
-    from uniact_adapt.data.recording import table_columns
-
-    dataset = LeRobotDataset(f"local/{root.name}", root=root, video_backend=VIDEO_BACKEND)
+    dataset = open_any_dataset(root)
     columns = table_columns(dataset, [action_key, "episode_index", "frame_index", "task_index"])
     actions = np.asarray(columns[action_key], dtype=np.float64).reshape(-1, width)
     episode_index = np.asarray(columns["episode_index"], dtype=np.int64)
@@ -177,11 +175,9 @@ def read_proprio(root: Path, proprio_key: str) -> tuple[np.ndarray, list[str]]:
     names = features[proprio_key].get("names")
     names = list(names) if isinstance(names, list) and len(names) == width else [f"{proprio_key}{i}" for i in range(width)]
 
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from uniact_adapt.data.recording import open_any_dataset, table_columns
 
-    from uniact_adapt.data.recording import table_columns
-
-    dataset = LeRobotDataset(f"local/{root.name}", root=root, video_backend=VIDEO_BACKEND)
+    dataset = open_any_dataset(root)
     columns = table_columns(dataset, [proprio_key, "episode_index", "frame_index"])
     proprio = np.asarray(columns[proprio_key], dtype=np.float64).reshape(-1, width)
     if not np.isfinite(proprio).all():

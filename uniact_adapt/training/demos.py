@@ -21,9 +21,6 @@ from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface
 from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, Workspace
 
-VIDEO_BACKEND = "pyav"  # torchcodec breaks in forked workers once the parent has decoded (lerobot bug)
-
-
 @dataclass(frozen=True)
 class Demos:
     root: Path
@@ -52,6 +49,8 @@ class Demos:
         if key not in dataset.meta.video_keys:  # an image feature stored in the parquet rows
             return torch.stack([dataset.hf_dataset[int(i)][key] for i in frames]).float()
         from lerobot.datasets.video_utils import decode_video_frames
+
+        from uniact_adapt.data.recording import VIDEO_BACKEND
 
         meta = dataset.meta.episodes[episode]
         start = meta[f"videos/{key}/from_timestamp"]
@@ -150,11 +149,9 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
                 f"joint positions then gripper openings, arms in {ROBOT_FILE} order"
             )
 
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from uniact_adapt.data.recording import open_any_dataset, table_columns
 
-    from uniact_adapt.data.recording import table_columns
-
-    dataset = LeRobotDataset(f"local/{root.name}", root=root, video_backend=VIDEO_BACKEND)
+    dataset = open_any_dataset(root)
     columns = table_columns(dataset, [mapping.action, "episode_index", "frame_index", "task_index", *([mapping.state] if head.use_proprio else [])])
     actions = np.asarray(columns[mapping.action], dtype=np.float64)
     episode_index = np.asarray(columns["episode_index"], dtype=np.int64)

@@ -36,7 +36,7 @@ from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_d
 from uniact_adapt.training.lora import ExtractorLora, lora_spec
 from uniact_adapt.training.optimizer import OptimizerSettings
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
-from uniact_adapt.workspace import Workspace
+from uniact_adapt.workspace import HEAD_FILE, Workspace
 
 TRAIN_STATE_DIR = ".train_state"
 
@@ -342,7 +342,12 @@ def train_head(
             offset = (torch.randn(config.batch_size, len(proprio_noise), generator=noise) * proprio_noise)[batch_slice]
         return Augmentation(images=images, proprio_offset=offset)
     step, rows = 0, []
+    trained_head = workspace.head.model_dump(mode="json", exclude={"execution"})  # execution is the policy's, not training's
     if resume and load_state_meta(state_folder) is not None:
+        saved = load_state_meta(state_folder)
+        # Checked before loading: another head.yaml gives tensors of other shapes, or the same shapes trained otherwise.
+        if saved.get("head", trained_head) != trained_head:
+            raise UniactError(f"{state_folder}: saved run trained another {HEAD_FILE}; start a new --out instead of --resume")
         meta = restore_state(state_folder, model, optimizer, generator)
         if meta["config"] != config.resume_relevant() or meta["cache_key"] != cached.key:
             raise UniactError(f"{state_folder}: saved run used other settings or data; start a new --out instead of --resume")
@@ -356,7 +361,7 @@ def train_head(
     def checkpoint(at_step: int) -> None:
         if accelerator.is_main_process:
             save_state(state_folder, at_step, accelerator.unwrap_model(model), optimizer, generator,
-                       {"config": config.resume_relevant(), "cache_key": cached.key})
+                       {"config": config.resume_relevant(), "cache_key": cached.key, "head": trained_head})
             write_curves(out, rows)
         accelerator.wait_for_everyone()
 
