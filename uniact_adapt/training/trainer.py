@@ -343,8 +343,8 @@ def train_head(
         return Augmentation(images=images, proprio_offset=offset)
     step, rows = 0, []
     trained_head = workspace.head.model_dump(mode="json", exclude={"execution"})  # execution is the policy's, not training's
-    if resume and load_state_meta(state_folder) is not None:
-        saved = load_state_meta(state_folder)
+    saved = load_state_meta(state_folder) if resume else None
+    if saved is not None:
         # Checked before loading: another head.yaml gives tensors of other shapes, or the same shapes trained otherwise.
         if saved.get("head", trained_head) != trained_head:
             raise UniactError(f"{state_folder}: saved run trained another {HEAD_FILE}; start a new --out instead of --resume")
