@@ -46,3 +46,15 @@ def reuse_or_run(path: Path, settings: dict, run):
     result = run()
     write_text_atomic(path, json.dumps({"settings": settings, "result": result}, indent=2) + "\n")
     return result
+
+
+def repo_relative(value, root: Path):
+    """`value` (JSON-like) with every path under `root` written relative to it, so that committed
+    results read the same on every machine."""
+    if isinstance(value, str):
+        return value.replace(f"{root}/", "")
+    if isinstance(value, dict):
+        return {key: repo_relative(item, root) for key, item in value.items()}
+    if isinstance(value, list):
+        return [repo_relative(item, root) for item in value]
+    return value

@@ -17,9 +17,9 @@ ACT vs MLP: `new-robot airbot --interface abs_joint`, once with `--head act` and
 default MLP head, both trained on the same `stack_cube` hard demos (recorded with every camera
 either head reads).
 
-`--parts bimanual` or `--parts comparison` runs one half (two processes can share a `--work`
-folder, one half each, on a machine with a core for each); the JSON is written by a run of both,
-which reuses what either half finished.
+`--parts bimanual` or `--parts comparison` runs one half, and `--tasks` some of the bimanual tasks:
+two processes can share a `--work` folder, one half each, on a machine with a core for each. The
+JSON is written by a run of everything, which reuses what the partial runs finished.
 
 Everything resumes when rerun: demos continue after their last saved episode, an interrupted
 training continues from its last checkpoint (its times then count only the resumed part), and a
@@ -60,13 +60,15 @@ def main() -> None:
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "bimanual.json",
                         help="where to write the JSON (point quick checks elsewhere)")
+    parser.add_argument("--tasks", nargs="+", choices=BIMANUAL_TASKS, default=list(BIMANUAL_TASKS), help="bimanual tasks to run")
+    parser.add_argument("--workers", type=int, default=2, help="collection processes")
     parser.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS),
                         help="run only these halves; the JSON needs both (a run of both reuses what a partial run finished)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from benchmark_setup import default_extractor_name, reuse_or_run, workspace_for_task
+    from benchmark_setup import default_extractor_name, repo_relative, reuse_or_run, workspace_for_task
 
     from uniact_adapt.errors import UniactError
     from uniact_adapt.evaluation import evaluate
@@ -96,8 +98,8 @@ def main() -> None:
         return scaffolded
 
     def collect_demos(workspace, cameras: list[str], out: Path) -> None:
-        collect(workspace, out, CollectConfig(episodes=args.demos, workers=2, cameras=cameras), resume=out.exists(), progress=not quiet)
-        commands.append(f"uniact-adapt collect {workspace.root} --episodes {args.demos} --workers 2 --cameras {','.join(cameras)} --out {out}")
+        collect(workspace, out, CollectConfig(episodes=args.demos, workers=args.workers, cameras=cameras), resume=out.exists(), progress=not quiet)
+        commands.append(f"uniact-adapt collect {workspace.root} --episodes {args.demos} --workers {args.workers} --cameras {','.join(cameras)} --out {out}")
 
     def adapt(workspace, demos: Path, videos: int = 0) -> dict:
         """Train the workspace's head on the demos, then evaluate it with its default execution."""
@@ -125,13 +127,14 @@ def main() -> None:
                         f"--execution {evaluated['execution']}" + (f" --video {videos}" if videos else ""))
         return {**{k: trained[k] for k in RUN_KEYS["train"]}, **{k: evaluated[k] for k in RUN_KEYS["eval"]}}
 
-    runs = {}
+    runs, chunk_lengths = {}, set()
     if "bimanual" in args.parts:
-        for task in BIMANUAL_TASKS:
+        for task in args.tasks:
             bimanual = workspace(f"airbot_bimanual_{task}", "airbot_bimanual", BIMANUAL_INTERFACE, "act", task, BIMANUAL_VARIANT)
             demos = args.work / f"demos_{task}"
             collect_demos(bimanual, bimanual.head.cameras, demos)
             runs[task] = adapt(bimanual, demos, videos=BIMANUAL_VIDEOS)
+            chunk_lengths.add(bimanual.head.chunk_length)
 
     comparison = f"{COMPARISON_TASK}_{COMPARISON_VARIANT}"
     if "comparison" in args.parts:
@@ -141,8 +144,8 @@ def main() -> None:
         collect_demos(compared["act"], list(dict.fromkeys(c for w in compared.values() for c in w.head.cameras)), demos)
         for head, head_workspace in compared.items():
             runs[f"{head}/{comparison}"] = adapt(head_workspace, demos)
-    if set(args.parts) != set(PARTS):
-        print(json.dumps({"parts": args.parts, "runs": runs}, indent=2))
+    if set(args.parts) != set(PARTS) or set(args.tasks) != set(BIMANUAL_TASKS):
+        print(json.dumps(repo_relative({"parts": args.parts, "tasks": args.tasks, "demos": args.demos, "runs": runs}, ROOT), indent=2))
         return
 
     bimanual_runs = [runs[task] for task in BIMANUAL_TASKS]
@@ -155,7 +158,7 @@ def main() -> None:
                                if runs[task]["steps_run"] == runs[task]["steps"] and not runs[task]["cache_hit"] else None
                                for task in BIMANUAL_TASKS},
         f"act_vs_mlp_{comparison}": {head: runs[f"{head}/{comparison}"]["success_rate"] for head in COMPARED_HEADS},
-        "act_config": {"act_size": args.act_size, **ACT_SIZES[args.act_size].model_dump(mode="json"),
+        "act_config": {"act_size": args.act_size, **ACT_SIZES[args.act_size].model_dump(mode="json"), "chunk_length": sorted(chunk_lengths),
                        **TrainConfig.defaults_for("act", steps=args.steps).model_dump(mode="json", include={"steps", "batch_size", "lr"})},
         "extractor": extractor_name,
         "demos": args.demos,
@@ -164,6 +167,7 @@ def main() -> None:
         "commands": commands,
         "seeds": {"demos": f"{DEFAULT_SEED}..", "eval": f"{compared['act'].task.seed}.."},
     }
+    result = repo_relative(result, ROOT)
     args.results.parent.mkdir(parents=True, exist_ok=True)
     args.results.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
