@@ -145,7 +145,8 @@ def main() -> None:
         for head, head_workspace in compared.items():
             runs[f"{head}/{comparison}"] = adapt(head_workspace, demos)
     if set(args.parts) != set(PARTS) or set(args.tasks) != set(BIMANUAL_TASKS):
-        print(json.dumps(repo_relative({"parts": args.parts, "tasks": args.tasks, "demos": args.demos, "runs": runs}, ROOT), indent=2))
+        tasks = args.tasks if "bimanual" in args.parts else []
+        print(json.dumps(repo_relative({"parts": args.parts, "tasks": tasks, "demos": args.demos, "runs": runs}, ROOT), indent=2))
         return
 
     bimanual_runs = [runs[task] for task in BIMANUAL_TASKS]

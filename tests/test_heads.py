@@ -104,7 +104,8 @@ def test_default_act_head_matches_the_official_decoder_size():
     assert (len(head.transformer.encoder.layers), len(head.transformer.decoder.layers)) == (4, 2)
     tokens, u, proprio = inputs(2, 2, proprio_dim=7)
     with torch.no_grad():
-        assert head(tokens, u, proprio).actions.shape == (2, 4, 7)
+        # The official decoder's sizes, with the 16-step chunks that new-robot's ACT heads default to.
+        assert head(tokens, u, proprio).actions.shape == (2, 16, 7)
 
 
 def test_act_head_decodes_bimanual_14d_actions_from_three_views():
