@@ -107,6 +107,7 @@ def main() -> None:
         head_name = f"{workspace.robot.name}_{workspace.robot.interface}"
         config = TrainConfig.defaults_for(workspace.head.type, steps=args.steps)
         # Execution is evaluation's: changing it (or its default) re-runs only the evaluation.
+        execution = workspace.head.default_execution
         settings = {"demos": str(demos), "episodes": args.demos, "extractor": extractor_name, "steps": config.steps,
                     "head": workspace.head.model_dump(mode="json", exclude={"execution"})}
 
@@ -117,13 +118,13 @@ def main() -> None:
             return {**result.to_json(), "steps_run": result.steps - (saved["step"] if saved else 0)}
 
         def run_eval() -> dict:
-            policy = Policy.load(workspace, heads, head_name=head_name, execution=workspace.head.default_execution)
+            policy = Policy.load(workspace, heads, head_name=head_name, execution=execution)
             report = evaluate(policy, episodes=args.eval_episodes, videos=videos, out=heads, progress=not quiet)
             return {**report.summary(), "execution": policy.execution}
 
         trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
         evaluated = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes, "videos": videos,
-                                                                "execution": workspace.head.default_execution}, run_eval)
+                                                                "execution": execution}, run_eval)
         commands.append(f"uniact-adapt train {workspace.root} --dataset {demos} --extractor {extractor_name} --steps {config.steps}")
         commands.append(f"uniact-adapt eval {workspace.root} --head {heads} --episodes {args.eval_episodes} "
                         f"--execution {evaluated['execution']}" + (f" --video {videos}" if videos else ""))
