@@ -109,7 +109,7 @@ def main() -> None:
         # Execution is evaluation's: changing it (or its default) re-runs only the evaluation.
         execution = workspace.head.default_execution
         settings = {"demos": str(demos), "episodes": args.demos, "extractor": extractor_name, "steps": config.steps,
-                    "head": workspace.head.model_dump(mode="json", exclude={"execution"})}
+                    "head": workspace.head.trained_fields()}
 
         def train() -> dict:
             saved = load_state_meta(heads / TRAIN_STATE_DIR / head_name)

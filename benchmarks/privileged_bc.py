@@ -102,6 +102,7 @@ def train_mlp(inputs: np.ndarray, chunks: np.ndarray, proprio_dims: int, proprio
 def closed_loop_success(env, predict, inputs_of, episodes: int, max_steps: int) -> int:
     """Episodes solved with temporal ensembling of the predicted chunks (the policy's weights);
     `inputs_of(env, observation)` is the MLP's input row at each step."""
+    from uniact_adapt.heads.config import HeadConfig
     from uniact_adapt.policy import ChunkPrediction, ensembled_action
 
     successes = 0
@@ -109,7 +110,7 @@ def closed_loop_success(env, predict, inputs_of, episodes: int, max_steps: int) 
         observation, predictions = env.reset(EVAL_SEED + episode), deque(maxlen=CHUNK)
         for step in range(max_steps):
             predictions.append(ChunkPrediction(predict(inputs_of(env, observation)), step))
-            result = env.step(ensembled_action(predictions, step))
+            result = env.step(ensembled_action(predictions, step, HeadConfig().ensemble_decay))
             observation = result.observation
             if result.success:
                 successes += 1

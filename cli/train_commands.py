@@ -71,6 +71,7 @@ def eval_command(
     video: int = typer.Option(0, "--video", help="Write MP4s of the first K episodes."),
     execution: Optional[str] = typer.Option(None, help="replan, open_loop or ensemble (default: head.yaml's execution; unset: ensemble for ACT, replan for MLP)."),
     open_loop_steps: Optional[int] = typer.Option(None, help="Actions executed per chunk with --execution open_loop."),
+    ensemble_decay: Optional[float] = typer.Option(None, help="Temporal ensembling's weight decay (default: head.yaml's, 0.01)."),
     extractor: Optional[str] = typer.Option(None, help="Extractor (default: the one the head was trained on)."),
     checkpoint: Optional[Path] = typer.Option(None, help="basemodel.pt for uniact-0.5b, or a `pretrain` run folder for uniact-mini."),
     processor: Optional[Path] = typer.Option(None, help="LLaVA-OneVision processor folder for uniact-0.5b."),
@@ -82,7 +83,8 @@ def eval_command(
     from uniact_adapt.policy import Policy
 
     policy = Policy.load(workspace, head, head_name=head_name, extractor=extractor, checkpoint=checkpoint,
-                         processor=processor, execution=execution, open_loop_steps=open_loop_steps)
+                         processor=processor, execution=execution, open_loop_steps=open_loop_steps,
+                         ensemble_decay=ensemble_decay)
     folder = out or (head if head.is_dir() else head.parent)
     report = evaluate(policy, episodes=episodes, variant=variant, seed=seed, videos=video, out=folder, progress=not as_json)
     if as_json:

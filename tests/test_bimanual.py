@@ -90,7 +90,7 @@ def test_train_refuses_a_dataset_the_head_cannot_read(tmp_path, monkeypatch, cap
     assert not heads.exists() and not feature_cache_dir.exists()
 
 
-def test_tiny_act_head_trains_on_three_views_and_acts_with_temporal_ensembling(tmp_path, bimanual_demos, random_extractor):
+def test_tiny_act_head_trains_on_three_views_and_acts_on_whole_chunks(tmp_path, bimanual_demos, random_extractor):
     from uniact_adapt.policy import Policy
 
     workspace = tiny_act_workspace(tmp_path / "bi")
@@ -99,14 +99,16 @@ def test_tiny_act_head_trains_on_three_views_and_acts_with_temporal_ensembling(t
     assert result.steps == 3 and np.isfinite(result.train_loss)
 
     policy = Policy.load(workspace, heads)
-    assert policy.execution == "ensemble"  # the ACT default
+    assert policy.execution_settings == {"execution": "open_loop", "open_loop_steps": 16}  # new-robot's ACT default
     assert policy.metadata.inputs.num_views == 3 and policy.metadata.inputs.proprio_dim == 14
     rng = np.random.default_rng(0)
     images = {camera: rng.integers(0, 255, (IMAGE_SIZE, IMAGE_SIZE, 3), dtype=np.uint8) for camera in CAMERAS}
     observation = {"images": images, "proprio": rng.normal(size=14), "instruction": INSTRUCTION}
     policy.reset()
-    actions = [policy.act(observation) for _ in range(2)]  # the second averages two chunks' predictions
+    chunk = policy.predict_chunk(observation)
+    actions = [policy.act(observation) for _ in range(2)]  # the first chunk's first two actions
     assert all(a.shape == (14,) and np.isfinite(a).all() for a in actions)
+    np.testing.assert_allclose(actions, chunk[:2], rtol=1e-5, atol=1e-6)
 
     with pytest.raises(UniactError, match=r"proprio has shape \(7,\), the head expects \(14,\)"):
         policy.act({**observation, "proprio": np.zeros(7)})

@@ -54,7 +54,7 @@ def test_paper_mlp_recipe_is_the_official_head(tmp_path):
 def test_bimanual_workspace_with_act_head(tmp_path, interface):
     workspace = load_workspace(new_robot("airbot_bimanual", interface=interface, head="act", out=tmp_path / "bi"))
     assert workspace.head.type == "act" and workspace.head.use_proprio
-    assert workspace.head.chunk_length == 16 and workspace.head.default_execution == "ensemble"
+    assert workspace.head.chunk_length == 16 and workspace.head.default_execution == "open_loop"
     assert workspace.head.extractor_camera == "top"
     assert workspace.head.backbone_cameras == ["top", "left_wrist", "right_wrist"]
     assert len(workspace.interface().action_names) in (14, 20)

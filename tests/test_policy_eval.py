@@ -89,7 +89,7 @@ def test_open_loop_executes_k_actions_per_chunk(trained):
     policy = Policy.load(workspace, heads, execution="open_loop", open_loop_steps=2)
     chunks = [np.full((4, 7), float(i)) + np.arange(4)[:, None] * 0.1 for i in range(3)]
     calls = scripted_chunks(policy, chunks)
-    actions = [policy.act({})[0] for _ in range(5)]
+    actions = [policy.act(observation(workspace))[0] for _ in range(5)]
     np.testing.assert_allclose(actions, [0.0, 0.1, 1.0, 1.1, 2.0])
     assert len(calls) == 3
 
@@ -99,14 +99,26 @@ def test_ensemble_averages_every_chunk_covering_the_step(trained):
     policy = Policy.load(workspace, heads, execution="ensemble")
     chunks = [np.full((4, 7), float(i)) for i in range(3)]
     scripted_chunks(policy, chunks)
-    first, second, third = (policy.act({})[0] for _ in range(3))
+    first, second, third = (policy.act(observation(workspace))[0] for _ in range(3))
     assert first == 0.0
     weights = np.exp(-0.01 * np.arange(2))
     assert second == pytest.approx(np.average([0.0, 1.0], weights=weights))
     assert third == pytest.approx(np.average([0.0, 1.0, 2.0], weights=np.exp(-0.01 * np.arange(3))))
     policy.reset()
     scripted_chunks(policy, [np.full((4, 7), 9.0)])
-    assert policy.act({})[0] == 9.0  # a new episode forgets the old chunks
+    assert policy.act(observation(workspace))[0] == 9.0  # a new episode forgets the old chunks
+
+
+def test_ensemble_decay_weights_the_older_predictions(trained):
+    workspace, heads = trained
+    policy = Policy.load(workspace, heads, execution="ensemble", ensemble_decay=2.0)
+    assert policy.execution_settings == {"execution": "ensemble", "ensemble_decay": 2.0}
+    scripted_chunks(policy, [np.full((4, 7), float(i)) for i in range(2)])
+    policy.act(observation(workspace))
+    assert policy.act(observation(workspace))[0] == pytest.approx(1.0 / (1.0 + np.exp(2.0)))  # weights 1 (oldest) and e^-2
+    assert Policy.load(workspace, heads, execution="ensemble").ensemble_decay == 0.01  # head.yaml's default, ACT's
+    with pytest.raises(UniactError, match="ensemble decay"):
+        Policy.load(workspace, heads, execution="ensemble", ensemble_decay=-1.0)
 
 
 def test_wilson_interval():
@@ -130,6 +142,7 @@ def test_evaluate_counts_successes_of_a_replayed_expert(airbot_workspace, tmp_pa
         workspace = airbot_workspace
         metadata = SimpleNamespace(head=airbot_workspace.head)
         execution = "replan"
+        execution_settings = {"execution": "replan"}
         latencies_ms = []
 
         def reset(self):

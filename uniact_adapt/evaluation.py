@@ -122,6 +122,6 @@ def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None
         latency_ms=round(float(np.mean(policy.latencies_ms)), 3) if policy.latencies_ms else 0.0,
         results_file=str(out / f"{stem}.json"), videos=video_paths, per_episode=results,
     )
-    write_text_atomic(out / f"{stem}.json", json.dumps({**report.summary(), "execution": policy.execution,
+    write_text_atomic(out / f"{stem}.json", json.dumps({**report.summary(), **policy.execution_settings,
                                                          "per_episode": [asdict(r) for r in results]}, indent=2) + "\n")
     return report

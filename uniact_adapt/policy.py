@@ -40,7 +40,6 @@ from uniact_adapt.training.lora import ExtractorLora
 from uniact_adapt.workspace import Workspace, load_workspace
 
 EXECUTION_MODES = get_args(ExecutionMode)
-ENSEMBLE_DECAY = 0.01  # ACT's exponential weight exp(-0.01 * i), i = 0 for the oldest prediction
 
 
 @dataclass
@@ -49,11 +48,11 @@ class ChunkPrediction:
     made_at: int  # control step of the prediction
 
 
-def ensembled_action(predictions, step: int) -> np.ndarray:
+def ensembled_action(predictions, step: int, decay: float) -> np.ndarray:
     """ACT temporal ensembling: every prediction's action for `step` (oldest first; those whose
-    chunk has passed `step` are skipped), averaged with weights exp(-ENSEMBLE_DECAY * i)."""
+    chunk has passed `step` are skipped), averaged with weights exp(-decay * i)."""
     current = [p.actions[step - p.made_at] for p in predictions if step - p.made_at < len(p.actions)]
-    return np.average(np.stack(current), axis=0, weights=np.exp(-ENSEMBLE_DECAY * np.arange(len(current))))
+    return np.average(np.stack(current), axis=0, weights=np.exp(-decay * np.arange(len(current))))
 
 
 def resolve_head(path: Path, name: str | None, workspace: Workspace) -> tuple[Path, str]:
@@ -72,7 +71,7 @@ def resolve_head(path: Path, name: str | None, workspace: Workspace) -> tuple[Pa
 
 class Policy:
     def __init__(self, workspace: Workspace, head, metadata, extractor, execution: ExecutionMode = "replan",
-                 open_loop_steps: int | None = None, device: str = "cpu"):
+                 open_loop_steps: int | None = None, device: str = "cpu", ensemble_decay: float | None = None):
         if execution not in EXECUTION_MODES:
             raise UniactError(f"unknown execution mode {execution!r}; valid: {', '.join(EXECUTION_MODES)}")
         interface = workspace.interface(metadata.interface)
@@ -89,6 +88,9 @@ class Policy:
         self.extractor = extractor.to(device).eval()
         self.normalizer = Normalizer(metadata.normalization)
         self.execution = execution
+        if ensemble_decay is not None and ensemble_decay < 0:
+            raise UniactError(f"ensemble decay must be >= 0, got {ensemble_decay}")
+        self.ensemble_decay = metadata.head.ensemble_decay if ensemble_decay is None else ensemble_decay
         self.chunk_length = metadata.chunk_length
         self.open_loop_steps = min(open_loop_steps or self.chunk_length, self.chunk_length)
         self.action_names = metadata.action_names
@@ -100,7 +102,7 @@ class Policy:
     @classmethod
     def load(cls, workspace: Path | Workspace, head: Path, *, head_name: str | None = None, extractor: str | None = None,
              checkpoint: Path | None = None, processor: Path | None = None, execution: ExecutionMode | None = None,
-             open_loop_steps: int | None = None, device: str = "cpu") -> "Policy":
+             open_loop_steps: int | None = None, device: str = "cpu", ensemble_decay: float | None = None) -> "Policy":
         """Load a head and the extractor it was trained on (checked by weights hash)."""
         workspace = workspace if isinstance(workspace, Workspace) else load_workspace(Path(workspace))
         folder, name = resolve_head(head, head_name, workspace)
@@ -118,26 +120,40 @@ class Policy:
             load_strict(adapters, load_extractor_lora_state(folder, name, device), f"{folder / name}.safetensors")
         if execution is None:
             execution = loaded.metadata.head.default_execution
-        policy = cls(workspace, loaded.head, loaded.metadata, model, execution, open_loop_steps, device)
+        policy = cls(workspace, loaded.head, loaded.metadata, model, execution, open_loop_steps, device, ensemble_decay)
         if loaded.vision_backbone_state is not None:  # trained with --train-vision-backbone
             backbone = copy.deepcopy(model.vision_backbone)
             load_strict(backbone, loaded.vision_backbone_state, f"{folder / name}.safetensors")
             policy.vision_backbone = backbone.eval()
         return policy
 
+    @property
+    def execution_settings(self) -> dict:
+        """How the chunks are executed, with the setting that mode reads (for result files)."""
+        detail = {"open_loop": {"open_loop_steps": self.open_loop_steps}, "ensemble": {"ensemble_decay": self.ensemble_decay}}
+        return {"execution": self.execution, **detail.get(self.execution, {})}
+
     def reset(self) -> None:
         """Forget the predictions of the previous episode."""
         self._step = 0
         self._predictions: deque[ChunkPrediction] = deque(maxlen=self.chunk_length)
 
+    def check_observation(self, observation: dict) -> None:
+        """Refuse an observation without a camera the head reads, or with proprio of another size."""
+        missing = [c for c in self.metadata.head.cameras if c not in observation["images"]]
+        if missing:
+            raise UniactError(f"observation has no image from camera(s) {', '.join(missing)}")
+        if self.metadata.inputs.proprio_dim:
+            shape = np.shape(observation["proprio"])
+            if shape != (self.metadata.inputs.proprio_dim,):
+                raise UniactError(f"proprio has shape {shape}, the head expects ({self.metadata.inputs.proprio_dim},)")
+
     @torch.no_grad()
     def predict_chunk(self, observation: dict) -> np.ndarray:
         """(chunk, A) de-normalized actions for this observation."""
+        self.check_observation(observation)
         head_config = self.metadata.head
         images = observation["images"]
-        missing = [c for c in head_config.cameras if c not in images]
-        if missing:
-            raise UniactError(f"observation has no image from camera(s) {', '.join(missing)}")
 
         def tensor(image) -> torch.Tensor:
             return torch.as_tensor(np.ascontiguousarray(image)).permute(2, 0, 1)[None].to(self.device)
@@ -151,8 +167,6 @@ class Policy:
         proprio = None
         if self.metadata.inputs.proprio_dim:
             raw = np.asarray(observation["proprio"], dtype=np.float64)
-            if raw.shape != (self.metadata.inputs.proprio_dim,):
-                raise UniactError(f"proprio has shape {raw.shape}, the head expects ({self.metadata.inputs.proprio_dim},)")
             proprio = torch.as_tensor(self.normalizer.normalize_proprio(raw), dtype=torch.float32, device=self.device)[None]
         output = self.head(tokens.float(), universal.float(), proprio)
         return self.normalizer.denormalize_actions(output.actions[0].double().cpu().numpy())
@@ -160,6 +174,7 @@ class Policy:
     def act(self, observation: dict) -> np.ndarray:
         """The action to execute now, per the execution mode."""
         started = time.perf_counter()
+        self.check_observation(observation)  # every step: an open-loop step predicts nothing
         step = self._step
         if self.execution == "replan":
             action = self.predict_chunk(observation)[0]
@@ -170,7 +185,7 @@ class Policy:
             action = latest.actions[step - latest.made_at]
         else:
             self._predictions.append(ChunkPrediction(self.predict_chunk(observation), step))
-            action = ensembled_action(self._predictions, step)
+            action = ensembled_action(self._predictions, step, self.ensemble_decay)
         self._step += 1
         self.latencies_ms.append((time.perf_counter() - started) * 1000)
         return action

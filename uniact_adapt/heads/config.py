@@ -47,6 +47,7 @@ class ACTHeadConfig(StrictModel):
 
 
 ExecutionMode = Literal["replan", "open_loop", "ensemble"]
+EXECUTION_FIELDS = ("execution", "ensemble_decay")
 # `new-robot --mlp-recipe`: which MLP head head.yaml starts from.
 # - closed_loop (default): what measured best in closed loop on AIRBOT stack_cube
 #   (README, "Training a head"): every camera and proprio in, a 512-512 MLP, 16-step chunks
@@ -74,6 +75,15 @@ class HeadConfig(StrictModel):
     # How `eval` and `Policy` execute the chunks unless told otherwise; unset: ensemble for ACT
     # heads, replan (the official MLP execution) for MLP heads.
     execution: ExecutionMode | None = None
+    # Temporal ensembling's weights exp(-ensemble_decay * i), i = 0 for the oldest prediction that
+    # covers the step. ACT's 0.01 averages a 16-step chunk's predictions almost uniformly; larger
+    # values trust the older predictions more.
+    ensemble_decay: float = pydantic.Field(0.01, ge=0.0)
+
+    def trained_fields(self) -> dict:
+        """head.yaml as training sees it: the execution fields are the policy's, so changing them
+        needs no new training."""
+        return self.model_dump(mode="json", exclude=set(EXECUTION_FIELDS))
 
     @property
     def cameras(self) -> list[str]:
@@ -96,10 +106,13 @@ class HeadConfig(StrictModel):
     @classmethod
     def default_for(cls, head_type: str, cameras: list[str], primary: str, mlp_recipe: str = "closed_loop") -> "HeadConfig":
         """ACT as the official recipe (every camera and proprio), with the closed-loop MLP's 16-step
-        chunks: with the official 4, ensembled, the CPU-size ACT stalled on bimanual `transport_pen`
-        and scored 0/50 on AIRBOT `stack_cube` hard (README, Bimanual). MLP per `mlp_recipe` (MLP_RECIPES)."""
+        chunks (with the official 4, ensembled, the CPU-size ACT stalled on bimanual `transport_pen`
+        and scored 0/50 on AIRBOT `stack_cube` hard), each executed whole: open loop, the bimanual
+        `transport_pen` head scored 40% (20/50) against 6% with ACT's temporal ensembling (README,
+        Bimanual). MLP per `mlp_recipe` (MLP_RECIPES)."""
         if head_type == "act":
-            return cls(type="act", chunk_length=16, extractor_camera=primary, backbone_cameras=list(cameras), use_proprio=True)
+            return cls(type="act", chunk_length=16, extractor_camera=primary, backbone_cameras=list(cameras), use_proprio=True,
+                       execution="open_loop")
         if mlp_recipe == "paper":
             return cls(type="mlp", extractor_camera=primary, backbone_cameras=[primary], use_proprio=False)
         if mlp_recipe != "closed_loop":

@@ -342,7 +342,7 @@ def train_head(
             offset = (torch.randn(config.batch_size, len(proprio_noise), generator=noise) * proprio_noise)[batch_slice]
         return Augmentation(images=images, proprio_offset=offset)
     step, rows = 0, []
-    trained_head = workspace.head.model_dump(mode="json", exclude={"execution"})  # execution is the policy's, not training's
+    trained_head = workspace.head.trained_fields()
     saved = load_state_meta(state_folder) if resume else None
     if saved is not None:
         # Checked before loading: another head.yaml gives tensors of other shapes, or the same shapes trained otherwise.
