@@ -8,7 +8,8 @@ For `transport_pen` and `cup_on_plate`: `new-robot airbot_bimanual --interface b
 --head act --act-size cpu` (top camera to the extractor; top and both wrist cameras to the vision
 backbone; 14-d proprio; 14-d actions; the ACT size that trains on a CPU, recorded as `act_config`)
 → collect scripted demos with those three cameras → train the ACT head on the frozen extractor
-(per-view vision tokens cached) → evaluate with ACT's temporal ensembling, writing 2 videos.
+(per-view vision tokens cached) → evaluate with head.yaml's execution (whole 16-step chunks open
+loop, as `new-robot --head act` writes), writing 2 videos.
 `act_step_ms` is those trainings' time per step (the head alone, on cached features);
 `adaptation_seconds` is feature caching + head training, as in adaptation.py, for a training that
 ran uninterrupted on a cache it built (null otherwise: a resumed run times only its own part).
