@@ -40,16 +40,19 @@ cameras:
     intrinsics: {fx: 110.851252, fy: 110.851252, cx: 64.0, cy: 64.0}  # 60 deg vertical field of view
   - name: left_wrist
     frame: left_tcp
-    position: [0.0, 0.05, -0.12]
-    look_at: [0.0, 0.0, 0.08]
+    # Close behind the fingers, so that the object fills the view between them (further back,
+    # as at [0.0, 0.05, -0.12], the gripper's body filled 60% of the view: 40% against 64% on
+    # transport_pen, 0% against 10% on cup_on_plate; README, Bimanual AIRBOT).
+    position: [0.0, 0.08, -0.08]
+    look_at: [0.0, 0.0, 0.10]
     up: [0.0, 1.0, 0.0]
     width: 128
     height: 128
     intrinsics: {fx: 64.0, fy: 64.0, cx: 64.0, cy: 64.0}
   - name: right_wrist
     frame: right_tcp
-    position: [0.0, 0.05, -0.12]
-    look_at: [0.0, 0.0, 0.08]
+    position: [0.0, 0.08, -0.08]  # as left_wrist
+    look_at: [0.0, 0.0, 0.10]
     up: [0.0, 1.0, 0.0]
     width: 128
     height: 128
