@@ -31,6 +31,8 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from bimanual import BIMANUAL_TASKS  # noqa: E402  (the benchmark whose heads this screens)
+
 
 def assignments(pairs: list[str], option: str) -> dict:
     """`FIELD=VALUE` pairs as a nested dict (dotted fields nest), values parsed as YAML."""
@@ -65,7 +67,7 @@ def merged(base: dict, changes: dict) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", required=True, choices=("transport_pen", "cup_on_plate"))
+    parser.add_argument("--task", required=True, choices=BIMANUAL_TASKS)
     parser.add_argument("--label", required=True, help="name of this screen's run")
     parser.add_argument("--set", dest="head_set", nargs="*", default=[], metavar="FIELD=VALUE", help="head.yaml changes")
     parser.add_argument("--train-set", nargs="*", default=[], metavar="FIELD=VALUE", help="training option changes")
