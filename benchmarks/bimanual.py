@@ -77,8 +77,7 @@ def main() -> None:
     from uniact_adapt.policy import Policy
     from uniact_adapt.scaffold import ACT_SIZES
     from uniact_adapt.sim.collect import DEFAULT_SEED, CollectConfig, collect
-    from uniact_adapt.training.state import load_state_meta
-    from uniact_adapt.training.trainer import TRAIN_STATE_DIR, TrainConfig, train_head
+    from uniact_adapt.training.trainer import TrainConfig, train_head
 
     extractor_name = default_extractor_name(args.extractor)
     extractor = load_extractor(extractor_name)
@@ -113,10 +112,8 @@ def main() -> None:
                     "head": workspace.head.trained_fields()}
 
         def train() -> dict:
-            saved = load_state_meta(heads / TRAIN_STATE_DIR / head_name)
-            result = train_head(workspace, demos, heads, extractor, config, head_name=head_name, resume=heads.exists(), progress=not quiet)
-            # The steps this call ran (a resumed training starts at its checkpoint), for the time per step.
-            return {**result.to_json(), "steps_run": result.steps - (saved["step"] if saved else 0)}
+            # A finished training (by `uniact-adapt train` too) returns its own record, with its times.
+            return train_head(workspace, demos, heads, extractor, config, head_name=head_name, resume=heads.exists(), progress=not quiet).to_json()
 
         def run_eval() -> dict:
             policy = Policy.load(workspace, heads, head_name=head_name, execution=execution)

@@ -89,8 +89,7 @@ def main() -> None:
     from uniact_adapt.extractors.registry import load_extractor
     from uniact_adapt.heads.config import HeadConfig
     from uniact_adapt.policy import Policy
-    from uniact_adapt.training.state import load_state_meta
-    from uniact_adapt.training.trainer import TRAIN_STATE_DIR, TrainConfig, train_head
+    from uniact_adapt.training.trainer import TrainConfig, train_head
     from uniact_adapt.workspace import HEAD_FILE, load_workspace
 
     base = args.bench / f"airbot_bimanual_{args.task}"
@@ -122,14 +121,9 @@ def main() -> None:
     extractor_name = default_extractor_name(None)
     heads = folder / "heads"
     head_name = f"{workspace.robot.name}_{workspace.robot.interface}"
-    saved = load_state_meta(heads / TRAIN_STATE_DIR / head_name)
-    finished = (saved is not None and saved["step"] == config.steps and saved["config"] == config.resume_relevant()
-                and saved["head"] == head.trained_fields() and (heads / f"{head_name}.train.json").is_file())
-    if finished:  # trained before (by bimanual.py or `uniact-adapt train`): its own record keeps the real times
-        trained = json.loads((heads / f"{head_name}.train.json").read_text())
-    else:
-        trained = train_head(workspace, demos, heads, load_extractor(extractor_name), config, head_name=head_name,
-                             resume=heads.exists(), progress=not args.json).to_json()
+    # A finished training (by bimanual.py or `uniact-adapt train`) returns its own record, with its times.
+    trained = train_head(workspace, demos, heads, load_extractor(extractor_name), config, head_name=head_name,
+                         resume=heads.exists(), progress=not args.json).to_json()
     evaluations = {}
     for name, execution, value in executions:
         def run_eval() -> dict:

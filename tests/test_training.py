@@ -134,6 +134,22 @@ def test_resume_refuses_a_run_of_another_head_config(airbot_workspace, demo_data
         assert train_head(edited, demo_dataset, out, random_extractor, longer, progress=False, resume=True).steps == 4
 
 
+def test_resuming_a_finished_run_returns_its_record(airbot_workspace, demo_dataset, random_extractor, tmp_path):
+    """A rerun with --resume of a finished training trains nothing and keeps what that training
+    recorded (its times above all); extending it counts only the steps it adds."""
+    out, config = tmp_path / "h", TrainConfig(steps=2, batch_size=8)
+    first = train_head(airbot_workspace, demo_dataset, out, random_extractor, config, progress=False)
+    record = (out / "airbot_abs_joint.train.json").read_bytes()
+    weights_before = (out / "airbot_abs_joint.safetensors").read_bytes()
+    assert first.steps_run == 2
+    assert train_head(airbot_workspace, demo_dataset, out, random_extractor, config, progress=False, resume=True) == first
+    assert (out / "airbot_abs_joint.train.json").read_bytes() == record
+    assert (out / "airbot_abs_joint.safetensors").read_bytes() == weights_before
+    extended = train_head(airbot_workspace, demo_dataset, out, random_extractor, config.model_copy(update={"steps": 5}),
+                          progress=False, resume=True)
+    assert (extended.steps, extended.steps_run) == (5, 3)
+
+
 def test_existing_head_is_not_overwritten_without_resume(airbot_workspace, demo_dataset, random_extractor, tmp_path):
     train_head(airbot_workspace, demo_dataset, tmp_path / "h", random_extractor, TrainConfig(steps=2, batch_size=8), progress=False)
     before = (tmp_path / "h" / "airbot_abs_joint.safetensors").read_bytes()

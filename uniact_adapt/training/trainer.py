@@ -92,6 +92,7 @@ class TrainResult:
     head_folder: str
     head_name: str
     steps: int
+    steps_run: int  # by the call that wrote this: fewer than steps where it resumed a checkpoint
     train_seconds: float
     cache_seconds: float
     cache_hit: bool
@@ -103,6 +104,14 @@ class TrainResult:
 
     def to_json(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def recorded(cls, path: Path) -> TrainResult | None:
+        """The record a training wrote, or None where there is none or it predates one of the fields."""
+        try:
+            return cls(**json.loads(path.read_text()))
+        except (FileNotFoundError, json.JSONDecodeError, TypeError):
+            return None
 
 
 @dataclass(frozen=True)
@@ -353,6 +362,10 @@ def train_head(
             raise UniactError(f"{state_folder}: saved run used other settings or data; start a new --out instead of --resume")
         step = meta["step"]
         rows = [r for r in _read_curves(out) if r["step"] <= step]
+        recorded = TrainResult.recorded(out / f"{head_name}.train.json")
+        if step >= config.steps and recorded is not None and recorded.steps == step:
+            return recorded  # finished before: nothing to train, and its record keeps the times it took
+    start_step = step
     model, optimizer = accelerator.prepare(model, optimizer)
     local = config.batch_size // accelerator.num_processes
     rank = accelerator.process_index
@@ -414,7 +427,7 @@ def train_head(
                   extractor_lora=trained.extractor_lora)
     accelerator.wait_for_everyone()
     result = TrainResult(
-        head_folder=str(out), head_name=head_name, steps=step, train_seconds=round(train_seconds, 3),
+        head_folder=str(out), head_name=head_name, steps=step, steps_run=step - start_step, train_seconds=round(train_seconds, 3),
         cache_seconds=round(cache_seconds, 3), cache_hit=cache_hit, frames=demos.num_frames,
         episodes=len(demos.episodes), train_loss=last_loss, validation_loss=final_validation,
         floored_dimensions=[interface.action_names[d] for d in floored],
