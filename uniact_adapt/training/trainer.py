@@ -357,14 +357,13 @@ def train_head(
         # Checked before loading: another head.yaml gives tensors of other shapes, or the same shapes trained otherwise.
         if saved.get("head", trained_head) != trained_head:
             raise UniactError(f"{state_folder}: saved run trained another {HEAD_FILE}; start a new --out instead of --resume")
-        meta = restore_state(state_folder, model, optimizer, generator)
-        if meta["config"] != config.resume_relevant() or meta["cache_key"] != cached.key:
+        if saved["config"] != config.resume_relevant() or saved["cache_key"] != cached.key:
             raise UniactError(f"{state_folder}: saved run used other settings or data; start a new --out instead of --resume")
-        step = meta["step"]
-        rows = [r for r in _read_curves(out) if r["step"] <= step]
-        recorded = TrainResult.recorded(out / f"{head_name}.train.json")
-        if step >= config.steps and recorded is not None and recorded.steps == step:
+        recorded = TrainResult.recorded(out / f"{head_name}.train.json") if saved["step"] >= config.steps else None
+        if recorded is not None and recorded.steps == saved["step"]:
             return recorded  # finished before: nothing to train, and its record keeps the times it took
+        step = restore_state(state_folder, model, optimizer, generator)["step"]
+        rows = [r for r in _read_curves(out) if r["step"] <= step]
     start_step = step
     model, optimizer = accelerator.prepare(model, optimizer)
     local = config.batch_size // accelerator.num_processes
