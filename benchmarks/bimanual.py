@@ -1,10 +1,11 @@
-"""Bimanual AIRBOT with the ACT head, end to end on both bimanual tasks; and ACT vs MLP on
+"""Bimanual AIRBOT with the ACT head, end to end on the bimanual tasks; and ACT vs MLP on
 single-arm AIRBOT `stack_cube` hard.
 
     python benchmarks/bimanual.py --json                   # writes benchmarks/results/bimanual.json
     python benchmarks/bimanual.py --demos 2 --eval-episodes 1 --steps 5 --work /tmp/bim-quick --results /tmp/bim-quick.json  # a quick check
 
-For `transport_pen` and `cup_on_plate`: `new-robot airbot_bimanual --interface bimanual_abs_joint
+For `transport_pen`, `cup_on_plate` and `cup_on_plate` `thick` (a thicker plate, whose grasp
+tolerates the height errors the learned grasps make): `new-robot airbot_bimanual --interface bimanual_abs_joint
 --head act --act-size cpu` (top camera to the extractor; top and both wrist cameras to the vision
 backbone; 14-d proprio; 14-d actions; the ACT size that trains on a CPU, recorded as `act_config`)
 → collect scripted demos with those three cameras → train the ACT head on the frozen extractor
@@ -38,7 +39,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-BIMANUAL_TASKS = ("transport_pen", "cup_on_plate")
+# task[:variant], variant default easy. `cup_on_plate:thick` is `cup_on_plate` with a plate whose
+# grasp has the margin the learned grasps need (uniact_adapt/sim/tasks/cup_on_plate.py).
+BIMANUAL_TASKS = ("transport_pen", "cup_on_plate", "cup_on_plate:thick")
 BIMANUAL_VARIANT = "easy"
 BIMANUAL_INTERFACE = "bimanual_abs_joint"
 BIMANUAL_VIDEOS = 2
@@ -131,8 +134,9 @@ def main() -> None:
     runs, chunk_lengths = {}, set()
     if "bimanual" in args.parts:
         for task in args.tasks:
-            bimanual = workspace(f"airbot_bimanual_{task}", "airbot_bimanual", BIMANUAL_INTERFACE, "act", task, BIMANUAL_VARIANT)
-            demos = args.work / f"demos_{task}"
+            name, variant = task_and_variant(task)
+            bimanual = workspace(f"airbot_bimanual_{run_name(task)}", "airbot_bimanual", BIMANUAL_INTERFACE, "act", name, variant)
+            demos = args.work / f"demos_{run_name(task)}"
             collect_demos(bimanual, bimanual.head.cameras, demos)
             runs[task] = adapt(bimanual, demos, videos=BIMANUAL_VIDEOS)
             chunk_lengths.add(bimanual.head.chunk_length)
@@ -173,6 +177,17 @@ def main() -> None:
     args.results.parent.mkdir(parents=True, exist_ok=True)
     args.results.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
+
+
+def task_and_variant(entry: str) -> tuple[str, str]:
+    """`task` or `task:variant` of BIMANUAL_TASKS."""
+    task, _, variant = entry.partition(":")
+    return task, variant or BIMANUAL_VARIANT
+
+
+def run_name(entry: str) -> str:
+    """The folder-name form of a BIMANUAL_TASKS entry."""
+    return entry.replace(":", "_")
 
 
 if __name__ == "__main__":

@@ -7,8 +7,8 @@
     python benchmarks/bimanual_screen.py --task transport_pen --label base --executions ensemble:0.3 open_loop:8
 
 Copies the bimanual benchmark's workspace for the task (`BENCH/airbot_bimanual_TASK`, made by
-`benchmarks/bimanual.py --parts bimanual`) to `WORK/TASK-LABEL`, applies each `--set
-FIELD=VALUE` to its head.yaml (dotted for nested fields: `act.dropout=0.1`; values are YAML) and
+`benchmarks/bimanual.py --parts bimanual`; `--task cup_on_plate:thick` reads `..._cup_on_plate_thick`)
+to `WORK/TASK-LABEL`, applies each `--set FIELD=VALUE` to its head.yaml (dotted for nested fields: `act.dropout=0.1`; values are YAML) and
 each `--train-set FIELD=VALUE` to the training options (`proprio_noise=0.2`), trains on the same
 demos with the ACT defaults (seed 0) and evaluates each execution on the task's evaluation seeds
 (`ensemble:DECAY` sets the ensembling decay, `open_loop:STEPS` the actions run per chunk; whole
@@ -31,7 +31,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bimanual import BIMANUAL_TASKS  # noqa: E402  (the benchmark whose heads this screens)
+from bimanual import BIMANUAL_TASKS, run_name  # noqa: E402  (the benchmark whose heads this screens)
 
 
 def assignments(pairs: list[str], option: str) -> dict:
@@ -92,14 +92,14 @@ def main() -> None:
     from uniact_adapt.training.trainer import TrainConfig, train_head
     from uniact_adapt.workspace import HEAD_FILE, load_workspace
 
-    base = args.bench / f"airbot_bimanual_{args.task}"
-    demos = args.bench / f"demos_{args.task}"
+    base = args.bench / f"airbot_bimanual_{run_name(args.task)}"
+    demos = args.bench / f"demos_{run_name(args.task)}"
     if not (base / HEAD_FILE).is_file() or not demos.is_dir():
         raise SystemExit(f"error: no bimanual benchmark workspace and demos in {args.bench}; "
                          f"run `python benchmarks/bimanual.py --parts bimanual --tasks {args.task}` first")
     changed = bool(args.head_set or args.train_set)
     # No change: evaluate the benchmark's own head, trained by bimanual.py.
-    folder = args.work / f"{args.task}-{args.label}" if changed else base
+    folder = args.work / f"{run_name(args.task)}-{args.label}" if changed else base
     try:
         executions = [execution_of(spec) for spec in args.executions]
         base_workspace = load_workspace(base)

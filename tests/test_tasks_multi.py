@@ -19,7 +19,7 @@ from uniact_adapt.robot.templates import load_template, template_names
 from uniact_adapt.scaffold import new_robot
 from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.scene import p
-from uniact_adapt.sim.tasks import get_task
+from uniact_adapt.sim.tasks import cup_on_plate, get_task
 from uniact_adapt.sim.tasks.tabletop import ARM_REGIONS, COLOURS
 from uniact_adapt.sim.tasks.top_down import GRASP_HEIGHT, TRANSFER_HEIGHT, Grip, TopDownArm
 from uniact_adapt.sim.waypoints import ExpertCommand, follow_waypoints
@@ -130,6 +130,21 @@ def test_expert_succeeds(task, workspaces):
     env = make_env(workspaces, task, QUICK[task])
     try:
         assert all(run_expert(env, seed) for seed in (0, 1))
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize(("variant", "holds"), [("easy", False), ("thick", True)])
+def test_only_the_thick_plate_survives_a_grasp_8mm_too_high(variant, holds, workspaces, monkeypatch):
+    """The margin the `thick` variant exists for: a learned policy's plate grasps land a few mm
+    high, and on the 1.4 cm rim of `easy` the fingertips then slip off (README, bimanual results)."""
+    shape = cup_on_plate.PLATES[variant]
+    monkeypatch.setitem(cup_on_plate.PLATES, variant, dataclasses.replace(shape, grasp_height=shape.grasp_height + 0.008))
+    env = make_env(workspaces, "cup_on_plate", "airbot_bimanual", variant)
+    try:
+        assert run_expert(env, 0, within_speed_caps=False) == holds  # an expert whose grasp failed moves oddly
+        plate_z = env.episode.scene.pose(env.episode.plate)[0][2]
+        assert plate_z == pytest.approx(shape.primitive.height / 2, abs=0.005)  # on the table either way
     finally:
         env.close()
 

@@ -5,7 +5,7 @@ The two arms stand at y = +-0.25 m facing +x (the `airbot_bimanual` template); t
 the left arm's half, the plate in the right arm's, neither able to reach the other's. Both
 grasp at once; the right hand sets the plate down at a meeting point near y = 0 (drawn per
 episode) and withdraws, then the left hand sets the cup on the plate where the plate really
-landed, correcting for how each hand really holds its object (`Grip`).
+landed, correcting for how each hand really holds its object (`Grip`). The variants differ in the plate.
 """
 
 from __future__ import annotations
@@ -26,14 +26,26 @@ from uniact_adapt.sim.waypoints import ExpertCommand, Waypoint
 
 INSTRUCTION = "put the cup on the plate"
 CUP = Primitive("cylinder", (0.022, 0.07), COLOURS["red"], mass=0.06)
-# 6.4 cm across: the open fingers (7.2 cm apart) grasp it across its diameter.
-PLATE = Primitive("cylinder", (0.032, 0.014), COLOURS["yellow"], mass=0.08)
+
+
+@dataclass(frozen=True)
+class PlateShape:
+    primitive: Primitive
+    grasp_height: float  # of the TCP (the fingertips reach 1 cm below it)
+
+
+# Per variant; the open fingers (7.2 cm apart) grasp the plate across its diameter. `easy`: 6.4 cm
+# across and 1.4 cm thick, the fingertips 8 mm above the table, so that a grasp 8 mm too high
+# slips off. `thick`: 5.6 cm across and 2.4 cm thick, the fingertips 12 mm down its rim, so that
+# one 8 mm too high still holds (learned grasps close up to 1 cm high: README, bimanual results).
+PLATES = {
+    "easy": PlateShape(Primitive("cylinder", (0.032, 0.014), COLOURS["yellow"], mass=0.08), grasp_height=0.018),
+    "thick": PlateShape(Primitive("cylinder", (0.028, 0.024), COLOURS["yellow"], mass=0.08), grasp_height=0.022),
+}
 CUP_X, CUP_Y = (0.22, 0.32), (0.18, 0.32)
 PLATE_X, PLATE_Y = (0.22, 0.32), (-0.32, -0.18)
 MEETING_X, MEETING_Y = (0.25, 0.30), (-0.03, 0.03)
-# TCP heights: the fingertips 3.5 cm up the cup, and 8 mm above the table on the plate's rim.
-CUP_GRASP_HEIGHT = 0.045
-PLATE_GRASP_HEIGHT = 0.018
+CUP_GRASP_HEIGHT = 0.045  # of the TCP: the fingertips 3.5 cm up the cup
 PLATE_CARRY_HEIGHT = 0.06  # nothing stands between the plate and the meeting point
 RIGHT_REST_XY = (0.28, -0.25)  # over the right arm's own half, out of the left arm's way
 ON_PLATE_RADIUS = 0.02  # of the cup's centre from the plate's
@@ -47,6 +59,7 @@ class CupOnPlateEpisode(TaskEpisode):
     cup: int
     plate: int
     meeting_xy: np.ndarray  # where the expert sets the plate down
+    plate_shape: PlateShape
 
     instruction = INSTRUCTION
 
@@ -55,9 +68,10 @@ class CupOnPlateEpisode(TaskEpisode):
         both hands let go of both."""
         cup_position, cup_rotation = self.scene.pose(self.cup)
         plate_position, _ = self.scene.pose(self.plate)
+        plate_height = self.plate_shape.primitive.height
         centred = np.linalg.norm(cup_position[:2] - plate_position[:2]) <= ON_PLATE_RADIUS
-        on = abs(cup_position[2] - (PLATE.height + CUP.height / 2)) <= 0.008
-        plate_down = abs(plate_position[2] - PLATE.height / 2) < 0.005
+        on = abs(cup_position[2] - (plate_height + CUP.height / 2)) <= 0.008
+        plate_down = abs(plate_position[2] - plate_height / 2) < 0.005
         return bool(
             centred and on and plate_down and cup_rotation[2, 2] >= UPRIGHT_COS
             and released(self.scene, self.robot, self.cup) and released(self.scene, self.robot, self.plate)
@@ -77,8 +91,8 @@ class CupOnPlateEpisode(TaskEpisode):
 
         return [
             both(TRANSFER_HEIGHT, TRANSFER_HEIGHT, 1.0),
-            both(CUP_GRASP_HEIGHT, PLATE_GRASP_HEIGHT, 1.0, speed=APPROACH_SPEED),
-            both(CUP_GRASP_HEIGHT, PLATE_GRASP_HEIGHT, 0.0, hold=3),
+            both(CUP_GRASP_HEIGHT, self.plate_shape.grasp_height, 1.0, speed=APPROACH_SPEED),
+            both(CUP_GRASP_HEIGHT, self.plate_shape.grasp_height, 0.0, hold=3),
             both(TRANSFER_HEIGHT, PLATE_CARRY_HEIGHT, 0.0),
         ]
 
@@ -87,7 +101,7 @@ class CupOnPlateEpisode(TaskEpisode):
         _, right = TopDownArm.every(self.robot, kinematics, command)
         grip = right.grip(self.scene, self.plate)
         xy, yaw = grip.tcp_for(self.meeting_xy, grip.yaw + right.yaw)  # the plate's yaw does not matter
-        release_height = RELEASE_CLEARANCE + PLATE.height / 2 - grip.height
+        release_height = RELEASE_CLEARANCE + self.plate_shape.primitive.height / 2 - grip.height
         return [
             right.waypoint((*xy, PLATE_CARRY_HEIGHT), yaw, 0.0),
             right.waypoint((*xy, release_height), yaw, 0.0, speed=APPROACH_SPEED),
@@ -101,7 +115,7 @@ class CupOnPlateEpisode(TaskEpisode):
         left, _ = TopDownArm.every(self.robot, kinematics, command)
         grip = left.grip(self.scene, self.cup)
         xy, yaw = grip.tcp_for(self.scene.pose(self.plate)[0][:2], grip.yaw + left.yaw)
-        release_height = PLATE.height + RELEASE_CLEARANCE + CUP.height / 2 - grip.height
+        release_height = self.plate_shape.primitive.height + RELEASE_CLEARANCE + CUP.height / 2 - grip.height
         return [
             left.waypoint((*xy, TRANSFER_HEIGHT), yaw, 0.0),
             left.waypoint((*xy, release_height), yaw, 0.0, speed=APPROACH_SPEED),
@@ -114,11 +128,12 @@ class CupOnPlateEpisode(TaskEpisode):
 class CupOnPlate(Task):
     name = "cup_on_plate"
     summary = "bimanual: the right arm brings a plate to the middle, the left arm puts a cup on it"
-    variants = ("easy",)
+    variants = tuple(PLATES)
     robots = ("airbot_bimanual",)
 
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> CupOnPlateEpisode:
         cup = scene.spawn(CUP, np.array([rng.uniform(*CUP_X), rng.uniform(*CUP_Y)]))
-        plate = scene.spawn(PLATE, np.array([rng.uniform(*PLATE_X), rng.uniform(*PLATE_Y)]))
+        shape = PLATES[variant]
+        plate = scene.spawn(shape.primitive, np.array([rng.uniform(*PLATE_X), rng.uniform(*PLATE_Y)]))
         meeting = np.array([rng.uniform(*MEETING_X), rng.uniform(*MEETING_Y)])
-        return CupOnPlateEpisode(scene, robot, cup, plate, meeting)
+        return CupOnPlateEpisode(scene, robot, cup, plate, meeting, shape)
