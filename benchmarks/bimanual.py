@@ -5,18 +5,19 @@ single-arm AIRBOT `stack_cube` hard.
     python benchmarks/bimanual.py --demos 2 --eval-episodes 1 --steps 5 --work /tmp/bim-quick --results /tmp/bim-quick.json  # a quick check
 
 For `transport_pen`, `cup_on_plate` and `cup_on_plate` `thick` (a thicker plate, whose grasp
-tolerates the height errors the learned grasps make): `new-robot airbot_bimanual --interface bimanual_abs_joint
---head act --act-size cpu` (top camera to the extractor; top and both wrist cameras to the vision
-backbone; 14-d proprio; 14-d actions; the ACT size that trains on a CPU, recorded as `act_config`)
-→ collect scripted demos with those three cameras → train the ACT head on the frozen extractor
-(per-view vision tokens cached) → evaluate with head.yaml's execution (whole 16-step chunks open
+tolerates the height errors the learned grasps make): `new-robot airbot_bimanual --interface
+bimanual_abs_joint --head act --act-size cpu` (top camera to the extractor; top and both wrist
+cameras to the vision backbone; 14-d proprio; 14-d actions; the ACT size that trains on a CPU,
+recorded as `act_config`) → collect scripted demos with those three cameras (`RECIPES`: 100,
+`cup_on_plate` 250) → train the ACT head on the frozen extractor (per-view vision tokens cached;
+5000 steps, `cup_on_plate` 10000) → evaluate with head.yaml's execution (whole 16-step chunks open
 loop, as `new-robot --head act` writes), writing 2 videos.
 `act_step_ms` is those trainings' time per step (the head alone, on cached features);
 `adaptation_seconds` is feature caching + head training, as in adaptation.py, for a training that
 ran uninterrupted on a cache it built (null otherwise: a resumed run times only its own part).
 
 ACT vs MLP: `new-robot airbot --interface abs_joint`, once with `--head act` and once with the
-default MLP head, both trained on the same `stack_cube` hard demos (recorded with every camera
+default MLP head, both trained on the same 100 `stack_cube` hard demos (recorded with every camera
 either head reads).
 
 `--parts bimanual` or `--parts comparison` runs one half, and `--tasks` some of the bimanual tasks:
@@ -43,6 +44,10 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 # grasp has the margin the learned grasps need (uniact_adapt/sim/tasks/cup_on_plate.py).
 BIMANUAL_TASKS = ("transport_pen", "cup_on_plate", "cup_on_plate:thick")
 BIMANUAL_VARIANT = "easy"
+# Demos and training steps (None: the head's default) per bimanual task, within the issue's
+# 100-250 demos: `cup_on_plate` needs the most (README, bimanual results). The comparison uses 100.
+RECIPES = {"transport_pen": (100, None), "cup_on_plate": (250, 10_000), "cup_on_plate:thick": (100, None)}
+COMPARISON_DEMOS = 100
 BIMANUAL_INTERFACE = "bimanual_abs_joint"
 BIMANUAL_VIDEOS = 2
 COMPARISON_TASK, COMPARISON_VARIANT = "stack_cube", "hard"
@@ -57,9 +62,10 @@ RUN_KEYS = {
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-bimanual")
-    parser.add_argument("--demos", type=int, default=100)
+    parser.add_argument("--demos", type=int, default=None, help="demos of every run (default: RECIPES, the comparison 100)")
     parser.add_argument("--eval-episodes", type=int, default=50)
-    parser.add_argument("--steps", type=int, default=None, help="training steps of every head (default: the head's, ACT 5000, MLP 10000)")
+    parser.add_argument("--steps", type=int, default=None,
+                        help="training steps of every head (default: RECIPES, else the head's: ACT 5000, MLP 10000)")
     parser.add_argument("--act-size", choices=("cpu", "paper"), default="cpu", help="new-robot --act-size of the ACT workspaces")
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "bimanual.json",
@@ -74,6 +80,7 @@ def main() -> None:
 
     from benchmark_setup import default_extractor_name, repo_relative, reuse_or_run, workspace_for_task
 
+    from uniact_adapt.config import write_text_atomic
     from uniact_adapt.errors import UniactError
     from uniact_adapt.evaluation import evaluate
     from uniact_adapt.extractors.registry import load_extractor
@@ -100,18 +107,18 @@ def main() -> None:
                         + f" --out {folder}  # then task.yaml: task {task}, variant {variant}, episodes {args.eval_episodes}")
         return scaffolded
 
-    def collect_demos(workspace, cameras: list[str], out: Path) -> None:
-        collect(workspace, out, CollectConfig(episodes=args.demos, workers=args.workers, cameras=cameras), resume=out.exists(), progress=not quiet)
-        commands.append(f"uniact-adapt collect {workspace.root} --episodes {args.demos} --workers {args.workers} --cameras {','.join(cameras)} --out {out}")
+    def collect_demos(workspace, cameras: list[str], out: Path, episodes: int) -> None:
+        collect(workspace, out, CollectConfig(episodes=episodes, workers=args.workers, cameras=cameras), resume=out.exists(), progress=not quiet)
+        commands.append(f"uniact-adapt collect {workspace.root} --episodes {episodes} --workers {args.workers} --cameras {','.join(cameras)} --out {out}")
 
-    def adapt(workspace, demos: Path, videos: int = 0) -> dict:
+    def adapt(workspace, demos: Path, episodes: int, steps: int | None = None, videos: int = 0) -> dict:
         """Train the workspace's head on the demos, then evaluate it with head.yaml's execution (or its default)."""
         heads = workspace.root / "heads"
         head_name = f"{workspace.robot.name}_{workspace.robot.interface}"
-        config = TrainConfig.defaults_for(workspace.head.type, steps=args.steps)
+        config = TrainConfig.defaults_for(workspace.head.type, steps=steps)
         # Execution is evaluation's: changing it (or its default) re-runs only the evaluation.
         execution = workspace.head.default_execution
-        settings = {"demos": str(demos), "episodes": args.demos, "extractor": extractor_name, "steps": config.steps,
+        settings = {"demos": str(demos), "episodes": episodes, "extractor": extractor_name, "steps": config.steps,
                     "head": workspace.head.trained_fields()}
 
         def train() -> dict:
@@ -131,14 +138,17 @@ def main() -> None:
                         f"--execution {evaluated['execution']}" + (f" --video {videos}" if videos else ""))
         return {**{k: trained[k] for k in RUN_KEYS["train"]}, **{k: evaluated[k] for k in RUN_KEYS["eval"]}}
 
+    recipes = {task: (args.demos or demos, args.steps or steps) for task, (demos, steps) in RECIPES.items()}
+    comparison_demos = args.demos or COMPARISON_DEMOS
     runs, chunk_lengths = {}, set()
     if "bimanual" in args.parts:
         for task in args.tasks:
             name, variant = task_and_variant(task)
             bimanual = workspace(f"airbot_bimanual_{run_name(task)}", "airbot_bimanual", BIMANUAL_INTERFACE, "act", name, variant)
             demos = args.work / f"demos_{run_name(task)}"
-            collect_demos(bimanual, bimanual.head.cameras, demos)
-            runs[task] = adapt(bimanual, demos, videos=BIMANUAL_VIDEOS)
+            episodes, steps = recipes[task]
+            collect_demos(bimanual, bimanual.head.cameras, demos, episodes)
+            runs[task] = adapt(bimanual, demos, episodes, steps, videos=BIMANUAL_VIDEOS)
             chunk_lengths.add(bimanual.head.chunk_length)
 
     comparison = f"{COMPARISON_TASK}_{COMPARISON_VARIANT}"
@@ -146,12 +156,12 @@ def main() -> None:
         compared = {head: workspace(f"airbot_{head}_{comparison}", "airbot", "abs_joint", head, COMPARISON_TASK, COMPARISON_VARIANT)
                     for head in COMPARED_HEADS}
         demos = args.work / f"demos_{comparison}"
-        collect_demos(compared["act"], list(dict.fromkeys(c for w in compared.values() for c in w.head.cameras)), demos)
+        collect_demos(compared["act"], list(dict.fromkeys(c for w in compared.values() for c in w.head.cameras)), demos, comparison_demos)
         for head, head_workspace in compared.items():
-            runs[f"{head}/{comparison}"] = adapt(head_workspace, demos)
+            runs[f"{head}/{comparison}"] = adapt(head_workspace, demos, comparison_demos, args.steps)
     if set(args.parts) != set(PARTS) or set(args.tasks) != set(BIMANUAL_TASKS):
         tasks = args.tasks if "bimanual" in args.parts else []
-        print(json.dumps(repo_relative({"parts": args.parts, "tasks": tasks, "demos": args.demos, "runs": runs}, ROOT), indent=2))
+        print(json.dumps(repo_relative({"parts": args.parts, "tasks": tasks, "runs": runs}, ROOT), indent=2))
         return
 
     bimanual_runs = [runs[task] for task in BIMANUAL_TASKS]
@@ -165,17 +175,16 @@ def main() -> None:
                                for task in BIMANUAL_TASKS},
         f"act_vs_mlp_{comparison}": {head: runs[f"{head}/{comparison}"]["success_rate"] for head in COMPARED_HEADS},
         "act_config": {"act_size": args.act_size, **ACT_SIZES[args.act_size].model_dump(mode="json"), "chunk_length": sorted(chunk_lengths),
-                       **TrainConfig.defaults_for("act", steps=args.steps).model_dump(mode="json", include={"steps", "batch_size", "lr"})},
+                       **TrainConfig.defaults_for("act").model_dump(mode="json", include={"batch_size", "lr"})},
         "extractor": extractor_name,
-        "demos": args.demos,
+        "demos": {**{task: recipes[task][0] for task in BIMANUAL_TASKS}, comparison: comparison_demos},
         "eval_episodes": args.eval_episodes,
         "runs": runs,
         "commands": commands,
         "seeds": {"demos": f"{DEFAULT_SEED}..", "eval": f"{compared['act'].task.seed}.."},
     }
     result = repo_relative(result, ROOT)
-    args.results.parent.mkdir(parents=True, exist_ok=True)
-    args.results.write_text(json.dumps(result, indent=2) + "\n")
+    write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
 
 
