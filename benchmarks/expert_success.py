@@ -57,8 +57,7 @@ def run_row(task: str, variant: str, robot: str, seeds: int, interface: str | No
             for seed in range(seeds):
                 env.reset(seed)
                 success = False
-                for command in env.expert():
-                    action = env.interface.relabel(env.kinematics, command.q[None], command.gripper[None], env.q_commanded)[0]
+                for action in env.expert_actions():
                     result = env.step(action)
                     success, clamped, steps = result.success, clamped + result.command.clamped, steps + 1
                 successes += success

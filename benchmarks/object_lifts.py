@@ -61,13 +61,8 @@ def main() -> None:
     def actor():
         """A function from each new observation to the next action (None once the expert is done)."""
         if policy is None:
-            commands = env.expert()
-
-            def expert_action(_observation):
-                command = next(commands, None)
-                return None if command is None else env.interface.relabel(
-                    env.kinematics, command.q[None], command.gripper[None], env.q_commanded)[0]
-            return expert_action
+            actions = env.expert_actions()
+            return lambda _observation: next(actions, None)
         policy.reset()
         return lambda observation: policy.act({"images": observation.images, "proprio": observation.state,
                                                "instruction": env.instruction})

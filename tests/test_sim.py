@@ -39,8 +39,7 @@ def env(workspace):
 def run_expert(env: SimEnv, seed: int) -> tuple[bool, int]:
     env.reset(seed)
     success, steps = False, 0
-    for command in env.expert():
-        action = env.interface.relabel(env.kinematics, command.q[None], command.gripper[None], env.q_commanded)[0]
+    for action in env.expert_actions():
         result = env.step(action)
         assert not result.command.clamped, "the expert must respect the joint speed caps"
         success, steps = result.success, steps + 1

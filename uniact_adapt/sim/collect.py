@@ -88,8 +88,7 @@ def rollout_expert(env: SimEnv, seed: int) -> EpisodeRecord:
     images = {name: [] for name in observation.images}
     state, tcp, q_commanded, gripper, actions = [], [], [], [], []
     success = False
-    for command in env.expert():
-        action = env.interface.relabel(env.kinematics, command.q[None], command.gripper[None], env.q_commanded)[0]
+    for action in env.expert_actions():
         for name, image in observation.images.items():
             images[name].append(image)
         state.append(observation.state)

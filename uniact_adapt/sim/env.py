@@ -126,6 +126,12 @@ class SimEnv:
         """The task's scripted expert for this episode, from the command in force."""
         return self.episode.expert(self.kinematics, ExpertCommand(q=self.q_commanded, gripper=self._gripper.copy()))
 
+    def expert_actions(self) -> Iterator[np.ndarray]:
+        """The expert's commands as actions of this env's interface, each relative to the command in
+        force when it is drawn (so draw one per step)."""
+        for command in self.expert():
+            yield self.interface.relabel(self.kinematics, command.q[None], command.gripper[None], self.q_commanded)[0]
+
     def step(self, action: np.ndarray) -> StepResult:
         command = self.executor.step(action)
         self._gripper = command.gripper
