@@ -40,13 +40,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-# task[:variant], variant default easy. `cup_on_plate:thick` is `cup_on_plate` with a plate whose
-# grasp has the margin the learned grasps need (uniact_adapt/sim/tasks/cup_on_plate.py).
-BIMANUAL_TASKS = ("transport_pen", "cup_on_plate", "cup_on_plate:thick")
-BIMANUAL_VARIANT = "easy"
-# Demos and training steps (None: the head's default) per bimanual task, within the issue's
-# 100-250 demos: `cup_on_plate` needs the most (README, bimanual results). The comparison uses 100.
+# Per bimanual task, task[:variant] (variant default easy), its demos and training steps (None: the
+# head's default), within the 100-250 demos: `cup_on_plate` needs the most (README,
+# bimanual results). `cup_on_plate:thick` is `cup_on_plate` with a plate whose grasp has the margin
+# the learned grasps need (uniact_adapt/sim/tasks/cup_on_plate.py).
 RECIPES = {"transport_pen": (100, None), "cup_on_plate": (250, 10_000), "cup_on_plate:thick": (100, None)}
+BIMANUAL_TASKS = tuple(RECIPES)
+BIMANUAL_VARIANT = "easy"
 COMPARISON_DEMOS = 100
 BIMANUAL_INTERFACE = "bimanual_abs_joint"
 BIMANUAL_VIDEOS = 2

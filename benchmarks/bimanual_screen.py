@@ -9,12 +9,13 @@
 Copies the bimanual benchmark's workspace for the task (`BENCH/airbot_bimanual_TASK`, made by
 `benchmarks/bimanual.py --parts bimanual`; `--task cup_on_plate:thick` reads
 `..._cup_on_plate_thick`) to `WORK/TASK-LABEL`, applies each `--set FIELD=VALUE` to its head.yaml
-(dotted for nested fields: `act.dropout=0.1`; values are YAML) and each `--train-set FIELD=VALUE` to the training options (`proprio_noise=0.2`), trains on the same
-demos with the ACT defaults (seed 0) and evaluates each execution on the task's evaluation seeds
-(`ensemble:DECAY` sets the ensembling decay, `open_loop:STEPS` the actions run per chunk; whole
-chunks without). With neither option it evaluates the benchmark's own head. Every run is reused
-by a rerun with the same settings; results are merged into `--results` (default
-`benchmarks/results/bimanual_screen.json`) under `TASK/LABEL/success/EXECUTION`.
+(dotted for nested fields: `act.dropout=0.1`; values are YAML) and each `--train-set FIELD=VALUE`
+to the training options (`proprio_noise=0.2`), trains on the same demos with the ACT defaults (seed
+0) and evaluates each execution on the task's evaluation seeds (`ensemble:DECAY` sets the
+ensembling decay, `open_loop:STEPS` the actions run per chunk; whole chunks without). With neither
+option it evaluates the benchmark's own head. Every run is reused by a rerun with the same
+settings; results are merged into `--results` (default `benchmarks/results/bimanual_screen.json`)
+under `TASK/LABEL/success/EXECUTION`.
 """
 
 from __future__ import annotations
