@@ -13,9 +13,17 @@ settings, at each demo count (the first N episodes of one seeded collection):
   what the universal action adds;
 - `random_frozen`: the same networks with random weights, frozen (`--extractor uniact-mini-random`):
   what pretraining adds at all, at the cost of a frozen run;
+- `finetuned`: the official fast-adaptation recipe: extractor and codebook frozen (u* as in
+  `pretrained`), a copy of the pretrained vision backbone trained with the head on augmented
+  images (`--train-vision-backbone`);
 - `scratch`: the same backbone architecture randomly initialized and trained with the head on
   augmented images (`--extractor uniact-mini-random --train-vision-backbone --no-universal-action`):
   no pretraining at all.
+
+The two settings that train a backbone share their own budget (`--backbone-steps`,
+`--backbone-batch-size`: a backbone step costs about 100 cached-feature steps on CPU) and crops
+that keep at least 80% of the image (`--crop-area`), since the camera is fixed and the targets
+are absolute joint positions.
 
 The head is the AIRBOT workspace's default (`new-robot airbot`: the closed-loop MLP recipe, every
 camera and proprio in, trained with the default proprio noise).
@@ -43,6 +51,7 @@ SETTINGS = {
     "pretrained": {"extractor": "uniact-mini", "train": {}, "flags": ""},
     "backbone_only": {"extractor": "uniact-mini", "train": {"universal_action": False}, "flags": " --no-universal-action"},
     "random_frozen": {"extractor": "uniact-mini-random", "train": {}, "flags": ""},
+    "finetuned": {"extractor": "uniact-mini", "train": {"train_vision_backbone": True}, "flags": " --train-vision-backbone"},
     "scratch": {"extractor": "uniact-mini-random", "train": {"universal_action": False, "train_vision_backbone": True},
                 "flags": " --train-vision-backbone --no-universal-action"},
 }
@@ -56,6 +65,10 @@ def main() -> None:
     parser.add_argument("--demos", type=int, nargs="+", default=[100, 20])
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument("--backbone-steps", type=int, default=5_000, help="steps of the settings that train a backbone")
+    parser.add_argument("--backbone-batch-size", type=int, default=32)
+    parser.add_argument("--backbone-demos", type=int, nargs="+", help="demo counts of the settings that train a backbone (default: --demos)")
+    parser.add_argument("--crop-area", type=float, nargs=2, default=(0.8, 1.0), help="crops of the settings that train a backbone")
     parser.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS))
     parser.add_argument("--language-domain", default="panda_abs_joint", help="pretraining domain whose head runs the language test")
     parser.add_argument("--language-episodes", type=int, default=50)
@@ -106,8 +119,13 @@ def main() -> None:
     def adapt(setting: str, count: int) -> None:
         spec, demos = SETTINGS[setting], args.work / f"demos_{count}"
         heads = args.work / "heads" / f"{setting}_{count}"
-        config = TrainConfig(steps=args.steps, **spec["train"])
+        trains_backbone = spec["train"].get("train_vision_backbone", False)
+        budget = ({"steps": args.backbone_steps, "batch_size": args.backbone_batch_size, "crop_area": tuple(args.crop_area)}
+                  if trains_backbone else {"steps": args.steps})
+        config = TrainConfig(**budget, **spec["train"])
         settings = {"demos": count, "extractor": spec["extractor"], "train": config.model_dump(mode="json")}
+        flags = spec["flags"] + (f" --batch-size {config.batch_size} --crop-area {config.crop_area[0]} {config.crop_area[1]}"
+                                 if trains_backbone else "")
 
         def train() -> dict:
             return train_head(airbot, demos, heads, extractors[spec["extractor"]], config, resume=heads.exists(), progress=not quiet).to_json()
@@ -118,12 +136,13 @@ def main() -> None:
 
         trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
         report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
-        commands.append(f"uniact-adapt train {airbot.root} --dataset {demos} --extractor {spec['extractor']} --steps {args.steps} --seed 0 --out {heads}{spec['flags']}")
+        commands.append(f"uniact-adapt train {airbot.root} --dataset {demos} --extractor {spec['extractor']} --steps {config.steps} --seed 0 --out {heads}{flags}")
         commands.append(f"uniact-adapt eval {airbot.root} --head {heads} --episodes {args.eval_episodes} --variant {VARIANT} --seed {EVAL_SEED}")
         success[f"{setting}/{count}"] = report["success_rate"]
         runs[f"{setting}/{count}"] = {"success_rate": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
                                       "train_seconds": trained["train_seconds"], "cache_seconds": trained["cache_seconds"],
-                                      "validation_loss": trained["validation_loss"], "results_file": report["results_file"]}
+                                      "validation_loss": trained["validation_loss"], "results_file": report["results_file"],
+                                      "steps": config.steps, "batch_size": config.batch_size}
 
     def language_test() -> dict:
         """The pretraining head of one domain on a task where only the instruction names the cube."""
@@ -180,16 +199,29 @@ def main() -> None:
         if not quiet:
             print(f"{args.results}: {json.dumps(success)}")
 
-    # Cheapest first: frozen-extractor heads train in seconds; the scratch backbone trains for the whole budget.
+    def language_result() -> dict | None:
+        """The language test; where the shipped pretraining run (its heads) is not on this machine,
+        the results file's earlier measurement of the same weights, marked as carried over."""
+        if (args.pretrain_run / "heads" / f"{args.language_domain}.json").is_file():
+            return language_test()
+        earlier = json.loads(args.results.read_text()) if args.results.is_file() else {}
+        if earlier.get("language") and earlier.get("extractor_sha256") == mini.identity().weights_sha256:
+            carried = earlier["language"].get("carried_over", "from an earlier run of this benchmark on the same weights")
+            return {**earlier["language"], "carried_over": carried}
+        print(f"language test skipped: no pretraining run at {args.pretrain_run}", file=sys.stderr)
+        return None
+
+    # Cheapest first: frozen-extractor heads train in seconds; a trained backbone takes the whole budget.
     for setting in args.settings:
-        if setting == "scratch" and args.language_episodes and language is None:
-            language = language_test()
+        if SETTINGS[setting]["train"].get("train_vision_backbone") and args.language_episodes and language is None:
+            language = language_result()
             write_results()
-        for count in args.demos:
+        trains_backbone = SETTINGS[setting]["train"].get("train_vision_backbone", False)
+        for count in (args.backbone_demos or args.demos) if trains_backbone else args.demos:
             adapt(setting, count)
             write_results()
     if args.language_episodes and language is None:
-        language = language_test()
+        language = language_result()
     write_results()
     if quiet:
         print(args.results.read_text())

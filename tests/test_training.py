@@ -259,6 +259,38 @@ def test_training_the_vision_backbone_stores_it_with_the_head(airbot_workspace, 
         torch.testing.assert_close(value, backbone[key])
 
 
+def _bright_pixels(views: torch.Tensor) -> torch.Tensor:
+    """(B, V, 3, H, W) → (B·V, H, W) mask of the pixels brighter than half of their image's peak."""
+    luma = views.flatten(0, 1).mean(dim=1)
+    return luma > 0.5 * luma.amax(dim=(1, 2), keepdim=True)
+
+
+def test_random_crops_keep_the_area_asked_for():
+    from uniact_adapt.training.augment import augment_views
+
+    views = torch.zeros(16, 1, 3, 64, 64, dtype=torch.uint8)
+    views[..., 28:36, 28:36] = 255  # an 8×8 square in the middle
+    generator = torch.Generator().manual_seed(0)
+    whole = _bright_pixels(augment_views(views, generator, crop_area=(1.0, 1.0), crop_aspect=(1.0, 1.0)))
+    assert torch.equal(whole, _bright_pixels(views.float()))  # a whole-image crop only jitters colours
+    quarter = _bright_pixels(augment_views(views, generator, crop_area=(0.25, 0.25), crop_aspect=(1.0, 1.0)))
+    inside = [mask for mask in quarter if not (mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())]
+    assert len(inside) >= 4
+    for mask in inside:  # half the width and height: a square the crop holds whole doubles in side
+        assert 3.5 * 64 < mask.sum() < 4.5 * 64
+    assert len({tuple(mask.nonzero()[0].tolist()) for mask in quarter}) > 8  # each image gets its own crop
+
+
+def test_crop_ranges_are_checked():
+    with pytest.raises(ValueError, match="crop_area"):
+        TrainConfig(crop_area=(0.9, 0.5))
+    with pytest.raises(ValueError, match="crop_area"):
+        TrainConfig(crop_area=(0.5, 1.2))
+    with pytest.raises(ValueError, match="crop_aspect"):
+        TrainConfig(crop_aspect=(0.0, 1.0))
+    assert TrainConfig(crop_area=(0.8, 1.0), crop_aspect=(1.0, 1.0)).crop_area == (0.8, 1.0)
+
+
 def test_proprio_noise_is_given_in_raw_units():
     from uniact_adapt.data.normalization import fit_normalization
     from uniact_adapt.training.trainer import normalized_proprio_noise

@@ -1,9 +1,12 @@
 """Image augmentation of the official fast-adaptation recipe, for training a vision backbone.
 
-RandomResizedCrop (scale 0.5-1, aspect 3/4-4/3, bicubic) and ColorJitter (brightness, contrast,
-saturation each ×0.6-1.4), drawn per image from the trainer's seeded generator so resumed runs
-repeat them. The paper's random horizontal flip is left out: mirroring the image without
-mirroring the action teaches a position-controlled arm the wrong side.
+RandomResizedCrop (area 0.5-1 of the image, aspect 3/4-4/3, resized back) and ColorJitter
+(brightness, contrast, saturation each ×0.6-1.4), drawn per image from the trainer's seeded
+generator so resumed runs repeat them. The paper's random horizontal flip is left out: mirroring
+the image without mirroring the action teaches a position-controlled arm the wrong side.
+
+The whole batch is cropped by one `grid_sample` (bilinear) and jittered by tensor arithmetic:
+per-image torchvision calls took longer than the backbone's forward pass on CPU.
 """
 
 from __future__ import annotations
@@ -11,39 +14,47 @@ from __future__ import annotations
 import math
 
 import torch
-import torchvision.transforms.v2.functional as TF
+import torch.nn.functional as F
 
-SCALE = (0.5, 1.0)
-RATIO = (3 / 4, 4 / 3)
+CROP_AREA = (0.5, 1.0)
+CROP_ASPECT = (3 / 4, 4 / 3)
 JITTER = (0.6, 1.4)
+# ITU-R 601 luma weights, as torchvision's rgb_to_grayscale.
+LUMA = (0.299, 0.587, 0.114)
 
 
-def _uniform(generator: torch.Generator, low: float, high: float) -> float:
-    return low + (high - low) * float(torch.rand((), generator=generator))
+def _between(low: float, high: float, draws: torch.Tensor) -> torch.Tensor:
+    return low + (high - low) * draws
 
 
-def _crop_box(height: int, width: int, generator: torch.Generator) -> tuple[int, int, int, int]:
-    for _ in range(10):
-        area = height * width * _uniform(generator, *SCALE)
-        ratio = math.exp(_uniform(generator, math.log(RATIO[0]), math.log(RATIO[1])))
-        w, h = round(math.sqrt(area * ratio)), round(math.sqrt(area / ratio))
-        if 0 < w <= width and 0 < h <= height:
-            top = int(torch.randint(height - h + 1, (), generator=generator))
-            left = int(torch.randint(width - w + 1, (), generator=generator))
-            return top, left, h, w
-    return 0, 0, height, width
+def augment_views(views: torch.Tensor, generator: torch.Generator, crop_area: tuple[float, float] = CROP_AREA,
+                  crop_aspect: tuple[float, float] = CROP_ASPECT) -> torch.Tensor:
+    """(B, V, 3, H, W) uint8 views → float [0, 1] augmented views of the same size.
 
-
-def augment_views(views: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-    """(B, V, 3, H, W) uint8 views → float [0, 1] augmented views of the same size."""
+    Each image gets a crop covering a fraction of its area drawn from `crop_area` with a width/height
+    ratio drawn log-uniformly from `crop_aspect` (clipped to the image), resized back to H×W."""
     batch, num_views, _, height, width = views.shape
     images = views.flatten(0, 1).float() / 255.0
-    out = torch.empty_like(images)
-    for i, image in enumerate(images):
-        top, left, h, w = _crop_box(height, width, generator)
-        image = TF.resized_crop(image, top, left, h, w, [height, width], interpolation=TF.InterpolationMode.BICUBIC, antialias=True)
-        image = TF.adjust_brightness(image, _uniform(generator, *JITTER))
-        image = TF.adjust_contrast(image, _uniform(generator, *JITTER))
-        image = TF.adjust_saturation(image, _uniform(generator, *JITTER))
-        out[i] = image.clamp(0.0, 1.0)
-    return out.view(batch, num_views, 3, height, width)
+    count = images.shape[0]
+    draws = torch.rand(count, 7, generator=generator)
+    area = _between(*crop_area, draws[:, 0])
+    ratio = torch.exp(_between(math.log(crop_aspect[0]), math.log(crop_aspect[1]), draws[:, 1]))
+    # Fractions of the image's width and height the crop spans.
+    crop_w = torch.sqrt(area * ratio * height / width).clamp(max=1.0)
+    crop_h = torch.sqrt(area / ratio * width / height).clamp(max=1.0)
+    left, top = draws[:, 2] * (1 - crop_w), draws[:, 3] * (1 - crop_h)
+    # grid_sample's normalized coordinates run from -1 to 1 across the image.
+    theta = torch.zeros(count, 2, 3)
+    theta[:, 0, 0], theta[:, 0, 2] = crop_w, 2 * left + crop_w - 1
+    theta[:, 1, 1], theta[:, 1, 2] = crop_h, 2 * top + crop_h - 1
+    grid = F.affine_grid(theta, [count, 3, height, width], align_corners=False)
+    images = F.grid_sample(images, grid, mode="bilinear", padding_mode="border", align_corners=False)
+
+    brightness, contrast, saturation = (_between(*JITTER, draws[:, i]).view(count, 1, 1, 1) for i in (4, 5, 6))
+    luma = torch.tensor(LUMA).view(1, 3, 1, 1)
+    images = (images * brightness).clamp(0.0, 1.0)
+    mean_gray = (images * luma).sum(dim=1, keepdim=True).mean(dim=(2, 3), keepdim=True)
+    images = ((images - mean_gray) * contrast + mean_gray).clamp(0.0, 1.0)
+    gray = (images * luma).sum(dim=1, keepdim=True)
+    images = ((images - gray) * saturation + gray).clamp(0.0, 1.0)
+    return images.view(batch, num_views, 3, height, width)

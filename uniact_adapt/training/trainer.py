@@ -31,7 +31,7 @@ from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
 from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.training import feature_cache
-from uniact_adapt.training.augment import augment_views
+from uniact_adapt.training.augment import CROP_AREA, CROP_ASPECT, augment_views
 from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos
 from uniact_adapt.training.lora import ExtractorLora, lora_spec
 from uniact_adapt.training.optimizer import OptimizerSettings
@@ -55,6 +55,11 @@ class TrainConfig(OptimizerSettings):
     # The official recipe: a copy of the vision backbone trains with the head, on augmented
     # images; only u* is cached. Default: the backbone stays frozen and its features are cached.
     train_vision_backbone: bool = False
+    # The trained backbone's random resized crops: the fraction of the image's area kept and the
+    # crop's width/height ratio (official: 0.5-1 and 3/4-4/3). With a fixed camera and absolute
+    # targets, smaller crops move the objects in the image while the action stays the same.
+    crop_area: tuple[float, float] = CROP_AREA
+    crop_aspect: tuple[float, float] = CROP_ASPECT
     # An ablation (`--no-universal-action`): the head sees zeros in place of u*, which measures
     # what the universal action adds over the vision features alone.
     universal_action: bool = True
@@ -66,6 +71,15 @@ class TrainConfig(OptimizerSettings):
     # closed loop its own small errors feed back through proprio and run away: on AIRBOT
     # stack_cube 0.05 measured best of 0 / 0.02 / 0.05 / 0.1 (README, "Training a head").
     proprio_noise: float = pydantic.Field(0.05, ge=0.0)
+
+    @pydantic.field_validator("crop_area", "crop_aspect")
+    @classmethod
+    def _ordered_range(cls, value: tuple[float, float], info: pydantic.ValidationInfo) -> tuple[float, float]:
+        low, high = value
+        if not 0 < low <= high or (info.field_name == "crop_area" and high > 1):
+            allowed = "0 < low <= high <= 1" if info.field_name == "crop_area" else "0 < low <= high"
+            raise ValueError(f"({low}, {high}) is not a range: {allowed}")
+        return value
 
     @pydantic.model_validator(mode="after")
     def _lora_needs_universal_action(self) -> "TrainConfig":
@@ -191,6 +205,8 @@ class Augmentation:
     """What one training step perturbs in this process's slice of the batch."""
 
     images: torch.Generator | None  # draws the crops/colour jitter of a trained backbone's views
+    crop_area: tuple[float, float]
+    crop_aspect: tuple[float, float]
     proprio_offset: torch.Tensor | None  # (slice, P) noise added to normalized proprio
 
 
@@ -207,7 +223,7 @@ def _loss_of(model, tensors: TrainingTensors, index: torch.Tensor, config, augme
     targets, past_end = tensors.targets[index], tensors.past_end[index]
     vision = tensors.vision[index]
     if augment is not None and augment.images is not None:
-        vision = augment_views(vision.cpu(), augment.images).to(vision.device)
+        vision = augment_views(vision.cpu(), augment.images, augment.crop_area, augment.crop_aspect).to(vision.device)
     if augment is not None and augment.proprio_offset is not None:
         proprio = proprio + augment.proprio_offset.to(proprio.device)
     u = tensors.u[index] if tensors.u is not None else (tensors.primary[index], [tensors.instructions[i] for i in index.tolist()])
@@ -349,7 +365,7 @@ def train_head(
         if proprio_noise is not None:
             noise = torch.Generator().manual_seed(hash((config.seed, at_step, -1)) & 0x7FFFFFFF)  # ints: the same in every process
             offset = (torch.randn(config.batch_size, len(proprio_noise), generator=noise) * proprio_noise)[batch_slice]
-        return Augmentation(images=images, proprio_offset=offset)
+        return Augmentation(images=images, proprio_offset=offset, crop_area=config.crop_area, crop_aspect=config.crop_aspect)
     step, rows = 0, []
     trained_head = workspace.head.trained_fields()
     saved = load_state_meta(state_folder) if resume else None
