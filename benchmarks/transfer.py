@@ -1,11 +1,14 @@
 """Does pretraining transfer? The embedded uniact-mini on AIRBOT, a robot it never saw.
 
     python benchmarks/transfer.py --json                  # writes benchmarks/results/transfer.json
-    python benchmarks/transfer.py --demos 100 20 --eval-episodes 50 --steps 10000   # the defaults
+    python benchmarks/transfer.py --demos 100 20 --eval-episodes 50 --steps 10000 \\
+        --backbone-steps 5000 --backbone-batch-size 32 --crop-area 0.8 1             # the defaults
+    python benchmarks/transfer.py --json --settings pretrained backbone_only finetuned scratch \\
+        --demos 100 --backbone-steps 4000  # the 2026-12-17 run; other rows of the file carried over
     python benchmarks/transfer.py --demos 4 --eval-episodes 1 --steps 20 --language-episodes 1 \\
         --work /tmp/transfer-quick --results /tmp/transfer-quick.json             # a quick check
 
-AIRBOT `stack_cube` easy, `abs_joint`, an MLP head trained for the same step budget in three
+AIRBOT `stack_cube` easy, `abs_joint`, an MLP head trained in these
 settings, at each demo count (the first N episodes of one seeded collection):
 
 - `pretrained`: frozen uniact-mini, u* and its frozen vision backbone (the toolkit's default);
@@ -100,7 +103,7 @@ def main() -> None:
         return workspace_for_task(args.work / name, robot, interface=interface, task=task, variant=VARIANT, episodes=args.eval_episodes)
 
     airbot = workspace("airbot", "airbot", INTERFACE, TASK)
-    commands, success, runs = [], {}, {}
+    commands, runs = [], {}
     for count in args.demos:  # demos first: they need no extractor
         demos = args.work / f"demos_{count}"
         collect(airbot, demos, CollectConfig(episodes=count, variant=VARIANT, workers=args.workers, cameras=airbot.head.cameras),
@@ -138,7 +141,6 @@ def main() -> None:
         report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
         commands.append(f"uniact-adapt train {airbot.root} --dataset {demos} --extractor {spec['extractor']} --steps {config.steps} --seed 0 --out {heads}{flags}")
         commands.append(f"uniact-adapt eval {airbot.root} --head {heads} --episodes {args.eval_episodes} --variant {VARIANT} --seed {EVAL_SEED}")
-        success[f"{setting}/{count}"] = report["success_rate"]
         runs[f"{setting}/{count}"] = {"success_rate": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
                                       "train_seconds": trained["train_seconds"], "cache_seconds": trained["cache_seconds"],
                                       "validation_loss": trained["validation_loss"], "results_file": report["results_file"],
@@ -180,34 +182,51 @@ def main() -> None:
                 codes_found.update(codebook_usage(cached.codes.numpy()).to_json())
         return codes_found or None
 
+    # Rows of the results file that this run does not make (settings, demo counts or the language test
+    # left out, e.g. for want of time or of the pretraining run) stay, marked as carried over, where
+    # they were measured on the same weights, task, budget and head (fields added since at defaults).
+    earlier = json.loads(args.results.read_text()) if args.results.is_file() else {}
+    head_now = airbot.head.model_dump(mode="json", exclude={"act"})
+    carry = (earlier.get("extractor_sha256") == mini.identity().weights_sha256 and earlier.get("steps") == args.steps
+             and earlier.get("task") == f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head"
+             and _fields_agree(earlier.get("head", {}), head_now))
+    carried_label = "measured by an earlier run of this benchmark on the same weights, task and head"
+
+    def with_carried(rows: dict) -> dict:
+        if not carry:
+            return rows
+        kept = {key: {**row, "carried_over": row.get("carried_over", carried_label)}
+                for key, row in earlier.get("runs", {}).items() if key not in rows}
+        return {**rows, **kept}
+
     def write_results() -> None:
         """After every run, so that a long benchmark reports what it has so far."""
+        all_runs = with_carried(runs)
         result = {
-            "success": success,
-            "runs": runs,
+            "success": {key: row["success_rate"] for key, row in all_runs.items()},
+            "runs": all_runs,
             "codes_used": card["codebook"]["codes_used"],
             "perplexity": card["codebook"]["perplexity"],
             "codebook_airbot_demos": airbot_codes(),
             "language": language,
             "extractor_sha256": mini.identity().weights_sha256,
-            "task": f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head", "head": airbot.head.model_dump(mode="json", exclude={"act"}),
+            "task": f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head", "head": head_now,
             "steps": args.steps, "eval_episodes": args.eval_episodes,
             "seeds": {"demos": "0..N-1", "eval": f"{EVAL_SEED}..", "training": 0},
-            "commands": commands,
+            # A carried row's commands come with it (in the earlier file's order).
+            "commands": commands + [c for c in earlier.get("commands", []) if carry and c not in commands],
         }
         write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
         if not quiet:
-            print(f"{args.results}: {json.dumps(success)}")
+            print(f"{args.results}: {json.dumps(result['success'])}")
 
     def language_result() -> dict | None:
         """The language test; where the shipped pretraining run (its heads) is not on this machine,
         the results file's earlier measurement of the same weights, marked as carried over."""
         if (args.pretrain_run / "heads" / f"{args.language_domain}.json").is_file():
             return language_test()
-        earlier = json.loads(args.results.read_text()) if args.results.is_file() else {}
         if earlier.get("language") and earlier.get("extractor_sha256") == mini.identity().weights_sha256:
-            carried = earlier["language"].get("carried_over", "from an earlier run of this benchmark on the same weights")
-            return {**earlier["language"], "carried_over": carried}
+            return {**earlier["language"], "carried_over": earlier["language"].get("carried_over", carried_label)}
         print(f"language test skipped: no pretraining run at {args.pretrain_run}", file=sys.stderr)
         return None
 
@@ -225,6 +244,13 @@ def main() -> None:
     write_results()
     if quiet:
         print(args.results.read_text())
+
+
+def _fields_agree(earlier, now) -> bool:
+    """Whether every field of `earlier` (nested) has the same value in `now`: fields added since are ignored."""
+    if isinstance(earlier, dict):
+        return isinstance(now, dict) and all(key in now and _fields_agree(value, now[key]) for key, value in earlier.items())
+    return earlier == now
 
 
 if __name__ == "__main__":

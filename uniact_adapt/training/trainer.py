@@ -205,9 +205,9 @@ class Augmentation:
     """What one training step perturbs in this process's slice of the batch."""
 
     images: torch.Generator | None  # draws the crops/colour jitter of a trained backbone's views
-    crop_area: tuple[float, float]
-    crop_aspect: tuple[float, float]
     proprio_offset: torch.Tensor | None  # (slice, P) noise added to normalized proprio
+    crop_area: tuple[float, float] = CROP_AREA
+    crop_aspect: tuple[float, float] = CROP_ASPECT
 
 
 def normalized_proprio_noise(std: float, normalization: Normalization) -> torch.Tensor | None:
