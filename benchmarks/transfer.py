@@ -122,7 +122,7 @@ def main() -> None:
     def adapt(setting: str, count: int) -> None:
         spec, demos = SETTINGS[setting], args.work / f"demos_{count}"
         heads = args.work / "heads" / f"{setting}_{count}"
-        trains_backbone = spec["train"].get("train_vision_backbone", False)
+        trains_backbone = _trains_backbone(setting)
         budget = ({"steps": args.backbone_steps, "batch_size": args.backbone_batch_size, "crop_area": tuple(args.crop_area)}
                   if trains_backbone else {"steps": args.steps})
         config = TrainConfig(**budget, **spec["train"])
@@ -232,11 +232,10 @@ def main() -> None:
 
     # Cheapest first: frozen-extractor heads train in seconds; a trained backbone takes the whole budget.
     for setting in args.settings:
-        if SETTINGS[setting]["train"].get("train_vision_backbone") and args.language_episodes and language is None:
+        if _trains_backbone(setting) and args.language_episodes and language is None:
             language = language_result()
             write_results()
-        trains_backbone = SETTINGS[setting]["train"].get("train_vision_backbone", False)
-        for count in (args.backbone_demos or args.demos) if trains_backbone else args.demos:
+        for count in (args.backbone_demos or args.demos) if _trains_backbone(setting) else args.demos:
             adapt(setting, count)
             write_results()
     if args.language_episodes and language is None:
@@ -244,6 +243,10 @@ def main() -> None:
     write_results()
     if quiet:
         print(args.results.read_text())
+
+
+def _trains_backbone(setting: str) -> bool:
+    return SETTINGS[setting]["train"].get("train_vision_backbone", False)
 
 
 def _fields_agree(earlier, now) -> bool:
