@@ -316,6 +316,7 @@ def test_cli_redoes_the_end_of_a_finished_run_and_ships(finished, tmp_path):
     assert isinstance(refused.exception, UniactError) and "pass --resume" in str(refused.exception)
 
 
+@pytest.mark.timing
 def test_shipped_recipe_fits_the_time_budget_and_the_policy_the_latency_budget(tmp_path):
     """Issue 5: training <= 2 h of the 3 h on 2 cores, i.e. <= 4 core-hours of work (asserted with a
     margin for imperfect 2-thread scaling: <= 3); a control step <= 15 ms at batch 1. Timed with the
