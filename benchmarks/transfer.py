@@ -8,8 +8,8 @@
     python benchmarks/transfer.py --demos 4 --eval-episodes 1 --steps 20 --language-episodes 1 \\
         --work /tmp/transfer-quick --results /tmp/transfer-quick.json             # a quick check
 
-AIRBOT `stack_cube` easy, `abs_joint`, an MLP head trained in these
-settings, at each demo count (the first N episodes of one seeded collection):
+AIRBOT `stack_cube` easy, `abs_joint`, an MLP head trained in these settings, at each demo count
+(the first N episodes of one seeded collection):
 
 - `pretrained`: frozen uniact-mini, u* and its frozen vision backbone (the toolkit's default);
 - `backbone_only`: the same frozen vision backbone, u* replaced by zeros (`--no-universal-action`):
