@@ -103,13 +103,16 @@ def main() -> None:
         return workspace_for_task(args.work / name, robot, interface=interface, task=task, variant=VARIANT, episodes=args.eval_episodes)
 
     airbot = workspace("airbot", "airbot", INTERFACE, TASK)
-    commands, runs = [], {}
+    runs = {}
+
+    def collect_command(count: int) -> str:
+        return (f"uniact-adapt collect {airbot.root} --episodes {count} --variant {VARIANT} --cameras {','.join(airbot.head.cameras)} "
+                f"--out {args.work / f'demos_{count}'}  # seeds 0..{count - 1}")
+
     for count in args.demos:  # demos first: they need no extractor
         demos = args.work / f"demos_{count}"
         collect(airbot, demos, CollectConfig(episodes=count, variant=VARIANT, workers=args.workers, cameras=airbot.head.cameras),
                 resume=demos.exists(), progress=not quiet)
-        commands.append(f"uniact-adapt collect {airbot.root} --episodes {count} --variant {VARIANT} --cameras {','.join(airbot.head.cameras)} "
-                        f"--out {demos}  # seeds 0..{count - 1}")
     if args.collect_only:
         return
     if not EMBEDDED_WEIGHTS.is_file():
@@ -139,12 +142,16 @@ def main() -> None:
 
         trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
         report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
-        commands.append(f"uniact-adapt train {airbot.root} --dataset {demos} --extractor {spec['extractor']} --steps {config.steps} --seed 0 --out {heads}{flags}")
-        commands.append(f"uniact-adapt eval {airbot.root} --head {heads} --episodes {args.eval_episodes} --variant {VARIANT} --seed {EVAL_SEED}")
         runs[f"{setting}/{count}"] = {"success_rate": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
                                       "train_seconds": trained["train_seconds"], "cache_seconds": trained["cache_seconds"],
                                       "validation_loss": trained["validation_loss"], "results_file": report["results_file"],
-                                      "steps": config.steps, "batch_size": config.batch_size}
+                                      "steps": config.steps, "batch_size": config.batch_size,
+                                      "commands": [
+                                          collect_command(count),
+                                          f"uniact-adapt train {airbot.root} --dataset {demos} --extractor {spec['extractor']} "
+                                          f"--steps {config.steps} --seed 0 --out {heads}{flags}",
+                                          f"uniact-adapt eval {airbot.root} --head {heads} --episodes {args.eval_episodes} "
+                                          f"--variant {VARIANT} --seed {EVAL_SEED}"]}
 
     def language_test() -> dict:
         """The pretraining head of one domain on a task where only the instruction names the cube."""
@@ -163,10 +170,11 @@ def main() -> None:
 
         report = reuse_or_run(out / "benchmark-eval.json", {"domain": args.language_domain, "extractor": mini.identity().weights_sha256,
                                                              "episodes": args.language_episodes}, run_language)
-        commands.append(f"uniact-adapt eval {target.root} --head {heads} --head-name {args.language_domain} --episodes {args.language_episodes} --variant {VARIANT} --seed {EVAL_SEED} --video 2")
         return {"task": f"{LANGUAGE_TASK}/{VARIANT} (two cubes; only the instruction names the one to lift)",
                 "domain": args.language_domain, "follows_instruction": report["success_rate"], "ci95": report["ci95"],
-                "episodes": report["episodes"], "chance": 0.5, "results_file": report["results_file"], "videos": report["videos"]}
+                "episodes": report["episodes"], "chance": 0.5, "results_file": report["results_file"], "videos": report["videos"],
+                "commands": [f"uniact-adapt eval {target.root} --head {heads} --head-name {args.language_domain} "
+                             f"--episodes {args.language_episodes} --variant {VARIANT} --seed {EVAL_SEED} --video 2"]}
 
     airbot_demos = open_demos(args.work / f"demos_{max(args.demos)}", airbot, airbot.interface())
     codes_found: dict = {}
@@ -184,20 +192,38 @@ def main() -> None:
 
     # Rows of the results file that this run does not make (settings, demo counts or the language test
     # left out, e.g. for want of time or of the pretraining run) stay, marked as carried over, where
-    # they were measured on the same weights, task, budget and head (fields added since at defaults).
+    # they were measured on the same task, budget and head (fields added since at defaults) and, unless
+    # their setting starts from random weights, on the same pretrained weights.
     earlier = json.loads(args.results.read_text()) if args.results.is_file() else {}
     head_now = airbot.head.model_dump(mode="json", exclude={"act"})
-    carry = (earlier.get("extractor_sha256") == mini.identity().weights_sha256 and earlier.get("steps") == args.steps
-             and earlier.get("task") == f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head"
-             and _fields_agree(earlier.get("head", {}), head_now))
+    task_label = f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head"
+    same_task = (earlier.get("steps") == args.steps and earlier.get("task") == task_label
+                 and _fields_agree(earlier.get("head", {}), head_now))
+    same_weights = earlier.get("extractor_sha256") == mini.identity().weights_sha256
     carried_label = "measured by an earlier run of this benchmark on the same weights, task and head"
+    carried_random_label = "measured by an earlier run of this benchmark on the same task and head; random weights, whatever is shipped"
+
+    def carried_row(key: str, row: dict) -> dict | None:
+        setting = key.split("/")[0]
+        if setting not in SETTINGS or not same_task:
+            return None
+        if same_weights:
+            return {**row, "carried_over": row.get("carried_over", carried_label)}
+        if SETTINGS[setting]["extractor"] == "uniact-mini-random":
+            return {**row, "carried_over": carried_random_label}
+        return None
+
+    def codes_on_most_frames() -> dict | None:
+        """This run's AIRBOT codes, or the results file's where this run has none or counted fewer frames
+        (a run of 20 demos only)."""
+        codes, kept = airbot_codes(), earlier.get("codebook_airbot_demos") if same_weights else None
+        if kept and (codes is None or kept["frames"] > codes["frames"]):
+            return {**kept, "carried_over": kept.get("carried_over", carried_label)}
+        return codes
 
     def with_carried(rows: dict) -> dict:
-        if not carry:
-            return rows
-        kept = {key: {**row, "carried_over": row.get("carried_over", carried_label)}
-                for key, row in earlier.get("runs", {}).items() if key not in rows}
-        return {**rows, **kept}
+        kept = {key: carried_row(key, row) for key, row in earlier.get("runs", {}).items() if key not in rows}
+        return {**rows, **{key: row for key, row in kept.items() if row is not None}}
 
     def write_results() -> None:
         """After every run, so that a long benchmark reports what it has so far."""
@@ -207,14 +233,15 @@ def main() -> None:
             "runs": all_runs,
             "codes_used": card["codebook"]["codes_used"],
             "perplexity": card["codebook"]["perplexity"],
-            "codebook_airbot_demos": airbot_codes(),
+            "codebook_airbot_demos": codes_on_most_frames(),
             "language": language,
             "extractor_sha256": mini.identity().weights_sha256,
-            "task": f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head", "head": head_now,
+            "task": task_label, "head": head_now,
             "steps": args.steps, "eval_episodes": args.eval_episodes,
             "seeds": {"demos": "0..N-1", "eval": f"{EVAL_SEED}..", "training": 0},
-            # A carried row's commands come with it (in the earlier file's order).
-            "commands": commands + [c for c in earlier.get("commands", []) if carry and c not in commands],
+            # Every row's commands (collect, train, eval), a carried row's with it.
+            "commands": list(dict.fromkeys([command for row in all_runs.values() for command in row["commands"]]
+                                           + (language or {}).get("commands", []))),
         }
         write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
         if not quiet:
@@ -225,7 +252,7 @@ def main() -> None:
         the results file's earlier measurement of the same weights, marked as carried over."""
         if (args.pretrain_run / "heads" / f"{args.language_domain}.json").is_file():
             return language_test()
-        if earlier.get("language") and earlier.get("extractor_sha256") == mini.identity().weights_sha256:
+        if earlier.get("language") and same_weights:
             return {**earlier["language"], "carried_over": earlier["language"].get("carried_over", carried_label)}
         print(f"language test skipped: no pretraining run at {args.pretrain_run}", file=sys.stderr)
         return None

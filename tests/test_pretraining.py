@@ -233,11 +233,12 @@ def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, proprio):
 
 
 def test_proprio_heads_read_the_state_normalized_on_training_episodes(datasets, tmp_path):
-    recipe = write_recipe(tmp_path, datasets, steps=4, use_proprio=True, proprio_noise=0.05)
+    recipe = write_recipe(tmp_path, datasets, steps=4, use_proprio=True, proprio_noise=0.05, execution="ensemble")
     config = load_pretrain_config(recipe)
     run(recipe)
     loaded = load_head(config.out / "heads", "panda_abs_joint")
     assert loaded.metadata.inputs.proprio_dim == 7 and loaded.metadata.head.use_proprio
+    assert loaded.metadata.head.default_execution == "ensemble"  # as the recipe says, not the MLP's replan
     state = read_proprio(datasets / "panda_abs_joint", "observation.state")[0]
     episodes = read_dataset(datasets / "panda_abs_joint", "observation.images.primary", "action", "")[0].episode_index
     train_episodes, _ = split_episodes(3, config.held_out_fraction, config.seed)
@@ -246,6 +247,21 @@ def test_proprio_heads_read_the_state_normalized_on_training_episodes(datasets, 
     tokens, u, proprio = torch.randn(2, 1, 4, 512), torch.randn(2, 128), torch.randn(2, 7)
     with torch.no_grad():
         assert not torch.allclose(head(tokens, u, proprio).actions, head(tokens, u, proprio + 1).actions)
+
+
+def test_training_batches_get_the_recipes_crops(datasets, tmp_path, monkeypatch):
+    crops = []
+    original = pretrain_trainer.augment_views
+
+    def recording(views, generator, crop_area, crop_aspect):
+        crops.append((crop_area, crop_aspect))
+        return original(views, generator, crop_area, crop_aspect)
+
+    monkeypatch.setattr(pretrain_trainer, "augment_views", recording)
+    run(write_recipe(tmp_path, datasets, steps=2, crop_area=[0.8, 1.0]))
+    assert crops == [((0.8, 1.0), (3 / 4, 4 / 3))] * 2
+    with pytest.raises(ConfigError, match=r"recipe.yaml: crop_area: .*not a range: 0 < low <= high <= 1"):
+        load_pretrain_config(write_recipe(tmp_path / "bad", datasets, crop_area=[0.8, 1.2]))
 
 
 def test_missing_proprio_is_refused_naming_the_field(datasets, tmp_path):

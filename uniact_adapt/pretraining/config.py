@@ -26,8 +26,9 @@ import pydantic
 from uniact_adapt.config import StrictModel, load_model
 from uniact_adapt.data.normalization import ModeField
 from uniact_adapt.extractors.mini import MiniConfig
-from uniact_adapt.heads.config import MLPHeadConfig
+from uniact_adapt.heads.config import ExecutionMode, MLPHeadConfig
 from uniact_adapt.interfaces import interface_names
+from uniact_adapt.training.augment import CropSettings
 from uniact_adapt.training.optimizer import OptimizerSettings
 
 # Domain names become head names (heads/checkpoint.py) and column names of the curves.
@@ -72,9 +73,9 @@ class DomainConfig(StrictModel):
         return [_resolve(path, info) for path in paths]
 
 
-class PretrainConfig(OptimizerSettings):
+class PretrainConfig(OptimizerSettings, CropSettings):
     """A pretraining recipe. Most likely changed: `domains` (the data mix and its weights), `steps`,
-    `batch_size` and `lr`; the defaults are the shipped recipe's."""
+    `batch_size` and `lr`; the defaults are the shipped recipe's. The crops are those of `augment`."""
 
     # The run: resumable state, curves, extractor weights, pretraining heads, model card.
     out: Path
@@ -84,6 +85,8 @@ class PretrainConfig(OptimizerSettings):
     model: MiniConfig = MiniConfig()
     # Every domain's MLP head (official: one hidden layer of 112).
     head: MLPHeadConfig = MLPHeadConfig()
+    # How `eval` and `Policy` execute a pretraining head's chunks (HeadConfig.execution; unset: replan).
+    execution: ExecutionMode | None = None
     # Heads also read the domain's proprio (not in the paper). The arm's pose is then an input, so
     # what the backbone must add is where the objects are; without it, most of an absolute
     # action's variance is the arm's own pose, which the image shows.

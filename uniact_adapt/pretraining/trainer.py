@@ -160,7 +160,7 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
     normalized = torch.as_tensor(Normalizer(normalization).normalize_actions(targets), dtype=torch.float32)
     past_end = torch.as_tensor(past_end)
     head_config = HeadConfig(type="mlp", chunk_length=domain.chunk_length, huber_delta=config.huber_delta, mlp=config.head,
-                             use_proprio=config.use_proprio)
+                             use_proprio=config.use_proprio, execution=config.execution)
     normalized_proprio = None
     if config.use_proprio:
         normalized_proprio = torch.as_tensor(Normalizer(normalization).normalize_proprio(proprio[0]), dtype=torch.float32)
@@ -218,7 +218,7 @@ def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelera
     domain = domains[choose_domain(probabilities, generator)]
     index = domain.train_frames[torch.randint(len(domain.train_frames), (config.batch_size,), generator=generator).numpy()]
     images = domain.frames.images(index)
-    images = augment_views(images[:, None], generator)[:, 0] if config.augment else images
+    images = augment_views(images[:, None], generator, config.crop_area, config.crop_aspect)[:, 0] if config.augment else images
     # Drawn for the whole batch from the shared generator, then sliced: N processes add what one adds.
     offset = None if domain.proprio_noise is None else torch.randn(config.batch_size, domain.proprio_dim, generator=generator) * domain.proprio_noise
     local = config.batch_size // accelerator.num_processes

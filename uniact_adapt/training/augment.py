@@ -13,14 +13,36 @@ from __future__ import annotations
 
 import math
 
+import pydantic
 import torch
 import torch.nn.functional as F
+
+from uniact_adapt.config import StrictModel
 
 CROP_AREA = (0.5, 1.0)
 CROP_ASPECT = (3 / 4, 4 / 3)
 JITTER = (0.6, 1.4)
 # ITU-R 601 luma weights, as torchvision's rgb_to_grayscale.
 LUMA = (0.299, 0.587, 0.114)
+
+
+class CropSettings(StrictModel):
+    """The random resized crops of a config that trains a backbone (head training, pretraining)."""
+
+    # The fraction of the image's area kept and the crop's width/height ratio (official: 0.5-1 and
+    # 3/4-4/3). With a fixed camera and absolute targets, smaller crops move the objects in the
+    # image while the action stays the same.
+    crop_area: tuple[float, float] = CROP_AREA
+    crop_aspect: tuple[float, float] = CROP_ASPECT
+
+    @pydantic.field_validator("crop_area", "crop_aspect")
+    @classmethod
+    def _ordered_range(cls, value: tuple[float, float], info: pydantic.ValidationInfo) -> tuple[float, float]:
+        low, high = value
+        if not 0 < low <= high or (info.field_name == "crop_area" and high > 1):
+            allowed = "0 < low <= high <= 1" if info.field_name == "crop_area" else "0 < low <= high"
+            raise ValueError(f"({low}, {high}) is not a range: {allowed}")
+        return value
 
 
 def _between(low: float, high: float, draws: torch.Tensor) -> torch.Tensor:

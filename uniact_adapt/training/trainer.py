@@ -31,7 +31,7 @@ from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
 from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.training import feature_cache
-from uniact_adapt.training.augment import CROP_AREA, CROP_ASPECT, augment_views
+from uniact_adapt.training.augment import CROP_AREA, CROP_ASPECT, CropSettings, augment_views
 from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos
 from uniact_adapt.training.lora import ExtractorLora, lora_spec
 from uniact_adapt.training.optimizer import OptimizerSettings
@@ -41,8 +41,9 @@ from uniact_adapt.workspace import HEAD_FILE, Workspace
 TRAIN_STATE_DIR = ".train_state"
 
 
-class TrainConfig(OptimizerSettings):
-    """Head training settings. MLP defaults are the paper's fast-adaptation recipe."""
+class TrainConfig(OptimizerSettings, CropSettings):
+    """Head training settings. MLP defaults are the paper's fast-adaptation recipe; the crops are
+    those of the trained backbone (`--train-vision-backbone`)."""
 
     steps: pydantic.PositiveInt = 10_000
     batch_size: pydantic.PositiveInt = 128
@@ -55,11 +56,6 @@ class TrainConfig(OptimizerSettings):
     # The official recipe: a copy of the vision backbone trains with the head, on augmented
     # images; only u* is cached. Default: the backbone stays frozen and its features are cached.
     train_vision_backbone: bool = False
-    # The trained backbone's random resized crops: the fraction of the image's area kept and the
-    # crop's width/height ratio (official: 0.5-1 and 3/4-4/3). With a fixed camera and absolute
-    # targets, smaller crops move the objects in the image while the action stays the same.
-    crop_area: tuple[float, float] = CROP_AREA
-    crop_aspect: tuple[float, float] = CROP_ASPECT
     # An ablation (`--no-universal-action`): the head sees zeros in place of u*, which measures
     # what the universal action adds over the vision features alone.
     universal_action: bool = True
@@ -71,15 +67,6 @@ class TrainConfig(OptimizerSettings):
     # closed loop its own small errors feed back through proprio and run away: on AIRBOT
     # stack_cube 0.05 measured best of 0 / 0.02 / 0.05 / 0.1 (README, "Training a head").
     proprio_noise: float = pydantic.Field(0.05, ge=0.0)
-
-    @pydantic.field_validator("crop_area", "crop_aspect")
-    @classmethod
-    def _ordered_range(cls, value: tuple[float, float], info: pydantic.ValidationInfo) -> tuple[float, float]:
-        low, high = value
-        if not 0 < low <= high or (info.field_name == "crop_area" and high > 1):
-            allowed = "0 < low <= high <= 1" if info.field_name == "crop_area" else "0 < low <= high"
-            raise ValueError(f"({low}, {high}) is not a range: {allowed}")
-        return value
 
     @pydantic.model_validator(mode="after")
     def _lora_needs_universal_action(self) -> "TrainConfig":
