@@ -134,17 +134,22 @@ def test_expert_succeeds(task, workspaces):
         env.close()
 
 
-@pytest.mark.parametrize(("variant", "holds"), [("easy", False), ("thick", True)])
-def test_only_the_thick_plate_survives_a_grasp_8mm_too_high(variant, holds, workspaces, monkeypatch):
+@pytest.mark.parametrize(("variant", "successes_allowed"), [("easy", {0, 1}), ("thick", {3})])
+def test_only_the_thick_plate_survives_a_grasp_8mm_too_high(variant, successes_allowed, workspaces, monkeypatch):
     """The margin the `thick` variant exists for: a learned policy's plate grasps land a few mm
-    high, and on the 1.4 cm rim of `easy` the fingertips then slip off (README, bimanual results)."""
+    high, and on the 1.4 cm rim of `easy` the fingertips then slip off (README, bimanual results).
+    Counted over three layouts: a single marginal contact can go either way on another CPU (seed 0's
+    easy grasp held on one machine and slipped on another; seeds 1 and 2 slipped, thick held all)."""
     shape = cup_on_plate.PLATES[variant]
     monkeypatch.setitem(cup_on_plate.PLATES, variant, dataclasses.replace(shape, grasp_height=shape.grasp_height + 0.008))
     env = make_env(workspaces, "cup_on_plate", "airbot_bimanual", variant)
     try:
-        assert run_expert(env, 0, within_speed_caps=False) == holds  # an expert whose grasp failed moves oddly
-        plate_z = env.episode.scene.pose(env.episode.plate)[0][2]
-        assert plate_z == pytest.approx(shape.primitive.height / 2, abs=0.005)  # on the table either way
+        successes = 0
+        for seed in (0, 1, 2):
+            successes += run_expert(env, seed, within_speed_caps=False)  # an expert whose grasp failed moves oddly
+            plate_z = env.episode.scene.pose(env.episode.plate)[0][2]
+            assert plate_z == pytest.approx(shape.primitive.height / 2, abs=0.005)  # on the table either way
+        assert successes in successes_allowed
     finally:
         env.close()
 
