@@ -129,7 +129,9 @@ def main() -> None:
         budget = ({"steps": args.backbone_steps, "batch_size": args.backbone_batch_size, "crop_area": tuple(args.crop_area)}
                   if trains_backbone else {"steps": args.steps})
         config = TrainConfig(**budget, **spec["train"])
-        settings = {"demos": count, "extractor": spec["extractor"], "train": config.model_dump(mode="json")}
+        # The weights' fingerprint too: a newly shipped uniact-mini must not reuse heads trained on the last one.
+        settings = {"demos": count, "extractor": spec["extractor"], "extractor_sha256": extractors[spec["extractor"]].identity().weights_sha256,
+                    "train": config.model_dump(mode="json")}
         flags = spec["flags"] + (f" --batch-size {config.batch_size} --crop-area {config.crop_area[0]} {config.crop_area[1]}"
                                  if trains_backbone else "")
 

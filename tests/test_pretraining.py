@@ -111,6 +111,15 @@ def test_the_shipped_recipe_holds_out_airbot_and_mixes_interfaces():
     assert (recipe.temperature_start, recipe.temperature_end) == (2.0, 0.5)
 
 
+@pytest.mark.parametrize("recipe", sorted((REPO / "configs" / "pretrain").rglob("*.yaml")), ids=lambda path: path.name)
+def test_every_committed_recipe_loads_and_reads_the_shipped_recipes_data(recipe):
+    config = load_pretrain_config(recipe)
+    shipped = load_pretrain_config(REPO / "configs" / "pretrain" / "uniact-mini.yaml")
+    assert [d.datasets for d in config.domains] == [d.datasets for d in shipped.domains]
+    assert config.frame_dir == shipped.frame_dir
+    assert (config.out == shipped.out) == (recipe == REPO / "configs" / "pretrain" / "uniact-mini.yaml")  # experiments keep their own runs
+
+
 def test_frame_store_holds_resized_frames_and_resumes_an_interrupted_build(datasets, tmp_path, monkeypatch):
     source = datasets / "z1_abs_eef" / "push"
     decoded = []
