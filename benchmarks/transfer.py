@@ -5,6 +5,7 @@
         --backbone-steps 5000 --backbone-batch-size 32 --crop-area 0.8 1             # the defaults
     python benchmarks/transfer.py --json --settings pretrained backbone_only finetuned scratch \\
         --demos 100 --backbone-steps 4000  # the 2026-12-17 run; other rows of the file carried over
+    python benchmarks/transfer.py --json --settings finetuned scratch --demos 20 --backbone-steps 4000  # its 20-demo rows
     python benchmarks/transfer.py --demos 4 --eval-episodes 1 --steps 20 --language-episodes 1 \\
         --work /tmp/transfer-quick --results /tmp/transfer-quick.json             # a quick check
 
