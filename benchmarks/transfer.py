@@ -120,6 +120,8 @@ def main() -> None:
         raise SystemExit("no embedded uniact-mini: run `uniact-adapt pretrain --config configs/pretrain/uniact-mini.yaml --ship` first")
     extractors = {name: load_extractor(name) for name in {SETTINGS[s]["extractor"] for s in args.settings}}
     mini = extractors.get("uniact-mini") or load_extractor("uniact-mini")
+    # Weights fingerprints, hashed once: reused heads, carried rows and the feature cache are keyed by them.
+    weights_sha = {name: extractor.identity().weights_sha256 for name, extractor in {**extractors, "uniact-mini": mini}.items()}
     card = json.loads(EMBEDDED_WEIGHTS.with_suffix(".json").read_text())["card"]
     language = None
 
@@ -131,7 +133,7 @@ def main() -> None:
                   if trains_backbone else {"steps": args.steps})
         config = TrainConfig(**budget, **spec["train"])
         # The weights' fingerprint too: a newly shipped uniact-mini must not reuse heads trained on the last one.
-        settings = {"demos": count, "extractor": spec["extractor"], "extractor_sha256": extractors[spec["extractor"]].identity().weights_sha256,
+        settings = {"demos": count, "extractor": spec["extractor"], "extractor_sha256": weights_sha[spec["extractor"]],
                     "train": config.model_dump(mode="json")}
         flags = spec["flags"] + (f" --batch-size {config.batch_size} --crop-area {config.crop_area[0]} {config.crop_area[1]}"
                                  if trains_backbone else "")
@@ -171,7 +173,7 @@ def main() -> None:
             policy = Policy.load(target, heads, head_name=args.language_domain)
             return evaluate(policy, episodes=args.language_episodes, variant=VARIANT, seed=EVAL_SEED, videos=2, out=out, progress=not quiet).summary()
 
-        report = reuse_or_run(out / "benchmark-eval.json", {"domain": args.language_domain, "extractor": mini.identity().weights_sha256,
+        report = reuse_or_run(out / "benchmark-eval.json", {"domain": args.language_domain, "extractor": weights_sha["uniact-mini"],
                                                              "episodes": args.language_episodes}, run_language)
         return {"task": f"{LANGUAGE_TASK}/{VARIANT} (two cubes; only the instruction names the one to lift)",
                 "domain": args.language_domain, "follows_instruction": report["success_rate"], "ci95": report["ci95"],
@@ -186,7 +188,7 @@ def main() -> None:
         """Codes the pretrained extractor picks on the AIRBOT demos (a robot it never saw), from the
         feature cache once a pretrained run has built it."""
         if not codes_found:
-            key, description = feature_cache.cache_key(mini.identity().weights_sha256, airbot_demos, airbot.head,
+            key, description = feature_cache.cache_key(weights_sha["uniact-mini"], airbot_demos, airbot.head,
                                                        feature_cache.vision_mode(airbot.head, False))
             cached = feature_cache.load_cached(key, description, feature_cache.cache_dir())
             if cached is not None:
@@ -202,7 +204,7 @@ def main() -> None:
     task_label = f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head"
     same_task = (earlier.get("steps") == args.steps and earlier.get("task") == task_label
                  and _fields_agree(earlier.get("head", {}), head_now))
-    same_weights = earlier.get("extractor_sha256") == mini.identity().weights_sha256
+    same_weights = earlier.get("extractor_sha256") == weights_sha["uniact-mini"]
     carried_label = "measured by an earlier run of this benchmark on the same weights, task and head"
     carried_random_label = "measured by an earlier run of this benchmark on the same task and head; random weights, whatever is shipped"
 
@@ -238,7 +240,7 @@ def main() -> None:
             "perplexity": card["codebook"]["perplexity"],
             "codebook_airbot_demos": codes_on_most_frames(),
             "language": language,
-            "extractor_sha256": mini.identity().weights_sha256,
+            "extractor_sha256": weights_sha["uniact-mini"],
             "task": task_label, "head": head_now,
             "steps": args.steps, "eval_episodes": args.eval_episodes,
             "seeds": {"demos": "0..N-1", "eval": f"{EVAL_SEED}..", "training": 0},
