@@ -77,6 +77,9 @@ def test_dataset_loads_offline_with_stats_and_named_features(dataset, workspaces
     assert features["observation.state"]["names"] == spec.arms[0].joints + ["gripper"]
     assert features["observation.tcp_pose"]["names"] == ["x", "y", "z", "qx", "qy", "qz", "qw"]
     assert features["commanded.joints"]["names"] == spec.arms[0].joints
+    for camera in ("primary", "wrist"):
+        names = features[f"observation.pixels.{camera}"]["names"]
+        assert names[:6] == ["tcp.x", "tcp.y", "tcp.present", "object0.x", "object0.y", "object0.present"]
     assert features["action"]["names"] == RobotInterface("abs_joint", spec).action_names
     for key in ("observation.images.primary", "observation.state", "commanded.joints", "action"):
         assert {"mean", "std", "min", "max", "q01", "q99"} <= set(loaded.meta.stats[key])

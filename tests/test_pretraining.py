@@ -25,7 +25,7 @@ from uniact_adapt.heads.checkpoint import load_head
 from uniact_adapt.pretraining import trainer as pretrain_trainer
 from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, ship
 from uniact_adapt.pretraining.config import load_pretrain_config
-from uniact_adapt.pretraining.frames import open_frame_store, read_dataset, read_proprio
+from uniact_adapt.pretraining.frames import open_frame_store, read_dataset, read_frame_vectors
 from uniact_adapt.pretraining.trainer import choose_domain, pretrain
 from uniact_adapt.training.demos import Demos, fingerprint_dataset
 from uniact_adapt.training.trainer import split_episodes
@@ -43,11 +43,11 @@ SMALL = {"steps": 12, "batch_size": 8, "log_every": 2, "validate_every": 4, "che
 def datasets(tmp_path_factory) -> Path:
     """Two domains with different action sizes; the second holds two datasets (two tasks)."""
     root = tmp_path_factory.mktemp("pretrain-data")
-    write_demo_dataset(root / "panda_abs_joint", JOINT_NAMES, cameras=("primary",), episodes=3, frames=10, size=32)
+    write_demo_dataset(root / "panda_abs_joint", JOINT_NAMES, cameras=("primary",), episodes=3, frames=10, size=32, objects=2)
     (root / "panda_abs_joint" / "meta" / "uniact.json").write_text(json.dumps({"robot": {"name": "panda"}, "interface": "abs_joint", "task": "lift"}))
     for seed, task in [(1, "push"), (2, "lift")]:
         write_demo_dataset(root / "z1_abs_eef" / task, EEF_NAMES, cameras=("primary",), episodes=3, frames=10, size=32, seed=seed,
-                           action_fn=lambda episode, t, action: action * (1 + episode))
+                           action_fn=lambda episode, t, action: action * (1 + episode), objects=1 + seed)
     return root
 
 
@@ -118,6 +118,26 @@ def test_every_committed_recipe_loads_and_reads_the_shipped_recipes_data(recipe)
     assert [d.datasets for d in config.domains] == [d.datasets for d in shipped.domains]
     assert config.frame_dir == shipped.frame_dir
     assert (config.out == shipped.out) == (recipe == REPO / "configs" / "pretrain" / "uniact-mini.yaml")  # experiments keep their own runs
+
+
+def test_a_recipe_starts_from_its_base_whose_paths_stay_relative_to_the_base(tmp_path):
+    base = tmp_path / "shipped" / "recipe.yaml"
+    base.parent.mkdir()
+    base.write_text(yaml.safe_dump({"out": "run", "frame_dir": "frames", "steps": 7, "lr": 1e-3, "domains": [
+        {"name": "a", "arm": "panda", "interface": "abs_joint", "datasets": ["data/a"]},
+        {"name": "b", "arm": "z1", "interface": "abs_eef", "datasets": ["data/b"], "chunk_length": 2}]}))
+    experiment = tmp_path / "experiments" / "more" / "recipe.yaml"
+    experiment.parent.mkdir(parents=True)
+    experiment.write_text(yaml.safe_dump({"base": "../../shipped/recipe.yaml", "out": "run", "steps": 3, "chunk_length": 8}))
+    config = load_pretrain_config(experiment)
+    assert (config.steps, config.lr) == (3, 1e-3)
+    assert [d.datasets for d in config.domains] == [[tmp_path / "shipped" / "data" / "a"], [tmp_path / "shipped" / "data" / "b"]]
+    assert (config.out, config.frame_dir) == (experiment.parent / "run", tmp_path / "shipped" / "frames")
+    assert [d.chunk_length for d in config.domains] == [8, 2]  # the recipe's chunk unless a domain sets its own
+    assert [d.chunk_length for d in load_pretrain_config(base).domains] == [4, 2]
+    base.write_text(yaml.safe_dump({"base": "../experiments/more/recipe.yaml"}))
+    with pytest.raises(ConfigError, match=r"base: .* inherits from this recipe again"):
+        load_pretrain_config(experiment)
 
 
 def test_frame_store_holds_resized_frames_and_resumes_an_interrupted_build(datasets, tmp_path, monkeypatch):
@@ -210,7 +230,8 @@ def test_temperature_decays_linearly_from_start_to_end(finished):
     assert points == [(s, pytest.approx(2.0 - 1.5 * (s - 1) / 12)) for s in range(2, 13, 2)]
 
 
-@pytest.mark.parametrize("proprio", [{}, {"use_proprio": True, "proprio_noise": 0.05}], ids=["paper", "proprio"])
+@pytest.mark.parametrize("proprio", [{}, {"use_proprio": True, "proprio_noise": 0.05}, {"object_loss_weight": 1.0}],
+                         ids=["paper", "proprio", "object_positions"])
 def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, proprio):
     straight = write_recipe(tmp_path / "straight", datasets, steps=8, **proprio)
     run(straight)
@@ -235,7 +256,8 @@ def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, proprio):
             torch.testing.assert_close(resumed[key], value, rtol=0, atol=0)
     assert (tmp_path / "split" / "run" / "curves.csv").read_text() == (tmp_path / "straight" / "run" / "curves.csv").read_text()
 
-    for change in [{"lr": 1e-3}, {"model": {"image_size": 32, "feature_dim": 128}}, {"use_proprio": not proprio}]:
+    toggled = [{"use_proprio": not proprio.get("use_proprio", False)}, {"object_loss_weight": 0.0 if proprio.get("object_loss_weight") else 1.0}]
+    for change in [{"lr": 1e-3}, {"model": {"image_size": 32, "feature_dim": 128}}, *toggled]:
         changed = write_recipe(tmp_path / "split", datasets, steps=8, **{**proprio, **change})
         with pytest.raises(UniactError, match="used other settings or data"):
             run(changed, resume=True)
@@ -248,7 +270,7 @@ def test_proprio_heads_read_the_state_normalized_on_training_episodes(datasets, 
     loaded = load_head(config.out / "heads", "panda_abs_joint")
     assert loaded.metadata.inputs.proprio_dim == 7 and loaded.metadata.head.use_proprio
     assert loaded.metadata.head.default_execution == "ensemble"  # as the recipe says, not the MLP's replan
-    state = read_proprio(datasets / "panda_abs_joint", "observation.state")[0]
+    state = read_frame_vectors(datasets / "panda_abs_joint", "observation.state")[0]
     episodes = read_dataset(datasets / "panda_abs_joint", "observation.images.primary", "action", "")[0].episode_index
     train_episodes, _ = split_episodes(3, config.held_out_fraction, config.seed)
     np.testing.assert_allclose(loaded.metadata.normalization.proprio["offset"], state[np.isin(episodes, train_episodes)].mean(0), rtol=1e-6)
@@ -260,26 +282,58 @@ def test_proprio_heads_read_the_state_normalized_on_training_episodes(datasets, 
 
 def test_training_batches_get_the_recipes_crops(datasets, tmp_path, monkeypatch):
     crops = []
-    original = pretrain_trainer.augment_views
+    original = pretrain_trainer.augment_views_and_crops
 
     def recording(views, generator, crop_area, crop_aspect):
         crops.append((crop_area, crop_aspect))
         return original(views, generator, crop_area, crop_aspect)
 
-    monkeypatch.setattr(pretrain_trainer, "augment_views", recording)
+    monkeypatch.setattr(pretrain_trainer, "augment_views_and_crops", recording)
     run(write_recipe(tmp_path, datasets, steps=2, crop_area=[0.8, 1.0]))
     assert crops == [((0.8, 1.0), (3 / 4, 4 / 3))] * 2
     with pytest.raises(ConfigError, match=r"recipe.yaml: crop_area: .*not a range: 0 < low <= high <= 1"):
         load_pretrain_config(write_recipe(tmp_path / "bad", datasets, crop_area=[0.8, 1.2]))
 
 
-def test_missing_proprio_is_refused_naming_the_field(datasets, tmp_path):
-    recipe = write_recipe(tmp_path, datasets, use_proprio=True)
+@pytest.mark.parametrize("field, setting", [("proprio_key", {"use_proprio": True}), ("pixels_key", {"object_loss_weight": 1.0})])
+def test_a_missing_input_is_refused_naming_the_field(datasets, tmp_path, field, setting):
+    recipe = write_recipe(tmp_path, datasets, **setting)
     data = yaml.safe_load(recipe.read_text())
-    data["domains"][0]["proprio_key"] = "observation.joints"
+    data["domains"][0][field] = "observation.joints"
     recipe.write_text(yaml.safe_dump(data))
-    with pytest.raises(ConfigError, match=r"domains\[0\]\.proprio_key.*no proprio key 'observation.joints'"):
+    with pytest.raises(ConfigError, match=rf"domains\[0\]\.{field}.*no key 'observation.joints'"):
         run(recipe)
+
+
+def test_object_targets_keep_the_tcp_sort_objects_left_to_right_and_follow_the_crop():
+    from uniact_adapt.pretraining.trainer import object_targets
+
+    # One TCP slot, three object slots (the last empty), as (x, y, filled).
+    pixels = torch.tensor([[[0.1, 0.2, 1], [0.5, -0.5, 1], [-0.4, 0.3, 1], [0.0, 0.0, 0]]])
+    targets, mask = object_targets(pixels, tcp_slots=1, crops=None)
+    torch.testing.assert_close(targets, torch.tensor([[[0.1, 0.2], [-0.4, 0.3], [0.5, -0.5], [0.0, 0.0]]]))
+    assert mask.tolist() == [[True, True, True, False]]
+    # The right half of the image, stretched: x' = 2x - 1, so the object at x = -0.4 leaves the
+    # image and the one at 0.5 becomes the first in view.
+    right_half = torch.tensor([[[0.5, 0.0, 0.5], [0.0, 1.0, 0.0]]])
+    targets, mask = object_targets(pixels, tcp_slots=1, crops=right_half)
+    torch.testing.assert_close(targets[0, :2], torch.tensor([[-0.8, 0.2], [0.0, -0.5]]))
+    assert mask.tolist() == [[True, True, False, False]]
+
+
+def test_the_object_position_term_trains_only_when_the_recipe_asks(datasets, tmp_path):
+    def object_losses(folder: Path, **setting) -> list[float]:
+        recipe = write_recipe(folder, datasets, steps=4, **setting)
+        run(recipe)
+        with open(load_pretrain_config(recipe).out / "curves.csv") as rows:
+            return [float(row["object_loss"]) for row in csv.DictReader(rows)]
+
+    assert all(loss > 0 for loss in object_losses(tmp_path / "on", object_loss_weight=1.0))
+    assert object_losses(tmp_path / "off") == [0.0, 0.0]
+    card = json.loads((tmp_path / "on" / "run" / "card.json").read_text())
+    errors = card["object_positions"]["held_out_error_px"]  # of the 32-pixel images, positions up to 0.8 of the half-width
+    assert card["object_positions"]["weight"] == 1.0 and 0 < errors["tcp"] < 32 and 0 < errors["objects"] < 32
+    assert "object_positions" not in json.loads((tmp_path / "off" / "run" / "card.json").read_text())
 
 
 def test_codebook_usage_counts_distinct_codes_and_perplexity():

@@ -50,12 +50,9 @@ def run_expert(env: SimEnv, seed: int) -> tuple[bool, int]:
 
 
 def project(camera: Camera, point: np.ndarray) -> tuple[float, float]:
-    """Pixel (u, v) of a world point through the camera's OpenGL matrices."""
-    view = np.array(camera.view_matrix(np.zeros(3), np.eye(3))).reshape(4, 4).T
-    projection = np.array(camera.projection).reshape(4, 4).T
-    clip = projection @ view @ np.append(point, 1.0)
-    x, y = clip[:2] / clip[3]
-    return (x + 1) / 2 * camera.spec.width, (1 - y) / 2 * camera.spec.height
+    """Pixel (u, v) of a world point seen by a world-frame camera."""
+    x, y = camera.image_positions(np.asarray(point, dtype=float)[None], np.zeros(3), np.eye(3))[0]
+    return (x + 1) / 2 * camera.spec.width, (y + 1) / 2 * camera.spec.height
 
 
 def test_projection_follows_the_pinhole_intrinsics():
@@ -70,6 +67,30 @@ def test_projection_follows_the_pinhole_intrinsics():
     assert project(camera, np.array([0.1, 0.0, 0.0])) == pytest.approx((37.0, 20.0), abs=1e-6)
     assert project(camera, np.array([0.0, -0.2, 0.0])) == pytest.approx((30.0, 30.0), abs=1e-6)
     assert len(projection_matrix(spec)) == 16
+
+
+def test_observations_say_where_the_tcp_and_the_task_objects_are_in_the_image(workspace):
+    from uniact_adapt.sim.env import MAX_OBJECTS
+
+    env = SimEnv.from_workspace(workspace, cameras=["primary"])
+    try:
+        observation = env.reset(3)
+        image, slots = observation.images["primary"], observation.pixels["primary"]
+        assert slots.shape == (1 + MAX_OBJECTS, 3)
+        assert slots[:, 2].tolist() == [1, 1, 1] + [0] * (MAX_OBJECTS - 2)  # the TCP, the cube, the cuboid
+        assert not slots[3:].any()
+        height, width = image.shape[:2]
+        for (x, y, _), primitive in zip(slots[1:3], (CUBE, CUBOID)):
+            colour = image[int((y + 1) / 2 * height), int((x + 1) / 2 * width)].astype(float)
+            assert np.argmax(colour) == np.argmax(primitive.rgba[:3]) and colour.max() > 2 * colour.min()
+        tcp_before = slots[0, :2]
+        actions = env.expert_actions()
+        for _ in range(15):
+            observation = env.step(next(actions)).observation
+        assert np.linalg.norm(observation.pixels["primary"][0, :2] - tcp_before) > 0.05  # the arm moved in the image
+        np.testing.assert_allclose(observation.pixels["primary"][1:3], slots[1:3], atol=1e-3)  # the objects did not
+    finally:
+        env.close()
 
 
 def test_wrist_camera_sees_from_its_link_and_world_camera_stays(workspace):

@@ -281,6 +281,29 @@ def test_random_crops_keep_the_area_asked_for():
     assert len({tuple(mask.nonzero()[0].tolist()) for mask in quarter}) > 8  # each image gets its own crop
 
 
+def test_positions_after_crop_follow_what_the_crop_did_to_the_image():
+    from uniact_adapt.training.augment import augment_views_and_crops, positions_after_crop
+
+    size = 64
+    views = torch.zeros(12, 1, 3, size, size, dtype=torch.uint8)
+    views[..., 40:44, 18:22] = 255  # a 4×4 square centred at column 20, row 42
+
+    def normalized(pixel: float) -> float:  # pixel-centre coordinate → -1..1 across the image
+        return (pixel + 0.5) / size * 2 - 1
+
+    augmented, crops = augment_views_and_crops(views, torch.Generator().manual_seed(0), crop_area=(0.5, 0.9))
+    expected = positions_after_crop(torch.tensor([[[normalized(19.5), normalized(41.5)]]]).expand(12, 1, 2), crops)[:, 0]
+    found = 0
+    for mask, (x, y) in zip(_bright_pixels(augmented), expected.tolist()):
+        if max(abs(x), abs(y)) > 0.8:
+            continue  # near an edge, partly cropped away
+        rows, cols = mask.nonzero(as_tuple=True)
+        assert normalized(cols.float().mean().item()) == pytest.approx(x, abs=0.04)
+        assert normalized(rows.float().mean().item()) == pytest.approx(y, abs=0.04)
+        found += 1
+    assert found >= 6
+
+
 def test_crop_ranges_are_checked():
     with pytest.raises(ValueError, match="crop_area"):
         TrainConfig(crop_area=(0.9, 0.5))

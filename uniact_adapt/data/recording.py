@@ -5,6 +5,9 @@ Features (one row per control tick; frame t is the observation before action t):
     observation.images.<camera>  video (H, W, 3), every recorded camera
     observation.state            measured arm joints (arms concatenated), then gripper openings
     observation.tcp_pose         per arm: TCP x, y, z, qx, qy, qz, qw in the arm's base frame
+    observation.pixels.<camera>  where each arm's TCP and each task object is in that camera's image
+                                 (x, y from -1 to 1, y down; then 1 for a filled slot, 0 for an
+                                 empty one; `sim.env.Observation.pixels`), every recorded camera
     commanded.joints             the joint target in force after action t (after the safety envelope)
     commanded.gripper            the gripper opening commanded by action t, one per arm
     action                       action t in the dataset's interface, names = interface.action_names
@@ -42,6 +45,7 @@ from uniact_adapt.interfaces import RobotInterface
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.robot.urdf import quiet_c_output
+from uniact_adapt.sim.env import MAX_OBJECTS
 from uniact_adapt.sim.scene import SceneConfig
 
 INFO_FILE = "meta/uniact.json"
@@ -91,6 +95,7 @@ class EpisodeRecord:
     success: bool
     start_joints: np.ndarray  # (dof,)
     images: dict[str, np.ndarray]  # camera → (T, H, W, 3) uint8
+    pixels: dict[str, np.ndarray]  # camera → (T, 3 * (arms + MAX_OBJECTS)): TCP and object image positions
     state: np.ndarray  # (T, dof + arms)
     tcp_pose: np.ndarray  # (T, 7 * arms)
     commanded_joints: np.ndarray  # (T, dof)
@@ -129,6 +134,10 @@ def dataset_features(spec: RobotSpec, interface: RobotInterface, cameras: list[s
         for name in cameras
     }
     features["observation.state"] = vector(joints + _gripper_names(spec))
+    slots = _per_arm(spec, ["tcp"]) + [f"object{i}" for i in range(MAX_OBJECTS)]
+    pixel_names = [f"{slot}.{field}" for slot in slots for field in ("x", "y", "present")]
+    for name in cameras:
+        features[f"observation.pixels.{name}"] = vector(pixel_names)
     features["observation.tcp_pose"] = vector(_per_arm(spec, TCP_POSE_NAMES))
     features["commanded.joints"] = vector(joints)
     features["commanded.gripper"] = vector(_gripper_names(spec))
@@ -142,6 +151,7 @@ def lerobot_frames(record: EpisodeRecord) -> list[dict]:
     for t in range(record.length):
         row = {f"observation.images.{name}": images[t] for name, images in record.images.items()}
         row["observation.state"] = record.state[t].astype(np.float32)
+        row.update({f"observation.pixels.{name}": rows[t].astype(np.float32) for name, rows in record.pixels.items()})
         row["observation.tcp_pose"] = record.tcp_pose[t].astype(np.float32)
         row["commanded.joints"] = record.commanded_joints[t].astype(np.float32)
         row["commanded.gripper"] = record.commanded_gripper[t].astype(np.float32)

@@ -14,6 +14,10 @@ move together. Example (the shipped recipe is `configs/pretrain/uniact-mini.yaml
     model: {image_size: 96}                     # MiniConfig
     steps: 14000
     batch_size: 64
+
+A recipe may start from another one: `base: ../uniact-mini.yaml` takes every field of that
+recipe (its paths still relative to its own file) and the fields written beside `base` replace
+the base's whole, e.g. an experiment that changes only `out` and one setting.
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ from pathlib import Path
 
 import pydantic
 
-from uniact_adapt.config import StrictModel, load_model
+from uniact_adapt.config import StrictModel, load_yaml, parse_model
+from uniact_adapt.errors import ConfigError
 from uniact_adapt.data.normalization import ModeField
 from uniact_adapt.extractors.mini import MiniConfig
 from uniact_adapt.heads.config import ExecutionMode, MLPHeadConfig
@@ -53,12 +58,16 @@ class DomainConfig(StrictModel):
     datasets: list[Path] = pydantic.Field(min_length=1)
     # Relative sampling weight: each step trains on one domain, drawn with probability weight / sum.
     weight: pydantic.PositiveFloat = 1.0
-    # Action chunk the head predicts: the current action and chunk_length - 1 future ones (official: 4).
+    # Action chunk the head predicts: the current action and chunk_length - 1 future ones; unset in
+    # a recipe, the recipe's chunk_length.
     chunk_length: pydantic.PositiveInt = 4
     camera_key: str = "observation.images.primary"
     action_key: str = "action"
     # The arm's state (joints, then gripper opening), read only when the recipe sets use_proprio.
     proprio_key: str = "observation.state"
+    # Where the TCP and the task's objects are in the camera's image (`collect` records it), read
+    # only when the recipe sets object_loss_weight.
+    pixels_key: str = "observation.pixels.primary"
 
     @pydantic.field_validator("interface")
     @classmethod
@@ -85,6 +94,8 @@ class PretrainConfig(OptimizerSettings, CropSettings):
     model: MiniConfig = MiniConfig()
     # Every domain's MLP head (official: one hidden layer of 112).
     head: MLPHeadConfig = MLPHeadConfig()
+    # The action chunk of every domain that does not set its own (official: 4).
+    chunk_length: pydantic.PositiveInt = 4
     # How `eval` and `Policy` execute a pretraining head's chunks (HeadConfig.execution; unset: replan).
     execution: ExecutionMode | None = None
     # Heads also read the domain's proprio (not in the paper). The arm's pose is then an input, so
@@ -103,6 +114,11 @@ class PretrainConfig(OptimizerSettings, CropSettings):
     # the action loss; not in the paper. Without it the first few hundred steps put nearly every
     # frame on 3-9 codes (measured on this recipe), and hard codes then carry little information.
     codebook_usage_weight: pydantic.NonNegativeFloat = 0.02
+    # Weight of the object-position term (not in the paper; 0 turns it off): a small MLP on the
+    # backbone's pooled token predicts where the arm's TCP and the task's objects are in the
+    # (augmented) image, objects sorted left to right. The pooled token is what a new robot's
+    # MLP head reads, and from a frozen backbone it must say where the objects are.
+    object_loss_weight: pydantic.NonNegativeFloat = 0.0
     # Huber threshold on normalized actions (official: 0.1).
     huber_delta: pydantic.PositiveFloat = 0.1
     normalization: ModeField = "mean_std"
@@ -131,6 +147,14 @@ class PretrainConfig(OptimizerSettings, CropSettings):
             raise ValueError(f"domain name {repeated[0]!r} is used twice")
         return domains
 
+    @pydantic.model_validator(mode="before")
+    @classmethod
+    def _domains_get_the_recipes_chunk(cls, data):
+        if isinstance(data, dict) and "chunk_length" in data and isinstance(data.get("domains"), list):
+            chunk = data["chunk_length"]
+            data = {**data, "domains": [{"chunk_length": chunk, **d} if isinstance(d, dict) else d for d in data["domains"]]}
+        return data
+
     def resume_relevant(self) -> dict:
         """What a resumed run must share with the saved one: everything that changes the result
         (logging and checkpoint intervals, and where outputs and frame stores live, may change)."""
@@ -149,4 +173,38 @@ class PretrainConfig(OptimizerSettings, CropSettings):
 def load_pretrain_config(path: Path) -> PretrainConfig:
     """Load and validate a recipe; errors name the file and the field."""
     path = Path(path)
-    return load_model(PretrainConfig, path, context={"base": path.resolve().parent})
+    return parse_model(PretrainConfig, _recipe_fields(path), str(path), context={"base": path.resolve().parent})
+
+
+def _recipe_fields(path: Path, inheriting: tuple[Path, ...] = ()) -> object:
+    """A recipe file's fields over those of the recipe its `base` names (relative to the file), if
+    any. The base's relative paths are made absolute first, so they keep pointing where the base
+    meant them to."""
+    path = Path(path).resolve()
+    data = load_yaml(path)
+    if not isinstance(data, dict) or "base" not in data:
+        return data
+    base = data.pop("base")
+    if not isinstance(base, str):
+        raise ConfigError(str(path), "base", f"must be the path of another recipe, got {base!r}")
+    base_path = (path.parent / base).resolve()
+    if base_path in (*inheriting, path):
+        raise ConfigError(str(path), "base", f"{base} inherits from this recipe again (a loop)")
+    base_fields = _recipe_fields(base_path, (*inheriting, path))
+    if not isinstance(base_fields, dict):
+        raise ConfigError(str(base_path), "", "a recipe must be a mapping of fields")
+    return {**_paths_made_absolute(base_fields, base_path.parent), **data}
+
+
+def _paths_made_absolute(fields: dict, folder: Path) -> dict:
+    def absolute(value):
+        return os.path.normpath(folder / value) if isinstance(value, str) else value
+
+    fields = {key: absolute(value) if key in ("out", "frame_dir") else value for key, value in fields.items()}
+    if isinstance(fields.get("domains"), list):
+        fields["domains"] = [
+            {**domain, "datasets": [absolute(p) for p in domain["datasets"]]}
+            if isinstance(domain, dict) and isinstance(domain.get("datasets"), list) else domain
+            for domain in fields["domains"]
+        ]
+    return fields

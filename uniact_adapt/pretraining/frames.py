@@ -163,28 +163,29 @@ def read_dataset(root: Path, camera_key: str, action_key: str, fingerprint: str)
     return demos, action_names
 
 
-def read_proprio(root: Path, proprio_key: str) -> tuple[np.ndarray, list[str]]:
-    """(N, P) float64 proprio of every frame, in dataset order (a frame store's row order), and its
-    names. Read from the dataset's tables, not its videos, so a store need not be rebuilt for it."""
+def read_frame_vectors(root: Path, key: str) -> tuple[np.ndarray, list[str]]:
+    """(N, D) float64 values of a vector feature (proprio, object pixels) for every frame, in
+    dataset order (a frame store's row order), and its names. Read from the dataset's tables, not
+    its videos, so a store need not be rebuilt for it."""
     root = Path(root)
     features = json.loads(check_is_dataset(root).read_text())["features"]
-    if proprio_key not in features:
+    if key not in features:
         available = ", ".join(k for k in features if not k.endswith("index") and k != "timestamp")
-        raise UniactError(f"{root}: dataset has no proprio key {proprio_key!r} (keys: {available})")
-    width = int(np.prod(features[proprio_key].get("shape", (0,))))
-    names = features[proprio_key].get("names")
-    names = list(names) if isinstance(names, list) and len(names) == width else [f"{proprio_key}{i}" for i in range(width)]
+        raise UniactError(f"{root}: dataset has no key {key!r} (keys: {available})")
+    width = int(np.prod(features[key].get("shape", (0,))))
+    names = features[key].get("names")
+    names = list(names) if isinstance(names, list) and len(names) == width else [f"{key}{i}" for i in range(width)]
 
     from uniact_adapt.data.recording import open_any_dataset, table_columns
 
     dataset = open_any_dataset(root)
-    columns = table_columns(dataset, [proprio_key, "episode_index", "frame_index"])
-    proprio = np.asarray(columns[proprio_key], dtype=np.float64).reshape(-1, width)
-    if not np.isfinite(proprio).all():
-        first = int(np.flatnonzero(~np.isfinite(proprio).all(axis=1))[0])
-        raise UniactError(f"{root}: {proprio_key} is NaN or inf in episode {int(np.asarray(columns['episode_index'])[first])} "
+    columns = table_columns(dataset, [key, "episode_index", "frame_index"])
+    values = np.asarray(columns[key], dtype=np.float64).reshape(-1, width)
+    if not np.isfinite(values).all():
+        first = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
+        raise UniactError(f"{root}: {key} is NaN or inf in episode {int(np.asarray(columns['episode_index'])[first])} "
                           f"frame {int(np.asarray(columns['frame_index'])[first])}")
-    return proprio, names
+    return values, names
 
 
 def store_key(fingerprint: str, camera_key: str, action_key: str, image_size: int) -> tuple[str, dict]:

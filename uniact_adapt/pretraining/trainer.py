@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from uniact_adapt.config import write_safetensors_atomic
@@ -35,6 +36,7 @@ from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.base import Extractor
 from uniact_adapt.extractors.codebook import NUM_CODES, CodeMode, TemperatureSchedule, UniversalAction, codebook_usage_penalty
 from uniact_adapt.extractors.mini import MiniExtractor
+from uniact_adapt.extractors.vision_backbone import BACKBONE_DIM
 from uniact_adapt.heads.base import HeadOutput
 from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
 from uniact_adapt.heads.config import HeadConfig
@@ -42,8 +44,8 @@ from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.interfaces.robot_interface import GRIPPER
 from uniact_adapt.pretraining import card as model_card
 from uniact_adapt.pretraining.config import DomainConfig, PretrainConfig
-from uniact_adapt.pretraining.frames import DomainFrames, check_is_dataset, open_frame_store, read_proprio
-from uniact_adapt.training.augment import augment_views
+from uniact_adapt.pretraining.frames import DomainFrames, check_is_dataset, open_frame_store, read_frame_vectors
+from uniact_adapt.training.augment import augment_views_and_crops, positions_after_crop
 from uniact_adapt.training.demos import action_chunks
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
 from uniact_adapt.training.trainer import normalized_proprio_noise, split_episodes, write_curves
@@ -69,6 +71,10 @@ class Domain:
     tasks: list[str]  # the simulated tasks its datasets record, where they say
     proprio: torch.Tensor | None = None  # (N, P) normalized proprio, when the recipe's heads read it
     proprio_noise: torch.Tensor | None = None  # (P,) std of training noise on normalized proprio
+    # (N, slots, 3) image positions (x, y, filled) of the TCP slots then the object slots, when
+    # the recipe trains the object-position term
+    pixels: torch.Tensor | None = None
+    tcp_slots: int = 0
 
     @property
     def proprio_dim(self) -> int:
@@ -111,7 +117,7 @@ def _recorded_task(domain: DomainConfig, dataset: Path, field: str, config_path:
 
 def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progress: bool) -> Domain:
     domain = config.domains[index]
-    tasks, stores, proprio = set(), [], []
+    tasks, stores, proprio, pixels = set(), [], [], []
     for position, dataset in enumerate(domain.datasets):
         field = f"domains[{index}].datasets[{position}]"
         try:
@@ -120,15 +126,21 @@ def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progre
             raise ConfigError(str(config_path), field, str(error)) from None
         tasks.add(_recorded_task(domain, dataset, field, config_path))
         stores.append(open_frame_store(dataset, config.frame_dir, config.model.image_size, domain.camera_key, domain.action_key, progress))
-        if config.use_proprio:
+        for wanted, key_field, read in [(config.use_proprio, "proprio_key", proprio), (config.object_loss_weight > 0, "pixels_key", pixels)]:
+            if not wanted:
+                continue
             try:
-                proprio.append(read_proprio(dataset, domain.proprio_key))
+                read.append(read_frame_vectors(dataset, getattr(domain, key_field)))
             except UniactError as error:
-                raise ConfigError(str(config_path), f"domains[{index}].proprio_key", str(error)) from None
-            if proprio[-1][1] != proprio[0][1]:
-                raise ConfigError(str(config_path), field, f"proprio names {proprio[-1][1]} differ from {proprio[0][1]} of the domain's first dataset")
-    joined = (np.concatenate([values for values, _ in proprio]), proprio[0][1]) if proprio else None
-    return build_domain(config, domain, DomainFrames.join(stores), sorted(t for t in tasks if t), joined)
+                raise ConfigError(str(config_path), f"domains[{index}].{key_field}", str(error)) from None
+            if read[-1][1] != read[0][1]:
+                raise ConfigError(str(config_path), field, f"{getattr(domain, key_field)} names {read[-1][1]} differ from "
+                                  f"{read[0][1]} of the domain's first dataset")
+
+    def joined(read: list) -> tuple[np.ndarray, list[str]] | None:
+        return (np.concatenate([values for values, _ in read]), read[0][1]) if read else None
+
+    return build_domain(config, domain, DomainFrames.join(stores), sorted(t for t in tasks if t), joined(proprio), joined(pixels))
 
 
 def gripper_dimensions(names: list[str]) -> list[int]:
@@ -136,9 +148,11 @@ def gripper_dimensions(names: list[str]) -> list[int]:
 
 
 def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFrames, tasks: list[str],
-                 proprio: tuple[np.ndarray, list[str]] | None = None) -> Domain:
+                 proprio: tuple[np.ndarray, list[str]] | None = None, pixels: tuple[np.ndarray, list[str]] | None = None) -> Domain:
     """Split a domain's episodes, fit its normalization on the training ones and build its targets.
-    `proprio`: (N, P) values and their names, needed when the recipe's heads read proprio."""
+    `proprio`: (N, P) values and their names, needed when the recipe's heads read proprio;
+    `pixels`: (N, 3 · slots) image positions and their names (`collect`'s observation.pixels), needed
+    when the recipe trains the object-position term."""
     train_episodes, held_out_episodes = split_episodes(len(frames.episodes), config.held_out_fraction, config.seed)
     if len(train_episodes) == 0:
         raise UniactError(f"domain {domain.name!r} has no episode left for training (its datasets hold {len(frames.episodes)})")
@@ -161,34 +175,67 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
     past_end = torch.as_tensor(past_end)
     head_config = HeadConfig(type="mlp", chunk_length=domain.chunk_length, huber_delta=config.huber_delta, mlp=config.head,
                              use_proprio=config.use_proprio, execution=config.execution)
+    if config.object_loss_weight > 0 and (pixels is None or len(pixels[0]) != frames.num_frames):
+        raise UniactError(f"domain {domain.name!r}: the object-position term needs one row of object pixels per frame")
     normalized_proprio = None
     if config.use_proprio:
         normalized_proprio = torch.as_tensor(Normalizer(normalization).normalize_proprio(proprio[0]), dtype=torch.float32)
     return Domain(config=domain, frames=frames, train_frames=train_frames, held_out_frames=frames_of(held_out_episodes),
                   targets=normalized.masked_fill(past_end[..., None], 0.0), past_end=past_end,
                   normalization=normalization, head_config=head_config, tasks=tasks, proprio=normalized_proprio,
-                  proprio_noise=normalized_proprio_noise(config.proprio_noise, normalization) if config.use_proprio else None)
+                  proprio_noise=normalized_proprio_noise(config.proprio_noise, normalization) if config.use_proprio else None,
+                  pixels=None if pixels is None else torch.as_tensor(pixels[0], dtype=torch.float32).view(frames.num_frames, -1, 3),
+                  tcp_slots=0 if pixels is None else sum(name.endswith("tcp.x") for name in pixels[1]))
 
 
 class PretrainModel(nn.Module):
-    """The extractor (with its codebook and vision backbone) and one MLP head per domain."""
+    """The extractor (with its codebook and vision backbone), one MLP head per domain, and the
+    object-position MLP when the recipe trains that term (a training aid: not shipped)."""
 
-    def __init__(self, extractor: Extractor, heads: dict[str, nn.Module]):
+    def __init__(self, extractor: Extractor, heads: dict[str, nn.Module], object_head: nn.Module | None = None):
         super().__init__()
         self.extractor = extractor
         self.heads = nn.ModuleDict(heads)
+        self.object_head = object_head
 
     def forward(self, images: torch.Tensor, instructions: list[str], domain: str, mode: CodeMode,
-                temperature: float, proprio: torch.Tensor | None = None) -> tuple[HeadOutput, UniversalAction]:
+                temperature: float, proprio: torch.Tensor | None = None) -> tuple[HeadOutput, UniversalAction, torch.Tensor | None]:
+        """The domain head's output, the universal action, and the object-position MLP's (B, slots, 2) guess."""
         universal = self.extractor(images, instructions, mode=mode, temperature=temperature)
         vision = self.extractor.encode_views(images[:, None])  # the primary camera is the backbone's one view
-        return self.heads[domain](vision.tokens, universal.u, proprio), universal
+        positions = None if self.object_head is None else self.object_head(vision.pooled).unflatten(-1, (-1, 2))
+        return self.heads[domain](vision.tokens, universal.u, proprio), universal, positions
+
+
+OBJECT_HEAD_HIDDEN = 256
 
 
 def build_model(config: PretrainConfig, domains: list[Domain]) -> PretrainModel:
     torch.manual_seed(config.seed)
     extractor = MiniExtractor(config.model)
-    return PretrainModel(extractor, {d.name: build_head(d.head_config, len(d.frames.action_names), d.proprio_dim) for d in domains})
+    heads = {d.name: build_head(d.head_config, len(d.frames.action_names), d.proprio_dim) for d in domains}
+    object_head = None
+    if config.object_loss_weight > 0:
+        slots = {d.name: d.pixels.shape[1] for d in domains}
+        if len(set(slots.values())) > 1:
+            raise UniactError(f"the object-position term needs the same pixel slots in every domain, got {slots}")
+        object_head = nn.Sequential(nn.Linear(BACKBONE_DIM, OBJECT_HEAD_HIDDEN), nn.GELU(),
+                                    nn.Linear(OBJECT_HEAD_HIDDEN, 2 * next(iter(slots.values()))))
+    return PretrainModel(extractor, heads, object_head)
+
+
+def object_targets(pixels: torch.Tensor, tcp_slots: int, crops: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, slots, 3) recorded pixels → (B, slots, 2) targets and their (B, slots) mask. Positions are
+    moved by the images' crops; a slot counts where it is filled and inside the (cropped) image.
+    The TCP slots stay as recorded; the objects in view follow, sorted by x (a task's object order
+    means nothing in the image, left to right is an order any image shows)."""
+    positions = pixels[..., :2] if crops is None else positions_after_crop(pixels[..., :2], crops)
+    visible = (pixels[..., 2] > 0.5) & (positions.abs() <= 1.0).all(dim=-1)
+    objects, objects_visible = positions[:, tcp_slots:], visible[:, tcp_slots:]
+    order = torch.argsort(objects[..., 0].masked_fill(~objects_visible, float("inf")), dim=1, stable=True)
+    objects = torch.gather(objects, 1, order[..., None].expand_as(objects))
+    targets = torch.cat([positions[:, :tcp_slots], objects], dim=1)
+    return targets, torch.cat([visible[:, :tcp_slots], torch.gather(objects_visible, 1, order)], dim=1)
 
 
 def choose_domain(probabilities: torch.Tensor, generator: torch.Generator) -> int:
@@ -197,40 +244,55 @@ def choose_domain(probabilities: torch.Tensor, generator: torch.Generator) -> in
 
 
 def domain_loss(model: nn.Module, domain: Domain, index: np.ndarray, images: torch.Tensor, mode: CodeMode,
-                temperature: float, proprio_offset: torch.Tensor | None = None) -> tuple[torch.Tensor, UniversalAction]:
-    """The masked Huber loss of the domain's head on these frames (images already on the device);
-    `proprio_offset` (B, P) is training noise added to the normalized proprio."""
+                temperature: float, proprio_offset: torch.Tensor | None = None,
+                crops: torch.Tensor | None = None) -> tuple[torch.Tensor, UniversalAction, torch.Tensor | None]:
+    """The masked Huber loss of the domain's head on these frames (images already on the device),
+    the universal action, and the object-position loss when the model trains that term;
+    `proprio_offset` (B, P) is training noise added to the normalized proprio, `crops` the images' augmentation."""
     rows = torch.as_tensor(index)
     proprio = None
     if domain.proprio is not None:
         proprio = domain.proprio[rows] if proprio_offset is None else domain.proprio[rows] + proprio_offset
         proprio = proprio.to(images.device)
-    output, universal = model(images, domain.frames.instructions_of(index), domain.name, mode, temperature, proprio)
+    output, universal, positions = model(images, domain.frames.instructions_of(index), domain.name, mode, temperature, proprio)
     targets, past_end = domain.targets[rows].to(images.device), domain.past_end[rows].to(images.device)
-    return head_loss(output, targets, past_end, domain.head_config).total, universal
+    object_loss = None
+    if positions is not None:
+        wanted, mask = object_targets(domain.pixels[rows], domain.tcp_slots, crops)
+        errors = F.huber_loss(positions.float(), wanted.to(images.device), reduction="none", delta=OBJECT_HUBER_DELTA).sum(-1)
+        object_loss = (errors * mask.to(images.device)).sum() / mask.sum().clamp(min=1)
+    return head_loss(output, targets, past_end, domain.head_config).total, universal, object_loss
+
+
+# Huber threshold of the object-position term, in image half-widths (0.05 is about 2.4 px at 96²).
+OBJECT_HUBER_DELTA = 0.05
 
 
 def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelerator, domains: list[Domain],
                   probabilities: torch.Tensor, generator: torch.Generator, config: PretrainConfig,
-                  temperature: float) -> tuple[Domain, float, UniversalAction]:
+                  temperature: float) -> tuple[Domain, float, UniversalAction, float | None]:
     """One optimizer step on one domain drawn by weight. Every process draws the same domain and
     global batch from its equally seeded generator and trains on its own slice of the batch."""
     domain = domains[choose_domain(probabilities, generator)]
     index = domain.train_frames[torch.randint(len(domain.train_frames), (config.batch_size,), generator=generator).numpy()]
-    images = domain.frames.images(index)
-    images = augment_views(images[:, None], generator, config.crop_area, config.crop_aspect)[:, 0] if config.augment else images
+    images, crops = domain.frames.images(index), None
+    if config.augment:
+        images, crops = augment_views_and_crops(images[:, None], generator, config.crop_area, config.crop_aspect)
+        images = images[:, 0]
     # Drawn for the whole batch from the shared generator, then sliced: N processes add what one adds.
     offset = None if domain.proprio_noise is None else torch.randn(config.batch_size, domain.proprio_dim, generator=generator) * domain.proprio_noise
     local = config.batch_size // accelerator.num_processes
     mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
-    loss, universal = domain_loss(trained, domain, index[mine], images[mine].to(accelerator.device), "soft", temperature,
-                                  None if offset is None else offset[mine])
+    loss, universal, object_loss = domain_loss(trained, domain, index[mine], images[mine].to(accelerator.device), "soft", temperature,
+                                               None if offset is None else offset[mine], None if crops is None else crops[mine])
     total = loss + config.codebook_usage_weight * codebook_usage_penalty(universal.code_logits) if config.codebook_usage_weight else loss
+    if object_loss is not None:
+        total = total + config.object_loss_weight * object_loss
     optimizer.zero_grad(set_to_none=True)
     accelerator.backward(total)
     accelerator.clip_grad_norm_(trained.parameters(), config.grad_clip)
     optimizer.step()
-    return domain, loss.item(), universal
+    return domain, loss.item(), universal, None if object_loss is None else object_loss.item()
 
 
 @torch.no_grad()
@@ -245,9 +307,32 @@ def validation_loss(model: PretrainModel, domain: Domain, max_frames: int) -> fl
     for start in range(0, len(frames), VALIDATION_BATCH):
         index = frames[start:start + VALIDATION_BATCH]
         images = domain.frames.images(index).to(device)
-        loss, _ = domain_loss(model, domain, index, images, "hard", 1.0)
+        loss, _, _ = domain_loss(model, domain, index, images, "hard", 1.0)
         total += float(loss) * len(index)
     return total / len(frames)
+
+
+@torch.no_grad()
+def object_position_errors(model: PretrainModel, domains: list[Domain], image_size: int, max_frames: int) -> dict[str, float | None]:
+    """Mean distance, in pixels of the model's input image, between the object-position MLP's guess
+    and the recorded positions on (evenly spaced) held-out frames of every domain, un-augmented:
+    the TCP slots and the object slots apart."""
+    distances = {"tcp": [], "objects": []}
+    for domain in domains:
+        frames = domain.held_out_frames
+        if len(frames) == 0:
+            continue
+        frames = frames[np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round().astype(np.int64)]
+        for start in range(0, len(frames), VALIDATION_BATCH):
+            index = frames[start:start + VALIDATION_BATCH]
+            pooled = model.extractor.encode_views(domain.frames.images(index)[:, None]).pooled
+            guess = model.object_head(pooled).unflatten(-1, (-1, 2))
+            wanted, mask = object_targets(domain.pixels[torch.as_tensor(index)], domain.tcp_slots, None)
+            error = (guess - wanted).norm(dim=-1) * image_size / 2
+            distances["tcp"].append(error[:, :domain.tcp_slots][mask[:, :domain.tcp_slots]])
+            distances["objects"].append(error[:, domain.tcp_slots:][mask[:, domain.tcp_slots:]])
+    return {name: float(torch.cat(values).mean()) if values and sum(len(v) for v in values) else None
+            for name, values in distances.items()}
 
 
 @dataclass
@@ -259,9 +344,11 @@ class IntervalStats:
     steps: dict[str, int] = field(default_factory=dict)
     kl_sum: float = 0.0
     codes: list[int] = field(default_factory=list)
+    object_loss_sum: float = 0.0
 
-    def add(self, domain: str, loss: float, universal: UniversalAction) -> None:
+    def add(self, domain: str, loss: float, universal: UniversalAction, object_loss: float | None = None) -> None:
         self.loss_sum[domain] = self.loss_sum.get(domain, 0.0) + loss
+        self.object_loss_sum += object_loss or 0.0
         self.steps[domain] = self.steps.get(domain, 0) + 1
         self.kl_sum += float(universal.kl_to_uniform.detach())
         self.codes = sorted(set(self.codes) | set(universal.code_logits.argmax(dim=-1).tolist()))
@@ -276,6 +363,8 @@ class IntervalStats:
             "kl_to_uniform": self.kl_sum / max(total_steps, 1),
             # Distinct argmax codes over the interval's training batches: an early warning of collapse.
             "batch_codes_used": len(self.codes),
+            # The object-position term on the training batches (0 when the recipe does not train it).
+            "object_loss": self.object_loss_sum / max(total_steps, 1),
         }
         for name in domains:
             row[f"train_loss/{name}"] = self.loss_sum[name] / self.steps[name] if self.steps.get(name) else None
@@ -386,10 +475,10 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
     bar = tqdm(total=config.steps, initial=step, desc="pretraining", unit="step", disable=not (progress and accelerator.is_main_process))
     while step < config.steps:
         temperature = schedule.temperature
-        domain, loss, universal = training_step(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature)
+        domain, loss, universal, object_loss = training_step(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature)
         schedule.step()
         step += 1
-        interval.add(domain.name, loss, universal)
+        interval.add(domain.name, loss, universal, object_loss)
         if step % config.log_every == 0 or step == config.steps:
             row = interval.row(step, temperature, names)
             if step % config.validate_every == 0 or step == config.steps:
@@ -464,6 +553,9 @@ def finish_run(config: PretrainConfig, recipe_dir: Path, model: PretrainModel, d
                      "per_domain": {name: model_card.codebook_usage(c).to_json() for name, c in codes.items()}},
         "config": config.as_written(recipe_dir),
     }
+    if model.object_head is not None:
+        card["object_positions"] = {"weight": config.object_loss_weight, "train_loss": last("object_loss"),
+                                    "held_out_error_px": object_position_errors(model, domains, config.model.image_size, config.validation_frames)}
     model_card.write_card(out, card)
     return PretrainResult(out=str(out), steps=steps, train_seconds=round(train_seconds, 3), frames=card["data_mix"]["frames"],
                           loss=loss, codes_used=usage.codes_used, perplexity=round(usage.perplexity, 3))

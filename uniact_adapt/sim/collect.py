@@ -86,11 +86,14 @@ def rollout_expert(env: SimEnv, seed: int) -> EpisodeRecord:
     observation = env.reset(seed)
     start = env.q_commanded
     images = {name: [] for name in observation.images}
+    pixels = {name: [] for name in observation.pixels}
     state, tcp, q_commanded, gripper, actions = [], [], [], [], []
     success = False
     for action in env.expert_actions():
         for name, image in observation.images.items():
             images[name].append(image)
+        for name, slots in observation.pixels.items():
+            pixels[name].append(slots.reshape(-1))
         state.append(observation.state)
         tcp.append(observation.tcp_pose)
         result = env.step(action)
@@ -101,6 +104,7 @@ def rollout_expert(env: SimEnv, seed: int) -> EpisodeRecord:
     return EpisodeRecord(
         seed=seed, instruction=env.instruction, success=success, start_joints=start,
         images={name: np.stack(frames) for name, frames in images.items()},
+        pixels={name: np.stack(rows) for name, rows in pixels.items()},
         state=np.stack(state), tcp_pose=np.stack(tcp), commanded_joints=np.stack(q_commanded),
         commanded_gripper=np.stack(gripper), action=np.stack(actions),
     )

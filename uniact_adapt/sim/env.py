@@ -29,6 +29,9 @@ from uniact_adapt.sim.waypoints import ExpertCommand
 from uniact_adapt.workspace import Workspace
 
 WORLD_POSE = (np.zeros(3), np.eye(3))
+# Object slots of `Observation.pixels`: the most task objects a task has (stack_cube's cube and
+# cuboid, pick_place's cubes and trays, ...).
+MAX_OBJECTS = 8
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,9 @@ class Observation:
     images: dict[str, np.ndarray]  # camera name → (H, W, 3) uint8, only the rendered cameras
     state: np.ndarray  # measured arm joints (arms concatenated), then one gripper opening per arm
     tcp_pose: np.ndarray  # per arm: TCP x, y, z, qx, qy, qz, qw in the arm's base frame
+    # camera name → (arms + MAX_OBJECTS, 3): where each arm's TCP, then each task object, is in
+    # the image (x, y as `Camera.image_positions`) and whether the slot holds one (1) or is empty (0)
+    pixels: dict[str, np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -140,10 +146,18 @@ class SimEnv:
         return StepResult(observation=self.observe(), success=self.episode.success(), command=command)
 
     def observe(self) -> Observation:
-        images = {}
+        tcps = [self.robot.frame_pose(arm.tcp_frame)[0] for arm in self.spec.arms]
+        objects = self.episode.object_centres()
+        if len(objects) > MAX_OBJECTS:
+            raise UniactError(f"task {self.task.name!r} has {len(objects)} objects, more than the {MAX_OBJECTS} observations record")
+        points = np.stack(tcps + objects)
+        images, pixels = {}, {}
         for camera in self._cameras:
             frame = camera.spec.frame
             pose = WORLD_POSE if frame == "world" else self.robot.frame_pose(frame)
             images[camera.spec.name] = self.scene.render(camera, *pose)
+            slots = np.zeros((len(tcps) + MAX_OBJECTS, 3))
+            slots[: len(points)] = np.concatenate([camera.image_positions(points, *pose), np.ones((len(points), 1))], axis=1)
+            pixels[camera.spec.name] = slots
         state = np.concatenate([self.robot.joint_positions(), self.robot.gripper_openings()])
-        return Observation(images=images, state=state, tcp_pose=self.robot.tcp_poses())
+        return Observation(images=images, state=state, tcp_pose=self.robot.tcp_poses(), pixels=pixels)

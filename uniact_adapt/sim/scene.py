@@ -114,6 +114,16 @@ class Camera:
         target = frame_position + frame_rotation @ self._look_at
         return list(p.computeViewMatrix(eye.tolist(), target.tolist(), (frame_rotation @ self._up).tolist()))
 
+    def image_positions(self, points: np.ndarray, frame_position: np.ndarray, frame_rotation: np.ndarray) -> np.ndarray:
+        """(N, 3) world points → (N, 2) image positions: x right and y down, -1 to 1 across the
+        image (the convention of the extractors' coordinate channels); outside that range when
+        out of view."""
+        view = np.asarray(self.view_matrix(frame_position, frame_rotation)).reshape(4, 4).T
+        projection = np.asarray(self.projection).reshape(4, 4).T
+        clip = np.concatenate([points, np.ones((len(points), 1))], axis=1) @ (projection @ view).T
+        ndc = clip[:, :2] / clip[:, 3:4]
+        return np.stack([ndc[:, 0], -ndc[:, 1]], axis=1)
+
 
 def place_apart(
     rng: np.random.Generator,

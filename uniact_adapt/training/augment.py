@@ -55,6 +55,20 @@ def augment_views(views: torch.Tensor, generator: torch.Generator, crop_area: tu
 
     Each image gets a crop covering a fraction of its area drawn from `crop_area` with a width/height
     ratio drawn log-uniformly from `crop_aspect` (clipped to the image), resized back to H×W."""
+    return augment_views_and_crops(views, generator, crop_area, crop_aspect)[0]
+
+
+def positions_after_crop(positions: torch.Tensor, crops: torch.Tensor) -> torch.Tensor:
+    """(B·V, N, 2) image positions (x, y from -1 to 1 across the image) → where the crops of
+    `augment_views_and_crops` (B·V, 2, 3) put them in the augmented images."""
+    scale, offset = torch.diagonal(crops[:, :, :2], dim1=1, dim2=2), crops[:, :, 2]
+    return (positions - offset[:, None]) / scale[:, None]
+
+
+def augment_views_and_crops(views: torch.Tensor, generator: torch.Generator, crop_area: tuple[float, float] = CROP_AREA,
+                            crop_aspect: tuple[float, float] = CROP_ASPECT) -> tuple[torch.Tensor, torch.Tensor]:
+    """`augment_views`, and each image's crop as the (B·V, 2, 3) affine map from augmented to
+    original image coordinates (see `positions_after_crop`)."""
     batch, num_views, _, height, width = views.shape
     images = views.flatten(0, 1).float() / 255.0
     count = images.shape[0]
@@ -79,4 +93,4 @@ def augment_views(views: torch.Tensor, generator: torch.Generator, crop_area: tu
     images = ((images - mean_gray) * contrast + mean_gray).clamp(0.0, 1.0)
     gray = (images * luma).sum(dim=1, keepdim=True)
     images = ((images - gray) * saturation + gray).clamp(0.0, 1.0)
-    return images.view(batch, num_views, 3, height, width)
+    return images.view(batch, num_views, 3, height, width), theta

@@ -38,6 +38,11 @@ class TaskEpisode(ABC):
         """Whether the goal holds in the scene's current state."""
 
     @abstractmethod
+    def object_centres(self) -> list[np.ndarray]:
+        """World positions (3,) of the task's objects and drawn targets, in a fixed order
+        (clutter excluded); recorded as image positions for the pretraining's object loss."""
+
+    @abstractmethod
     def expert(self, kinematics: RobotKinematics, start: ExpertCommand) -> Iterator[ExpertCommand]:
         """A scripted policy: one command (all arms' joint targets and gripper openings) per
         control tick, starting from the command in force at `start`; it ends when done."""

@@ -63,6 +63,9 @@ class CupOnPlateEpisode(TaskEpisode):
 
     instruction = INSTRUCTION
 
+    def object_centres(self) -> list[np.ndarray]:
+        return [self.scene.pose(body)[0] for body in (self.cup, self.plate)]
+
     def success(self) -> bool:
         """The cup stands upright on the plate near its centre, the plate lies on the table, and
         both hands let go of both."""

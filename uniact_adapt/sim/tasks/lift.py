@@ -51,6 +51,9 @@ class LiftEpisode(TaskEpisode):
         others_down = all(on_table(self.scene, body) for colour, body in self.cubes.items() if colour != self.target)
         return bool(lifted and self.robot.touches(cube) and others_down)
 
+    def object_centres(self) -> list[np.ndarray]:
+        return [self.scene.pose(body)[0] for body in self.cubes.values()]
+
     def expert(self, kinematics: RobotKinematics, start: ExpertCommand) -> Iterator[ExpertCommand]:
         arm = TopDownArm(self.robot, kinematics, start)
         position, rotation = self.scene.pose(self.cubes[self.target])

@@ -53,6 +53,9 @@ class PickPlaceEpisode(TaskEpisode):
     def instruction(self) -> str:
         return f"put the {self.cube} cube in the {self.tray} tray"
 
+    def object_centres(self) -> list[np.ndarray]:
+        return [self.scene.pose(body)[0] for body in (*self.cubes.values(), *self.trays.values())]
+
     def success(self) -> bool:
         """The named cube lies in the named tray, released."""
         cube = self.cubes[self.cube]

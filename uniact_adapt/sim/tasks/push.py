@@ -67,6 +67,9 @@ class PushEpisode(TaskEpisode):
     def instruction(self) -> str:
         return f"push the {self.cube} cube onto the {self.square} square"
 
+    def object_centres(self) -> list[np.ndarray]:
+        return [self.scene.pose(body)[0] for body in self.cubes.values()] + [np.array([*centre, 0.0]) for centre, _ in self.squares.values()]
+
     def success(self) -> bool:
         """The named cube's centre is over the named square, on the table, at rest, and the robot
         no longer touches it."""

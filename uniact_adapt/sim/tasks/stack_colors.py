@@ -47,6 +47,9 @@ class StackColorsEpisode(TaskEpisode):
     def instruction(self) -> str:
         return f"stack the {self.top} cube on the {self.bottom} cube"
 
+    def object_centres(self) -> list[np.ndarray]:
+        return [self.scene.pose(body)[0] for body in self.cubes.values()]
+
     def success(self) -> bool:
         """The top cube rests on the bottom cube's top face (centre over it, within 8 mm of the
         face), released; the bottom cube stands on the table."""

@@ -76,6 +76,9 @@ class StackCubeEpisode(TaskEpisode):
     def __init__(self, scene: Scene, robot: SimRobot, cube: int, cuboid: int):
         self.scene, self.robot, self.cube, self.cuboid = scene, robot, cube, cuboid
 
+    def object_centres(self) -> list[np.ndarray]:
+        return [self.scene.pose(body)[0] for body in (self.cube, self.cuboid)]
+
     def success(self) -> bool:
         """The cube rests on the cuboid's top face, released: centre over the face, bottom on the
         top (within 8 mm), touching the cuboid and not the robot, the gripper open, at rest."""

@@ -59,6 +59,9 @@ class TransportPenEpisode(TaskEpisode):
 
     instruction = INSTRUCTION
 
+    def object_centres(self) -> list[np.ndarray]:
+        return [self.scene.pose(self.pen)[0], np.array([*self.zone_xy, 0.0])]
+
     def success(self) -> bool:
         """The pen's centre is in the zone, the pen lies on the table, and both hands let go."""
         position, _ = self.scene.pose(self.pen)
