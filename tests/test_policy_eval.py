@@ -159,6 +159,11 @@ def test_evaluate_counts_successes_of_a_replayed_expert(airbot_workspace, tmp_pa
     stored = json.loads((tmp_path / "eval" / f"eval-stack_cube-easy-seed{seed}.json").read_text())
     assert [e["success"] for e in stored["per_episode"]] == [True, True]
     assert stored["per_episode"][0]["steps"] <= len(recorded[0])
+    # The expert grasps the cube (fingertip centre at its centre) and carries it onto the cuboid,
+    # whose centre is under the cube's final place: within a cube's half-size plus the cuboid's.
+    for episode in stored["per_episode"]:
+        cube, cuboid = episode["closest_approach"]
+        assert cube < 0.01 and 0.015 < cuboid < 0.06
     assert (tmp_path / "eval" / "videos" / f"eval-stack_cube-easy-seed{seed}-episode000.mp4").stat().st_size > 1000
 
 

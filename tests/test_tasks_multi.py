@@ -188,6 +188,8 @@ def test_the_instruction_names_what_the_scene_shows_and_changes_with_the_seed(ta
             cube = episode.cubes[names[0]]
             assert body_colour(env, cube) == tuple(round(c, 3) for c in COLOURS[names[0]])
             assert sum(body_colour(env, b) == body_colour(env, cube) for b in episode.cubes.values()) == 1
+            if task == "lift":  # the language benchmark reads the named cube as the first object
+                np.testing.assert_allclose(episode.object_centres()[0], env.scene.pose(cube)[0])
             instructions.add(env.instruction)
         assert len(instructions) > 1
     finally:

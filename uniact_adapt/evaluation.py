@@ -41,6 +41,8 @@ class EpisodeResult:
     instruction: str
     unreachable_steps: int  # steps whose action IK could not reach
     clamped_steps: int  # steps the safety envelope changed
+    # Per task object (the task's `object_centres` order): how close any TCP came to it (m).
+    closest_approach: list[float]
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,11 @@ def run_episode(env: SimEnv, policy: Policy, seed: int, max_steps: int, video: V
     observation = env.reset(seed)
     policy.reset()
     unreachable = clamped = 0
+    closest = np.full(len(env.episode.object_centres()), np.inf)
+
+    def result_of(success: bool, steps: int) -> EpisodeResult:
+        return EpisodeResult(seed, success, steps, env.instruction, unreachable, clamped, [round(float(d), 4) for d in closest])
+
     for step in range(1, max_steps + 1):
         if video is not None:
             video.append(tile(list(observation.images.values())))
@@ -76,9 +83,12 @@ def run_episode(env: SimEnv, policy: Policy, seed: int, max_steps: int, video: V
         observation = result.observation
         unreachable += not result.command.reachable
         clamped += result.command.clamped
+        tcps = np.stack([env.robot.frame_pose(arm.tcp_frame)[0] for arm in env.spec.arms])
+        objects = np.stack(env.episode.object_centres())
+        closest = np.minimum(closest, np.linalg.norm(objects[:, None] - tcps[None], axis=-1).min(axis=1))
         if result.success:
-            return EpisodeResult(seed, True, step, env.instruction, unreachable, clamped)
-    return EpisodeResult(seed, False, max_steps, env.instruction, unreachable, clamped)
+            return result_of(True, step)
+    return result_of(False, max_steps)
 
 
 def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None = None, seed: int | None = None,

@@ -52,6 +52,7 @@ class LiftEpisode(TaskEpisode):
         return bool(lifted and self.robot.touches(cube) and others_down)
 
     def object_centres(self) -> list[np.ndarray]:
+        """The named cube first (`build` spawns it first), then the others."""
         return [self.scene.pose(body)[0] for body in self.cubes.values()]
 
     def expert(self, kinematics: RobotKinematics, start: ExpertCommand) -> Iterator[ExpertCommand]:
