@@ -6,6 +6,9 @@
     python benchmarks/transfer.py --json --settings pretrained backbone_only finetuned scratch \\
         --demos 100 --backbone-steps 4000  # the 2026-12-17 run; other rows of the file carried over
     python benchmarks/transfer.py --json --settings finetuned scratch --demos 20 --backbone-steps 4000  # its 20-demo rows
+    python benchmarks/transfer.py --settings pretrained backbone_only finetuned --demos 100 20 --backbone-demos 100 \\
+        --backbone-steps 4000 --pretrain-run runs/pretrain/uniact-mini-object-positions \\
+        --results benchmarks/results/transfer_object_positions.json   # an experiment, shipped for the run (README)
     python benchmarks/transfer.py --demos 4 --eval-episodes 1 --steps 20 --backbone-steps 3 --language-episodes 1 \\
         --work /tmp/transfer-quick --results /tmp/transfer-quick.json             # a quick check
 

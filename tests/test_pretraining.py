@@ -333,7 +333,9 @@ def test_the_object_position_term_trains_only_when_the_recipe_asks(datasets, tmp
     card = json.loads((tmp_path / "on" / "run" / "card.json").read_text())
     errors = card["object_positions"]["held_out_error_px"]  # of the 32-pixel images, positions up to 0.8 of the half-width
     assert card["object_positions"]["weight"] == 1.0 and 0 < errors["tcp"] < 32 and 0 < errors["objects"] < 32
+    assert "px (TCP)" in (tmp_path / "on" / "run" / "card.md").read_text()
     assert "object_positions" not in json.loads((tmp_path / "off" / "run" / "card.json").read_text())
+    assert "Object positions" not in (tmp_path / "off" / "run" / "card.md").read_text()
 
 
 def test_codebook_usage_counts_distinct_codes_and_perplexity():

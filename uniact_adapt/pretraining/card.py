@@ -110,6 +110,19 @@ def card_markdown(card: dict) -> str:
         f"- wall time: {training['wall_seconds']:.0f} s ({training['seconds_per_step'] * 1000:.0f} ms per step)",
         f"- Gumbel-softmax temperature: {training['temperature_start']} → {training['temperature_end']}",
         "",
+    ]
+    if "object_positions" in card:
+        objects = card["object_positions"]
+        error = objects["held_out_error_px"]
+        lines += [
+            "## Object positions (training aid, not shipped)",
+            "",
+            f"An MLP on the backbone's pooled token trained to say where the TCP and the task's objects are in the image "
+            f"(weight {objects['weight']}); its mean error on held-out frames: {_number(error['tcp'])} px (TCP), "
+            f"{_number(error['objects'])} px (objects), of a {card['config']['model']['image_size']}-pixel image.",
+            "",
+        ]
+    lines += [
         "## Config",
         "",
         "The recipe, its paths relative to its own folder:",
