@@ -295,13 +295,19 @@ def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelera
     return domain, loss.item(), universal, None if object_loss is None else object_loss.item()
 
 
+def evenly_spaced(frames: np.ndarray, count: int) -> np.ndarray:
+    """At most `count` of the frames, evenly spaced (all of them when there are fewer)."""
+    if len(frames) == 0:
+        return frames
+    return frames[np.linspace(0, len(frames) - 1, min(count, len(frames))).round().astype(np.int64)]
+
+
 @torch.no_grad()
 def validation_loss(model: PretrainModel, domain: Domain, max_frames: int) -> float | None:
     """Mean loss on (evenly spaced) held-out frames, in HARD mode: what frozen adaptation sees."""
-    frames = domain.held_out_frames
+    frames = evenly_spaced(domain.held_out_frames, max_frames)
     if len(frames) == 0:
         return None
-    frames = frames[np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round().astype(np.int64)]
     device = next(model.parameters()).device
     total = 0.0
     for start in range(0, len(frames), VALIDATION_BATCH):
@@ -319,10 +325,9 @@ def object_position_errors(model: PretrainModel, domains: list[Domain], image_si
     the TCP slots and the object slots apart."""
     distances = {"tcp": [], "objects": []}
     for domain in domains:
-        frames = domain.held_out_frames
+        frames = evenly_spaced(domain.held_out_frames, max_frames)
         if len(frames) == 0:
             continue
-        frames = frames[np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round().astype(np.int64)]
         for start in range(0, len(frames), VALIDATION_BATCH):
             index = frames[start:start + VALIDATION_BATCH]
             pooled = model.extractor.encode_views(domain.frames.images(index)[:, None]).pooled
