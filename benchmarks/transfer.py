@@ -51,6 +51,8 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 TASK, VARIANT, INTERFACE = "stack_cube", "easy", "abs_joint"
@@ -185,10 +187,15 @@ def main() -> None:
         # before it reaches the other one, whether or not the grasp and lift then work.
         approaches = [e["closest_approach"] for e in json.loads(Path(report["results_file"]).read_text())["per_episode"]]
         reached = sum(a[0] <= REACHED and a[0] < min(a[1:]) for a in approaches)
+        nearer = sum(a[0] < min(a[1:]) for a in approaches)
         return {"task": f"{LANGUAGE_TASK}/{VARIANT} (two cubes; only the instruction names the one to lift)",
                 "domain": args.language_domain, "follows_instruction": report["success_rate"], "ci95": report["ci95"],
                 "reached_named_cube": reached / len(approaches), "reached_named_cube_ci95": list(wilson_interval(reached, len(approaches))),
                 "reached_means": f"the TCP came within {REACHED * 100:.0f} cm of the named cube's centre and nearer than to the other cube",
+                # Which cube the head went for, however far it got, and how far it got.
+                "named_cube_nearer": nearer / len(approaches),
+                "median_closest_approach_m": {"named_cube": float(np.median([a[0] for a in approaches])),
+                                              "other_cube": float(np.median([min(a[1:]) for a in approaches]))},
                 "episodes": report["episodes"], "chance": 0.5, "results_file": report["results_file"], "videos": report["videos"],
                 "commands": [f"uniact-adapt eval {target.root} --head {heads} --head-name {args.language_domain} "
                              f"--episodes {args.language_episodes} --variant {VARIANT} --seed {EVAL_SEED} --video 2"]}

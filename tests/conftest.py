@@ -78,7 +78,7 @@ def write_demo_dataset(root, action_names, cameras=("primary", "wrist"), episode
     """A small LeRobot v3 dataset in the layout `collect` writes: random images, smooth actions;
     with `objects`, the primary camera's `observation.pixels` too: a TCP slot and that many
     filled object slots at random positions, the rest of MAX_OBJECTS empty."""
-    from uniact_adapt.sim.env import MAX_OBJECTS
+    from uniact_adapt.data.recording import TCP_SLOT, pixel_names
 
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -87,17 +87,16 @@ def write_demo_dataset(root, action_names, cameras=("primary", "wrist"), episode
                 for c in cameras}
     features["observation.state"] = {"dtype": "float32", "shape": (state_dim,), "names": [f"s{i}" for i in range(state_dim)]}
     features["action"] = {"dtype": "float32", "shape": (len(action_names),), "names": list(action_names)}
-    slots = ["tcp"] + [f"object{i}" for i in range(MAX_OBJECTS)]
+    names = pixel_names([TCP_SLOT])
     if objects:
-        features["observation.pixels.primary"] = {"dtype": "float32", "shape": (3 * len(slots),),
-                                                  "names": [f"{s}.{f}" for s in slots for f in ("x", "y", "present")]}
+        features["observation.pixels.primary"] = {"dtype": "float32", "shape": (len(names),), "names": names}
     dataset = LeRobotDataset.create("local/test", fps=20, root=root, features=features, use_videos=True)
     for episode in range(episodes):
         for t in range(frames):
             frame = {k: rng.integers(0, 255, (size, size, 3), dtype=np.uint8) for k in features if k.startswith("observation.images")}
             frame["observation.state"] = rng.normal(size=state_dim).astype(np.float32)
             if objects:
-                pixels = np.zeros((len(slots), 3), dtype=np.float32)
+                pixels = np.zeros((len(names) // 3, 3), dtype=np.float32)
                 pixels[: 1 + objects] = np.concatenate([rng.uniform(-0.8, 0.8, (1 + objects, 2)), np.ones((1 + objects, 1))], axis=1)
                 frame["observation.pixels.primary"] = pixels.reshape(-1)
             action = np.sin(np.arange(len(action_names)) + t / 5.0 + episode)

@@ -118,6 +118,16 @@ def _gripper_names(spec: RobotSpec) -> list[str]:
     return _per_arm(spec, ["gripper"])
 
 
+TCP_SLOT = "tcp"
+
+
+def pixel_names(tcp_slots: list[str]) -> list[str]:
+    """Names of an `observation.pixels.<camera>` vector: x, y and present of each TCP slot, then of
+    each of the MAX_OBJECTS object slots."""
+    slots = tcp_slots + [f"object{i}" for i in range(MAX_OBJECTS)]
+    return [f"{slot}.{field}" for slot in slots for field in ("x", "y", "present")]
+
+
 def dataset_features(spec: RobotSpec, interface: RobotInterface, cameras: list[str]) -> dict:
     """The LeRobot feature dictionary of a recording."""
     joints = [j for arm in spec.arms for j in arm.joints]
@@ -134,10 +144,8 @@ def dataset_features(spec: RobotSpec, interface: RobotInterface, cameras: list[s
         for name in cameras
     }
     features["observation.state"] = vector(joints + _gripper_names(spec))
-    slots = _per_arm(spec, ["tcp"]) + [f"object{i}" for i in range(MAX_OBJECTS)]
-    pixel_names = [f"{slot}.{field}" for slot in slots for field in ("x", "y", "present")]
     for name in cameras:
-        features[f"observation.pixels.{name}"] = vector(pixel_names)
+        features[f"observation.pixels.{name}"] = vector(pixel_names(_per_arm(spec, [TCP_SLOT])))
     features["observation.tcp_pose"] = vector(_per_arm(spec, TCP_POSE_NAMES))
     features["commanded.joints"] = vector(joints)
     features["commanded.gripper"] = vector(_gripper_names(spec))

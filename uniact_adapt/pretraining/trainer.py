@@ -32,6 +32,7 @@ from torch import nn
 
 from uniact_adapt.config import write_safetensors_atomic
 from uniact_adapt.data.normalization import Normalization, Normalizer, fit_normalization
+from uniact_adapt.data.recording import TCP_SLOT
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.base import Extractor
 from uniact_adapt.extractors.codebook import NUM_CODES, CodeMode, TemperatureSchedule, UniversalAction, codebook_usage_penalty
@@ -185,7 +186,7 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
                   normalization=normalization, head_config=head_config, tasks=tasks, proprio=normalized_proprio,
                   proprio_noise=normalized_proprio_noise(config.proprio_noise, normalization) if config.use_proprio else None,
                   pixels=None if pixels is None else torch.as_tensor(pixels[0], dtype=torch.float32).view(frames.num_frames, -1, 3),
-                  tcp_slots=0 if pixels is None else sum(name.endswith("tcp.x") for name in pixels[1]))
+                  tcp_slots=0 if pixels is None else sum(name.endswith(f"{TCP_SLOT}.x") for name in pixels[1]))
 
 
 class PretrainModel(nn.Module):
@@ -203,8 +204,12 @@ class PretrainModel(nn.Module):
         """The domain head's output, the universal action, and the object-position MLP's (B, slots, 2) guess."""
         universal = self.extractor(images, instructions, mode=mode, temperature=temperature)
         vision = self.extractor.encode_views(images[:, None])  # the primary camera is the backbone's one view
-        positions = None if self.object_head is None else self.object_head(vision.pooled).unflatten(-1, (-1, 2))
+        positions = None if self.object_head is None else self.object_positions(vision.pooled)
         return self.heads[domain](vision.tokens, universal.u, proprio), universal, positions
+
+    def object_positions(self, pooled: torch.Tensor) -> torch.Tensor:
+        """(B, 512) pooled backbone tokens → the object-position MLP's (B, slots, 2) guess."""
+        return self.object_head(pooled).unflatten(-1, (-1, 2))
 
 
 OBJECT_HEAD_HIDDEN = 256
@@ -326,18 +331,15 @@ def object_position_errors(model: PretrainModel, domains: list[Domain], image_si
     distances = {"tcp": [], "objects": []}
     for domain in domains:
         frames = evenly_spaced(domain.held_out_frames, max_frames)
-        if len(frames) == 0:
-            continue
         for start in range(0, len(frames), VALIDATION_BATCH):
             index = frames[start:start + VALIDATION_BATCH]
-            pooled = model.extractor.encode_views(domain.frames.images(index)[:, None]).pooled
-            guess = model.object_head(pooled).unflatten(-1, (-1, 2))
+            guess = model.object_positions(model.extractor.encode_views(domain.frames.images(index)[:, None]).pooled)
             wanted, mask = object_targets(domain.pixels[torch.as_tensor(index)], domain.tcp_slots, None)
             error = (guess - wanted).norm(dim=-1) * image_size / 2
             distances["tcp"].append(error[:, :domain.tcp_slots][mask[:, :domain.tcp_slots]])
             distances["objects"].append(error[:, domain.tcp_slots:][mask[:, domain.tcp_slots:]])
-    return {name: float(torch.cat(values).mean()) if values and sum(len(v) for v in values) else None
-            for name, values in distances.items()}
+    joined = {name: torch.cat(values) if values else torch.zeros(0) for name, values in distances.items()}
+    return {name: float(values.mean()) if len(values) else None for name, values in joined.items()}
 
 
 @dataclass
