@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import template_kinematics
 from uniact_adapt.interfaces import InterfaceExecutor, RobotInterface, SafetyEnvelope, interface_names
 from uniact_adapt.interfaces.rotations import matrix_to_6d, matrix_to_rotvec, rotvec_to_matrix, sixd_to_matrix
 
@@ -109,6 +110,19 @@ def test_abs_eef_out_of_reach_is_reported_and_stays_within_envelope(airbot):
     command = executor.step(action)
     assert not command.reachable
     assert np.all(np.abs(command.q - home) <= executor.envelope.max_step + 1e-12)
+
+
+@pytest.mark.parametrize("robot", ["panda", "kuka_iiwa"])
+def test_small_eef_steps_of_a_redundant_arm_are_reached_and_reported_reachable(robot):
+    # 7-DoF arms take IK's null-space term; it must not keep the solver from converging.
+    kinematics = template_kinematics(robot)
+    home = np.asarray(kinematics.spec.arms[0].home)
+    executor = InterfaceExecutor(RobotInterface("rel_eef", kinematics.spec), kinematics, home)
+    step = np.array([0.004, -0.005, -0.004, 0.01, 0.0, 0.01, 1.0])
+    commands = [executor.step(step) for _ in range(40)]
+    assert all(c.reachable for c in commands)
+    position, _ = kinematics.arms[0].fk(executor.q_commanded)
+    np.testing.assert_allclose(position - kinematics.arms[0].fk(home)[0], 40 * step[:3], atol=1e-4)
 
 
 def test_action_of_wrong_size_is_refused(airbot):

@@ -108,7 +108,10 @@ class ArmKinematics:
             jjt = jacobian @ jacobian.T + damping * np.eye(6)
             step = jacobian.T @ np.linalg.solve(jjt, error)
             if nullspace_gain and self.arm.dof > 6:
-                projector = np.eye(self.arm.dof) - jacobian.T @ np.linalg.solve(jjt, jacobian)
+                # The exact null space (pseudo-inverse), not the damped one: the damped projector
+                # leaks into the task, and on 7-DoF arms the error then stalled near 1e-6, so
+                # reachable poses were reported unreachable.
+                projector = np.eye(self.arm.dof) - np.linalg.pinv(jacobian) @ jacobian
                 step += projector @ (nullspace_gain * (self.home - q))
             q = np.clip(q + step, self.lower, self.upper)
         return best
