@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.mini import MiniConfig, resize_to_input
-from uniact_adapt.extractors.registry import load_embedded, load_extractor
+from uniact_adapt.extractors.registry import EMBEDDED_CARD, load_embedded, load_extractor
 from uniact_adapt.heads.checkpoint import load_head
 from uniact_adapt.pretraining import trainer as pretrain_trainer
 from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, ship
@@ -109,6 +109,18 @@ def test_the_shipped_recipe_holds_out_airbot_and_mixes_interfaces():
     assert all(path.is_relative_to(REPO / "runs" / "pretrain-data") for d in recipe.domains for path in d.datasets)
     assert recipe.model == MiniConfig()  # the recipe trains the architecture the package loads by default
     assert (recipe.temperature_start, recipe.temperature_end) == (2.0, 0.5)
+
+
+def test_the_shipped_weights_were_trained_by_the_shipped_recipe():
+    # Paths aside (the card keeps them as the run's recipe wrote them), rerunning the recipe is
+    # rerunning what made the embedded weights.
+    def training_fields(config: dict) -> dict:
+        domains = [{key: value for key, value in domain.items() if key != "datasets"} for domain in config["domains"]]
+        return {**{key: value for key, value in config.items() if key not in ("out", "frame_dir")}, "domains": domains}
+
+    shipped_card = json.loads(EMBEDDED_CARD.read_text())["card"]["config"]
+    recipe = load_pretrain_config(REPO / "configs" / "pretrain" / "uniact-mini.yaml").model_dump(mode="json")
+    assert training_fields(shipped_card) == training_fields(recipe)
 
 
 @pytest.mark.parametrize("recipe", sorted((REPO / "configs" / "pretrain").rglob("*.yaml")), ids=lambda path: path.name)

@@ -49,7 +49,7 @@ domains:
     interface: rel_eef
     datasets: [../../runs/pretrain-data/z1_rel_eef/lift, ../../runs/pretrain-data/z1_rel_eef/pick_place, ../../runs/pretrain-data/z1_rel_eef/push, ../../runs/pretrain-data/z1_rel_eef/stack_colors]
 # The architecture is MiniConfig's default (extractors/mini.py): 96x96 input, 2.0M parameters.
-# 11000 steps x 64 = 3.4 epochs of 207K frames, about 45 min on an idle 2-core machine
+# 11000 steps x 64 = 3.6 epochs of 205K frames, about 45 min on an idle 2-core machine (58 min for the shipped run, part of it shared)
 # (benchmarks/results/pretrain_speed.json: ~240 ms per step).
 model: {}
 steps: 11000
@@ -61,3 +61,9 @@ held_out_fraction: 0.05
 checkpoint_every: 500
 validate_every: 1000
 seed: 0
+# The object-position term (README, uniact-mini): a small MLP on the backbone's pooled token learns
+# where the arm's TCP and the task's objects are in the image, so that a frozen backbone says where
+# things are; it is a training aid and is not shipped. With it, the codebook usage term needs 0.05
+# (0.02 before the term) to keep the held-out codebook use above 64 codes (61 at 0.02).
+object_loss_weight: 1.0
+codebook_usage_weight: 0.05
