@@ -3,9 +3,8 @@
     python benchmarks/transfer.py --json                  # writes benchmarks/results/transfer.json
     python benchmarks/transfer.py --demos 100 20 --eval-episodes 50 --steps 10000 \\
         --backbone-steps 5000 --backbone-batch-size 32 --crop-area 0.8 1             # the defaults
-    python benchmarks/transfer.py --json --settings pretrained backbone_only finetuned scratch \\
-        --demos 100 --backbone-steps 4000  # the 2026-12-17 run; other rows of the file carried over
-    python benchmarks/transfer.py --json --settings finetuned scratch --demos 20 --backbone-steps 4000  # its 20-demo rows
+    python benchmarks/transfer.py --json --settings pretrained backbone_only finetuned \\
+        --backbone-steps 4000   # the shipped weights' run of 2026-12-18; the random-weight rows carried over
     python benchmarks/transfer.py --settings pretrained backbone_only finetuned --demos 100 20 --backbone-demos 100 \\
         --backbone-steps 4000 --pretrain-run runs/pretrain/uniact-mini-object-positions \\
         --results benchmarks/results/transfer_object_positions.json   # an experiment, shipped for the run (README)
