@@ -242,8 +242,8 @@ def test_temperature_decays_linearly_from_start_to_end(finished):
     assert points == [(s, pytest.approx(2.0 - 1.5 * (s - 1) / 12)) for s in range(2, 13, 2)]
 
 
-@pytest.mark.parametrize("proprio", [{}, {"use_proprio": True, "proprio_noise": 0.05}, {"object_loss_weight": 1.0}],
-                         ids=["paper", "proprio", "object_positions"])
+@pytest.mark.parametrize("proprio", [{}, {"use_proprio": True, "proprio_noise": 0.05}, {"object_loss_weight": 1.0}, {"goal_loss_weight": 1.0}],
+                         ids=["paper", "proprio", "object_positions", "goal_position"])
 def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, proprio):
     straight = write_recipe(tmp_path / "straight", datasets, steps=8, **proprio)
     run(straight)
@@ -268,7 +268,8 @@ def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, proprio):
             torch.testing.assert_close(resumed[key], value, rtol=0, atol=0)
     assert (tmp_path / "split" / "run" / "curves.csv").read_text() == (tmp_path / "straight" / "run" / "curves.csv").read_text()
 
-    toggled = [{"use_proprio": not proprio.get("use_proprio", False)}, {"object_loss_weight": 0.0 if proprio.get("object_loss_weight") else 1.0}]
+    toggled = [{"use_proprio": not proprio.get("use_proprio", False)}, {"object_loss_weight": 0.0 if proprio.get("object_loss_weight") else 1.0},
+               {"goal_loss_weight": 0.0 if proprio.get("goal_loss_weight") else 1.0}]
     for change in [{"lr": 1e-3}, {"model": {"image_size": 32, "feature_dim": 128}}, *toggled]:
         changed = write_recipe(tmp_path / "split", datasets, steps=8, **{**proprio, **change})
         with pytest.raises(UniactError, match="used other settings or data"):
@@ -307,7 +308,8 @@ def test_training_batches_get_the_recipes_crops(datasets, tmp_path, monkeypatch)
         load_pretrain_config(write_recipe(tmp_path / "bad", datasets, crop_area=[0.8, 1.2]))
 
 
-@pytest.mark.parametrize("field, setting", [("proprio_key", {"use_proprio": True}), ("pixels_key", {"object_loss_weight": 1.0})])
+@pytest.mark.parametrize("field, setting", [("proprio_key", {"use_proprio": True}), ("pixels_key", {"object_loss_weight": 1.0}),
+                                            ("pixels_key", {"goal_loss_weight": 1.0})])
 def test_a_missing_input_is_refused_naming_the_field(datasets, tmp_path, field, setting):
     recipe = write_recipe(tmp_path, datasets, **setting)
     data = yaml.safe_load(recipe.read_text())
@@ -450,3 +452,48 @@ def test_two_cpu_processes_train_the_same_domains(datasets, tmp_path):
     names = ["panda_abs_joint", "z1_abs_eef"]
     assert domains_per_step(tmp_path / "two" / "run", names) == domains_per_step(tmp_path / "one" / "run", names)
     assert json.loads((tmp_path / "two" / "run" / "card.json").read_text())["training"]["steps"] == 6
+
+
+def test_the_goal_is_the_first_object_slot_unsorted_and_follows_the_crop():
+    from uniact_adapt.pretraining.trainer import goal_targets
+
+    # One TCP slot, then the instruction's object (first, though right of the other), then another.
+    pixels = torch.tensor([[[0.1, 0.2, 1], [0.5, -0.5, 1], [-0.4, 0.3, 1]],
+                           [[0.1, 0.2, 1], [-0.6, 0.1, 1], [0.4, 0.3, 1]]])
+    goal, mask = goal_targets(pixels, tcp_slots=1, crops=None)
+    torch.testing.assert_close(goal, torch.tensor([[0.5, -0.5], [-0.6, 0.1]]))
+    assert mask.tolist() == [True, True]
+    # The right half of the image, stretched (x' = 2x - 1): the second goal leaves the image.
+    right_half = torch.tensor([[0.5, 0.0, 0.5], [0.0, 1.0, 0.0]]).expand(2, 2, 3)
+    goal, mask = goal_targets(pixels, tcp_slots=1, crops=right_half)
+    torch.testing.assert_close(goal[0], torch.tensor([0.0, -0.5]))
+    assert mask.tolist() == [True, False]
+    empty = pixels.clone()
+    empty[0, 1, 2] = 0
+    assert goal_targets(empty, tcp_slots=1, crops=None)[1].tolist() == [False, True]
+
+
+def test_the_goal_position_term_reads_u_and_trains_only_when_the_recipe_asks(datasets, tmp_path):
+    def goal_losses(folder: Path, **setting) -> list[float]:
+        recipe = write_recipe(folder, datasets, steps=4, **setting)
+        run(recipe)
+        with open(load_pretrain_config(recipe).out / "curves.csv") as rows:
+            return [float(row["goal_loss"]) for row in csv.DictReader(rows)]
+
+    assert all(loss > 0 for loss in goal_losses(tmp_path / "on", goal_loss_weight=1.0))
+    assert goal_losses(tmp_path / "off") == [0.0, 0.0]
+    card = json.loads((tmp_path / "on" / "run" / "card.json").read_text())
+    assert card["goal_positions"]["weight"] == 1.0 and 0 < card["goal_positions"]["held_out_error_px"] < 32
+    assert "Goal position" in (tmp_path / "on" / "run" / "card.md").read_text()
+    assert "goal_positions" not in json.loads((tmp_path / "off" / "run" / "card.json").read_text())
+    # The term's gradient reaches the extractor through u*: the goal MLP reads u*, not the backbone.
+    from uniact_adapt.pretraining.trainer import build_model, prepare_domain
+
+    config = load_pretrain_config(write_recipe(tmp_path / "grad", datasets, goal_loss_weight=1.0))
+    domains = [prepare_domain(config, i, tmp_path / "grad" / "recipe.yaml", progress=False) for i in range(len(config.domains))]
+    model, domain = build_model(config, domains), domains[0]
+    index = domain.train_frames[:4]
+    _, _, aids = pretrain_trainer.domain_loss(model, domain, index, domain.frames.images(index), "soft", 1.0)
+    aids["goal"].backward()
+    assert model.extractor.project[0].weight.grad.abs().sum() > 0
+    assert all(p.grad is None for p in model.extractor.vision_backbone.parameters())

@@ -122,6 +122,16 @@ def card_markdown(card: dict) -> str:
             f"{_number(error['objects'])} px (objects), of a {card['config']['model']['image_size']}-pixel image.",
             "",
         ]
+    if "goal_positions" in card:
+        goal = card["goal_positions"]
+        lines += [
+            "## Goal position (training aid, not shipped)",
+            "",
+            f"An MLP on u* trained to say where the instruction's object is in the image (weight {goal['weight']}); "
+            f"its mean error from hard codes on held-out frames: {_number(goal['held_out_error_px'])} px, "
+            f"of a {card['config']['model']['image_size']}-pixel image.",
+            "",
+        ]
     lines += [
         "## Config",
         "",

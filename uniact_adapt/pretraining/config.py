@@ -66,7 +66,7 @@ class DomainConfig(StrictModel):
     # The arm's state (joints, then gripper opening), read only when the recipe sets use_proprio.
     proprio_key: str = "observation.state"
     # Where the TCP and the task's objects are in the camera's image (`collect` records it), read
-    # only when the recipe sets object_loss_weight.
+    # only when the recipe sets object_loss_weight or goal_loss_weight.
     pixels_key: str = "observation.pixels.primary"
 
     @pydantic.field_validator("interface")
@@ -119,6 +119,11 @@ class PretrainConfig(OptimizerSettings, CropSettings):
     # (augmented) image, objects sorted left to right. The pooled token is what a new robot's
     # MLP head reads, and from a frozen backbone it must say where the objects are.
     object_loss_weight: pydantic.NonNegativeFloat = 0.0
+    # Weight of the goal-position term (not in the paper; 0 turns it off): a small MLP on u* predicts
+    # where the instruction's object is in the (augmented) image: the task's first object, which
+    # every task spawns first (the cube to lift, pick, push or stack). The heads' other inputs are
+    # language-free, so only u* can tell them which object the instruction names.
+    goal_loss_weight: pydantic.NonNegativeFloat = 0.0
     # Huber threshold on normalized actions (official: 0.1).
     huber_delta: pydantic.PositiveFloat = 0.1
     normalization: ModeField = "mean_std"
@@ -154,6 +159,11 @@ class PretrainConfig(OptimizerSettings, CropSettings):
             chunk = data["chunk_length"]
             data = {**data, "domains": [{"chunk_length": chunk, **d} if isinstance(d, dict) else d for d in data["domains"]]}
         return data
+
+    @property
+    def reads_pixels(self) -> bool:
+        """Whether training reads the recorded object pixels (for the object or goal term)."""
+        return self.object_loss_weight > 0 or self.goal_loss_weight > 0
 
     def resume_relevant(self) -> dict:
         """What a resumed run must share with the saved one: everything that changes the result

@@ -35,7 +35,7 @@ from uniact_adapt.data.normalization import Normalization, Normalizer, fit_norma
 from uniact_adapt.data.recording import TCP_SLOT
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.base import Extractor
-from uniact_adapt.extractors.codebook import NUM_CODES, CodeMode, TemperatureSchedule, UniversalAction, codebook_usage_penalty
+from uniact_adapt.extractors.codebook import CODE_DIM, NUM_CODES, CodeMode, TemperatureSchedule, UniversalAction, codebook_usage_penalty
 from uniact_adapt.extractors.mini import MiniExtractor
 from uniact_adapt.extractors.vision_backbone import BACKBONE_DIM
 from uniact_adapt.heads.base import HeadOutput
@@ -127,7 +127,7 @@ def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progre
             raise ConfigError(str(config_path), field, str(error)) from None
         tasks.add(_recorded_task(domain, dataset, field, config_path))
         stores.append(open_frame_store(dataset, config.frame_dir, config.model.image_size, domain.camera_key, domain.action_key, progress))
-        for wanted, key_field, read in [(config.use_proprio, "proprio_key", proprio), (config.object_loss_weight > 0, "pixels_key", pixels)]:
+        for wanted, key_field, read in [(config.use_proprio, "proprio_key", proprio), (config.reads_pixels, "pixels_key", pixels)]:
             if not wanted:
                 continue
             try:
@@ -153,7 +153,7 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
     """Split a domain's episodes, fit its normalization on the training ones and build its targets.
     `proprio`: (N, P) values and their names, needed when the recipe's heads read proprio;
     `pixels`: (N, 3 · slots) image positions and their names (`collect`'s observation.pixels), needed
-    when the recipe trains the object-position term."""
+    when the recipe trains the object- or goal-position term."""
     train_episodes, held_out_episodes = split_episodes(len(frames.episodes), config.held_out_fraction, config.seed)
     if len(train_episodes) == 0:
         raise UniactError(f"domain {domain.name!r} has no episode left for training (its datasets hold {len(frames.episodes)})")
@@ -176,8 +176,8 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
     past_end = torch.as_tensor(past_end)
     head_config = HeadConfig(type="mlp", chunk_length=domain.chunk_length, huber_delta=config.huber_delta, mlp=config.head,
                              use_proprio=config.use_proprio, execution=config.execution)
-    if config.object_loss_weight > 0 and (pixels is None or len(pixels[0]) != frames.num_frames):
-        raise UniactError(f"domain {domain.name!r}: the object-position term needs one row of object pixels per frame")
+    if config.reads_pixels and (pixels is None or len(pixels[0]) != frames.num_frames):
+        raise UniactError(f"domain {domain.name!r}: the object- and goal-position terms need one row of object pixels per frame")
     normalized_proprio = None
     if config.use_proprio:
         normalized_proprio = torch.as_tensor(Normalizer(normalization).normalize_proprio(proprio[0]), dtype=torch.float32)
@@ -189,23 +189,34 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
                   tcp_slots=0 if pixels is None else sum(name.endswith(f"{TCP_SLOT}.x") for name in pixels[1]))
 
 
+@dataclass
+class PositionGuesses:
+    """The training aids' guesses, None where the recipe does not train them."""
+
+    objects: torch.Tensor | None = None  # (B, slots, 2): the object-position MLP's, from the pooled backbone token
+    goal: torch.Tensor | None = None  # (B, 2): the goal-position MLP's, from u*
+
+
 class PretrainModel(nn.Module):
     """The extractor (with its codebook and vision backbone), one MLP head per domain, and the
-    object-position MLP when the recipe trains that term (a training aid: not shipped)."""
+    object- and goal-position MLPs when the recipe trains those terms (training aids: not shipped)."""
 
-    def __init__(self, extractor: Extractor, heads: dict[str, nn.Module], object_head: nn.Module | None = None):
+    def __init__(self, extractor: Extractor, heads: dict[str, nn.Module], object_head: nn.Module | None = None,
+                 goal_head: nn.Module | None = None):
         super().__init__()
         self.extractor = extractor
         self.heads = nn.ModuleDict(heads)
         self.object_head = object_head
+        self.goal_head = goal_head
 
     def forward(self, images: torch.Tensor, instructions: list[str], domain: str, mode: CodeMode,
-                temperature: float, proprio: torch.Tensor | None = None) -> tuple[HeadOutput, UniversalAction, torch.Tensor | None]:
-        """The domain head's output, the universal action, and the object-position MLP's (B, slots, 2) guess."""
+                temperature: float, proprio: torch.Tensor | None = None) -> tuple[HeadOutput, UniversalAction, PositionGuesses]:
+        """The domain head's output, the universal action, and the training aids' guesses."""
         universal = self.extractor(images, instructions, mode=mode, temperature=temperature)
         vision = self.extractor.encode_views(images[:, None])  # the primary camera is the backbone's one view
-        positions = None if self.object_head is None else self.object_positions(vision.pooled)
-        return self.heads[domain](vision.tokens, universal.u, proprio), universal, positions
+        guesses = PositionGuesses(objects=None if self.object_head is None else self.object_positions(vision.pooled),
+                                  goal=None if self.goal_head is None else self.goal_head(universal.u))
+        return self.heads[domain](vision.tokens, universal.u, proprio), universal, guesses
 
     def object_positions(self, pooled: torch.Tensor) -> torch.Tensor:
         """(B, 512) pooled backbone tokens → the object-position MLP's (B, slots, 2) guess."""
@@ -213,6 +224,10 @@ class PretrainModel(nn.Module):
 
 
 OBJECT_HEAD_HIDDEN = 256
+
+
+def _position_mlp(width: int, slots: int) -> nn.Module:
+    return nn.Sequential(nn.Linear(width, OBJECT_HEAD_HIDDEN), nn.GELU(), nn.Linear(OBJECT_HEAD_HIDDEN, 2 * slots))
 
 
 def build_model(config: PretrainConfig, domains: list[Domain]) -> PretrainModel:
@@ -224,9 +239,9 @@ def build_model(config: PretrainConfig, domains: list[Domain]) -> PretrainModel:
         slots = {d.name: d.pixels.shape[1] for d in domains}
         if len(set(slots.values())) > 1:
             raise UniactError(f"the object-position term needs the same pixel slots in every domain, got {slots}")
-        object_head = nn.Sequential(nn.Linear(BACKBONE_DIM, OBJECT_HEAD_HIDDEN), nn.GELU(),
-                                    nn.Linear(OBJECT_HEAD_HIDDEN, 2 * next(iter(slots.values()))))
-    return PretrainModel(extractor, heads, object_head)
+        object_head = _position_mlp(BACKBONE_DIM, next(iter(slots.values())))
+    goal_head = _position_mlp(CODE_DIM, 1) if config.goal_loss_weight > 0 else None
+    return PretrainModel(extractor, heads, object_head, goal_head)
 
 
 def object_targets(pixels: torch.Tensor, tcp_slots: int, crops: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -243,6 +258,20 @@ def object_targets(pixels: torch.Tensor, tcp_slots: int, crops: torch.Tensor | N
     return targets, torch.cat([visible[:, :tcp_slots], torch.gather(objects_visible, 1, order)], dim=1)
 
 
+def goal_targets(pixels: torch.Tensor, tcp_slots: int, crops: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, slots, 3) recorded pixels → (B, 2) image position of the instruction's object (the first
+    object slot, moved by the images' crops) and a (B,) mask: filled and inside the (cropped) image."""
+    goal = pixels[:, tcp_slots]
+    position = goal[:, :2] if crops is None else positions_after_crop(goal[:, None, :2], crops)[:, 0]
+    return position, (goal[:, 2] > 0.5) & (position.abs() <= 1.0).all(dim=-1)
+
+
+def _masked_position_loss(guess: torch.Tensor, wanted: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    errors = F.huber_loss(guess.float(), wanted.to(guess.device), reduction="none", delta=OBJECT_HUBER_DELTA).sum(-1)
+    mask = mask.to(guess.device)
+    return (errors * mask).sum() / mask.sum().clamp(min=1)
+
+
 def choose_domain(probabilities: torch.Tensor, generator: torch.Generator) -> int:
     """One domain index drawn by weight; every process draws the same from equally seeded generators."""
     return int(torch.multinomial(probabilities, 1, generator=generator))
@@ -250,32 +279,32 @@ def choose_domain(probabilities: torch.Tensor, generator: torch.Generator) -> in
 
 def domain_loss(model: nn.Module, domain: Domain, index: np.ndarray, images: torch.Tensor, mode: CodeMode,
                 temperature: float, proprio_offset: torch.Tensor | None = None,
-                crops: torch.Tensor | None = None) -> tuple[torch.Tensor, UniversalAction, torch.Tensor | None]:
+                crops: torch.Tensor | None = None) -> tuple[torch.Tensor, UniversalAction, dict[str, torch.Tensor]]:
     """The masked Huber loss of the domain's head on these frames (images already on the device),
-    the universal action, and the object-position loss when the model trains that term;
+    the universal action, and the losses of the training aids the model has ("object", "goal");
     `proprio_offset` (B, P) is training noise added to the normalized proprio, `crops` the images' augmentation."""
     rows = torch.as_tensor(index)
     proprio = None
     if domain.proprio is not None:
         proprio = domain.proprio[rows] if proprio_offset is None else domain.proprio[rows] + proprio_offset
         proprio = proprio.to(images.device)
-    output, universal, positions = model(images, domain.frames.instructions_of(index), domain.name, mode, temperature, proprio)
+    output, universal, guesses = model(images, domain.frames.instructions_of(index), domain.name, mode, temperature, proprio)
     targets, past_end = domain.targets[rows].to(images.device), domain.past_end[rows].to(images.device)
-    object_loss = None
-    if positions is not None:
-        wanted, mask = object_targets(domain.pixels[rows], domain.tcp_slots, crops)
-        errors = F.huber_loss(positions.float(), wanted.to(images.device), reduction="none", delta=OBJECT_HUBER_DELTA).sum(-1)
-        object_loss = (errors * mask.to(images.device)).sum() / mask.sum().clamp(min=1)
-    return head_loss(output, targets, past_end, domain.head_config).total, universal, object_loss
+    aids = {}
+    if guesses.objects is not None:
+        aids["object"] = _masked_position_loss(guesses.objects, *object_targets(domain.pixels[rows], domain.tcp_slots, crops))
+    if guesses.goal is not None:
+        aids["goal"] = _masked_position_loss(guesses.goal, *goal_targets(domain.pixels[rows], domain.tcp_slots, crops))
+    return head_loss(output, targets, past_end, domain.head_config).total, universal, aids
 
 
-# Huber threshold of the object-position term, in image half-widths (0.05 is about 2.4 px at 96²).
+# Huber threshold of the object- and goal-position terms, in image half-widths (0.05 is about 2.4 px at 96²).
 OBJECT_HUBER_DELTA = 0.05
 
 
 def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelerator, domains: list[Domain],
                   probabilities: torch.Tensor, generator: torch.Generator, config: PretrainConfig,
-                  temperature: float) -> tuple[Domain, float, UniversalAction, float | None]:
+                  temperature: float) -> tuple[Domain, float, UniversalAction, dict[str, float]]:
     """One optimizer step on one domain drawn by weight. Every process draws the same domain and
     global batch from its equally seeded generator and trains on its own slice of the batch."""
     domain = domains[choose_domain(probabilities, generator)]
@@ -288,16 +317,17 @@ def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelera
     offset = None if domain.proprio_noise is None else torch.randn(config.batch_size, domain.proprio_dim, generator=generator) * domain.proprio_noise
     local = config.batch_size // accelerator.num_processes
     mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
-    loss, universal, object_loss = domain_loss(trained, domain, index[mine], images[mine].to(accelerator.device), "soft", temperature,
+    loss, universal, aids = domain_loss(trained, domain, index[mine], images[mine].to(accelerator.device), "soft", temperature,
                                                None if offset is None else offset[mine], None if crops is None else crops[mine])
     total = loss + config.codebook_usage_weight * codebook_usage_penalty(universal.code_logits) if config.codebook_usage_weight else loss
-    if object_loss is not None:
-        total = total + config.object_loss_weight * object_loss
+    weights = {"object": config.object_loss_weight, "goal": config.goal_loss_weight}
+    for name, aid_loss in aids.items():
+        total = total + weights[name] * aid_loss
     optimizer.zero_grad(set_to_none=True)
     accelerator.backward(total)
     accelerator.clip_grad_norm_(trained.parameters(), config.grad_clip)
     optimizer.step()
-    return domain, loss.item(), universal, None if object_loss is None else object_loss.item()
+    return domain, loss.item(), universal, {name: aid_loss.item() for name, aid_loss in aids.items()}
 
 
 def evenly_spaced(frames: np.ndarray, count: int) -> np.ndarray:
@@ -342,6 +372,23 @@ def object_position_errors(model: PretrainModel, domains: list[Domain], image_si
     return {name: float(values.mean()) if len(values) else None for name, values in joined.items()}
 
 
+@torch.no_grad()
+def goal_position_error(model: PretrainModel, domains: list[Domain], image_size: int, max_frames: int) -> float | None:
+    """Mean distance, in pixels of the model's input image, between the goal-position MLP's guess
+    from HARD u* (what a frozen extractor gives) and the instruction's object, on (evenly spaced)
+    held-out frames of every domain, un-augmented."""
+    distances = []
+    for domain in domains:
+        frames = evenly_spaced(domain.held_out_frames, max_frames)
+        for start in range(0, len(frames), VALIDATION_BATCH):
+            index = frames[start:start + VALIDATION_BATCH]
+            universal = model.extractor(domain.frames.images(index), domain.frames.instructions_of(index), mode="hard")
+            wanted, mask = goal_targets(domain.pixels[torch.as_tensor(index)], domain.tcp_slots, None)
+            distances.append(((model.goal_head(universal.u) - wanted).norm(dim=-1) * image_size / 2)[mask])
+    joined = torch.cat(distances) if distances else torch.zeros(0)
+    return float(joined.mean()) if len(joined) else None
+
+
 @dataclass
 class IntervalStats:
     """Training losses and chosen codes since the last curve row (saved with the state, so a resumed
@@ -352,10 +399,12 @@ class IntervalStats:
     kl_sum: float = 0.0
     codes: list[int] = field(default_factory=list)
     object_loss_sum: float = 0.0
+    goal_loss_sum: float = 0.0
 
-    def add(self, domain: str, loss: float, universal: UniversalAction, object_loss: float | None = None) -> None:
+    def add(self, domain: str, loss: float, universal: UniversalAction, aids: dict[str, float] | None = None) -> None:
         self.loss_sum[domain] = self.loss_sum.get(domain, 0.0) + loss
-        self.object_loss_sum += object_loss or 0.0
+        self.object_loss_sum += (aids or {}).get("object", 0.0)
+        self.goal_loss_sum += (aids or {}).get("goal", 0.0)
         self.steps[domain] = self.steps.get(domain, 0) + 1
         self.kl_sum += float(universal.kl_to_uniform.detach())
         self.codes = sorted(set(self.codes) | set(universal.code_logits.argmax(dim=-1).tolist()))
@@ -372,6 +421,8 @@ class IntervalStats:
             "batch_codes_used": len(self.codes),
             # The object-position term on the training batches (0 when the recipe does not train it).
             "object_loss": self.object_loss_sum / max(total_steps, 1),
+            # The goal-position term likewise.
+            "goal_loss": self.goal_loss_sum / max(total_steps, 1),
         }
         for name in domains:
             row[f"train_loss/{name}"] = self.loss_sum[name] / self.steps[name] if self.steps.get(name) else None
@@ -482,10 +533,10 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
     bar = tqdm(total=config.steps, initial=step, desc="pretraining", unit="step", disable=not (progress and accelerator.is_main_process))
     while step < config.steps:
         temperature = schedule.temperature
-        domain, loss, universal, object_loss = training_step(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature)
+        domain, loss, universal, aids = training_step(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature)
         schedule.step()
         step += 1
-        interval.add(domain.name, loss, universal, object_loss)
+        interval.add(domain.name, loss, universal, aids)
         if step % config.log_every == 0 or step == config.steps:
             row = interval.row(step, temperature, names)
             if step % config.validate_every == 0 or step == config.steps:
@@ -563,6 +614,9 @@ def finish_run(config: PretrainConfig, recipe_dir: Path, model: PretrainModel, d
     if model.object_head is not None:
         card["object_positions"] = {"weight": config.object_loss_weight, "train_loss": last("object_loss"),
                                     "held_out_error_px": object_position_errors(model, domains, config.model.image_size, config.validation_frames)}
+    if model.goal_head is not None:
+        card["goal_positions"] = {"weight": config.goal_loss_weight, "train_loss": last("goal_loss"),
+                                  "held_out_error_px": goal_position_error(model, domains, config.model.image_size, config.validation_frames)}
     model_card.write_card(out, card)
     return PretrainResult(out=str(out), steps=steps, train_seconds=round(train_seconds, 3), frames=card["data_mix"]["frames"],
                           loss=loss, codes_used=usage.codes_used, perplexity=round(usage.perplexity, 3))
