@@ -10,6 +10,11 @@ instruction names one), codes each with its own instruction and with the colour 
 next one of the tabletop palette, and reports how often the code changes, and how many distinct
 codes the recorded instructions use. It says whether the instruction reaches u*, not whether what
 reaches it is the named cube's place: the language test of `benchmarks/transfer.py` measures that.
+
+For a run trained with the goal-position term (`--checkpoint RUN`, its saved training state holds
+the goal MLP), it also reports where that MLP, reading hard u*, puts the instruction's object: how
+often nearer the named cube than the other one, on the sampled frames (most of them training
+frames) and on the first frame of every episode (the arm at home, where choosing is all there is).
 """
 
 from __future__ import annotations
@@ -43,9 +48,12 @@ def main() -> None:
     from feature_probe import display_path
 
     from uniact_adapt.config import write_text_atomic
+    from uniact_adapt.data.recording import TCP_SLOT
     from uniact_adapt.extractors.registry import load_extractor
     from uniact_adapt.pretraining.config import load_pretrain_config
-    from uniact_adapt.pretraining.frames import open_frame_store
+    from uniact_adapt.pretraining.frames import open_frame_store, read_frame_vectors
+    from uniact_adapt.pretraining.trainer import STATE_DIR, goal_mlp
+    from uniact_adapt.training.state import load_state_meta
     from uniact_adapt.sim.tasks.tabletop import COLOURS
 
     palette = sorted(COLOURS)
@@ -56,6 +64,24 @@ def main() -> None:
 
     recipe = load_pretrain_config(args.recipe)
     extractor = load_extractor("uniact-mini", checkpoint=args.checkpoint).eval()
+    goal = None
+    meta = load_state_meta(args.checkpoint / STATE_DIR) if args.checkpoint else None
+    if meta is not None:
+        from safetensors.torch import load_file
+
+        tensors = load_file(args.checkpoint / STATE_DIR / meta["tensors"])
+        weights = {k.removeprefix("model.goal_head."): v for k, v in tensors.items() if k.startswith("model.goal_head.")}
+        if weights:
+            goal = goal_mlp()
+            goal.load_state_dict(weights)
+            goal.eval()
+
+    def named_cube_nearer(u, pixels: np.ndarray, tcp_slots: int) -> float:
+        """How often the goal MLP's guess from u* lies nearer the named cube (first object slot) than the other (second)."""
+        guess = goal(u).numpy()
+        named, other = pixels[:, 3 * tcp_slots:3 * tcp_slots + 2], pixels[:, 3 * tcp_slots + 3:3 * tcp_slots + 5]
+        return round(float(np.mean(np.linalg.norm(guess - named, axis=1) < np.linalg.norm(guess - other, axis=1))), 4)
+
     rng = np.random.default_rng(0)
     domains = {}
     for domain in recipe.domains:
@@ -70,13 +96,24 @@ def main() -> None:
         with torch.no_grad():
             codes = extractor(images, recorded).code_index
             other = extractor(images, [swapped(text) for text in recorded]).code_index
-        domains[domain.name] = {"dataset": display_path(lift[0]), "frames": len(index),
-                                "codes_used": len(set(codes.tolist())), "changed_by_colour_swap": round(float((codes != other).float().mean()), 4)}
+            row = {"dataset": display_path(lift[0]), "frames": len(index),
+                   "codes_used": len(set(codes.tolist())), "changed_by_colour_swap": round(float((codes != other).float().mean()), 4)}
+            if goal is not None:
+                pixels, names = read_frame_vectors(lift[0], domain.pixels_key)
+                tcp_slots = sum(name.endswith(f"{TCP_SLOT}.x") for name in names)
+                first = np.unique(store.episode_index, return_index=True)[1]
+                firsts = extractor(torch.from_numpy(np.ascontiguousarray(store.frames[first])),
+                                   [store.instructions[i] for i in store.instruction_index[first]])
+                row["goal_nearer_named_cube"] = {"sampled_frames": named_cube_nearer(extractor(images, recorded).u, pixels[index], tcp_slots),
+                                                 "first_frames": named_cube_nearer(firsts.u, pixels[first], tcp_slots), "episodes": len(first)}
+        domains[domain.name] = row
     changed = [d["changed_by_colour_swap"] for d in domains.values()]
+    nearer = [d["goal_nearer_named_cube"]["first_frames"] for d in domains.values() if "goal_nearer_named_cube" in d]
     result = {
         "extractor": "uniact-mini" if args.checkpoint is None else f"uniact-mini@{display_path(args.checkpoint)}",
         "weights_sha256": extractor.identity().weights_sha256,
         "changed_by_colour_swap": {"min": min(changed), "max": max(changed), "mean": round(float(np.mean(changed)), 4)},
+        "goal_nearer_named_cube_first_frames": {"mean": round(float(np.mean(nearer)), 4), "chance": 0.5} if nearer else None,
         "domains": domains,
         "command": " ".join(["python benchmarks/language_codes.py", *sys.argv[1:]]),
     }
@@ -86,7 +123,9 @@ def main() -> None:
         print(json.dumps(result))
     else:
         for name, row in domains.items():
-            print(f"{name}: {row['codes_used']} codes, colour swap changes {row['changed_by_colour_swap']:.0%} of codes")
+            near = row.get("goal_nearer_named_cube")
+            print(f"{name}: {row['codes_used']} codes, colour swap changes {row['changed_by_colour_swap']:.0%} of codes"
+                  + (f"; goal nearer the named cube on {near['sampled_frames']:.0%} of frames, {near['first_frames']:.0%} of first frames" if near else ""))
         print(f"results: {args.results}")
 
 

@@ -67,3 +67,8 @@ seed: 0
 # (0.02 before the term) to keep the held-out codebook use above 64 codes (61 at 0.02).
 object_loss_weight: 1.0
 codebook_usage_weight: 0.05
+# The goal-position term (README, uniact-mini): a small MLP on u* learns where the instruction's
+# object is in the image, so that u*, the one input of a head that depends on the instruction,
+# says which object it names; a training aid, not shipped. With it the held-out codebook use rose
+# from 76 codes (perplexity 43.5) to 141 (76.1).
+goal_loss_weight: 1.0

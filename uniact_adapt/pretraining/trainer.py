@@ -223,11 +223,16 @@ class PretrainModel(nn.Module):
         return self.object_head(pooled).unflatten(-1, (-1, 2))
 
 
-OBJECT_HEAD_HIDDEN = 256
+POSITION_MLP_HIDDEN = 256
 
 
 def _position_mlp(width: int, slots: int) -> nn.Module:
-    return nn.Sequential(nn.Linear(width, OBJECT_HEAD_HIDDEN), nn.GELU(), nn.Linear(OBJECT_HEAD_HIDDEN, 2 * slots))
+    return nn.Sequential(nn.Linear(width, POSITION_MLP_HIDDEN), nn.GELU(), nn.Linear(POSITION_MLP_HIDDEN, 2 * slots))
+
+
+def goal_mlp() -> nn.Module:
+    """The goal-position MLP: u* (128) → the instruction's object's image position (2)."""
+    return _position_mlp(CODE_DIM, 1)
 
 
 def build_model(config: PretrainConfig, domains: list[Domain]) -> PretrainModel:
@@ -240,7 +245,7 @@ def build_model(config: PretrainConfig, domains: list[Domain]) -> PretrainModel:
         if len(set(slots.values())) > 1:
             raise UniactError(f"the object-position term needs the same pixel slots in every domain, got {slots}")
         object_head = _position_mlp(BACKBONE_DIM, next(iter(slots.values())))
-    goal_head = _position_mlp(CODE_DIM, 1) if config.goal_loss_weight > 0 else None
+    goal_head = goal_mlp() if config.goal_loss_weight > 0 else None
     return PretrainModel(extractor, heads, object_head, goal_head)
 
 

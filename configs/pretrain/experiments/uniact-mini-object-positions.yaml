@@ -2,8 +2,9 @@
 # the codebook usage weight it first ran with (0.02). Measured on 2026-12-18: 61 codes on held-out
 # frames (perplexity 38.1, under the issue's 64); a frozen head on AIRBOT stack_cube 36% with 100
 # demos (44% without u*) and 10% with 20 (benchmarks/results/transfer_object_positions.json).
-# The shipped recipe raised the usage weight to 0.05 (76 codes).
+# The recipe shipped next raised the usage weight to 0.05 (76 codes); today's adds the goal-position term.
 # Run: `uniact-adapt pretrain --config THIS` on the shipped recipe's data. Paths are relative to this file.
 base: ../uniact-mini.yaml
 out: ../../../runs/pretrain/uniact-mini-object-positions
 codebook_usage_weight: 0.02
+goal_loss_weight: 0.0

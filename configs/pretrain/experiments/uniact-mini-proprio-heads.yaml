@@ -1,5 +1,5 @@
 # An experiment, not shipped (README, uniact-mini): the recipe shipped before 2026-12-18 (today's
-# ../uniact-mini.yaml without the object-position term, codebook usage weight 0.02) with
+# ../uniact-mini.yaml without the object- and goal-position terms, codebook usage weight 0.02) with
 # closed-loop pretraining heads (512-512, proprio with noise 0.05, 16-step chunks, ensembled) and
 # crops of 80-100%. Measured on 2026-12-17: 62 codes on held-out frames (perplexity 38.1); a frozen
 # head on AIRBOT stack_cube 34% with 100 demos and 16% with 20 (benchmarks/results/
@@ -8,6 +8,7 @@
 base: ../uniact-mini.yaml
 out: ../../../runs/pretrain/uniact-mini-proprio-heads
 object_loss_weight: 0.0
+goal_loss_weight: 0.0
 codebook_usage_weight: 0.02
 # Heads built like the closed-loop MLP recipe that new robots get (`new-robot`: 512-512, proprio with
 # noise 0.05, 16-step chunks, ensembled): with the arm's pose an input, the backbone's loss is
