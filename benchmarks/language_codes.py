@@ -1,6 +1,7 @@
 """Does u* depend on the instruction? The hard codes of pretraining `lift` frames, as recorded and with the colour swapped.
 
-    python benchmarks/language_codes.py --json        # the shipped uniact-mini → benchmarks/results/language_codes.json
+    python benchmarks/language_codes.py --checkpoint runs/pretrain/uniact-mini --json   # the shipped run → benchmarks/results/language_codes.json
+    python benchmarks/language_codes.py --results OUT.json        # the embedded weights alone (no goal MLP to read)
     python benchmarks/language_codes.py --checkpoint RUN --results OUT.json   # a pretraining run of your own
 
 A head reads u*, the vision tokens and perhaps proprio; only u* depends on the instruction, so a
@@ -53,8 +54,8 @@ def main() -> None:
     from uniact_adapt.pretraining.config import load_pretrain_config
     from uniact_adapt.pretraining.frames import open_frame_store, read_frame_vectors
     from uniact_adapt.pretraining.trainer import STATE_DIR, goal_mlp
-    from uniact_adapt.training.state import load_state_meta
     from uniact_adapt.sim.tasks.tabletop import COLOURS
+    from uniact_adapt.training.state import load_state_meta
 
     palette = sorted(COLOURS)
 
@@ -94,7 +95,8 @@ def main() -> None:
         images = torch.from_numpy(np.ascontiguousarray(store.frames[index]))
         recorded = [store.instructions[i] for i in store.instruction_index[index]]
         with torch.no_grad():
-            codes = extractor(images, recorded).code_index
+            universal = extractor(images, recorded)
+            codes = universal.code_index
             other = extractor(images, [swapped(text) for text in recorded]).code_index
             row = {"dataset": display_path(lift[0]), "frames": len(index),
                    "codes_used": len(set(codes.tolist())), "changed_by_colour_swap": round(float((codes != other).float().mean()), 4)}
@@ -104,7 +106,7 @@ def main() -> None:
                 first = np.unique(store.episode_index, return_index=True)[1]
                 firsts = extractor(torch.from_numpy(np.ascontiguousarray(store.frames[first])),
                                    [store.instructions[i] for i in store.instruction_index[first]])
-                row["goal_nearer_named_cube"] = {"sampled_frames": named_cube_nearer(extractor(images, recorded).u, pixels[index], tcp_slots),
+                row["goal_nearer_named_cube"] = {"sampled_frames": named_cube_nearer(universal.u, pixels[index], tcp_slots),
                                                  "first_frames": named_cube_nearer(firsts.u, pixels[first], tcp_slots), "episodes": len(first)}
         domains[domain.name] = row
     changed = [d["changed_by_colour_swap"] for d in domains.values()]

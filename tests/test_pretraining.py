@@ -335,15 +335,17 @@ def test_object_targets_keep_the_tcp_sort_objects_left_to_right_and_follow_the_c
     assert mask.tolist() == [[True, True, False, False]]
 
 
-def test_the_object_position_term_trains_only_when_the_recipe_asks(datasets, tmp_path):
-    def object_losses(folder: Path, **setting) -> list[float]:
-        recipe = write_recipe(folder, datasets, steps=4, **setting)
-        run(recipe)
-        with open(load_pretrain_config(recipe).out / "curves.csv") as rows:
-            return [float(row["object_loss"]) for row in csv.DictReader(rows)]
+def curve_of_a_short_run(folder: Path, datasets: Path, column: str, **setting) -> list[float]:
+    """One column of curves.csv of a 4-step run of the recipe with `setting`."""
+    recipe = write_recipe(folder, datasets, steps=4, **setting)
+    run(recipe)
+    with open(load_pretrain_config(recipe).out / "curves.csv") as rows:
+        return [float(row[column]) for row in csv.DictReader(rows)]
 
-    assert all(loss > 0 for loss in object_losses(tmp_path / "on", object_loss_weight=1.0))
-    assert object_losses(tmp_path / "off") == [0.0, 0.0]
+
+def test_the_object_position_term_trains_only_when_the_recipe_asks(datasets, tmp_path):
+    assert all(loss > 0 for loss in curve_of_a_short_run(tmp_path / "on", datasets, "object_loss", object_loss_weight=1.0))
+    assert curve_of_a_short_run(tmp_path / "off", datasets, "object_loss") == [0.0, 0.0]
     card = json.loads((tmp_path / "on" / "run" / "card.json").read_text())
     errors = card["object_positions"]["held_out_error_px"]  # of the 32-pixel images, positions up to 0.8 of the half-width
     assert card["object_positions"]["weight"] == 1.0 and 0 < errors["tcp"] < 32 and 0 < errors["objects"] < 32
@@ -474,14 +476,8 @@ def test_the_goal_is_the_first_object_slot_unsorted_and_follows_the_crop():
 
 
 def test_the_goal_position_term_reads_u_and_trains_only_when_the_recipe_asks(datasets, tmp_path):
-    def goal_losses(folder: Path, **setting) -> list[float]:
-        recipe = write_recipe(folder, datasets, steps=4, **setting)
-        run(recipe)
-        with open(load_pretrain_config(recipe).out / "curves.csv") as rows:
-            return [float(row["goal_loss"]) for row in csv.DictReader(rows)]
-
-    assert all(loss > 0 for loss in goal_losses(tmp_path / "on", goal_loss_weight=1.0))
-    assert goal_losses(tmp_path / "off") == [0.0, 0.0]
+    assert all(loss > 0 for loss in curve_of_a_short_run(tmp_path / "on", datasets, "goal_loss", goal_loss_weight=1.0))
+    assert curve_of_a_short_run(tmp_path / "off", datasets, "goal_loss") == [0.0, 0.0]
     card = json.loads((tmp_path / "on" / "run" / "card.json").read_text())
     assert card["goal_positions"]["weight"] == 1.0 and 0 < card["goal_positions"]["held_out_error_px"] < 32
     assert "Goal position" in (tmp_path / "on" / "run" / "card.md").read_text()
