@@ -323,7 +323,7 @@ def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelera
     local = config.batch_size // accelerator.num_processes
     mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
     loss, universal, aids = domain_loss(trained, domain, index[mine], images[mine].to(accelerator.device), "soft", temperature,
-                                               None if offset is None else offset[mine], None if crops is None else crops[mine])
+                                        None if offset is None else offset[mine], None if crops is None else crops[mine])
     total = loss + config.codebook_usage_weight * codebook_usage_penalty(universal.code_logits) if config.codebook_usage_weight else loss
     weights = {"object": config.object_loss_weight, "goal": config.goal_loss_weight}
     for name, aid_loss in aids.items():
