@@ -81,7 +81,7 @@ def time_training(config: PretrainConfig, folder: Path, frames_per_domain: int, 
     domains = []
     for position, domain in enumerate(config.domains):
         names = RobotInterface(domain.interface, load_template(domain.arm)[0]).action_names
-        domains.append(build_domain(config, domain, synthetic_frames(folder, config, names, frames_per_domain, position), []))
+        domains.append(build_domain(config, domain, synthetic_frames(folder, config, names, frames_per_domain, position), [None]))
     model = build_model(config, domains)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, betas=config.betas, weight_decay=config.weight_decay)
     trained, optimizer = accelerator.prepare(model, optimizer)

@@ -74,8 +74,9 @@ def pick_and_place_trajectory(kinematics, arm_index: int = 0, shift=(0.0, 0.0), 
 
 
 def write_demo_dataset(root, action_names, cameras=("primary", "wrist"), episodes=4, frames=20, size=32, state_dim=7, seed=0,
-                       action_fn=None, objects=0):
-    """A small LeRobot v3 dataset in the layout `collect` writes: random images, smooth actions;
+                       action_fn=None, objects=0, instructions=("stack the small cube on the cuboid", "pick up the cube")):
+    """A small LeRobot v3 dataset in the layout `collect` writes: random images, smooth actions,
+    the `instructions` in turn, one per episode;
     with `objects`, the primary camera's `observation.pixels` too: a TCP slot and that many
     filled object slots at random positions, the rest of MAX_OBJECTS empty."""
     from uniact_adapt.data.recording import TCP_SLOT, pixel_names
@@ -104,7 +105,7 @@ def write_demo_dataset(root, action_names, cameras=("primary", "wrist"), episode
             if action_fn is not None:
                 action = action_fn(episode, t, action)
             frame["action"] = np.asarray(action, dtype=np.float32)
-            frame["task"] = "stack the small cube on the cuboid" if episode % 2 == 0 else "pick up the cube"
+            frame["task"] = instructions[episode % len(instructions)]
             dataset.add_frame(frame)
         dataset.save_episode()
     dataset.finalize()

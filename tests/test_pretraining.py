@@ -41,13 +41,17 @@ SMALL = {"steps": 12, "batch_size": 8, "log_every": 2, "validate_every": 4, "che
 
 @pytest.fixture(scope="session")
 def datasets(tmp_path_factory) -> Path:
-    """Two domains with different action sizes; the second holds two datasets (two tasks)."""
+    """Two domains with different action sizes; the second holds two datasets (two tasks), the
+    second of which names cubes by colour, as `lift` does (its random images give the cubes colours)."""
     root = tmp_path_factory.mktemp("pretrain-data")
     write_demo_dataset(root / "panda_abs_joint", JOINT_NAMES, cameras=("primary",), episodes=3, frames=10, size=32, objects=2)
     (root / "panda_abs_joint" / "meta" / "uniact.json").write_text(json.dumps({"robot": {"name": "panda"}, "interface": "abs_joint", "task": "lift"}))
     for seed, task in [(1, "push"), (2, "lift")]:
+        colour_words = {"instructions": ("lift the red cube", "lift the blue cube")} if task == "lift" else {}
         write_demo_dataset(root / "z1_abs_eef" / task, EEF_NAMES, cameras=("primary",), episodes=3, frames=10, size=32, seed=seed,
-                           action_fn=lambda episode, t, action: action * (1 + episode), objects=1 + seed)
+                           action_fn=lambda episode, t, action: action * (1 + episode), objects=1 + seed, **colour_words)
+    (root / "z1_abs_eef" / "lift" / "meta" / "uniact.json").write_text(
+        json.dumps({"robot": {"name": "z1"}, "interface": "abs_eef", "task": "lift", "variant": "hard"}))
     return root
 
 
@@ -92,6 +96,8 @@ def test_recipe_errors_name_the_file_and_the_field(datasets, tmp_path):
     assert "domains: [" in error_of(domains=[base["domains"][0]] * 2) and "used twice" in error_of(domains=[base["domains"][0]] * 2)
     assert "recipe.yaml: model: " in (message := error_of(model={"trunk_channels": [12, 32, 64, 128, 256]})) and "multiple of 8" in message
     assert "lr_schedule: unknown field" in error_of(lr_schedule="cosine")
+    assert "set goal_loss_weight > 0 too" in error_of(goal_counterfactual_share=0.5)
+    assert "goal_counterfactual_share: 1.5 is not allowed" in error_of(goal_loss_weight=1.0, goal_counterfactual_share=1.5)
 
     missing = write_recipe(tmp_path / "missing", datasets, domains=[{**base["domains"][1], "datasets": ["nowhere"]}])
     with pytest.raises(ConfigError, match=r"recipe.yaml: domains\[0\].datasets\[0\]: .*nowhere: not a LeRobot v3 dataset"):
@@ -242,8 +248,9 @@ def test_temperature_decays_linearly_from_start_to_end(finished):
     assert points == [(s, pytest.approx(2.0 - 1.5 * (s - 1) / 12)) for s in range(2, 13, 2)]
 
 
-@pytest.mark.parametrize("proprio", [{}, {"use_proprio": True, "proprio_noise": 0.05}, {"object_loss_weight": 1.0}, {"goal_loss_weight": 1.0}],
-                         ids=["paper", "proprio", "object_positions", "goal_position"])
+@pytest.mark.parametrize("proprio", [{}, {"use_proprio": True, "proprio_noise": 0.05}, {"object_loss_weight": 1.0}, {"goal_loss_weight": 1.0},
+                                     {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5}],
+                         ids=["paper", "proprio", "object_positions", "goal_position", "counterfactual_goals"])
 def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, proprio):
     straight = write_recipe(tmp_path / "straight", datasets, steps=8, **proprio)
     run(straight)
@@ -269,7 +276,8 @@ def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, proprio):
     assert (tmp_path / "split" / "run" / "curves.csv").read_text() == (tmp_path / "straight" / "run" / "curves.csv").read_text()
 
     toggled = [{"use_proprio": not proprio.get("use_proprio", False)}, {"object_loss_weight": 0.0 if proprio.get("object_loss_weight") else 1.0},
-               {"goal_loss_weight": 0.0 if proprio.get("goal_loss_weight") else 1.0}]
+               {"goal_loss_weight": 0.0 if proprio.get("goal_loss_weight") else 1.0, "goal_counterfactual_share": 0.0},
+               {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.0 if proprio.get("goal_counterfactual_share") else 0.5}]
     for change in [{"lr": 1e-3}, {"model": {"image_size": 32, "feature_dim": 128}}, *toggled]:
         changed = write_recipe(tmp_path / "split", datasets, steps=8, **{**proprio, **change})
         with pytest.raises(UniactError, match="used other settings or data"):
@@ -473,6 +481,60 @@ def test_the_goal_is_the_first_object_slot_unsorted_and_follows_the_crop():
     empty = pixels.clone()
     empty[0, 1, 2] = 0
     assert goal_targets(empty, tcp_slots=1, crops=None)[1].tolist() == [False, True]
+    # A counterfactual instruction names another object slot: its place is the goal.
+    goal, _ = goal_targets(pixels, tcp_slots=1, crops=None, named=torch.tensor([1, 0]))
+    torch.testing.assert_close(goal, torch.tensor([[-0.4, 0.3], [-0.6, 0.1]]))
+    # The card's first-frame score: nearer the named object than any other in view.
+    from uniact_adapt.pretraining.trainer import nearer_the_named_object
+
+    guesses = torch.tensor([[0.3, -0.3], [0.3, 0.3]])
+    assert nearer_the_named_object(guesses, pixels, tcp_slots=1).tolist() == [True, False]
+    alone = pixels.clone()
+    alone[:, 2, 2] = 0
+    assert nearer_the_named_object(guesses, alone, tcp_slots=1).tolist() == [False, False]
+
+
+def test_counterfactuals_are_drawn_alike_by_one_or_two_processes_and_join_the_goal_term(datasets, tmp_path):
+    import dataclasses
+
+    from uniact_adapt.pretraining.counterfactuals import PALETTE
+    from uniact_adapt.pretraining.trainer import build_model, draw_counterfactuals, prepare_domain
+
+    config = load_pretrain_config(write_recipe(tmp_path, datasets, goal_loss_weight=1.0, goal_counterfactual_share=0.5))
+    # Cube colours are read for tasks that name cubes and record their variant (z1's `lift`, hard:
+    # three cubes), not for the others (its `push` records no task, panda's `lift` no variant).
+    z1 = prepare_domain(config, 1, tmp_path / "recipe.yaml", progress=False)
+    lift_frames = torch.as_tensor(z1.frames.store_of == 1)
+    assert (z1.object_colours[lift_frames, :3] >= 0).all() and (z1.object_colours[lift_frames, 3:] == -1).all()
+    assert (z1.object_colours[~lift_frames] == -1).all()
+    domain = prepare_domain(config, 0, tmp_path / "recipe.yaml", progress=False)
+    assert (domain.object_colours == -1).all()
+    # The test data's images are noise: give every frame two cubes whose colours the instruction's words match.
+    frames = dataclasses.replace(domain.frames, instructions=["lift the red cube", "lift the blue cube"])
+    colours = torch.full_like(domain.object_colours, -1)
+    named_first = torch.as_tensor(frames.instruction_index) == 0
+    colours[:, 0] = torch.where(named_first, PALETTE.index("red"), PALETTE.index("blue"))
+    colours[:, 1] = torch.where(named_first, PALETTE.index("green"), PALETTE.index("red"))
+    domain = dataclasses.replace(domain, frames=frames, object_colours=colours)
+    index = domain.train_frames[np.arange(8) % len(domain.train_frames)]
+
+    def drawn(mine: slice):
+        return draw_counterfactuals(domain, index, 0.5, torch.Generator().manual_seed(3), mine)
+
+    whole, halves = drawn(slice(0, 8)), [drawn(slice(0, 4)), drawn(slice(4, 8))]
+    assert 0 < len(whole.rows) < 8  # about half the frames
+    assert torch.cat([halves[0].rows, halves[1].rows + 4]).tolist() == whole.rows.tolist()
+    assert halves[0].instructions + halves[1].instructions == whole.instructions
+    for row, text in zip(whole.rows.tolist(), whole.instructions):
+        original = frames.instructions_of(index[[row]])[0]
+        assert text == {"lift the red cube": "lift the green cube", "lift the blue cube": "lift the red cube"}[original]
+    assert whole.named.tolist() == [1] * len(whole.rows)
+
+    model = build_model(config, [domain])
+    images = domain.frames.images(index)
+    plain = pretrain_trainer.domain_loss(model, domain, index, images, "soft", 1.0)[2]["goal"]
+    with_counterfactuals = pretrain_trainer.domain_loss(model, domain, index, images, "soft", 1.0, counterfactuals=whole)[2]["goal"]
+    assert not torch.isclose(plain, with_counterfactuals)
 
 
 def test_the_goal_position_term_reads_u_and_trains_only_when_the_recipe_asks(datasets, tmp_path):
@@ -480,6 +542,7 @@ def test_the_goal_position_term_reads_u_and_trains_only_when_the_recipe_asks(dat
     assert curve_of_a_short_run(tmp_path / "off", datasets, "goal_loss") == [0.0, 0.0]
     card = json.loads((tmp_path / "on" / "run" / "card.json").read_text())
     assert card["goal_positions"]["weight"] == 1.0 and 0 < card["goal_positions"]["held_out_error_px"] < 32
+    assert 0 <= card["goal_positions"]["first_frames_nearer_named"] <= 1
     assert "Goal position" in (tmp_path / "on" / "run" / "card.md").read_text()
     assert "goal_positions" not in json.loads((tmp_path / "off" / "run" / "card.json").read_text())
     # The term's gradient reaches the extractor through u*: the goal MLP reads u*, not the backbone.

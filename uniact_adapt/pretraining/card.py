@@ -72,6 +72,10 @@ def _number(value) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
+def _percent(share: float | None) -> str:
+    return "–" if share is None else f"{share:.0%}"
+
+
 def card_markdown(card: dict) -> str:
     """The card as a Markdown page (what `uniact-mini.md` ships)."""
     mix, training, codebook = card["data_mix"], card["training"], card["codebook"]
@@ -129,7 +133,10 @@ def card_markdown(card: dict) -> str:
             "",
             f"An MLP on u* trained to say where the instruction's object is in the image (weight {goal['weight']}); "
             f"its mean error from hard codes on held-out frames: {_number(goal['held_out_error_px'])} px, "
-            f"of a {card['config']['model']['image_size']}-pixel image.",
+            f"of a {card['config']['model']['image_size']}-pixel image. On the first frame of held-out episodes "
+            f"(the arm at home: only the instruction tells the objects apart) it lies nearer the named object than "
+            f"any other in {_percent(goal.get('first_frames_nearer_named'))} of them "
+            f"(counterfactual instructions on {_number(goal.get('counterfactual_share', 0.0))} of the frames).",
             "",
         ]
     lines += [

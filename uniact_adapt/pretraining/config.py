@@ -124,6 +124,11 @@ class PretrainConfig(OptimizerSettings, CropSettings):
     # every task spawns first (the cube to lift, pick, push or stack). The heads' other inputs are
     # language-free, so only u* can tell them which object the instruction names.
     goal_loss_weight: pydantic.NonNegativeFloat = 0.0
+    # Share of each batch's frames of all-cube tasks (lift, stack_colors) that the goal term also
+    # sees with a counterfactual instruction naming another cube in view, whose place is then the
+    # goal (pretraining/counterfactuals.py): without it the goal MLP learns the training scenes and
+    # not the colour words. Costs one more extractor pass over those frames; 0 turns it off.
+    goal_counterfactual_share: float = pydantic.Field(0.0, ge=0.0, le=1.0)
     # Huber threshold on normalized actions (official: 0.1).
     huber_delta: pydantic.PositiveFloat = 0.1
     normalization: ModeField = "mean_std"
@@ -164,6 +169,12 @@ class PretrainConfig(OptimizerSettings, CropSettings):
     def reads_pixels(self) -> bool:
         """Whether training reads the recorded object pixels (for the object or goal term)."""
         return self.object_loss_weight > 0 or self.goal_loss_weight > 0
+
+    @pydantic.model_validator(mode="after")
+    def _counterfactuals_need_the_goal_term(self) -> "PretrainConfig":
+        if self.goal_counterfactual_share > 0 and self.goal_loss_weight == 0:
+            raise ValueError("goal_counterfactual_share trains the goal-position term: set goal_loss_weight > 0 too")
+        return self
 
     def resume_relevant(self) -> dict:
         """What a resumed run must share with the saved one: everything that changes the result

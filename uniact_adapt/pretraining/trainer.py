@@ -24,6 +24,7 @@ import time
 import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -45,7 +46,9 @@ from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.interfaces.robot_interface import GRIPPER
 from uniact_adapt.pretraining import card as model_card
 from uniact_adapt.pretraining.config import DomainConfig, PretrainConfig
+from uniact_adapt.pretraining.counterfactuals import counterfactual_goals, episode_object_colours
 from uniact_adapt.pretraining.frames import DomainFrames, check_is_dataset, open_frame_store, read_frame_vectors
+from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.training.augment import augment_views_and_crops, positions_after_crop
 from uniact_adapt.training.demos import action_chunks
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
@@ -55,6 +58,11 @@ STATE_DIR = ".state"
 HEADS_DIR = "heads"
 RECORDING_INFO = "meta/uniact.json"  # written by `uniact-adapt collect`: robot, interface, task
 VALIDATION_BATCH = 256
+
+
+class RecordedTask(NamedTuple):
+    name: str
+    variant: str | None
 
 
 @dataclass
@@ -69,13 +77,16 @@ class Domain:
     past_end: torch.Tensor  # (N, chunk) bool
     normalization: Normalization
     head_config: HeadConfig
-    tasks: list[str]  # the simulated tasks its datasets record, where they say
+    store_tasks: list[RecordedTask | None]  # the simulated task each frame store's dataset records (None: it says none)
     proprio: torch.Tensor | None = None  # (N, P) normalized proprio, when the recipe's heads read it
     proprio_noise: torch.Tensor | None = None  # (P,) std of training noise on normalized proprio
     # (N, slots, 3) image positions (x, y, filled) of the TCP slots then the object slots, when
     # the recipe trains the object-position term
     pixels: torch.Tensor | None = None
     tcp_slots: int = 0
+    # (N, objects) palette index of each object slot, -1 where empty or not nameable, when the
+    # recipe trains counterfactual goals (object_colours)
+    object_colours: torch.Tensor | None = None
 
     @property
     def proprio_dim(self) -> int:
@@ -84,6 +95,10 @@ class Domain:
     @property
     def name(self) -> str:
         return self.config.name
+
+    @property
+    def tasks(self) -> list[str]:
+        return sorted({task.name for task in self.store_tasks if task})
 
     def summary(self, probability: float, recipe_dir: Path) -> dict:
         """This domain's row of the card's data mix (dataset paths relative to the recipe's folder)."""
@@ -103,7 +118,7 @@ class Domain:
         return [store.dataset_fingerprint for store in self.frames.stores]
 
 
-def _recorded_task(domain: DomainConfig, dataset: Path, field: str, config_path: Path) -> str | None:
+def _recorded_task(domain: DomainConfig, dataset: Path, field: str, config_path: Path) -> RecordedTask | None:
     """The task a collected dataset records; the arm and interface it records must be the config's."""
     path = dataset / RECORDING_INFO
     if not path.is_file():
@@ -113,19 +128,19 @@ def _recorded_task(domain: DomainConfig, dataset: Path, field: str, config_path:
     for name, value in recorded.items():
         if value is not None and value != getattr(domain, name):
             raise ConfigError(str(config_path), field, f"{dataset} was recorded with {name} {value!r}, the domain says {getattr(domain, name)!r}")
-    return recording.get("task")
+    return RecordedTask(recording["task"], recording.get("variant")) if recording.get("task") else None
 
 
 def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progress: bool) -> Domain:
     domain = config.domains[index]
-    tasks, stores, proprio, pixels = set(), [], [], []
+    tasks, stores, proprio, pixels = [], [], [], []
     for position, dataset in enumerate(domain.datasets):
         field = f"domains[{index}].datasets[{position}]"
         try:
             check_is_dataset(dataset)
         except UniactError as error:
             raise ConfigError(str(config_path), field, str(error)) from None
-        tasks.add(_recorded_task(domain, dataset, field, config_path))
+        tasks.append(_recorded_task(domain, dataset, field, config_path))
         stores.append(open_frame_store(dataset, config.frame_dir, config.model.image_size, domain.camera_key, domain.action_key, progress))
         for wanted, key_field, read in [(config.use_proprio, "proprio_key", proprio), (config.reads_pixels, "pixels_key", pixels)]:
             if not wanted:
@@ -141,14 +156,14 @@ def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progre
     def joined(read: list) -> tuple[np.ndarray, list[str]] | None:
         return (np.concatenate([values for values, _ in read]), read[0][1]) if read else None
 
-    return build_domain(config, domain, DomainFrames.join(stores), sorted(t for t in tasks if t), joined(proprio), joined(pixels))
+    return build_domain(config, domain, DomainFrames.join(stores), tasks, joined(proprio), joined(pixels))
 
 
 def gripper_dimensions(names: list[str]) -> list[int]:
     return [i for i, name in enumerate(names) if name == GRIPPER or name.endswith(f".{GRIPPER}")]
 
 
-def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFrames, tasks: list[str],
+def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFrames, store_tasks: list[RecordedTask | None],
                  proprio: tuple[np.ndarray, list[str]] | None = None, pixels: tuple[np.ndarray, list[str]] | None = None) -> Domain:
     """Split a domain's episodes, fit its normalization on the training ones and build its targets.
     `proprio`: (N, P) values and their names, needed when the recipe's heads read proprio;
@@ -178,15 +193,28 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
                              use_proprio=config.use_proprio, execution=config.execution)
     if config.reads_pixels and (pixels is None or len(pixels[0]) != frames.num_frames):
         raise UniactError(f"domain {domain.name!r}: the object- and goal-position terms need one row of object pixels per frame")
+    pixel_rows = None if pixels is None else torch.as_tensor(pixels[0], dtype=torch.float32).view(frames.num_frames, -1, 3)
+    tcp_slots = 0 if pixels is None else sum(name.endswith(f"{TCP_SLOT}.x") for name in pixels[1])
+    colours = object_colours(frames, pixel_rows, tcp_slots, store_tasks) if config.goal_counterfactual_share > 0 else None
     normalized_proprio = None
     if config.use_proprio:
         normalized_proprio = torch.as_tensor(Normalizer(normalization).normalize_proprio(proprio[0]), dtype=torch.float32)
     return Domain(config=domain, frames=frames, train_frames=train_frames, held_out_frames=frames_of(held_out_episodes),
                   targets=normalized.masked_fill(past_end[..., None], 0.0), past_end=past_end,
-                  normalization=normalization, head_config=head_config, tasks=tasks, proprio=normalized_proprio,
+                  normalization=normalization, head_config=head_config, store_tasks=store_tasks, proprio=normalized_proprio,
                   proprio_noise=normalized_proprio_noise(config.proprio_noise, normalization) if config.use_proprio else None,
-                  pixels=None if pixels is None else torch.as_tensor(pixels[0], dtype=torch.float32).view(frames.num_frames, -1, 3),
-                  tcp_slots=0 if pixels is None else sum(name.endswith(f"{TCP_SLOT}.x") for name in pixels[1]))
+                  pixels=pixel_rows, tcp_slots=tcp_slots, object_colours=colours)
+
+
+def object_colours(frames: DomainFrames, pixels: torch.Tensor, tcp_slots: int, store_tasks: list[RecordedTask | None]) -> torch.Tensor:
+    """(N, objects) palette index of every frame's object slots, read on its episode's first frame
+    (counterfactuals.py); -1 for empty slots and for objects the task's instructions cannot name
+    in the named cube's place (`Task.nameable_cubes`)."""
+    firsts = np.array([episode[0] for episode in frames.episodes])
+    per_episode = episode_object_colours(frames.images(firsts), pixels[torch.as_tensor(firsts)], tcp_slots)
+    nameable = np.array([get_task(task.name).nameable_cubes(task.variant) if task and task.variant else 0 for task in store_tasks])
+    per_episode[torch.as_tensor(np.arange(per_episode.shape[1])[None] >= nameable[frames.store_of[firsts]][:, None])] = -1
+    return per_episode[torch.as_tensor(frames.episode_index)]
 
 
 @dataclass
@@ -195,6 +223,16 @@ class PositionGuesses:
 
     objects: torch.Tensor | None = None  # (B, slots, 2): the object-position MLP's, from the pooled backbone token
     goal: torch.Tensor | None = None  # (B, 2): the goal-position MLP's, from u*
+    counterfactual_goal: torch.Tensor | None = None  # (C, 2): the same, from u* of the counterfactual instructions
+
+
+@dataclass(frozen=True)
+class Counterfactuals:
+    """Frames of a batch the goal term also sees with another cube named (counterfactuals.py)."""
+
+    rows: torch.Tensor  # (C,) positions in the batch
+    instructions: list[str]  # C instructions
+    named: torch.Tensor  # (C,) the object slot each names
 
 
 class PretrainModel(nn.Module):
@@ -209,13 +247,17 @@ class PretrainModel(nn.Module):
         self.object_head = object_head
         self.goal_head = goal_head
 
-    def forward(self, images: torch.Tensor, instructions: list[str], domain: str, mode: CodeMode,
-                temperature: float, proprio: torch.Tensor | None = None) -> tuple[HeadOutput, UniversalAction, PositionGuesses]:
+    def forward(self, images: torch.Tensor, instructions: list[str], domain: str, mode: CodeMode, temperature: float,
+                proprio: torch.Tensor | None = None,
+                counterfactuals: Counterfactuals | None = None) -> tuple[HeadOutput, UniversalAction, PositionGuesses]:
         """The domain head's output, the universal action, and the training aids' guesses."""
         universal = self.extractor(images, instructions, mode=mode, temperature=temperature)
         vision = self.extractor.encode_views(images[:, None])  # the primary camera is the backbone's one view
         guesses = PositionGuesses(objects=None if self.object_head is None else self.object_positions(vision.pooled),
                                   goal=None if self.goal_head is None else self.goal_head(universal.u))
+        if counterfactuals is not None:
+            named = self.extractor(images[counterfactuals.rows], counterfactuals.instructions, mode=mode, temperature=temperature)
+            guesses.counterfactual_goal = self.goal_head(named.u)
         return self.heads[domain](vision.tokens, universal.u, proprio), universal, guesses
 
     def object_positions(self, pooled: torch.Tensor) -> torch.Tensor:
@@ -263,10 +305,12 @@ def object_targets(pixels: torch.Tensor, tcp_slots: int, crops: torch.Tensor | N
     return targets, torch.cat([visible[:, :tcp_slots], torch.gather(objects_visible, 1, order)], dim=1)
 
 
-def goal_targets(pixels: torch.Tensor, tcp_slots: int, crops: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+def goal_targets(pixels: torch.Tensor, tcp_slots: int, crops: torch.Tensor | None,
+                 named: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, slots, 3) recorded pixels → (B, 2) image position of the instruction's object (the first
-    object slot, moved by the images' crops) and a (B,) mask: filled and inside the (cropped) image."""
-    goal = pixels[:, tcp_slots]
+    object slot, or the (B,) `named` object slots, moved by the images' crops) and a (B,) mask:
+    filled and inside the (cropped) image."""
+    goal = pixels[:, tcp_slots] if named is None else pixels[torch.arange(len(pixels)), tcp_slots + named]
     position = goal[:, :2] if crops is None else positions_after_crop(goal[:, None, :2], crops)[:, 0]
     return position, (goal[:, 2] > 0.5) & (position.abs() <= 1.0).all(dim=-1)
 
@@ -283,28 +327,49 @@ def choose_domain(probabilities: torch.Tensor, generator: torch.Generator) -> in
 
 
 def domain_loss(model: nn.Module, domain: Domain, index: np.ndarray, images: torch.Tensor, mode: CodeMode,
-                temperature: float, proprio_offset: torch.Tensor | None = None,
-                crops: torch.Tensor | None = None) -> tuple[torch.Tensor, UniversalAction, dict[str, torch.Tensor]]:
+                temperature: float, proprio_offset: torch.Tensor | None = None, crops: torch.Tensor | None = None,
+                counterfactuals: Counterfactuals | None = None) -> tuple[torch.Tensor, UniversalAction, dict[str, torch.Tensor]]:
     """The masked Huber loss of the domain's head on these frames (images already on the device),
     the universal action, and the losses of the training aids the model has ("object", "goal");
-    `proprio_offset` (B, P) is training noise added to the normalized proprio, `crops` the images' augmentation."""
+    `proprio_offset` (B, P) is training noise added to the normalized proprio, `crops` the images'
+    augmentation; the goal term also counts the `counterfactuals`' guesses."""
     rows = torch.as_tensor(index)
     proprio = None
     if domain.proprio is not None:
         proprio = domain.proprio[rows] if proprio_offset is None else domain.proprio[rows] + proprio_offset
         proprio = proprio.to(images.device)
-    output, universal, guesses = model(images, domain.frames.instructions_of(index), domain.name, mode, temperature, proprio)
+    output, universal, guesses = model(images, domain.frames.instructions_of(index), domain.name, mode, temperature, proprio, counterfactuals)
     targets, past_end = domain.targets[rows].to(images.device), domain.past_end[rows].to(images.device)
     aids = {}
     if guesses.objects is not None:
         aids["object"] = _masked_position_loss(guesses.objects, *object_targets(domain.pixels[rows], domain.tcp_slots, crops))
     if guesses.goal is not None:
-        aids["goal"] = _masked_position_loss(guesses.goal, *goal_targets(domain.pixels[rows], domain.tcp_slots, crops))
+        guess, (wanted, mask) = guesses.goal, goal_targets(domain.pixels[rows], domain.tcp_slots, crops)
+        if guesses.counterfactual_goal is not None:
+            chosen = counterfactuals.rows
+            other_wanted, other_mask = goal_targets(domain.pixels[rows[chosen]], domain.tcp_slots,
+                                                    None if crops is None else crops[chosen], counterfactuals.named)
+            guess, wanted, mask = (torch.cat(pair) for pair in [(guess, guesses.counterfactual_goal), (wanted, other_wanted), (mask, other_mask)])
+        aids["goal"] = _masked_position_loss(guess, wanted, mask)
     return head_loss(output, targets, past_end, domain.head_config).total, universal, aids
 
 
 # Huber threshold of the object- and goal-position terms, in image half-widths (0.05 is about 2.4 px at 96²).
 OBJECT_HUBER_DELTA = 0.05
+
+
+def draw_counterfactuals(domain: Domain, index: np.ndarray, share: float, generator: torch.Generator,
+                         mine: slice) -> Counterfactuals | None:
+    """Which frames of the batch the goal term also sees with another cube named (about `share` of
+    those that have one), as positions in this process's slice `mine`; drawn for the whole batch,
+    so N processes draw what one does."""
+    chosen = torch.rand(len(index), generator=generator) < share
+    instructions, named = counterfactual_goals(domain.frames.instructions_of(index), domain.object_colours[torch.as_tensor(index)], generator)
+    rows = torch.arange(len(index))[mine]
+    rows = rows[(chosen & (named > 0))[mine]]
+    if len(rows) == 0:
+        return None
+    return Counterfactuals(rows=rows - mine.start, instructions=[instructions[r] for r in rows.tolist()], named=named[rows])
 
 
 def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelerator, domains: list[Domain],
@@ -322,8 +387,9 @@ def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelera
     offset = None if domain.proprio_noise is None else torch.randn(config.batch_size, domain.proprio_dim, generator=generator) * domain.proprio_noise
     local = config.batch_size // accelerator.num_processes
     mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
+    counterfactuals = None if domain.object_colours is None else draw_counterfactuals(domain, index, config.goal_counterfactual_share, generator, mine)
     loss, universal, aids = domain_loss(trained, domain, index[mine], images[mine].to(accelerator.device), "soft", temperature,
-                                        None if offset is None else offset[mine], None if crops is None else crops[mine])
+                                        None if offset is None else offset[mine], None if crops is None else crops[mine], counterfactuals)
     total = loss + config.codebook_usage_weight * codebook_usage_penalty(universal.code_logits) if config.codebook_usage_weight else loss
     weights = {"object": config.object_loss_weight, "goal": config.goal_loss_weight}
     for name, aid_loss in aids.items():
@@ -378,20 +444,40 @@ def object_position_errors(model: PretrainModel, domains: list[Domain], image_si
 
 
 @torch.no_grad()
-def goal_position_error(model: PretrainModel, domains: list[Domain], image_size: int, max_frames: int) -> float | None:
-    """Mean distance, in pixels of the model's input image, between the goal-position MLP's guess
-    from HARD u* (what a frozen extractor gives) and the instruction's object, on (evenly spaced)
-    held-out frames of every domain, un-augmented."""
-    distances = []
+def nearer_the_named_object(guess: torch.Tensor, pixels: torch.Tensor, tcp_slots: int) -> torch.Tensor:
+    """(B,) bool: the (B, 2) guess lies nearer the instruction's object (the first object slot)
+    than every other object in view; False where no other object is in view."""
+    objects = pixels[:, tcp_slots:]
+    distances = (objects[..., :2] - guess[:, None]).norm(dim=-1).masked_fill(objects[..., 2] < 0.5, float("inf"))
+    others = distances[:, 1:].min(dim=1).values
+    return others.isfinite() & (distances[:, 0] < others)
+
+
+def goal_position_scores(model: PretrainModel, domains: list[Domain], image_size: int, max_frames: int) -> dict[str, float | None]:
+    """What the goal-position MLP says from HARD u* (what a frozen extractor gives), un-augmented:
+    its mean distance, in pixels of the model's input image, to the instruction's object on
+    (evenly spaced) held-out frames of every domain, and how often it lies nearer that object
+    than any other on the first frame of every held-out episode: the arm at home, where only
+    the instruction tells the objects apart."""
+    distances, chosen = [], []
     for domain in domains:
-        frames = evenly_spaced(domain.held_out_frames, max_frames)
-        for start in range(0, len(frames), VALIDATION_BATCH):
-            index = frames[start:start + VALIDATION_BATCH]
-            universal = model.extractor(domain.frames.images(index), domain.frames.instructions_of(index), mode="hard")
-            wanted, mask = goal_targets(domain.pixels[torch.as_tensor(index)], domain.tcp_slots, None)
-            distances.append(((model.goal_head(universal.u) - wanted).norm(dim=-1) * image_size / 2)[mask])
-    joined = torch.cat(distances) if distances else torch.zeros(0)
-    return float(joined.mean()) if len(joined) else None
+        firsts = np.array([domain.frames.episodes[e][0] for e in np.unique(domain.frames.episode_index[domain.held_out_frames])], dtype=np.int64)
+        for frames, scores in [(evenly_spaced(domain.held_out_frames, max_frames), distances), (firsts, chosen)]:
+            for start in range(0, len(frames), VALIDATION_BATCH):
+                index = frames[start:start + VALIDATION_BATCH]
+                universal = model.extractor(domain.frames.images(index), domain.frames.instructions_of(index), mode="hard")
+                guess, pixels = model.goal_head(universal.u).float().cpu(), domain.pixels[torch.as_tensor(index)]
+                if scores is chosen:
+                    scores.append(nearer_the_named_object(guess, pixels, domain.tcp_slots).float())
+                else:
+                    wanted, mask = goal_targets(pixels, domain.tcp_slots, None)
+                    scores.append(((guess - wanted).norm(dim=-1) * image_size / 2)[mask])
+
+    def mean(scores: list[torch.Tensor]) -> float | None:
+        joined = torch.cat(scores) if scores else torch.zeros(0)
+        return float(joined.mean()) if len(joined) else None
+
+    return {"held_out_error_px": mean(distances), "first_frames_nearer_named": mean(chosen)}
 
 
 @dataclass
@@ -620,8 +706,9 @@ def finish_run(config: PretrainConfig, recipe_dir: Path, model: PretrainModel, d
         card["object_positions"] = {"weight": config.object_loss_weight, "train_loss": last("object_loss"),
                                     "held_out_error_px": object_position_errors(model, domains, config.model.image_size, config.validation_frames)}
     if model.goal_head is not None:
-        card["goal_positions"] = {"weight": config.goal_loss_weight, "train_loss": last("goal_loss"),
-                                  "held_out_error_px": goal_position_error(model, domains, config.model.image_size, config.validation_frames)}
+        card["goal_positions"] = {"weight": config.goal_loss_weight, "counterfactual_share": config.goal_counterfactual_share,
+                                  "train_loss": last("goal_loss"),
+                                  **goal_position_scores(model, domains, config.model.image_size, config.validation_frames)}
     model_card.write_card(out, card)
     return PretrainResult(out=str(out), steps=steps, train_seconds=round(train_seconds, 3), frames=card["data_mix"]["frames"],
                           loss=loss, codes_used=usage.codes_used, perplexity=round(usage.perplexity, 3))

@@ -54,11 +54,16 @@ class Task(ABC):
     variants: ClassVar[tuple[str, ...]]
     # Robot spec names the expert was built and measured for (see `supports`).
     robots: ClassVar[tuple[str, ...]]
-
     def supports(self, spec: RobotSpec) -> bool:
         """Whether the task runs on this robot; override with a predicate (e.g. every one-arm
         robot with a gripper) for tasks that are not tied to named robots."""
         return spec.name in self.robots
+
+    def nameable_cubes(self, variant: str) -> int:
+        """How many of an episode's first `object_centres` are cubes that the instruction's first
+        colour word could name (the named one first): putting another one's colour in its place
+        asks for that cube instead. Pretraining's counterfactual instructions rely on it; 0: none."""
+        return 0
 
     @abstractmethod
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> TaskEpisode:

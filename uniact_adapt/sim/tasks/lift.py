@@ -70,6 +70,9 @@ class Lift(TabletopTask):
     summary = "lift the cube of the named colour (easy: two cubes; hard: three)"
     variants = tuple(CUBES)
 
+    def nameable_cubes(self, variant: str) -> int:
+        return CUBES[variant]
+
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> LiftEpisode:
         colours = distinct_colours(rng, CUBES[variant])
         region = ARM_REGIONS[robot.spec.name]

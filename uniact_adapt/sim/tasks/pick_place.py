@@ -78,6 +78,9 @@ class PickPlace(TabletopTask):
     summary = "put the named cube in the named tray (two trays; easy: two cubes, hard: three)"
     variants = tuple(CUBES)
 
+    def nameable_cubes(self, variant: str) -> int:
+        return CUBES[variant]
+
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> PickPlaceEpisode:
         region = ARM_REGIONS[robot.spec.name]
         colours = distinct_colours(rng, CUBES[variant] + TRAYS)

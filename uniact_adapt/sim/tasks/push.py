@@ -137,6 +137,9 @@ class Push(TabletopTask):
     summary = "push the named cube onto the named square (two squares; easy: two cubes, hard: three)"
     variants = tuple(CUBES)
 
+    def nameable_cubes(self, variant: str) -> int:
+        return CUBES[variant]
+
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> PushEpisode:
         region = ARM_REGIONS[robot.spec.name]
         colours = distinct_colours(rng, CUBES[variant] + SQUARES)

@@ -81,6 +81,9 @@ class StackColors(TabletopTask):
     summary = "stack the named cube on the other named cube (easy: three cubes; hard: four)"
     variants = tuple(CUBES)
 
+    def nameable_cubes(self, variant: str) -> int:
+        return CUBES[variant]
+
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> StackColorsEpisode:
         colours = distinct_colours(rng, CUBES[variant])
         region = ARM_REGIONS[robot.spec.name]
