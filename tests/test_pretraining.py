@@ -24,7 +24,7 @@ from uniact_adapt.extractors.registry import EMBEDDED_CARD, load_embedded, load_
 from uniact_adapt.heads.checkpoint import load_head
 from uniact_adapt.pretraining import trainer as pretrain_trainer
 from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, ship
-from uniact_adapt.pretraining.config import load_pretrain_config
+from uniact_adapt.pretraining.config import PretrainConfig, load_pretrain_config
 from uniact_adapt.pretraining.frames import open_frame_store, read_dataset, read_frame_vectors
 from uniact_adapt.pretraining.trainer import choose_domain, pretrain
 from uniact_adapt.training.demos import Demos, fingerprint_dataset
@@ -124,9 +124,10 @@ def test_the_shipped_weights_were_trained_by_the_shipped_recipe():
         domains = [{key: value for key, value in domain.items() if key != "datasets"} for domain in config["domains"]]
         return {**{key: value for key, value in config.items() if key not in ("out", "frame_dir")}, "domains": domains}
 
-    shipped_card = json.loads(EMBEDDED_CARD.read_text())["card"]["config"]
-    recipe = load_pretrain_config(REPO / "configs" / "pretrain" / "uniact-mini.yaml").model_dump(mode="json")
-    assert training_fields(shipped_card) == training_fields(recipe)
+    # Read as a recipe, so that a field added since takes its default (which keeps what it adds off).
+    shipped_card = PretrainConfig.model_validate(json.loads(EMBEDDED_CARD.read_text())["card"]["config"], context={"base": REPO})
+    recipe = load_pretrain_config(REPO / "configs" / "pretrain" / "uniact-mini.yaml")
+    assert training_fields(shipped_card.model_dump(mode="json")) == training_fields(recipe.model_dump(mode="json"))
 
 
 @pytest.mark.parametrize("recipe", sorted((REPO / "configs" / "pretrain").rglob("*.yaml")), ids=lambda path: path.name)
