@@ -1,6 +1,9 @@
 """Can the extractor learn which object the instruction names, from the first frame alone?
 
-    python benchmarks/grounding_probe.py --json   # → benchmarks/results/grounding_probe.json
+    python benchmarks/grounding_probe.py --readout codes --counterfactual 0.0 0.5 --results OUT.json --json
+
+`benchmarks/results/grounding_probe.json` gathers the rows of six such runs (each row holds its
+command; 2000 steps, one process per row at one thread, 6-8 min a row).
 
 At an episode's first frames the arm is at home and only the instruction says which cube the task
 is about: there a head can follow "lift the red cube" only if u* already says where the red cube
@@ -12,6 +15,8 @@ episodes (and of training ones, to tell learning from memorizing), the mean pixe
 often the guess lies nearer the named object than any other object in view (chance: 1/2 to 1/4).
 One row per `--counterfactual` share: the share of training frames whose instruction names
 another cube of the image instead (`pretraining/counterfactuals.py`; 0: the recorded ones alone).
+`--readout codes` puts the codebook between the trunk and the MLP, as pretraining's goal term
+does: the MLP reads u* (a Gumbel-softmax mixture while training, the hard code when scored).
 """
 
 from __future__ import annotations
@@ -37,6 +42,12 @@ def main() -> None:
     parser.add_argument("--recipe", type=Path, default=RECIPE)
     parser.add_argument("--counterfactual", type=float, nargs="+", default=[0.0, 0.5],
                         help="share of training rows given a counterfactual instruction (pretraining/counterfactuals.py)")
+    parser.add_argument("--readout", choices=["features", "codes"], default="features",
+                        help="what the MLP reads: the trunk's features, or u* through the codebook (soft codes while "
+                             "training, at the recipe's temperature schedule; hard codes when scored), as pretraining's goal term")
+    parser.add_argument("--usage-weight", type=float, default=0.0, help="codes readout: the recipe's codebook usage term, this weight")
+    parser.add_argument("--straight-through", action="store_true",
+                        help="codes readout: train on the hard code (straight-through Gumbel) instead of the soft mixture")
     parser.add_argument("--steps", type=int, default=1500)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--early-frames", type=int, default=8)
@@ -50,6 +61,9 @@ def main() -> None:
     from tqdm import tqdm
 
     from uniact_adapt.config import write_text_atomic
+    import torch.nn.functional as F
+
+    from uniact_adapt.extractors.codebook import CODE_DIM, TemperatureSchedule, codebook_usage_penalty
     from uniact_adapt.extractors.mini import MiniExtractor
     from uniact_adapt.pretraining.config import load_pretrain_config
     from uniact_adapt.pretraining.trainer import _masked_position_loss, draw_counterfactuals, goal_targets, nearer_the_named_object, prepare_domain, split_episodes
@@ -68,11 +82,24 @@ def main() -> None:
         torch.manual_seed(args.seed)
         generator = torch.Generator().manual_seed(args.seed)
         extractor = MiniExtractor(config.model)
-        trunk = [p for name, p in extractor.named_parameters() if not name.startswith(("vision_backbone", "codebook"))]
-        guess_head = torch.nn.Sequential(torch.nn.Linear(extractor.config.feature_dim, 256), torch.nn.GELU(), torch.nn.Linear(256, 2))
+        trunk = [p for name, p in extractor.named_parameters() if not name.startswith("vision_backbone")]
+        width = CODE_DIM if args.readout == "codes" else extractor.config.feature_dim
+        guess_head = torch.nn.Sequential(torch.nn.Linear(width, 256), torch.nn.GELU(), torch.nn.Linear(256, 2))
+        schedule = TemperatureSchedule(args.steps, config.temperature_start, config.temperature_end)
+
+        def read(images, instructions, training: bool) -> tuple[torch.Tensor, torch.Tensor]:
+            """The MLP's guess, and the usage term's value (0 where it does not apply)."""
+            if args.readout == "features":
+                return guess_head(extractor.features(images, instructions)), torch.zeros(())
+            if not training:
+                return guess_head(extractor(images, instructions, mode="hard").u), torch.zeros(())
+            logits = extractor.codebook.pre_proj(extractor.features(images, instructions))
+            weights = F.gumbel_softmax(logits, tau=schedule.temperature, hard=args.straight_through)
+            return guess_head(weights @ extractor.codebook.embed.weight), codebook_usage_penalty(logits)
+
         optimizer = torch.optim.AdamW([*trunk, *guess_head.parameters()], lr=config.lr)
         started = time.perf_counter()
-        for _ in tqdm(range(args.steps), desc=f"counterfactual share {share}"):
+        for _ in tqdm(range(args.steps), desc=f"{args.readout}, counterfactual share {share}"):
             domain_index = int(torch.randint(len(domains), (1,), generator=generator))
             domain, candidates = domains[domain_index], train_rows[domain_index]
             index = candidates[torch.randint(len(candidates), (args.batch_size,), generator=generator).numpy()]
@@ -84,18 +111,20 @@ def main() -> None:
                 for row, text in zip(counterfactuals.rows.tolist(), counterfactuals.instructions):
                     instructions[row] = text
                 slots[counterfactuals.rows] = counterfactuals.named
-            guess = guess_head(extractor.features(domain.frames.images(index), instructions))
-            loss = _masked_position_loss(guess, *goal_targets(pixels, domain.tcp_slots, None, slots))
+            guess, usage = read(domain.frames.images(index), instructions, training=True)
+            loss = _masked_position_loss(guess, *goal_targets(pixels, domain.tcp_slots, None, slots)) + args.usage_weight * usage
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-        row = {"counterfactual": share, "steps": args.steps, "seconds": round(time.perf_counter() - started, 1)}
+            schedule.step()
+        row = {"readout": args.readout, "usage_weight": args.usage_weight, "straight_through": args.straight_through,
+               "counterfactual": share, "steps": args.steps, "seconds": round(time.perf_counter() - started, 1)}
         with torch.no_grad():
             for split, indices in evaluated.items():
                 errors, nearer = [], []
                 for domain, index in zip(domains, indices):
                     pixels = domain.pixels[torch.as_tensor(index)]
-                    guess = guess_head(extractor.features(domain.frames.images(index), domain.frames.instructions_of(index)))
+                    guess = read(domain.frames.images(index), domain.frames.instructions_of(index), training=False)[0]
                     wanted, mask = goal_targets(pixels, domain.tcp_slots, None)
                     errors.append(((guess - wanted).norm(dim=-1) * config.model.image_size / 2)[mask].numpy())
                     nearer.append(nearer_the_named_object(guess, pixels, domain.tcp_slots).numpy())

@@ -252,7 +252,13 @@ def test_temperature_decays_linearly_from_start_to_end(finished):
 @pytest.mark.parametrize("proprio", [{}, {"use_proprio": True, "proprio_noise": 0.05}, {"object_loss_weight": 1.0}, {"goal_loss_weight": 1.0},
                                      {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5}],
                          ids=["paper", "proprio", "object_positions", "goal_position", "counterfactual_goals"])
-def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, proprio):
+def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, request, proprio):
+    if proprio.get("goal_counterfactual_share"):
+        # With counterfactuals, two identical runs at two threads differ in the 7th digit (their
+        # extra small-batch pass rounds differently from run to run); at one thread they are equal.
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        request.addfinalizer(lambda: torch.set_num_threads(threads))
     straight = write_recipe(tmp_path / "straight", datasets, steps=8, **proprio)
     run(straight)
     split = write_recipe(tmp_path / "split", datasets, steps=8, **proprio)

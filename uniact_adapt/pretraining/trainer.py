@@ -443,7 +443,6 @@ def object_position_errors(model: PretrainModel, domains: list[Domain], image_si
     return {name: float(values.mean()) if len(values) else None for name, values in joined.items()}
 
 
-@torch.no_grad()
 def nearer_the_named_object(guess: torch.Tensor, pixels: torch.Tensor, tcp_slots: int) -> torch.Tensor:
     """(B,) bool: the (B, 2) guess lies nearer the instruction's object (the first object slot)
     than every other object in view; False where no other object is in view."""
@@ -453,6 +452,7 @@ def nearer_the_named_object(guess: torch.Tensor, pixels: torch.Tensor, tcp_slots
     return others.isfinite() & (distances[:, 0] < others)
 
 
+@torch.no_grad()
 def goal_position_scores(model: PretrainModel, domains: list[Domain], image_size: int, max_frames: int) -> dict[str, float | None]:
     """What the goal-position MLP says from HARD u* (what a frozen extractor gives), un-augmented:
     its mean distance, in pixels of the model's input image, to the instruction's object on

@@ -1,6 +1,10 @@
-# An experiment (README, uniact-mini): the shipped recipe, its goal-position term also trained on
-# counterfactual instructions (pretraining/counterfactuals.py): the same frame with another cube
-# named, whose place is then the goal, so that u* must read the colour word.
+# An experiment, not shipped (README, uniact-mini): the shipped recipe, its goal-position term also
+# trained on counterfactual instructions (pretraining/counterfactuals.py): the same frame with
+# another cube named, whose place is then the goal, so that u* must read the colour word.
+# Measured on 2026-12-18 (59.6 min at two threads): 134 codes on held-out frames (perplexity 75.6),
+# but the goal MLP, from hard u*, nearer the named object on only 41% of held-out first frames
+# (chance), 12.0 px mean error (7.0 px for the shipped run): through the codebook the grounding is
+# not learnt (benchmarks/grounding_probe.py shows the same with a trunk trained for this alone).
 # Run: `uniact-adapt pretrain --config THIS` on the shipped recipe's data. Paths are relative to this file.
 base: ../uniact-mini.yaml
 out: ../../../runs/pretrain/uniact-mini-counterfactuals
