@@ -48,7 +48,7 @@ def main() -> None:
     parser.add_argument("--usage-weight", type=float, default=0.0, help="codes readout: the recipe's codebook usage term, this weight")
     parser.add_argument("--straight-through", action="store_true",
                         help="codes readout: train on the hard code (straight-through Gumbel) instead of the soft mixture")
-    parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--early-frames", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
@@ -58,15 +58,15 @@ def main() -> None:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
     import torch
+    import torch.nn.functional as F
     from tqdm import tqdm
 
     from uniact_adapt.config import write_text_atomic
-    import torch.nn.functional as F
-
     from uniact_adapt.extractors.codebook import CODE_DIM, TemperatureSchedule, codebook_usage_penalty
     from uniact_adapt.extractors.mini import MiniExtractor
     from uniact_adapt.pretraining.config import load_pretrain_config
-    from uniact_adapt.pretraining.trainer import _masked_position_loss, draw_counterfactuals, goal_targets, nearer_the_named_object, prepare_domain, split_episodes
+    from uniact_adapt.pretraining.trainer import (_masked_position_loss, draw_counterfactuals, goal_targets, nearer_the_named_object,
+                                                  prepare_domain, split_episodes)
 
     config = load_pretrain_config(args.recipe)
     # The goal term and its counterfactuals on: the domains then read the pixels and the cubes' colours.

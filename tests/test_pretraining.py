@@ -254,8 +254,8 @@ def test_temperature_decays_linearly_from_start_to_end(finished):
                          ids=["paper", "proprio", "object_positions", "goal_position", "counterfactual_goals"])
 def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, request, proprio):
     if proprio.get("goal_counterfactual_share"):
-        # With counterfactuals, two identical runs at two threads differ in the 7th digit (their
-        # extra small-batch pass rounds differently from run to run); at one thread they are equal.
+        # With counterfactuals, two identical runs at two threads differ in the 7th digit (measured;
+        # why is not known, the other settings are exact at two); at one thread they are equal.
         threads = torch.get_num_threads()
         torch.set_num_threads(1)
         request.addfinalizer(lambda: torch.set_num_threads(threads))

@@ -124,10 +124,10 @@ class PretrainConfig(OptimizerSettings, CropSettings):
     # every task spawns first (the cube to lift, pick, push or stack). The heads' other inputs are
     # language-free, so only u* can tell them which object the instruction names.
     goal_loss_weight: pydantic.NonNegativeFloat = 0.0
-    # Share of each batch's frames of all-cube tasks (lift, stack_colors) that the goal term also
-    # sees with a counterfactual instruction naming another cube in view, whose place is then the
-    # goal (pretraining/counterfactuals.py): without it the goal MLP learns the training scenes and
-    # not the colour words. Costs one more extractor pass over those frames; 0 turns it off. With
+    # Share of each batch's frames that the goal term also sees with a counterfactual instruction
+    # naming another cube in view (of those a task can name: `Task.nameable_cubes`), whose place
+    # is then the goal (pretraining/counterfactuals.py): without it the goal MLP learns the
+    # training scenes and not the colour words. Costs one more extractor pass over those frames; 0 turns it off. With
     # it, a resumed run is exact only at one thread (at two, identical runs differ in the 7th digit).
     goal_counterfactual_share: float = pydantic.Field(0.0, ge=0.0, le=1.0)
     # Huber threshold on normalized actions (official: 0.1).

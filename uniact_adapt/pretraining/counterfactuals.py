@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import re
 
-import numpy as np
 import torch
 
 from uniact_adapt.sim.tasks.tabletop import COLOURS
