@@ -2,8 +2,8 @@
 
     python benchmarks/grounding_probe.py --readout codes --counterfactual 0.0 0.5 --results OUT.json --json
 
-`benchmarks/results/grounding_probe.json` gathers the rows of six such runs (each row holds its
-command; 2000 steps, one process per row at one thread, 6-8 min a row).
+`benchmarks/results/grounding_probe.json` gathers the rows of nine such runs (each row holds its
+command; one process per row at one thread, 6-8 min a row of 2000 steps).
 
 At an episode's first frames the arm is at home and only the instruction says which cube the task
 is about: there a head can follow "lift the red cube" only if u* already says where the red cube
@@ -48,6 +48,8 @@ def main() -> None:
     parser.add_argument("--usage-weight", type=float, default=0.0, help="codes readout: the recipe's codebook usage term, this weight")
     parser.add_argument("--straight-through", action="store_true",
                         help="codes readout: train on the hard code (straight-through Gumbel) instead of the soft mixture")
+    parser.add_argument("--temperature", type=float, nargs=2, metavar=("START", "END"),
+                        help="codes readout: the Gumbel-softmax temperature schedule (default: the recipe's)")
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--early-frames", type=int, default=8)
@@ -85,7 +87,7 @@ def main() -> None:
         trunk = [p for name, p in extractor.named_parameters() if not name.startswith("vision_backbone")]
         width = CODE_DIM if args.readout == "codes" else extractor.config.feature_dim
         guess_head = torch.nn.Sequential(torch.nn.Linear(width, 256), torch.nn.GELU(), torch.nn.Linear(256, 2))
-        schedule = TemperatureSchedule(args.steps, config.temperature_start, config.temperature_end)
+        schedule = TemperatureSchedule(args.steps, *(args.temperature or (config.temperature_start, config.temperature_end)))
 
         def read(images, instructions, training: bool) -> tuple[torch.Tensor, torch.Tensor]:
             """The MLP's guess, and the usage term's value (0 where it does not apply)."""
@@ -118,6 +120,7 @@ def main() -> None:
             optimizer.step()
             schedule.step()
         row = {"readout": args.readout, "usage_weight": args.usage_weight, "straight_through": args.straight_through,
+               "temperature": [schedule.start, schedule.end],
                "counterfactual": share, "steps": args.steps, "seconds": round(time.perf_counter() - started, 1)}
         with torch.no_grad():
             for split, indices in evaluated.items():
