@@ -33,10 +33,6 @@ ROOT = Path(__file__).resolve().parents[1]
 RECIPE = ROOT / "configs" / "pretrain" / "uniact-mini.yaml"
 
 
-def first_frames(domain, episodes: np.ndarray, count: int) -> np.ndarray:
-    return np.concatenate([domain.frames.episodes[e][:count] for e in episodes])
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--recipe", type=Path, default=RECIPE)
@@ -75,9 +71,9 @@ def main() -> None:
     config = config.model_copy(update={"goal_loss_weight": 1.0, "goal_counterfactual_share": 1.0})
     domains = [prepare_domain(config, i, args.recipe, progress=False) for i in range(len(config.domains))]
     splits = [split_episodes(len(d.frames.episodes), config.held_out_fraction, config.seed) for d in domains]
-    train_rows = [first_frames(d, train, args.early_frames) for d, (train, _) in zip(domains, splits)]
-    evaluated = {"held_out": [first_frames(d, held_out, 1) for d, (_, held_out) in zip(domains, splits)],
-                 "train": [first_frames(d, train, 1) for d, (train, _) in zip(domains, splits)]}
+    train_rows = [d.frames.first_frames(train, args.early_frames) for d, (train, _) in zip(domains, splits)]
+    evaluated = {"held_out": [d.frames.first_frames(held_out) for d, (_, held_out) in zip(domains, splits)],
+                 "train": [d.frames.first_frames(train) for d, (train, _) in zip(domains, splits)]}
 
     rows = []
     for share in args.counterfactual:

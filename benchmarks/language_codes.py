@@ -53,7 +53,7 @@ def main() -> None:
     from uniact_adapt.extractors.registry import load_extractor
     from uniact_adapt.pretraining.config import load_pretrain_config
     from uniact_adapt.pretraining.frames import open_frame_store, read_frame_vectors
-    from uniact_adapt.pretraining.trainer import STATE_DIR, goal_mlp
+    from uniact_adapt.pretraining.trainer import STATE_DIR, goal_mlp, nearer_the_named_object
     from uniact_adapt.sim.tasks.tabletop import COLOURS
     from uniact_adapt.training.state import load_state_meta
 
@@ -78,10 +78,9 @@ def main() -> None:
             goal.eval()
 
     def named_cube_nearer(u, pixels: np.ndarray, tcp_slots: int) -> float:
-        """How often the goal MLP's guess from u* lies nearer the named cube (first object slot) than the other (second)."""
-        guess = goal(u).numpy()
-        named, other = pixels[:, 3 * tcp_slots:3 * tcp_slots + 2], pixels[:, 3 * tcp_slots + 3:3 * tcp_slots + 5]
-        return round(float(np.mean(np.linalg.norm(guess - named, axis=1) < np.linalg.norm(guess - other, axis=1))), 4)
+        """How often the goal MLP's guess from u* lies nearer the named cube (first object slot) than the other."""
+        slots = torch.as_tensor(pixels, dtype=torch.float32).view(len(pixels), -1, 3)
+        return round(float(nearer_the_named_object(goal(u), slots, tcp_slots).float().mean()), 4)
 
     rng = np.random.default_rng(0)
     domains = {}

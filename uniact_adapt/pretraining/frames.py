@@ -107,6 +107,10 @@ class DomainFrames:
         """Frame indices of each episode."""
         return split_episodes_of(self.episode_index)
 
+    def first_frames(self, episodes: np.ndarray, count: int = 1) -> np.ndarray:
+        """Indices of the first `count` frames of each of these episodes (the arm still at home)."""
+        return np.concatenate([self.episodes[e][:count] for e in episodes]) if len(episodes) else np.zeros(0, dtype=np.int64)
+
     def images(self, index: np.ndarray) -> torch.Tensor:
         """(B, 3, S, S) uint8 frames, in the order of `index`."""
         index = np.asarray(index)

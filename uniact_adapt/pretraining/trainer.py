@@ -210,7 +210,7 @@ def object_colours(frames: DomainFrames, pixels: torch.Tensor, tcp_slots: int, s
     """(N, objects) palette index of every frame's object slots, read on its episode's first frame
     (counterfactuals.py); -1 for empty slots and for objects the task's instructions cannot name
     in the named cube's place (`Task.nameable_cubes`)."""
-    firsts = np.array([episode[0] for episode in frames.episodes])
+    firsts = frames.first_frames(np.arange(len(frames.episodes)))
     per_episode = episode_object_colours(frames.images(firsts), pixels[torch.as_tensor(firsts)], tcp_slots)
     nameable = np.array([get_task(task.name).nameable_cubes(task.variant) if task and task.variant else 0 for task in store_tasks])
     per_episode[torch.as_tensor(np.arange(per_episode.shape[1])[None] >= nameable[frames.store_of[firsts]][:, None])] = -1
@@ -461,7 +461,7 @@ def goal_position_scores(model: PretrainModel, domains: list[Domain], image_size
     the instruction tells the objects apart."""
     distances, chosen = [], []
     for domain in domains:
-        firsts = np.array([domain.frames.episodes[e][0] for e in np.unique(domain.frames.episode_index[domain.held_out_frames])], dtype=np.int64)
+        firsts = domain.frames.first_frames(np.unique(domain.frames.episode_index[domain.held_out_frames]))
         for frames, scores in [(evenly_spaced(domain.held_out_frames, max_frames), distances), (firsts, chosen)]:
             for start in range(0, len(frames), VALIDATION_BATCH):
                 index = frames[start:start + VALIDATION_BATCH]
