@@ -97,6 +97,7 @@ def test_recipe_errors_name_the_file_and_the_field(datasets, tmp_path):
     assert "recipe.yaml: model: " in (message := error_of(model={"trunk_channels": [12, 32, 64, 128, 256]})) and "multiple of 8" in message
     assert "lr_schedule: unknown field" in error_of(lr_schedule="cosine")
     assert "set goal_loss_weight > 0 too" in error_of(goal_counterfactual_share=0.5)
+    assert "set goal_counterfactual_share > 0 too" in error_of(goal_loss_weight=1.0, goal_warmup_steps=10)
     assert "goal_counterfactual_share: 1.5 is not allowed" in error_of(goal_loss_weight=1.0, goal_counterfactual_share=1.5)
 
     missing = write_recipe(tmp_path / "missing", datasets, domains=[{**base["domains"][1], "datasets": ["nowhere"]}])
@@ -250,8 +251,10 @@ def test_temperature_decays_linearly_from_start_to_end(finished):
 
 
 @pytest.mark.parametrize("proprio", [{}, {"use_proprio": True, "proprio_noise": 0.05}, {"object_loss_weight": 1.0}, {"goal_loss_weight": 1.0},
-                                     {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5}],
-                         ids=["paper", "proprio", "object_positions", "goal_position", "counterfactual_goals"])
+                                     {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5},
+                                     # killed at step 4, inside the warm-up
+                                     {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5, "goal_warmup_steps": 5}],
+                         ids=["paper", "proprio", "object_positions", "goal_position", "counterfactual_goals", "goal_warmup"])
 def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, request, proprio):
     if proprio.get("goal_counterfactual_share"):
         # With counterfactuals, two identical runs at two threads differ in the 7th digit (measured;
@@ -284,9 +287,13 @@ def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, request, prop
 
     toggled = [{"use_proprio": not proprio.get("use_proprio", False)}, {"object_loss_weight": 0.0 if proprio.get("object_loss_weight") else 1.0},
                {"goal_loss_weight": 0.0 if proprio.get("goal_loss_weight") else 1.0, "goal_counterfactual_share": 0.0},
-               {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.0 if proprio.get("goal_counterfactual_share") else 0.5}]
+               {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.0 if proprio.get("goal_counterfactual_share") else 0.5},
+               {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5, "goal_warmup_steps": 0 if proprio.get("goal_warmup_steps") else 2}]
     for change in [{"lr": 1e-3}, {"model": {"image_size": 32, "feature_dim": 128}}, *toggled]:
-        changed = write_recipe(tmp_path / "split", datasets, steps=8, **{**proprio, **change})
+        settings = {**proprio, **change}
+        if not settings.get("goal_counterfactual_share"):
+            settings.pop("goal_warmup_steps", None)  # the warm-up needs counterfactuals
+        changed = write_recipe(tmp_path / "split", datasets, steps=8, **settings)
         with pytest.raises(UniactError, match="used other settings or data"):
             run(changed, resume=True)
 
@@ -563,3 +570,43 @@ def test_the_goal_position_term_reads_u_and_trains_only_when_the_recipe_asks(dat
     aids["goal"].backward()
     assert model.extractor.project[0].weight.grad.abs().sum() > 0
     assert all(p.grad is None for p in model.extractor.vision_backbone.parameters())
+
+
+def test_the_goal_warmup_trains_the_goal_term_alone_on_first_frames_before_the_recipe(datasets, tmp_path, monkeypatch):
+    from uniact_adapt.pretraining.trainer import prepare_domain
+
+    recipe = write_recipe(tmp_path, datasets, steps=2, goal_loss_weight=1.0, goal_counterfactual_share=0.5,
+                          goal_warmup_steps=4, goal_warmup_frames=2)
+    config = load_pretrain_config(recipe)
+    domain = prepare_domain(config, 0, recipe, progress=False)
+    train_episodes = np.unique(domain.frames.episode_index[domain.train_frames])
+    assert sorted(domain.goal_warmup_frames) == sorted(i for e in train_episodes for i in domain.frames.episodes[e][:2])
+
+    stages = []
+    original_warmup, original_step = pretrain_trainer.goal_warmup_step, pretrain_trainer.training_step
+
+    def warmup_step(trained, *args):
+        heads = {k: v.clone() for k, v in trained.heads.state_dict().items()}
+        trunk = {k: v.clone() for k, v in trained.extractor.state_dict().items()}
+        result = original_warmup(trained, *args)
+        stages.append("warmup")
+        assert all(torch.equal(v, trained.heads.state_dict()[k]) for k, v in heads.items())  # no head trains
+        assert any(not torch.equal(v, trained.extractor.state_dict()[k]) for k, v in trunk.items())
+        return result
+
+    def recipe_step(*args):
+        stages.append("recipe")
+        return original_step(*args)
+
+    monkeypatch.setattr(pretrain_trainer, "goal_warmup_step", warmup_step)
+    monkeypatch.setattr(pretrain_trainer, "training_step", recipe_step)
+    run(recipe)
+    assert stages == ["warmup"] * 4 + ["recipe"] * 2
+    rows = list(csv.DictReader(open(config.out / "curves.csv")))
+    # Warm-up rows have a goal loss and no head loss; each stage has its own temperature schedule
+    # (a row's is that of its last step: 2.0 → 0.5 over 4 warm-up steps, then over 2 recipe steps).
+    assert [(r["step"], r["train_loss"] == "", float(r["goal_loss"]) > 0, float(r["temperature"])) for r in rows] == \
+        [("2", True, True, 1.625), ("4", True, True, 0.875), ("6", False, True, 1.25)]
+    card = json.loads((config.out / "card.json").read_text())
+    assert card["training"]["steps"] == 6 and card["training"]["goal_warmup_steps"] == 4
+    assert "the first 4 of them the goal warm-up" in (config.out / "card.md").read_text()

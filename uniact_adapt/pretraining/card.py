@@ -110,7 +110,9 @@ def card_markdown(card: dict) -> str:
         "",
         "## Training",
         "",
-        f"- steps: {training['steps']} (batch {training['batch_size']}, {training['epochs']:.2f} epochs of the training frames)",
+        f"- steps: {training['steps']} (batch {training['batch_size']}, {training['epochs']:.2f} epochs of the training frames)"
+        + (f", the first {training['goal_warmup_steps']} of them the goal warm-up (the goal term alone, on episodes' first frames)"
+           if training.get("goal_warmup_steps") else ""),
         f"- wall time: {training['wall_seconds']:.0f} s ({training['seconds_per_step'] * 1000:.0f} ms per step)",
         f"- Gumbel-softmax temperature: {training['temperature_start']} → {training['temperature_end']}",
         "",

@@ -130,6 +130,15 @@ class PretrainConfig(OptimizerSettings, CropSettings):
     # training scenes and not the colour words. Costs one more extractor pass over those frames; 0 turns it off. With
     # it, a resumed run is exact only at one thread (at two, identical runs differ in the 7th digit).
     goal_counterfactual_share: float = pydantic.Field(0.0, ge=0.0, le=1.0)
+    # Steps of a goal-position warm-up run before the `steps` of pretraining (0: none): the goal term
+    # alone (no head, no usage term, no augmentation), on the first `goal_warmup_frames` frames of
+    # every training episode, where the arm is still at home and only the colour word says which
+    # cube is meant; `goal_counterfactual_share` of the rows get a counterfactual instruction in
+    # place of the recorded one. Its own temperature schedule (start to end over these steps).
+    # Through the codebook the colour word is learnt only after a plateau of a few thousand such
+    # steps (benchmarks/grounding_probe.py), which the full recipe's mixed batches do not get past.
+    goal_warmup_steps: pydantic.NonNegativeInt = 0
+    goal_warmup_frames: pydantic.PositiveInt = 8
     # Huber threshold on normalized actions (official: 0.1).
     huber_delta: pydantic.PositiveFloat = 0.1
     normalization: ModeField = "mean_std"
@@ -175,6 +184,9 @@ class PretrainConfig(OptimizerSettings, CropSettings):
     def _counterfactuals_need_the_goal_term(self) -> "PretrainConfig":
         if self.goal_counterfactual_share > 0 and self.goal_loss_weight == 0:
             raise ValueError("goal_counterfactual_share trains the goal-position term: set goal_loss_weight > 0 too")
+        if self.goal_warmup_steps > 0 and self.goal_counterfactual_share == 0:
+            raise ValueError("goal_warmup_steps trains the goal term on first frames, which only counterfactual instructions "
+                             "make about the colour word: set goal_counterfactual_share > 0 too")
         return self
 
     def resume_relevant(self) -> dict:

@@ -87,6 +87,8 @@ class Domain:
     # (N, objects) palette index of each object slot, -1 where empty or not nameable, when the
     # recipe trains counterfactual goals (object_colours)
     object_colours: torch.Tensor | None = None
+    # The first frames of every training episode, when the recipe runs the goal warm-up
+    goal_warmup_frames: np.ndarray | None = None
 
     @property
     def proprio_dim(self) -> int:
@@ -203,7 +205,8 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
                   targets=normalized.masked_fill(past_end[..., None], 0.0), past_end=past_end,
                   normalization=normalization, head_config=head_config, store_tasks=store_tasks, proprio=normalized_proprio,
                   proprio_noise=normalized_proprio_noise(config.proprio_noise, normalization) if config.use_proprio else None,
-                  pixels=pixel_rows, tcp_slots=tcp_slots, object_colours=colours)
+                  pixels=pixel_rows, tcp_slots=tcp_slots, object_colours=colours,
+                  goal_warmup_frames=frames.first_frames(train_episodes, config.goal_warmup_frames) if config.goal_warmup_steps else None)
 
 
 def object_colours(frames: DomainFrames, pixels: torch.Tensor, tcp_slots: int, store_tasks: list[RecordedTask | None]) -> torch.Tensor:
@@ -249,9 +252,13 @@ class PretrainModel(nn.Module):
 
     def forward(self, images: torch.Tensor, instructions: list[str], domain: str, mode: CodeMode, temperature: float,
                 proprio: torch.Tensor | None = None,
-                counterfactuals: Counterfactuals | None = None) -> tuple[HeadOutput, UniversalAction, PositionGuesses]:
-        """The domain head's output, the universal action, and the training aids' guesses."""
+                counterfactuals: Counterfactuals | None = None,
+                goal_only: bool = False) -> tuple[HeadOutput | None, UniversalAction, PositionGuesses]:
+        """The domain head's output, the universal action, and the training aids' guesses;
+        `goal_only`: the universal action and the goal guess alone (the goal warm-up's pass)."""
         universal = self.extractor(images, instructions, mode=mode, temperature=temperature)
+        if goal_only:
+            return None, universal, PositionGuesses(goal=self.goal_head(universal.u))
         vision = self.extractor.encode_views(images[:, None])  # the primary camera is the backbone's one view
         guesses = PositionGuesses(objects=None if self.object_head is None else self.object_positions(vision.pooled),
                                   goal=None if self.goal_head is None else self.goal_head(universal.u))
@@ -401,6 +408,34 @@ def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelera
     return domain, loss.item(), universal, {name: aid_loss.item() for name, aid_loss in aids.items()}
 
 
+def goal_warmup_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelerator, domains: list[Domain],
+                     probabilities: torch.Tensor, generator: torch.Generator, config: PretrainConfig,
+                     temperature: float) -> tuple[UniversalAction, float]:
+    """One optimizer step of the goal warm-up (recipe `goal_warmup_steps`): the goal term alone on
+    first frames of one domain drawn by weight, a counterfactual instruction in place of the
+    recorded one in about `goal_counterfactual_share` of the rows. Drawn as `training_step` draws."""
+    domain = domains[choose_domain(probabilities, generator)]
+    candidates = domain.goal_warmup_frames
+    index = candidates[torch.randint(len(candidates), (config.batch_size,), generator=generator).numpy()]
+    whole = slice(0, config.batch_size)
+    instructions, named = list(domain.frames.instructions_of(index)), torch.zeros(config.batch_size, dtype=torch.long)
+    counterfactuals = draw_counterfactuals(domain, index, config.goal_counterfactual_share, generator, whole)
+    if counterfactuals is not None:
+        for row, text in zip(counterfactuals.rows.tolist(), counterfactuals.instructions):
+            instructions[row] = text
+        named[counterfactuals.rows] = counterfactuals.named
+    local = config.batch_size // accelerator.num_processes
+    mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
+    images = domain.frames.images(index[mine]).to(accelerator.device)
+    _, universal, guesses = trained(images, instructions[mine], domain.name, "soft", temperature, goal_only=True)
+    loss = _masked_position_loss(guesses.goal, *goal_targets(domain.pixels[torch.as_tensor(index[mine])], domain.tcp_slots, None, named[mine]))
+    optimizer.zero_grad(set_to_none=True)
+    accelerator.backward(loss)
+    accelerator.clip_grad_norm_(trained.parameters(), config.grad_clip)
+    optimizer.step()
+    return universal, loss.item()
+
+
 def evenly_spaced(frames: np.ndarray, count: int) -> np.ndarray:
     """At most `count` of the frames, evenly spaced (all of them when there are fewer)."""
     if len(frames) == 0:
@@ -491,29 +526,41 @@ class IntervalStats:
     codes: list[int] = field(default_factory=list)
     object_loss_sum: float = 0.0
     goal_loss_sum: float = 0.0
+    goal_warmup_steps: int = 0
 
     def add(self, domain: str, loss: float, universal: UniversalAction, aids: dict[str, float] | None = None) -> None:
         self.loss_sum[domain] = self.loss_sum.get(domain, 0.0) + loss
         self.object_loss_sum += (aids or {}).get("object", 0.0)
         self.goal_loss_sum += (aids or {}).get("goal", 0.0)
         self.steps[domain] = self.steps.get(domain, 0) + 1
+        self._add_codes(universal)
+
+    def add_goal_warmup(self, goal_loss: float, universal: UniversalAction) -> None:
+        """A goal warm-up step: a goal loss and codes, no head's loss."""
+        self.goal_loss_sum += goal_loss
+        self.goal_warmup_steps += 1
+        self._add_codes(universal)
+
+    def _add_codes(self, universal: UniversalAction) -> None:
         self.kl_sum += float(universal.kl_to_uniform.detach())
         self.codes = sorted(set(self.codes) | set(universal.code_logits.argmax(dim=-1).tolist()))
 
     def row(self, step: int, temperature: float, domains: list[str]) -> dict:
         total_steps = sum(self.steps.values())
+        all_steps = max(total_steps + self.goal_warmup_steps, 1)
         row = {
             "step": step,
-            "train_loss": sum(self.loss_sum.values()) / max(total_steps, 1),
+            # None over goal warm-up steps alone: no head trained
+            "train_loss": sum(self.loss_sum.values()) / total_steps if total_steps else None,
             "validation_loss": None,
             "temperature": round(temperature, 6),
-            "kl_to_uniform": self.kl_sum / max(total_steps, 1),
+            "kl_to_uniform": self.kl_sum / all_steps,
             # Distinct argmax codes over the interval's training batches: an early warning of collapse.
             "batch_codes_used": len(self.codes),
             # The object-position term on the training batches (0 when the recipe does not train it).
             "object_loss": self.object_loss_sum / max(total_steps, 1),
             # The goal-position term likewise.
-            "goal_loss": self.goal_loss_sum / max(total_steps, 1),
+            "goal_loss": self.goal_loss_sum / all_steps,
         }
         for name in domains:
             row[f"train_loss/{name}"] = self.loss_sum[name] / self.steps[name] if self.steps.get(name) else None
@@ -539,7 +586,8 @@ def write_domain_curves(folder: Path, rows: list[dict], domains: list[str]) -> N
         axis.set_xlabel("step")
         axis.set_yscale("log")
     axes[0].set_ylabel("masked Huber loss (normalized actions)")
-    axes[1].legend(fontsize=7)
+    if axes[1].lines:  # none before the first validation (a goal warm-up's checkpoints)
+        axes[1].legend(fontsize=7)
     figure.tight_layout()
     tmp = folder / ".domain_curves.png.tmp"
     figure.savefig(tmp, format="png", dpi=100)
@@ -604,7 +652,10 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
         meta = restore_state(state_folder, model, optimizer, generator)
         step, rows, train_seconds = meta["step"], meta["rows"], meta["train_seconds"]
         interval = IntervalStats(**meta["interval"])
-    schedule = TemperatureSchedule(config.steps, config.temperature_start, config.temperature_end, steps_done=step)
+    # The goal warm-up's steps come first, each stage with its own temperature schedule.
+    warmup, total_steps = config.goal_warmup_steps, config.goal_warmup_steps + config.steps
+    warmup_schedule = TemperatureSchedule(warmup, config.temperature_start, config.temperature_end, steps_done=min(step, warmup)) if warmup else None
+    schedule = TemperatureSchedule(config.steps, config.temperature_start, config.temperature_end, steps_done=max(step - warmup, 0))
     probabilities = torch.tensor([d.config.weight for d in domains], dtype=torch.float64)
     probabilities /= probabilities.sum()
     trained, optimizer = accelerator.prepare(model, optimizer)
@@ -621,16 +672,23 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
 
     trained.train()
     session_started = time.perf_counter()
-    bar = tqdm(total=config.steps, initial=step, desc="pretraining", unit="step", disable=not (progress and accelerator.is_main_process))
-    while step < config.steps:
-        temperature = schedule.temperature
-        domain, loss, universal, aids = training_step(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature)
-        schedule.step()
+    bar = tqdm(total=total_steps, initial=step, desc="pretraining", unit="step", disable=not (progress and accelerator.is_main_process))
+    while step < total_steps:
+        if step < warmup:
+            temperature = warmup_schedule.temperature
+            universal, goal_loss = goal_warmup_step(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature)
+            warmup_schedule.step()
+            interval.add_goal_warmup(goal_loss, universal)
+        else:
+            temperature = schedule.temperature
+            domain, loss, universal, aids = training_step(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature)
+            schedule.step()
+            interval.add(domain.name, loss, universal, aids)
         step += 1
-        interval.add(domain.name, loss, universal, aids)
-        if step % config.log_every == 0 or step == config.steps:
+        if step % config.log_every == 0 or step == total_steps:
             row = interval.row(step, temperature, names)
-            if step % config.validate_every == 0 or step == config.steps:
+            # The heads are untrained through the goal warm-up: nothing to validate.
+            if step > warmup and (step % config.validate_every == 0 or step == total_steps):
                 unwrapped = accelerator.unwrap_model(trained)
                 losses = {d.name: validation_loss(unwrapped, d, config.validation_frames) for d in domains}
                 row |= {f"validation_loss/{name}": value for name, value in losses.items()}
@@ -639,9 +697,10 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
                 trained.train()
             rows.append(row)
             interval = IntervalStats()
-            bar.set_postfix(loss=f"{row['train_loss']:.4f}", tau=f"{temperature:.2f}", codes=row["batch_codes_used"])
+            shown = {"goal_loss": row["goal_loss"]} if row["train_loss"] is None else {"loss": row["train_loss"]}
+            bar.set_postfix({name: f"{value:.4f}" for name, value in shown.items()} | {"tau": f"{temperature:.2f}", "codes": row["batch_codes_used"]})
         bar.update(1)
-        if step % config.checkpoint_every == 0 and step < config.steps:
+        if step % config.checkpoint_every == 0 and step < total_steps:
             checkpoint(step, train_seconds + time.perf_counter() - session_started)
     bar.close()
     train_seconds += time.perf_counter() - session_started
@@ -693,8 +752,9 @@ def finish_run(config: PretrainConfig, recipe_dir: Path, model: PretrainModel, d
         },
         "training": {
             "steps": steps, "batch_size": config.batch_size, "samples": steps * config.batch_size,
-            "epochs": steps * config.batch_size / max(train_frames, 1), "wall_seconds": round(train_seconds, 1),
-            "seconds_per_step": train_seconds / max(steps, 1), "temperature_start": config.temperature_start,
+            "epochs": (steps - config.goal_warmup_steps) * config.batch_size / max(train_frames, 1), "wall_seconds": round(train_seconds, 1),
+            "seconds_per_step": train_seconds / max(steps, 1), "goal_warmup_steps": config.goal_warmup_steps,
+            "temperature_start": config.temperature_start,
             "temperature_end": config.temperature_end,
         },
         "loss": loss,
