@@ -63,7 +63,7 @@ def main() -> None:
     from uniact_adapt.extractors.codebook import CODE_DIM, TemperatureSchedule, codebook_usage_penalty
     from uniact_adapt.extractors.mini import MiniExtractor
     from uniact_adapt.pretraining.config import load_pretrain_config
-    from uniact_adapt.pretraining.trainer import (_masked_position_loss, draw_counterfactuals, goal_targets, nearer_the_named_object,
+    from uniact_adapt.pretraining.trainer import (_masked_position_loss, counterfactuals_in_place, goal_targets, nearer_the_named_object,
                                                   prepare_domain, split_episodes)
 
     config = load_pretrain_config(args.recipe)
@@ -102,13 +102,8 @@ def main() -> None:
             domain, candidates = domains[domain_index], train_rows[domain_index]
             index = candidates[torch.randint(len(candidates), (args.batch_size,), generator=generator).numpy()]
             pixels = domain.pixels[torch.as_tensor(index)]
-            instructions, slots = domain.frames.instructions_of(index), torch.zeros(len(index), dtype=torch.long)
-            # Here the counterfactual takes the recorded instruction's place (pretraining adds it).
-            counterfactuals = draw_counterfactuals(domain, index, share, generator, slice(0, len(index)))
-            if counterfactuals is not None:
-                for row, text in zip(counterfactuals.rows.tolist(), counterfactuals.instructions):
-                    instructions[row] = text
-                slots[counterfactuals.rows] = counterfactuals.named
+            # Here the counterfactual takes the recorded instruction's place (pretraining adds it; its goal warm-up does this).
+            instructions, slots = counterfactuals_in_place(domain, index, share, generator)
             guess, usage = read(domain.frames.images(index), instructions, training=True)
             loss = _masked_position_loss(guess, *goal_targets(pixels, domain.tcp_slots, None, slots)) + args.usage_weight * usage
             optimizer.zero_grad()

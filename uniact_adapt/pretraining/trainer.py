@@ -408,6 +408,18 @@ def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelera
     return domain, loss.item(), universal, {name: aid_loss.item() for name, aid_loss in aids.items()}
 
 
+def counterfactuals_in_place(domain: Domain, index: np.ndarray, share: float, generator: torch.Generator) -> tuple[list[str], torch.Tensor]:
+    """The frames' instructions, about `share` of them replaced by a counterfactual one, and the
+    object slot each names (0: the recorded instruction's object)."""
+    instructions, named = list(domain.frames.instructions_of(index)), torch.zeros(len(index), dtype=torch.long)
+    counterfactuals = draw_counterfactuals(domain, index, share, generator, slice(0, len(index)))
+    if counterfactuals is not None:
+        for row, text in zip(counterfactuals.rows.tolist(), counterfactuals.instructions):
+            instructions[row] = text
+        named[counterfactuals.rows] = counterfactuals.named
+    return instructions, named
+
+
 def goal_warmup_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelerator, domains: list[Domain],
                      probabilities: torch.Tensor, generator: torch.Generator, config: PretrainConfig,
                      temperature: float) -> tuple[UniversalAction, float]:
@@ -417,13 +429,7 @@ def goal_warmup_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accel
     domain = domains[choose_domain(probabilities, generator)]
     candidates = domain.goal_warmup_frames
     index = candidates[torch.randint(len(candidates), (config.batch_size,), generator=generator).numpy()]
-    whole = slice(0, config.batch_size)
-    instructions, named = list(domain.frames.instructions_of(index)), torch.zeros(config.batch_size, dtype=torch.long)
-    counterfactuals = draw_counterfactuals(domain, index, config.goal_counterfactual_share, generator, whole)
-    if counterfactuals is not None:
-        for row, text in zip(counterfactuals.rows.tolist(), counterfactuals.instructions):
-            instructions[row] = text
-        named[counterfactuals.rows] = counterfactuals.named
+    instructions, named = counterfactuals_in_place(domain, index, config.goal_counterfactual_share, generator)
     local = config.batch_size // accelerator.num_processes
     mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
     images = domain.frames.images(index[mine]).to(accelerator.device)
