@@ -582,13 +582,22 @@ def test_the_goal_warmup_trains_the_goal_term_alone_on_first_frames_before_the_r
     train_episodes = np.unique(domain.frames.episode_index[domain.train_frames])
     assert sorted(domain.goal_warmup_frames) == sorted(i for e in train_episodes for i in domain.frames.episodes[e][:2])
 
-    stages = []
-    original_warmup, original_step = pretrain_trainer.goal_warmup_step, pretrain_trainer.training_step
+    from uniact_adapt.pretraining.frames import DomainFrames
+
+    stages, places, in_warmup = [], [], []
+    original_warmup, original_step, original_images = pretrain_trainer.goal_warmup_step, pretrain_trainer.training_step, DomainFrames.images
+
+    def images(frames, index):
+        if in_warmup:  # the warm-up's images: each frame's place in its episode
+            places.extend(int(i - frames.episodes[frames.episode_index[i]][0]) for i in index)
+        return original_images(frames, index)
 
     def warmup_step(trained, *args):
         heads = {k: v.clone() for k, v in trained.heads.state_dict().items()}
         trunk = {k: v.clone() for k, v in trained.extractor.state_dict().items()}
+        in_warmup.append(True)
         result = original_warmup(trained, *args)
+        in_warmup.clear()
         stages.append("warmup")
         assert all(torch.equal(v, trained.heads.state_dict()[k]) for k, v in heads.items())  # no head trains
         assert any(not torch.equal(v, trained.extractor.state_dict()[k]) for k, v in trunk.items())
@@ -600,8 +609,10 @@ def test_the_goal_warmup_trains_the_goal_term_alone_on_first_frames_before_the_r
 
     monkeypatch.setattr(pretrain_trainer, "goal_warmup_step", warmup_step)
     monkeypatch.setattr(pretrain_trainer, "training_step", recipe_step)
+    monkeypatch.setattr(DomainFrames, "images", images)
     run(recipe)
     assert stages == ["warmup"] * 4 + ["recipe"] * 2
+    assert len(places) == 4 * 8 and set(places) <= {0, 1}  # four batches of 8, first two frames only
     rows = list(csv.DictReader(open(config.out / "curves.csv")))
     # Warm-up rows have a goal loss and no head loss; each stage has its own temperature schedule
     # (a row's is that of its last step: 2.0 → 0.5 over 4 warm-up steps, then over 2 recipe steps).
