@@ -24,12 +24,11 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from safetensors.torch import load_file
+    import torch
 
-    from uniact_adapt.errors import UniactError
     from uniact_adapt.pretraining.config import load_pretrain_config
     from uniact_adapt.pretraining.trainer import build_model, goal_position_scores, prepare_domain
-    from uniact_adapt.training.state import load_state_meta
+    from uniact_adapt.training.state import load_state_meta, restore_state
 
     config = load_pretrain_config(args.recipe)
     if config.goal_loss_weight == 0:
@@ -39,11 +38,8 @@ def main() -> None:
         raise SystemExit(f"{args.state}: no saved training state")
     domains = [prepare_domain(config, i, args.recipe, progress=False) for i in range(len(config.domains))]
     model = build_model(config, domains)
-    tensors = load_file(args.state / meta["tensors"])
-    try:
-        model.load_state_dict({k.removeprefix("model."): v for k, v in tensors.items() if k.startswith("model.")})
-    except RuntimeError as error:
-        raise UniactError(f"{args.state}: not a state of this recipe's model ({error})") from None
+    # The trainer's own restore (the optimizer and generator are restored too, and unused here).
+    restore_state(args.state, model, config.adamw(model.parameters()), torch.Generator())
     model.eval()
     scores = goal_position_scores(model, domains, config.model.image_size, config.validation_frames)
     print(json.dumps({"step": meta["step"], **{k: round(v, 4) if v is not None else None for k, v in scores.items()}}))
