@@ -4,7 +4,8 @@
 # run's frozen extractor such a head, trained on 200 `lift` demos, lifted the named cube in 22/50
 # and went for it in 46/50, where its paper-style pretraining head lifted none: the language test
 # runs a pretraining head, so the heads pretraining trains must work in closed loop.
-# Measured 2026-12-19: its panda_abs_joint head still lifts the named cube in 0/50 (goes for it in 32/50).
+# Measured 2026-12-19: its panda_abs_joint head still lifts the named cube in 0/50 (goes for it in 32/50);
+# frozen AIRBOT transfer (pretrained/100) 42%.
 # Run: `uniact-adapt pretrain --config THIS` on the shipped recipe's data. Paths are relative to this file.
 base: uniact-mini-goal-warmup.yaml
 out: ../../../runs/pretrain/uniact-mini-goal-warmup-proprio-heads
