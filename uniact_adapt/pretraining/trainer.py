@@ -279,6 +279,11 @@ def _position_mlp(width: int, slots: int) -> nn.Module:
     return nn.Sequential(nn.Linear(width, POSITION_MLP_HIDDEN), nn.GELU(), nn.Linear(POSITION_MLP_HIDDEN, 2 * slots))
 
 
+def object_mlp(slots: int) -> nn.Module:
+    """The object-position MLP: the pooled backbone token (512) → the image position (x, y) of each pixel slot."""
+    return _position_mlp(BACKBONE_DIM, slots)
+
+
 def goal_mlp() -> nn.Module:
     """The goal-position MLP: u* (128) → the instruction's object's image position (2)."""
     return _position_mlp(CODE_DIM, 1)
@@ -293,7 +298,7 @@ def build_model(config: PretrainConfig, domains: list[Domain]) -> PretrainModel:
         slots = {d.name: d.pixels.shape[1] for d in domains}
         if len(set(slots.values())) > 1:
             raise UniactError(f"the object-position term needs the same pixel slots in every domain, got {slots}")
-        object_head = _position_mlp(BACKBONE_DIM, next(iter(slots.values())))
+        object_head = object_mlp(next(iter(slots.values())))
     goal_head = goal_mlp() if config.goal_loss_weight > 0 else None
     return PretrainModel(extractor, heads, object_head, goal_head)
 
