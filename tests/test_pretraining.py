@@ -135,7 +135,11 @@ def test_the_shipped_weights_were_trained_by_the_shipped_recipe():
 def test_every_committed_recipe_loads_and_reads_the_shipped_recipes_data(recipe):
     config = load_pretrain_config(recipe)
     shipped = load_pretrain_config(REPO / "configs" / "pretrain" / "uniact-mini.yaml")
-    assert [d.datasets for d in config.domains] == [d.datasets for d in shipped.domains]
+    assert [d.name for d in config.domains] == [d.name for d in shipped.domains]
+    for domain, shipped_domain in zip(config.domains, shipped.domains):
+        assert set(shipped_domain.datasets) <= set(domain.datasets)
+        # what an experiment adds lies in the same domain's folder of the same data
+        assert {path.parent for path in domain.datasets} == {shipped_domain.datasets[0].parent}
     assert config.frame_dir == shipped.frame_dir
     assert (config.out == shipped.out) == (recipe == REPO / "configs" / "pretrain" / "uniact-mini.yaml")  # experiments keep their own runs
 
