@@ -7,6 +7,9 @@
 # dataset's and the eval seeds, with tools/make_pretrain_data.py's scene randomization), and is
 # drawn at weight 4 of 13: about 136K `lift` samples. lift_more was collected (13.1 min) by
 #   python -c "import sys; sys.path.insert(0, 'tools'); from pathlib import Path; from make_pretrain_data import SCENE, CAMERA; from uniact_adapt.sim.collect import CollectConfig, collect; from uniact_adapt.workspace import load_workspace; collect(load_workspace(Path('runs/pretrain-data/workspaces/panda_abs_joint')), Path('runs/pretrain-data/panda_abs_joint/lift_more'), CollectConfig(episodes=300, task='lift', variant='easy', seed=80000, cameras=[CAMERA], scene=SCENE, workers=2), resume=True)"
+# Measured 2026-12-19 (87.7 min at two threads): 196 codes, perplexity 108.2; goal MLP nearer the
+# named object on 85% of held-out first frames; the language test 16/50 (goes for the named cube
+# in 45/50); frozen AIRBOT transfer (pretrained/100) 50%.
 # Run: `uniact-adapt pretrain --config THIS` on the shipped recipe's data plus lift_more. Paths are relative to this file.
 base: uniact-mini-goal-warmup-proprio-heads.yaml
 out: ../../../runs/pretrain/uniact-mini-language-lift
