@@ -77,14 +77,13 @@ def object_placement_errors(guesses: np.ndarray, dataset: Path, image_size: int)
     pixels: the TCP slot and the object slots apart, scored as the pretraining card scores them."""
     from uniact_adapt.data.recording import TCP_SLOT
     from uniact_adapt.pretraining.frames import read_frame_vectors
-    from uniact_adapt.pretraining.trainer import object_targets
+    from uniact_adapt.pretraining.trainer import placement_errors
 
     values, names = read_frame_vectors(dataset, "observation.pixels.primary")
     pixels = torch.as_tensor(values, dtype=torch.float32).view(len(values), -1, 3)
     tcp_slots = sum(name.endswith(f"{TCP_SLOT}.x") for name in names)
-    wanted, mask = object_targets(pixels, tcp_slots, None)
-    error = (torch.as_tensor(guesses).view_as(wanted) - wanted).norm(dim=-1) * image_size / 2
-    parts = {"tcp": error[:, :tcp_slots][mask[:, :tcp_slots]], "objects": error[:, tcp_slots:][mask[:, tcp_slots:]]}
+    tcp, objects = placement_errors(torch.as_tensor(guesses).view(len(pixels), -1, 2), pixels, tcp_slots, image_size)
+    parts = {"tcp": tcp, "objects": objects}
     return {name: {"mean": round(float(part.mean()), 2), "median": round(float(part.median()), 2)} for name, part in parts.items()}
 
 

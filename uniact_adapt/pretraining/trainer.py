@@ -470,6 +470,15 @@ def validation_loss(model: PretrainModel, domain: Domain, max_frames: int) -> fl
     return total / len(frames)
 
 
+def placement_errors(guess: torch.Tensor, pixels: torch.Tensor, tcp_slots: int, image_size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Distances, in pixels of the model's input image, between an object-position guess (B, slots, 2)
+    and the recorded (B, slots, 3) pixels of un-augmented images: those of the visible TCP slots,
+    then those of the visible object slots."""
+    wanted, mask = object_targets(pixels, tcp_slots, None)
+    error = (guess - wanted).norm(dim=-1) * image_size / 2
+    return error[:, :tcp_slots][mask[:, :tcp_slots]], error[:, tcp_slots:][mask[:, tcp_slots:]]
+
+
 @torch.no_grad()
 def object_position_errors(model: PretrainModel, domains: list[Domain], image_size: int, max_frames: int) -> dict[str, float | None]:
     """Mean distance, in pixels of the model's input image, between the object-position MLP's guess
@@ -481,10 +490,9 @@ def object_position_errors(model: PretrainModel, domains: list[Domain], image_si
         for start in range(0, len(frames), VALIDATION_BATCH):
             index = frames[start:start + VALIDATION_BATCH]
             guess = model.object_positions(model.extractor.encode_views(domain.frames.images(index)[:, None]).pooled)
-            wanted, mask = object_targets(domain.pixels[torch.as_tensor(index)], domain.tcp_slots, None)
-            error = (guess - wanted).norm(dim=-1) * image_size / 2
-            distances["tcp"].append(error[:, :domain.tcp_slots][mask[:, :domain.tcp_slots]])
-            distances["objects"].append(error[:, domain.tcp_slots:][mask[:, domain.tcp_slots:]])
+            tcp, objects = placement_errors(guess, domain.pixels[torch.as_tensor(index)], domain.tcp_slots, image_size)
+            distances["tcp"].append(tcp)
+            distances["objects"].append(objects)
     joined = {name: torch.cat(values) if values else torch.zeros(0) for name, values in distances.items()}
     return {name: float(values.mean()) if len(values) else None for name, values in joined.items()}
 
