@@ -4,6 +4,7 @@ sampling, temperature, exact resume, codebook metrics, the model card and shippi
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import math
 import os
@@ -99,6 +100,11 @@ def test_recipe_errors_name_the_file_and_the_field(datasets, tmp_path):
     assert "set goal_loss_weight > 0 too" in error_of(goal_counterfactual_share=0.5)
     assert "set goal_counterfactual_share > 0 too" in error_of(goal_loss_weight=1.0, goal_warmup_steps=10)
     assert "goal_counterfactual_share: 1.5 is not allowed" in error_of(goal_loss_weight=1.0, goal_counterfactual_share=1.5)
+    unlisted = {**base["domains"][1], "fixed_datasets": {"lift_more": {"task": "lift", "episodes": 3, "seed": 9000}}}
+    assert "domains[0].fixed_datasets: " in (message := error_of(domains=[unlisted]))
+    assert "'lift_more' is not the folder name of one of the domain's datasets (lift, push)" in message
+    no_episodes = {**base["domains"][1], "fixed_datasets": {"lift": {"task": "lift", "episodes": 0, "seed": 9000}}}
+    assert "domains[0].fixed_datasets.lift.episodes: 0 is not allowed" in error_of(domains=[no_episodes])
 
     missing = write_recipe(tmp_path / "missing", datasets, domains=[{**base["domains"][1], "datasets": ["nowhere"]}])
     with pytest.raises(ConfigError, match=r"recipe.yaml: domains\[0\].datasets\[0\]: .*nowhere: not a LeRobot v3 dataset"):
@@ -122,7 +128,7 @@ def test_the_shipped_weights_were_trained_by_the_shipped_recipe():
     # Paths aside (the card keeps them as the run's recipe wrote them), rerunning the recipe is
     # rerunning what made the embedded weights.
     def training_fields(config: dict) -> dict:
-        domains = [{key: value for key, value in domain.items() if key != "datasets"} for domain in config["domains"]]
+        domains = [{key: value for key, value in domain.items() if key not in ("datasets", "fixed_datasets")} for domain in config["domains"]]
         return {**{key: value for key, value in config.items() if key not in ("out", "frame_dir")}, "domains": domains}
 
     # Read as a recipe, so that a field added since takes its default (which keeps what it adds off).
@@ -137,11 +143,42 @@ def test_every_committed_recipe_loads_and_reads_the_shipped_recipes_data(recipe)
     shipped = load_pretrain_config(REPO / "configs" / "pretrain" / "uniact-mini.yaml")
     assert [d.name for d in config.domains] == [d.name for d in shipped.domains]
     for domain, shipped_domain in zip(config.domains, shipped.domains):
-        assert set(shipped_domain.datasets) <= set(domain.datasets)
-        # what an experiment adds lies in the same domain's folder of the same data
-        assert {path.parent for path in domain.datasets} == {shipped_domain.datasets[0].parent}
+        # tools/make_pretrain_data.py, run on the shipped recipe, writes everything any recipe reads
+        assert set(domain.datasets) <= set(shipped_domain.datasets)
     assert config.frame_dir == shipped.frame_dir
     assert (config.out == shipped.out) == (recipe == REPO / "configs" / "pretrain" / "uniact-mini.yaml")  # experiments keep their own runs
+
+
+def test_the_data_tool_splits_the_frames_over_the_task_datasets_and_adds_the_fixed_ones(tmp_path, monkeypatch):
+    spec = importlib.util.spec_from_file_location("make_pretrain_data", REPO / "tools" / "make_pretrain_data.py")
+    tool = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, tool)  # its dataclass looks its module up there
+    spec.loader.exec_module(tool)
+    # Costs as if measured: 50-step expert episodes, 10 ms a frame, on every arm and task.
+    monkeypatch.setattr(tool, "expert_steps", lambda arm, task, variant, workspace: 50.0)
+    monkeypatch.setattr(tool, "rendered_seconds_per_step", lambda workspace, task, variant: 0.01 - tool.WRITE_SECONDS_PER_FRAME)
+    data = tmp_path / "data"
+    recipe = tmp_path / "recipe.yaml"
+    recipe.write_text(yaml.safe_dump({"out": "run", "frame_dir": "frames", "domains": [
+        {"name": "panda_abs_joint", "arm": "panda", "interface": "abs_joint",
+         "datasets": [str(data / "panda_abs_joint" / name) for name in ("lift", "lift_more", "push")],
+         "fixed_datasets": {"lift_more": {"task": "lift", "episodes": 30, "seed": 9000}}},
+        {"name": "z1_abs_eef", "arm": "z1", "interface": "abs_eef", "datasets": [str(data / "z1_abs_eef" / "push")]}]}))
+
+    def planned(scale=1.0, budget=1e9):
+        datasets, _, alpha = tool.plan(recipe, None, round(3000 * scale), "easy", tmp_path / "workspaces", budget, scale)
+        return {f"{d.domain}/{d.out.name}": (d.task, d.episodes, d.seed) for d in datasets}, alpha
+
+    # 1000 frames (20 episodes) for each task dataset, seeds in the split's order; the fixed one as written.
+    assert planned() == ({"panda_abs_joint/lift": ("lift", 20, 0), "panda_abs_joint/lift_more": ("lift", 30, 9000),
+                          "panda_abs_joint/push": ("push", 20, 2000), "z1_abs_eef/push": ("push", 20, 4000)}, 0.0)
+    assert planned(scale=0.1)[0]["panda_abs_joint/lift_more"] == ("lift", 3, 9000)
+    # The fixed dataset's 15 s lie outside the split's budget: 30 s of even split still fit 32 s,
+    # 29 s no longer.
+    assert planned(budget=32.0)[1] == 0.0 and planned(budget=29.0)[1] > 0
+    recipe.write_text(recipe.read_text().replace("seed: 9000", "seed: 4000"))
+    with pytest.raises(SystemExit, match="lift_more: seed 4000 falls in the split datasets' seed ranges; use a seed >= 6000"):
+        planned()
 
 
 def test_a_recipe_starts_from_its_base_whose_paths_stay_relative_to_the_base(tmp_path):
@@ -441,20 +478,21 @@ def test_cli_redoes_the_end_of_a_finished_run_and_ships(finished, tmp_path):
 
 @pytest.mark.timing
 def test_shipped_recipe_fits_the_time_budget_and_the_policy_the_latency_budget(tmp_path):
-    """Issue 5: training <= 2 h of the 3 h on 2 cores, i.e. <= 4 core-hours of work (asserted with a
-    margin for imperfect 2-thread scaling: <= 3); a control step <= 15 ms at batch 1. Timed with the
-    benchmark's own code and measures that other load on a shared machine does not inflate: a
-    training step's CPU time on one thread, and the fastest of 30 control steps on one thread (the
-    benchmark reports the median: about 5-6 ms on this machine when it is not loaded)."""
-    import importlib.util
+    """Issue 5: training (its goal warm-up included) <= 2 h of the 3 h on 2 cores, i.e. <= 4
+    core-hours of work (asserted with a margin for imperfect 2-thread scaling: <= 3); a control
+    step <= 15 ms at batch 1. Timed with the benchmark's own code and measures that other load on
+    a shared machine does not inflate: a step's CPU time on one thread (training and warm-up), and
+    the fastest of 30 control steps on one thread (the benchmark reports the median: about 5-6 ms
+    on this machine when it is not loaded)."""
 
     spec = importlib.util.spec_from_file_location("pretrain_speed", REPO / "benchmarks" / "pretrain_speed.py")
     benchmark = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(benchmark)
     recipe = load_pretrain_config(benchmark.RECIPE)
-    training, model, domain = benchmark.time_training(recipe, tmp_path, frames_per_domain=200, steps=1, warmup=1, cpu_steps=3)
+    training, model, domain = benchmark.time_training(recipe, tmp_path, frames_per_domain=200, steps=1, untimed=1, cpu_steps=3)
     policy = benchmark.time_policy_step(model, domain, calls=30)
     assert training["batch_size"] == 64 and training["recipe_epochs_of_200k"] >= 3
+    assert training["warmup_steps"] == recipe.goal_warmup_steps  # counted in the core-hours
     assert training["recipe_core_hours"] <= 3.0, training
     assert policy["threads"] == 1 and policy["policy_step_ms_best"] <= 15.0, policy
 

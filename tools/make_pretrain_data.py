@@ -14,10 +14,13 @@ layout under `--out`), so the recipe trains on what it generates:
   for that arm and task (from `benchmarks/results/expert_success.json`, else two headless seeds
   now): an even split when it fits the time budget `--minutes` (60), else fewer frames for the
   domains that cost more per frame (`frame_shares`), the total unchanged;
+- on top of them, the datasets a domain lists under `fixed_datasets`: that many episodes of that
+  task from that seed (scaled by `--scale`), outside the split's budget, so that adding one
+  leaves the split as it was;
 - the template workspace of each domain (`new-robot ARM --interface IFACE`) under
   `<data folder>/workspaces/`, recording its `primary` camera (128 x 128) only;
 - randomized table colour, light direction and camera pose (`SCENE`), one seed range per
-  dataset (dataset k starts at seed k * SEED_STRIDE), the task variant `--variant` (easy).
+  dataset (split dataset k starts at seed k * SEED_STRIDE), the task variant `--variant` (easy).
 
 Datasets are collected `--jobs` at a time (one process each, longest first), every one with
 `collect(..., resume=True)`: an interrupted run loses at most the uncommitted episodes of the
@@ -135,33 +138,45 @@ def frame_shares(costs: list[float], frames: int, budget: float) -> tuple[list[f
 
 
 def plan(
-    recipe_path: Path, out: Path | None, frames: int, variant: str, workspace_root: Path, budget: float,
+    recipe_path: Path, out: Path | None, frames: int, variant: str, workspace_root: Path, budget: float, scale: float = 1.0,
 ) -> tuple[list[Dataset], dict[str, Path], float]:
-    """Every dataset of the recipe, sized (within `budget` single-process seconds) and costed; the
-    workspace of each domain (written under `workspace_root`); the allocation's alpha."""
+    """Every dataset of the recipe, sized and costed; the workspace of each domain (written under
+    `workspace_root`); the split's alpha. The split datasets share `frames` within `budget`
+    single-process seconds; a fixed dataset has its own episodes (times `scale`) and seed."""
     recipe = load_pretrain_config(recipe_path)
-    targets = [(domain, path) for domain in recipe.domains for path in domain.datasets]
+    targets = [(domain, path, domain.fixed_datasets.get(path.name)) for domain in recipe.domains for path in domain.datasets]
+    split_count = sum(fixed is None for _, _, fixed in targets)
+    for domain, path, fixed in targets:
+        # Split dataset k collects seeds from k * SEED_STRIDE: a fixed one must start above them all.
+        if fixed is not None and fixed.seed < split_count * SEED_STRIDE:
+            raise SystemExit(f"{recipe_path}: {domain.name}: fixed_datasets: {path.name}: seed {fixed.seed} falls in the split "
+                             f"datasets' seed ranges; use a seed >= {split_count * SEED_STRIDE}")
     workspaces, step_cost, measured = {}, {}, []
-    for domain, path in targets:
-        task = path.name
+    for domain, path, fixed in targets:
+        task = fixed.task if fixed else path.name
         if domain.name not in workspaces:
             workspaces[domain.name] = new_robot(domain.arm, interface=domain.interface, out=workspace_root / domain.name, force=True)
         workspace = workspaces[domain.name]
         get_task(task, load_workspace(workspace).robot, variant)  # the folder name must be a task the arm supports
         if domain.name not in step_cost:
             step_cost[domain.name] = rendered_seconds_per_step(workspace, task, variant) + WRITE_SECONDS_PER_FRAME
-        measured.append((expert_steps(domain.arm, task, variant, workspace), step_cost[domain.name]))
-    # Episodes are whole: keep one episode per dataset of the budget for rounding up.
-    rounding = sum(steps * cost for steps, cost in measured)
-    shares, alpha = frame_shares([cost for _, cost in measured], frames, budget - rounding)
-    datasets = [
-        Dataset(
-            domain=domain.name, arm=domain.arm, interface=domain.interface, task=path.name,
-            out=(out / path.parent.name / path.name) if out else path, seed=index * SEED_STRIDE,
-            episodes=max(1, math.ceil(share / steps)), steps_per_episode=steps, seconds_per_frame=cost,
-        )
-        for index, ((domain, path), (steps, cost), share) in enumerate(zip(targets, measured, shares))
-    ]
+        measured.append((task, expert_steps(domain.arm, task, variant, workspace), step_cost[domain.name]))
+    fixed_episodes = [max(1, round(fixed.episodes * scale)) if fixed else 0 for _, _, fixed in targets]
+    split = [m for m, (_, _, fixed) in zip(measured, targets) if fixed is None]
+    # Episodes are whole: keep one episode per split dataset of the budget for rounding up.
+    rounding = sum(steps * cost for _, steps, cost in split)
+    shares, alpha = frame_shares([cost for _, _, cost in split], frames, budget - rounding)
+    shares, datasets, split_index = iter(shares), [], 0
+    for (domain, path, fixed), (task, steps, cost), episodes in zip(targets, measured, fixed_episodes):
+        if fixed is None:
+            episodes, seed, split_index = max(1, math.ceil(next(shares) / steps)), split_index * SEED_STRIDE, split_index + 1
+        else:
+            seed = fixed.seed
+        datasets.append(Dataset(
+            domain=domain.name, arm=domain.arm, interface=domain.interface, task=task,
+            out=(out / path.parent.name / path.name) if out else path, seed=seed,
+            episodes=episodes, steps_per_episode=steps, seconds_per_frame=cost,
+        ))
     return datasets, workspaces, alpha
 
 
@@ -173,7 +188,7 @@ def parallel_speedup(jobs: int) -> float:
 def print_plan(datasets: list[Dataset], jobs: int, alpha: float) -> None:
     print(f"{'dataset':<40} {'episodes':>8} {'steps/ep':>8} {'frames':>7} {'ms/frame':>8} {'minutes':>7}")
     for d in datasets:
-        print(f"{d.domain + '/' + d.task:<40} {d.episodes:>8} {d.steps_per_episode:>8.0f} {d.frames:>7} "
+        print(f"{d.domain + '/' + d.out.name:<40} {d.episodes:>8} {d.steps_per_episode:>8.0f} {d.frames:>7} "
               f"{1000 * d.seconds_per_frame:>8.1f} {d.seconds / 60:>7.1f}")
     domains = sorted({d.domain for d in datasets})
     frames, seconds = sum(d.frames for d in datasets), sum(d.seconds for d in datasets)
@@ -216,12 +231,12 @@ def main(argv: list[str] | None = None) -> None:
     budget = args.minutes * 60 * parallel_speedup(args.jobs)
     if args.dry_run:
         with tempfile.TemporaryDirectory() as scratch:
-            datasets, _, alpha = plan(args.recipe, args.out, frames, args.variant, Path(scratch), budget)
+            datasets, _, alpha = plan(args.recipe, args.out, frames, args.variant, Path(scratch), budget, args.scale)
             print_plan(datasets, args.jobs, alpha)
         return
     # The data folder holding the domains' folders (the recipe's runs/pretrain-data), or --out.
     data_root = args.out or load_pretrain_config(args.recipe).domains[0].datasets[0].parent.parent
-    datasets, workspaces, alpha = plan(args.recipe, args.out, frames, args.variant, data_root / "workspaces", budget)
+    datasets, workspaces, alpha = plan(args.recipe, args.out, frames, args.variant, data_root / "workspaces", budget, args.scale)
     print_plan(datasets, args.jobs, alpha)
     started, done_frames, new_frames, new_episodes, estimated_done = time.monotonic(), 0, 0, 0, 0.0
     estimated_all = sum(d.seconds for d in datasets)
@@ -235,7 +250,7 @@ def main(argv: list[str] | None = None) -> None:
             estimated_done += dataset.seconds
             elapsed = time.monotonic() - started
             eta = elapsed * (estimated_all - estimated_done) / estimated_done
-            print(f"done {dataset.domain}/{dataset.task}: {report['episodes']} episodes ({report['new_episodes']} new, "
+            print(f"done {dataset.domain}/{dataset.out.name}: {report['episodes']} episodes ({report['new_episodes']} new, "
                   f"{report['seconds'] / max(report['new_episodes'], 1):.1f} s each), {report['frames']} frames, "
                   f"{report['failures']} expert failures; {done_frames} frames in {elapsed / 60:.1f} min, about {eta / 60:.0f} min left",
                   flush=True)

@@ -1,10 +1,15 @@
 # The shipped uniact-mini recipe: `uniact-adapt pretrain --config configs/pretrain/uniact-mini.yaml --ship`.
 #
-# Data: 5 arms (AIRBOT held out, as in the paper) x 2 control interfaces each = 10 domains, every
-# interface on 2-3 arms; each domain holds one dataset per task, written by `uniact-adapt collect`
-# (about 5K frames each, 200K in all) into runs/pretrain-data/<arm>_<interface>/<task>.
-# Paths are relative to this file. Budget (issue 5): data + training <= 3 h on 2 CPU cores,
-# <= 12 GB peak memory; `benchmarks/pretrain_speed.py` projects the training time of this recipe.
+# Data (`tools/make_pretrain_data.py` writes every dataset listed here): 5 arms (AIRBOT held out,
+# as in the paper) x 2 control interfaces each = 10 domains, every interface on 2-3 arms; each
+# domain holds one dataset per task, written by `uniact-adapt collect` (about 5K frames each, 200K
+# in all) into runs/pretrain-data/<arm>_<interface>/<task>, and panda_abs_joint also 300 `lift`
+# episodes more (25K frames). Paths are relative to this file. Budget (issue 5): data + training
+# <= 3 h on 2 CPU cores, <= 12 GB peak memory: the data took 43 + 13 min, the training of the
+# shipped weights 87.7 min at two threads (2026-12-19); `benchmarks/pretrain_speed.py` projects it.
+# How it grew (README, uniact-mini; each step an experiment in experiments/): the recipe shipped
+# on 2026-12-18 (experiments/uniact-mini-shipped-2026-12-18.yaml), counterfactual instructions
+# for the goal term, a goal warm-up, closed-loop heads, more `lift` data.
 out: ../../runs/pretrain/uniact-mini
 frame_dir: ../../runs/pretrain-frames
 domains:
@@ -15,7 +20,10 @@ domains:
   - name: panda_abs_joint
     arm: panda
     interface: abs_joint
-    datasets: [../../runs/pretrain-data/panda_abs_joint/lift, ../../runs/pretrain-data/panda_abs_joint/pick_place, ../../runs/pretrain-data/panda_abs_joint/push, ../../runs/pretrain-data/panda_abs_joint/stack_colors]
+    datasets: [../../runs/pretrain-data/panda_abs_joint/lift, ../../runs/pretrain-data/panda_abs_joint/pick_place, ../../runs/pretrain-data/panda_abs_joint/push, ../../runs/pretrain-data/panda_abs_joint/stack_colors, ../../runs/pretrain-data/panda_abs_joint/lift_more]
+    # 300 more `lift` episodes for the head the language test runs (the Language section below)
+    fixed_datasets: {lift_more: {task: lift, episodes: 300, seed: 80000}}
+    weight: 4.0
   - name: kuka_iiwa_abs_eef
     arm: kuka_iiwa
     interface: abs_eef
@@ -49,9 +57,8 @@ domains:
     interface: rel_eef
     datasets: [../../runs/pretrain-data/z1_rel_eef/lift, ../../runs/pretrain-data/z1_rel_eef/pick_place, ../../runs/pretrain-data/z1_rel_eef/push, ../../runs/pretrain-data/z1_rel_eef/stack_colors]
 # The architecture is MiniConfig's default (extractors/mini.py): 96x96 input, 2.0M parameters.
-# 11000 steps x 64 = 3.6 epochs of 205K frames, about 45 min on an idle 2-core machine (58 min for the shipped run, part of it shared)
-# (benchmarks/results/pretrain_speed.json: ~240 ms per step).
 model: {}
+# 6000 goal warm-up steps (below), then 11000 x 64: 3.2 epochs of the training frames.
 steps: 11000
 batch_size: 64
 lr: 0.0005
@@ -61,6 +68,15 @@ held_out_fraction: 0.05
 checkpoint_every: 500
 validate_every: 1000
 seed: 0
+# Crops that keep 80-100% of the image: the camera is fixed and the targets are absolute.
+crop_area: [0.8, 1.0]
+# Closed-loop pretraining heads, like the ones `new-robot` gives a new robot (the language test
+# runs one in closed loop): 512-512, the arm's proprio in (with noise), 16-step chunks, ensembled.
+head: {hidden_sizes: [512, 512]}
+chunk_length: 16
+use_proprio: true
+proprio_noise: 0.05
+execution: ensemble
 # The object-position term (README, uniact-mini): a small MLP on the backbone's pooled token learns
 # where the arm's TCP and the task's objects are in the image, so that a frozen backbone says where
 # things are; it is a training aid and is not shipped. With it, the codebook usage term needs 0.05
@@ -69,6 +85,10 @@ object_loss_weight: 1.0
 codebook_usage_weight: 0.05
 # The goal-position term (README, uniact-mini): a small MLP on u* learns where the instruction's
 # object is in the image, so that u*, the one input of a head that depends on the instruction,
-# says which object it names; a training aid, not shipped. With it the held-out codebook use rose
-# from 76 codes (perplexity 43.5) to 141 (76.1).
+# says which object it names; a training aid, not shipped. Half its frames name another object
+# than the episode's (counterfactual instructions), so that only the colour word tells the goal;
+# the first 6000 steps train it alone on the first 8 frames of every episode (the goal warm-up,
+# as benchmarks/grounding_probe.py found it must start), then everything trains together.
 goal_loss_weight: 1.0
+goal_counterfactual_share: 0.5
+goal_warmup_steps: 6000

@@ -46,6 +46,15 @@ def _resolve(path: Path, info: pydantic.ValidationInfo) -> Path:
     return path if path.is_absolute() or base is None else (Path(base) / path).resolve()
 
 
+class FixedDataset(StrictModel):
+    """A dataset `tools/make_pretrain_data.py` collects at a fixed size rather than as a share of
+    the recipe's frames: `episodes` expert episodes of `task` from seed `seed` on."""
+
+    task: str = pydantic.Field(min_length=1)
+    episodes: pydantic.PositiveInt
+    seed: pydantic.NonNegativeInt
+
+
 class DomainConfig(StrictModel):
     """One pretraining domain: a robot arm driven through one control interface, with its own
     MLP head and its own action normalization."""
@@ -56,6 +65,9 @@ class DomainConfig(StrictModel):
     # LeRobot v3 dataset folders (from `uniact-adapt collect`, e.g. one per task), all with this
     # arm, interface and action layout; they are read as one.
     datasets: list[Path] = pydantic.Field(min_length=1)
+    # How the data tool collects datasets (by folder name) that are not one task's share of the
+    # recipe's frames, each folder otherwise being named after its task. Training ignores it.
+    fixed_datasets: dict[str, FixedDataset] = {}
     # Relative sampling weight: each step trains on one domain, drawn with probability weight / sum.
     weight: pydantic.PositiveFloat = 1.0
     # Action chunk the head predicts: the current action and chunk_length - 1 future ones; unset in
@@ -81,10 +93,20 @@ class DomainConfig(StrictModel):
     def _relative_to_config(cls, paths: list[Path], info: pydantic.ValidationInfo) -> list[Path]:
         return [_resolve(path, info) for path in paths]
 
+    @pydantic.field_validator("fixed_datasets")
+    @classmethod
+    def _fixed_datasets_are_listed(cls, fixed: dict, info: pydantic.ValidationInfo) -> dict:
+        listed = {path.name for path in info.data.get("datasets", [])}
+        unknown = sorted(set(fixed) - listed)
+        if unknown:
+            raise ValueError(f"{unknown[0]!r} is not the folder name of one of the domain's datasets ({', '.join(sorted(listed))})")
+        return fixed
+
 
 class PretrainConfig(OptimizerSettings, CropSettings):
     """A pretraining recipe. Most likely changed: `domains` (the data mix and its weights), `steps`,
-    `batch_size` and `lr`; the defaults are the shipped recipe's. The crops are those of `augment`."""
+    `batch_size` and `lr`. The defaults are the paper's scheme, every addition to it off (the
+    shipped recipe turns several on). The crops are those of `augment`."""
 
     # The run: resumable state, curves, extractor weights, pretraining heads, model card.
     out: Path
@@ -192,7 +214,8 @@ class PretrainConfig(OptimizerSettings, CropSettings):
     def resume_relevant(self) -> dict:
         """What a resumed run must share with the saved one: everything that changes the result
         (logging and checkpoint intervals, and where outputs and frame stores live, may change)."""
-        return self.model_dump(mode="json", exclude={"log_every", "validate_every", "checkpoint_every", "out", "frame_dir"})
+        unchanging = {key: True for key in ("log_every", "validate_every", "checkpoint_every", "out", "frame_dir")}
+        return self.model_dump(mode="json", exclude={**unchanging, "domains": {"__all__": {"fixed_datasets"}}})
 
     def as_written(self, base: Path) -> dict:
         """The recipe as JSON with its paths relative to `base` (the recipe's folder), as a model card shows it:

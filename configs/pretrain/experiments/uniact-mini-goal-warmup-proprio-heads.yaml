@@ -5,7 +5,8 @@
 # and went for it in 46/50, where its paper-style pretraining head lifted none: the language test
 # runs a pretraining head, so the heads pretraining trains must work in closed loop.
 # Measured 2026-12-19: its panda_abs_joint head still lifts the named cube in 0/50 (goes for it in 32/50);
-# frozen AIRBOT transfer (pretrained/100) 42%.
+# frozen AIRBOT transfer (pretrained/100) 42%. With 300 more `lift` episodes for that head it
+# became the shipped recipe (../uniact-mini.yaml, 2026-12-20).
 # Run: `uniact-adapt pretrain --config THIS` on the shipped recipe's data. Paths are relative to this file.
 base: uniact-mini-goal-warmup.yaml
 out: ../../../runs/pretrain/uniact-mini-goal-warmup-proprio-heads

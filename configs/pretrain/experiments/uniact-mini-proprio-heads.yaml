@@ -1,11 +1,11 @@
-# An experiment, not shipped (README, uniact-mini): the recipe shipped before 2026-12-18 (today's
-# ../uniact-mini.yaml without the object- and goal-position terms, codebook usage weight 0.02) with
+# An experiment, not shipped (README, uniact-mini): the recipe shipped before 2026-12-18 (
+# uniact-mini-shipped-2026-12-18.yaml without the object- and goal-position terms, codebook usage weight 0.02) with
 # closed-loop pretraining heads (512-512, proprio with noise 0.05, 16-step chunks, ensembled) and
 # crops of 80-100%. Measured on 2026-12-17: 62 codes on held-out frames (perplexity 38.1); a frozen
 # head on AIRBOT stack_cube 34% with 100 demos and 16% with 20 (benchmarks/results/
 # transfer_proprio_heads.json), against the then shipped model's 22% and 4%.
 # Run: `uniact-adapt pretrain --config THIS` on the shipped recipe's data. Paths are relative to this file.
-base: ../uniact-mini.yaml
+base: uniact-mini-shipped-2026-12-18.yaml
 out: ../../../runs/pretrain/uniact-mini-proprio-heads
 object_loss_weight: 0.0
 goal_loss_weight: 0.0
