@@ -157,7 +157,7 @@ def plan(
         if domain.name not in workspaces:
             workspaces[domain.name] = new_robot(domain.arm, interface=domain.interface, out=workspace_root / domain.name, force=True)
         workspace = workspaces[domain.name]
-        get_task(task, load_workspace(workspace).robot, variant)  # the folder name must be a task the arm supports
+        get_task(task, load_workspace(workspace).robot, variant)  # the folder's (or fixed dataset's) task must be one the arm has
         if domain.name not in step_cost:
             step_cost[domain.name] = rendered_seconds_per_step(workspace, task, variant) + WRITE_SECONDS_PER_FRAME
         measured.append((task, expert_steps(domain.arm, task, variant, workspace), step_cost[domain.name]))
