@@ -17,8 +17,8 @@ a `lift` scene whose cubes the counterfactual instructions name), and reports:
   the machine does not inflate (`recipe_epochs_of_200k` counts the recipe's steps, not the
   warm-up's);
 - policy latency per control step: extractor (hard code) + backbone + head (with the arm's
-  proprio when it reads it) at batch 1, from a camera image at the templates' 128² resolution (the instruction embedding is cached, as in a
-  control loop), on one thread;
+  proprio when it reads it) at batch 1, from a camera image at the templates' 128² resolution
+  (the instruction embedding is cached, as in a control loop), on one thread;
 - peak resident memory of this process, and the frame stores' size on disk for the recipe's
   200K frames (memory-mapped: the page cache holds what fits).
 Other load on this shared machine inflates wall times: the load average is recorded with them,
@@ -53,7 +53,7 @@ from uniact_adapt.interfaces import RobotInterface
 from uniact_adapt.pretraining.config import DomainConfig, PretrainConfig, load_pretrain_config
 from uniact_adapt.pretraining.frames import DomainFrames, FrameStore
 from uniact_adapt.pretraining.trainer import (Domain, RecordedTask, build_domain, build_model, goal_warmup_step, gripper_dimensions,
-                                              training_step, validation_loss)
+                                              training_step, validates_after, validation_loss)
 from uniact_adapt.robot.templates import load_template
 from uniact_adapt.sim.tasks import get_task
 
@@ -156,12 +156,6 @@ def time_steps(step: Callable[[], object], steps: int, untimed: int, cpu_steps: 
     return StepTimes(wall, cpu)
 
 
-def validations_of(config: PretrainConfig) -> int:
-    """Validation passes of a run (`pretrain`): every `validate_every` steps after the warm-up, and at the end."""
-    total = config.goal_warmup_steps + config.steps
-    return total // config.validate_every - config.goal_warmup_steps // config.validate_every + (total % config.validate_every > 0)
-
-
 def time_training(config: PretrainConfig, folder: Path, frames_per_domain: int, steps: int, untimed: int, cpu_steps: int):
     """Numbers of the recipe's training step (and goal warm-up step), and the model and a domain it
     trained (for the policy timing)."""
@@ -186,7 +180,8 @@ def time_training(config: PretrainConfig, folder: Path, frames_per_domain: int, 
     started = time.perf_counter()
     validation_loss(model, domains[0], config.validation_frames)
     validation_seconds = time.perf_counter() - started
-    validating = validations_of(config) * len(domains) * validation_seconds
+    validations = sum(validates_after(step, config) for step in range(1, config.goal_warmup_steps + config.steps + 1))
+    validating = validations * len(domains) * validation_seconds
 
     def recipe_seconds(seconds_of: Callable[[StepTimes], float]) -> float:
         """The recipe's steps, warm-up included, at `seconds_of` each kind of step."""

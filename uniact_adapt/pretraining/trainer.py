@@ -628,6 +628,15 @@ class PretrainResult:
         return asdict(self)
 
 
+def validates_after(step: int, config: PretrainConfig) -> bool:
+    """Whether a run scores the validation loss after `step` steps (goal warm-up included): on a
+    logged step, every `validate_every` and at the end; the heads are untrained through the goal
+    warm-up, so nothing is validated there."""
+    total_steps = config.goal_warmup_steps + config.steps
+    logged = step % config.log_every == 0 or step == total_steps
+    return logged and step > config.goal_warmup_steps and (step % config.validate_every == 0 or step == total_steps)
+
+
 def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False, progress: bool = True,
              accelerator=None) -> PretrainResult | None:
     """Train (or continue) the run of this recipe and finish it; the result on the main process, None on the others."""
@@ -706,8 +715,7 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
         step += 1
         if step % config.log_every == 0 or step == total_steps:
             row = interval.row(step, temperature, names)
-            # The heads are untrained through the goal warm-up: nothing to validate.
-            if step > warmup and (step % config.validate_every == 0 or step == total_steps):
+            if validates_after(step, config):
                 unwrapped = accelerator.unwrap_model(trained)
                 losses = {d.name: validation_loss(unwrapped, d, config.validation_frames) for d in domains}
                 row |= {f"validation_loss/{name}": value for name, value in losses.items()}
