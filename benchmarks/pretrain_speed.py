@@ -41,8 +41,8 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -120,8 +120,8 @@ def synthetic_domain(folder: Path, config: PretrainConfig, domain: DomainConfig,
     return build_domain(config, domain, recording, store_tasks, proprio, pixels)
 
 
-# A NamedTuple, not a dataclass: the timing test loads this file without registering it as a module.
-class StepTimes(NamedTuple):
+@dataclass(frozen=True)
+class StepTimes:
     wall: list[float]  # seconds of each timed step at the default threads
     cpu_one_thread: list[float]  # CPU seconds of each step timed on one thread
 

@@ -1,8 +1,12 @@
-"""Shared fixtures: robot specs from the shipped templates and an AIRBOT expert-like trajectory."""
+"""Shared fixtures: robot specs from the shipped templates and an AIRBOT expert-like trajectory; loading scripts."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import sys
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -12,6 +16,16 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 from uniact_adapt.robot.kinematics import RobotKinematics  # noqa: E402
 from uniact_adapt.robot.templates import load_template, template_dir  # noqa: E402
 from uniact_adapt.robot.urdf import resolve_urdf  # noqa: E402
+
+
+def load_script(path: Path, monkeypatch: pytest.MonkeyPatch) -> ModuleType:
+    """A script of tools/ or benchmarks/ loaded as a module, registered in sys.modules for the test
+    (a dataclass looks its module up there)."""
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, module)
+    spec.loader.exec_module(module)
+    return module
 
 
 def template_kinematics(name: str) -> RobotKinematics:

@@ -4,7 +4,6 @@ sampling, temperature, exact resume, codebook metrics, the model card and shippi
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
 import os
@@ -31,7 +30,7 @@ from uniact_adapt.pretraining.trainer import choose_domain, pretrain
 from uniact_adapt.training.demos import Demos, fingerprint_dataset
 from uniact_adapt.training.trainer import split_episodes
 
-from conftest import write_demo_dataset
+from conftest import load_script, write_demo_dataset
 
 REPO = Path(__file__).resolve().parents[1]
 JOINT_NAMES = [f"joint{i}" for i in range(1, 7)] + ["gripper"]
@@ -150,10 +149,7 @@ def test_every_committed_recipe_loads_and_reads_the_shipped_recipes_data(recipe)
 
 
 def test_the_data_tool_splits_the_frames_over_the_task_datasets_and_adds_the_fixed_ones(tmp_path, monkeypatch):
-    spec = importlib.util.spec_from_file_location("make_pretrain_data", REPO / "tools" / "make_pretrain_data.py")
-    tool = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, spec.name, tool)  # its dataclass looks its module up there
-    spec.loader.exec_module(tool)
+    tool = load_script(REPO / "tools" / "make_pretrain_data.py", monkeypatch)
     # Costs as if measured: 50-step expert episodes, 10 ms a frame, on every arm and task.
     monkeypatch.setattr(tool, "expert_steps", lambda arm, task, variant, workspace: 50.0)
     monkeypatch.setattr(tool, "rendered_seconds_per_step", lambda workspace, task, variant: 0.01 - tool.WRITE_SECONDS_PER_FRAME)
@@ -477,17 +473,14 @@ def test_cli_redoes_the_end_of_a_finished_run_and_ships(finished, tmp_path):
 
 
 @pytest.mark.timing
-def test_shipped_recipe_fits_the_time_budget_and_the_policy_the_latency_budget(tmp_path):
+def test_shipped_recipe_fits_the_time_budget_and_the_policy_the_latency_budget(tmp_path, monkeypatch):
     """Issue 5: training (its goal warm-up included) <= 2 h of the 3 h on 2 cores, i.e. <= 4
     core-hours of work (asserted with a margin for imperfect 2-thread scaling: <= 3); a control
     step <= 15 ms at batch 1. Timed with the benchmark's own code and measures that other load on
     a shared machine does not inflate: a step's CPU time on one thread (training and warm-up), and
-    the fastest of 30 control steps on one thread (the benchmark reports the median: about 5-6 ms
-    on this machine when it is not loaded)."""
-
-    spec = importlib.util.spec_from_file_location("pretrain_speed", REPO / "benchmarks" / "pretrain_speed.py")
-    benchmark = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(benchmark)
+    the fastest of 30 control steps on one thread (the benchmark reports the median: 10.5 ms on
+    this machine when it is not loaded, benchmarks/results/pretrain_speed.json)."""
+    benchmark = load_script(REPO / "benchmarks" / "pretrain_speed.py", monkeypatch)
     recipe = load_pretrain_config(benchmark.RECIPE)
     training, model, domain = benchmark.time_training(recipe, tmp_path, frames_per_domain=200, steps=1, untimed=1, cpu_steps=3)
     policy = benchmark.time_policy_step(model, domain, calls=30)

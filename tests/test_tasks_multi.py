@@ -6,7 +6,6 @@ default suite runs two seeds per task on one arm each, `-m slow` the 50-seed swe
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import math
 import sys
 from pathlib import Path
@@ -25,7 +24,7 @@ from uniact_adapt.sim.tasks.top_down import GRASP_HEIGHT, TRANSFER_HEIGHT, Grip,
 from uniact_adapt.sim.waypoints import ExpertCommand, follow_waypoints
 from uniact_adapt.workspace import load_workspace
 
-from conftest import template_kinematics
+from conftest import load_script, template_kinematics
 
 REPO = Path(__file__).resolve().parents[1]
 PRETRAINING_TASKS = ["lift", "pick_place", "push", "stack_colors"]
@@ -79,11 +78,8 @@ def run_expert(env: SimEnv, seed: int, within_speed_caps: bool = True) -> bool:
 @pytest.mark.parametrize("arm", GENERATED_ARMS)
 def test_generated_arm_urdfs_are_reproduced_by_their_script(arm, tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(REPO / "tools"))  # the script imports the AIRBOT generator's pieces
-    spec = importlib.util.spec_from_file_location("make_arm_with_gripper", REPO / "tools" / "make_arm_with_gripper.py")
-    module = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, spec.name, module)  # its dataclasses look their module up
     monkeypatch.delitem(sys.modules, "make_airbot_urdf", raising=False)
-    spec.loader.exec_module(module)
+    module = load_script(REPO / "tools" / "make_arm_with_gripper.py", monkeypatch)
     (written,) = module.generate(tmp_path, [arm])
     assert written.read_text() == (REPO / "robot_templates" / arm / f"{arm}.urdf").read_text()
 
