@@ -70,8 +70,10 @@ INSTRUCTIONS = ["lift the red cube", "push the blue cube to the green square", "
 SCENE = RecordedTask("lift", "easy")
 
 
-def synthetic_frames(folder: Path, config: PretrainConfig, action_names: list[str], frames: int, seed: int) -> DomainFrames:
-    """A memory-mapped frame store of random frames and smooth actions, shaped like a real one."""
+def synthetic_frames(folder: Path, config: PretrainConfig, action_names: list[str], frames: int, seed: int,
+                     other_views: int = 0) -> DomainFrames:
+    """A memory-mapped frame store of random frames and smooth actions, shaped like a real one;
+    it also serves as each of `other_views` more cameras (the cost of a view is its gather and its pass)."""
     rng = np.random.default_rng(seed)
     size = config.model.image_size
     images = np.lib.format.open_memmap(folder / f"frames-{seed}.npy", mode="w+", dtype=np.uint8, shape=(frames, 3, size, size))
@@ -83,7 +85,7 @@ def synthetic_frames(folder: Path, config: PretrainConfig, action_names: list[st
     store = FrameStore(folder=folder, frames=np.load(folder / f"frames-{seed}.npy", mmap_mode="r"), actions=actions,
                        episode_index=episode, instruction_index=episode % len(INSTRUCTIONS), instructions=INSTRUCTIONS,
                        action_names=action_names, dataset_fingerprint="synthetic")
-    return DomainFrames.join([store])
+    return DomainFrames.join([store], tuple([store] for _ in range(other_views)))
 
 
 def synthetic_pixels(names: list[str], episode_index: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -104,7 +106,7 @@ def synthetic_domain(folder: Path, config: PretrainConfig, domain: DomainConfig,
     and the scene's task for the counterfactual instructions."""
     spec = load_template(domain.arm)[0]
     features = dataset_features(spec, RobotInterface(domain.interface, spec), spec.camera_names)
-    recording = synthetic_frames(folder, config, features[domain.action_key]["names"], frames, seed)
+    recording = synthetic_frames(folder, config, features[domain.action_key]["names"], frames, seed, len(domain.extra_camera_keys))
     rng = np.random.default_rng(seed)
     proprio = pixels = None
     if config.use_proprio:
@@ -213,7 +215,7 @@ def time_policy_step(model, domain, calls: int) -> dict:
     thread: at batch 1 a second thread gains little, and on a loaded machine it makes the
     latency jump (waiting for a descheduled peer), while one thread stays steady."""
     extractor, head = model.extractor.eval(), model.heads[domain.name].eval()
-    camera = torch.randint(0, 256, (1, 3, CAMERA_SIZE, CAMERA_SIZE), dtype=torch.uint8)
+    views = torch.randint(0, 256, (1, len(domain.head_config.backbone_cameras), 3, CAMERA_SIZE, CAMERA_SIZE), dtype=torch.uint8)
     instruction = [INSTRUCTIONS[0]]
     proprio = None if domain.proprio is None else domain.proprio[:1]  # already normalized, as `Policy` gives it
     threads = torch.get_num_threads()
@@ -221,8 +223,8 @@ def time_policy_step(model, domain, calls: int) -> dict:
     seconds = []
     for call in range(calls + 10):
         started = time.perf_counter()
-        universal = extractor(camera, instruction, mode="hard")
-        head(extractor.encode_views(camera[:, None]).tokens, universal.u, proprio)
+        universal = extractor(views[:, 0], instruction, mode="hard")
+        head(extractor.encode_views(views).tokens, universal.u, proprio)
         if call >= 10:
             seconds.append(time.perf_counter() - started)
     torch.set_num_threads(threads)

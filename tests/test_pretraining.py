@@ -142,8 +142,15 @@ def test_every_committed_recipe_loads_and_reads_the_shipped_recipes_data(recipe)
     shipped = load_pretrain_config(REPO / "configs" / "pretrain" / "uniact-mini.yaml")
     assert [d.name for d in config.domains] == [d.name for d in shipped.domains]
     for domain, shipped_domain in zip(config.domains, shipped.domains):
-        # tools/make_pretrain_data.py, run on the shipped recipe, writes everything any recipe reads
-        assert set(domain.datasets) <= set(shipped_domain.datasets)
+        # tools/make_pretrain_data.py, run on the shipped recipe, writes everything any recipe reads,
+        # but for a recipe whose backbone reads more cameras: the same datasets recorded with them
+        # (the tool's --like), in a data folder of the same layout.
+        if domain.extra_camera_keys:
+            layout = {(path.parent.name, path.name) for path in shipped_domain.datasets}
+            assert {(path.parent.name, path.name) for path in domain.datasets} <= layout
+            assert not set(domain.datasets) & set(shipped_domain.datasets)
+        else:
+            assert set(domain.datasets) <= set(shipped_domain.datasets)
     assert config.frame_dir == shipped.frame_dir
     assert (config.out == shipped.out) == (recipe == REPO / "configs" / "pretrain" / "uniact-mini.yaml")  # experiments keep their own runs
 
@@ -152,7 +159,7 @@ def test_the_data_tool_splits_the_frames_over_the_task_datasets_and_adds_the_fix
     tool = load_script(REPO / "tools" / "make_pretrain_data.py", monkeypatch)
     # Costs as if measured: 50-step expert episodes, 10 ms a frame, on every arm and task.
     monkeypatch.setattr(tool, "expert_steps", lambda arm, task, variant, workspace: 50.0)
-    monkeypatch.setattr(tool, "rendered_seconds_per_step", lambda workspace, task, variant: 0.01 - tool.WRITE_SECONDS_PER_FRAME)
+    monkeypatch.setattr(tool, "rendered_seconds_per_step", lambda workspace, task, variant, cameras: 0.01 - tool.WRITE_SECONDS_PER_FRAME)
     data = tmp_path / "data"
     recipe = tmp_path / "recipe.yaml"
     recipe.write_text(yaml.safe_dump({"out": "run", "frame_dir": "frames", "domains": [
@@ -161,8 +168,8 @@ def test_the_data_tool_splits_the_frames_over_the_task_datasets_and_adds_the_fix
          "fixed_datasets": {"lift_more": {"task": "lift", "episodes": 30, "seed": 9000}}},
         {"name": "z1_abs_eef", "arm": "z1", "interface": "abs_eef", "datasets": [str(data / "z1_abs_eef" / "push")]}]}))
 
-    def planned(scale=1.0, budget=1e9):
-        datasets, _, alpha = tool.plan(recipe, None, round(3000 * scale), "easy", tmp_path / "workspaces", budget, scale)
+    def planned(scale=1.0, budget=1e9, like=None):
+        datasets, _, alpha = tool.plan(recipe, None, round(3000 * scale), "easy", tmp_path / "workspaces", budget, scale, like)
         return {f"{d.domain}/{d.out.name}": (d.task, d.episodes, d.seed) for d in datasets}, alpha
 
     # 1000 frames (20 episodes) for each task dataset, seeds in the split's order; the fixed one as written.
@@ -172,6 +179,20 @@ def test_the_data_tool_splits_the_frames_over_the_task_datasets_and_adds_the_fix
     # The fixed dataset's 15 s lie outside the split's budget: 30 s of even split still fit 32 s,
     # 29 s no longer.
     assert planned(budget=32.0)[1] == 0.0 and planned(budget=29.0)[1] > 0
+    # --like: every dataset gets the episodes its namesake there holds, at the same seeds.
+    like = tmp_path / "before"
+    for name, episodes in [("panda_abs_joint/lift", 7), ("panda_abs_joint/lift_more", 5), ("panda_abs_joint/push", 6), ("z1_abs_eef/push", 4)]:
+        (like / name / "meta").mkdir(parents=True)
+        (like / name / "meta" / "info.json").write_text(json.dumps({"total_episodes": episodes}))
+    assert planned(like=like) == ({"panda_abs_joint/lift": ("lift", 7, 0), "panda_abs_joint/lift_more": ("lift", 5, 9000),
+                                   "panda_abs_joint/push": ("push", 6, 2000), "z1_abs_eef/push": ("push", 4, 4000)}, None)
+    with pytest.raises(SystemExit, match=r"--like: .*nowhere/panda_abs_joint/lift is not a dataset"):
+        planned(like=tmp_path / "nowhere")
+    # Each dataset records the cameras its domain's backbone reads.
+    cameras = lambda: {d.cameras for d in tool.plan(recipe, None, 3000, "easy", tmp_path / "workspaces", 1e9)[0]}
+    assert cameras() == {("primary",)}
+    recipe.write_text(yaml.safe_dump({**yaml.safe_load(recipe.read_text()), "extra_camera_keys": ["observation.images.wrist"]}))
+    assert cameras() == {("primary", "wrist")}
     recipe.write_text(recipe.read_text().replace("seed: 9000", "seed: 4000"))
     with pytest.raises(SystemExit, match="lift_more: seed 4000 falls in the split datasets' seed ranges; use a seed >= 6000"):
         planned()
@@ -333,6 +354,41 @@ def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, request, prop
         changed = write_recipe(tmp_path / "split", datasets, steps=8, **settings)
         with pytest.raises(UniactError, match="used other settings or data"):
             run(changed, resume=True)
+
+
+def test_a_backbone_that_reads_the_wrist_camera_pretrains_on_both_views(datasets, tmp_path):
+    data = tmp_path / "data" / "panda_abs_joint"
+    write_demo_dataset(data, JOINT_NAMES, cameras=("primary", "wrist"), episodes=3, frames=10, size=32, objects=2)
+    (data / "meta" / "uniact.json").write_text(json.dumps({"robot": {"name": "panda"}, "interface": "abs_joint", "task": "lift"}))
+    domains = [{"name": "panda_abs_joint", "arm": "panda", "interface": "abs_joint", "datasets": [str(data)]}]
+    recipe = write_recipe(tmp_path, datasets, steps=4, domains=domains, extra_camera_keys=["observation.images.wrist"],
+                          head={"vision_pooling": "view_mean"}, object_loss_weight=1.0)
+    config = load_pretrain_config(recipe)
+    domain = pretrain_trainer.prepare_domain(config, 0, recipe, progress=False)
+    index = domain.train_frames[:5]
+    wrist = open_frame_store(data, config.frame_dir, config.model.image_size, "observation.images.wrist", "action", progress=False)
+    views = domain.frames.views(index)
+    size = config.model.image_size
+    assert views.shape == (5, 2, 3, size, size) and torch.equal(views[:, 0], domain.frames.images(index))
+    assert torch.equal(views[:, 1], torch.from_numpy(wrist.frames[index])) and not torch.equal(views[:, 0], views[:, 1])
+    run(recipe)
+    loaded = load_head(config.out / "heads", "panda_abs_joint")
+    assert loaded.metadata.head.backbone_cameras == ["primary", "wrist"] and loaded.metadata.inputs.num_views == 2
+    tokens, u = torch.randn(2, 2, 9, 512), torch.randn(2, 128)
+    with torch.no_grad():  # the head reads the second view: a new robot's wrist camera
+        head = loaded.head.eval()
+        changed = tokens.clone()
+        changed[:, 1] += 1
+        assert not torch.allclose(head(tokens, u, None).actions, head(changed, u, None).actions)
+
+    # The wrist camera must be in every dataset; the error names the recipe's field.
+    primary_only = write_recipe(tmp_path / "primary_only", datasets, extra_camera_keys=["observation.images.wrist"])
+    with pytest.raises(ConfigError, match=r"domains\[0\].datasets\[0\]: .*no camera key 'observation.images.wrist'"):
+        run(primary_only)
+    for keys, wanted in [(["wrist"], "not a camera key: allowed are observation.images.<camera>"),
+                         (["observation.images.primary"], "listed twice")]:
+        with pytest.raises(ConfigError, match=r"domains\[0\].extra_camera_keys: .*" + wanted):
+            load_pretrain_config(write_recipe(tmp_path / "bad", datasets, extra_camera_keys=keys))
 
 
 def test_proprio_heads_read_the_state_normalized_on_training_episodes(datasets, tmp_path):
@@ -580,9 +636,9 @@ def test_counterfactuals_are_drawn_alike_by_one_or_two_processes_and_join_the_go
     assert whole.named.tolist() == [1] * len(whole.rows)
 
     model = build_model(config, [domain])
-    images = domain.frames.images(index)
-    plain = pretrain_trainer.domain_loss(model, domain, index, images, "soft", 1.0)[2]["goal"]
-    with_counterfactuals = pretrain_trainer.domain_loss(model, domain, index, images, "soft", 1.0, counterfactuals=whole)[2]["goal"]
+    views = domain.frames.views(index)
+    plain = pretrain_trainer.domain_loss(model, domain, index, views, "soft", 1.0)[2]["goal"]
+    with_counterfactuals = pretrain_trainer.domain_loss(model, domain, index, views, "soft", 1.0, counterfactuals=whole)[2]["goal"]
     assert not torch.isclose(plain, with_counterfactuals)
 
 
@@ -601,7 +657,7 @@ def test_the_goal_position_term_reads_u_and_trains_only_when_the_recipe_asks(dat
     domains = [prepare_domain(config, i, tmp_path / "grad" / "recipe.yaml", progress=False) for i in range(len(config.domains))]
     model, domain = build_model(config, domains), domains[0]
     index = domain.train_frames[:4]
-    _, _, aids = pretrain_trainer.domain_loss(model, domain, index, domain.frames.images(index), "soft", 1.0)
+    _, _, aids = pretrain_trainer.domain_loss(model, domain, index, domain.frames.views(index), "soft", 1.0)
     aids["goal"].backward()
     assert model.extractor.project[0].weight.grad.abs().sum() > 0
     assert all(p.grad is None for p in model.extractor.vision_backbone.parameters())

@@ -4,6 +4,7 @@
     .venv/bin/python tools/make_pretrain_data.py --dry-run        # print the plan, generate nothing
     .venv/bin/python tools/make_pretrain_data.py                  # generate; run it again to resume
     .venv/bin/python tools/make_pretrain_data.py --scale 0.01 --out /tmp/pretrain-tiny   # a tiny run
+    .venv/bin/python tools/make_pretrain_data.py --recipe R --like runs/pretrain-data   # R's cameras, those episodes
 
 The recipe (`configs/pretrain/uniact-mini.yaml`) is the one place the data mix is defined: each
 domain is an (arm, control interface) pair and lists one dataset folder per task,
@@ -18,7 +19,8 @@ layout under `--out`), so the recipe trains on what it generates:
   task from that seed (scaled by `--scale`), outside the split's budget, so that adding one
   leaves the split as it was;
 - the template workspace of each domain (`new-robot ARM --interface IFACE`) under
-  `<data folder>/workspaces/`, recording its `primary` camera (128 x 128) only;
+  `<data folder>/workspaces/`, recording its `primary` camera (128 x 128), and the cameras of
+  the domain's `extra_camera_keys` (e.g. `wrist`) where the recipe's backbone reads more views;
 - randomized table colour, light direction and camera pose (`SCENE`), one seed range per
   dataset (split dataset k starts at seed k * SEED_STRIDE), the task variant `--variant` (easy).
 
@@ -56,7 +58,6 @@ from uniact_adapt.workspace import load_workspace
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_RECIPE = REPO / "configs" / "pretrain" / "uniact-mini.yaml"
 EXPERT_RESULTS = REPO / "benchmarks" / "results" / "expert_success.json"
-CAMERA = "primary"
 # Table colour and light drawn per episode; the camera moves up to 3 cm (about 2 degrees of view).
 SCENE = SceneConfig(randomize_table_colour=True, randomize_light=True, camera_jitter=0.03)
 # Dataset k collects seeds k * SEED_STRIDE, ...: its own layouts, all below the eval seeds (100000).
@@ -78,6 +79,7 @@ class Dataset:
     out: Path
     seed: int
     episodes: int
+    cameras: tuple[str, ...]
     steps_per_episode: float  # the expert's, measured
     seconds_per_frame: float  # estimated: simulation and rendering, plus writing
 
@@ -103,10 +105,10 @@ def expert_steps(arm: str, task: str, variant: str, workspace: Path) -> float:
         env.close()
 
 
-def rendered_seconds_per_step(workspace: Path, task: str, variant: str) -> float:
-    """Simulation, IK and rendering of the primary camera per control step, in one expert episode
+def rendered_seconds_per_step(workspace: Path, task: str, variant: str, cameras: tuple[str, ...]) -> float:
+    """Simulation, IK and rendering of the cameras per control step, in one expert episode
     (CPU time: what it costs on a core of its own, whatever else the machine is running)."""
-    env = SimEnv.from_workspace(load_workspace(workspace), task=task, variant=variant, cameras=[CAMERA], scene_config=SCENE)
+    env = SimEnv.from_workspace(load_workspace(workspace), task=task, variant=variant, cameras=list(cameras), scene_config=SCENE)
     try:
         started = time.process_time()
         length = rollout_expert(env, 0).length
@@ -139,10 +141,13 @@ def frame_shares(costs: list[float], frames: int, budget: float) -> tuple[list[f
 
 def plan(
     recipe_path: Path, out: Path | None, frames: int, variant: str, workspace_root: Path, budget: float, scale: float = 1.0,
-) -> tuple[list[Dataset], dict[str, Path], float]:
+    like: Path | None = None,
+) -> tuple[list[Dataset], dict[str, Path], float | None]:
     """Every dataset of the recipe, sized and costed; the workspace of each domain (written under
-    `workspace_root`); the split's alpha. The split datasets share `frames` within `budget`
-    single-process seconds; a fixed dataset has its own episodes (times `scale`) and seed."""
+    `workspace_root`); the split's alpha (None with `like`). The split datasets share `frames` within `budget`
+    single-process seconds; a fixed dataset has its own episodes (times `scale`) and seed. With
+    `like` (a data folder of the same layout), every dataset takes the episodes of its namesake
+    there instead: the same episodes, e.g. recorded with more cameras."""
     recipe = load_pretrain_config(recipe_path)
     targets = [(domain, path, domain.fixed_datasets.get(path.name)) for domain in recipe.domains for path in domain.datasets]
     split_count = sum(fixed is None for _, _, fixed in targets)
@@ -159,7 +164,7 @@ def plan(
         workspace = workspaces[domain.name]
         get_task(task, load_workspace(workspace).robot, variant)  # the folder's (or fixed dataset's) task must be one the arm has
         if domain.name not in step_cost:
-            step_cost[domain.name] = rendered_seconds_per_step(workspace, task, variant) + WRITE_SECONDS_PER_FRAME
+            step_cost[domain.name] = rendered_seconds_per_step(workspace, task, variant, tuple(domain.backbone_cameras)) + WRITE_SECONDS_PER_FRAME
         measured.append((task, expert_steps(domain.arm, task, variant, workspace), step_cost[domain.name]))
     fixed_episodes = [max(1, round(fixed.episodes * scale)) if fixed else 0 for _, _, fixed in targets]
     split = [m for m, (_, _, fixed) in zip(measured, targets) if fixed is None]
@@ -172,10 +177,12 @@ def plan(
             episodes, seed, split_index = max(1, math.ceil(next(shares) / steps)), split_index * SEED_STRIDE, split_index + 1
         else:
             seed = fixed.seed
+        if like is not None:
+            episodes, alpha = episodes_of(like / path.parent.name / path.name), None
         datasets.append(Dataset(
             domain=domain.name, arm=domain.arm, interface=domain.interface, task=task,
-            out=(out / path.parent.name / path.name) if out else path, seed=seed,
-            episodes=episodes, steps_per_episode=steps, seconds_per_frame=cost,
+            out=(out / path.parent.name / path.name) if out else path, seed=seed, episodes=episodes,
+            cameras=tuple(domain.backbone_cameras), steps_per_episode=steps, seconds_per_frame=cost,
         ))
     return datasets, workspaces, alpha
 
@@ -185,7 +192,7 @@ def parallel_speedup(jobs: int) -> float:
     return 1.0 if jobs == 1 else 1.4
 
 
-def print_plan(datasets: list[Dataset], jobs: int, alpha: float) -> None:
+def print_plan(datasets: list[Dataset], jobs: int, alpha: float | None) -> None:
     print(f"{'dataset':<40} {'episodes':>8} {'steps/ep':>8} {'frames':>7} {'ms/frame':>8} {'minutes':>7}")
     for d in datasets:
         print(f"{d.domain + '/' + d.out.name:<40} {d.episodes:>8} {d.steps_per_episode:>8.0f} {d.frames:>7} "
@@ -193,22 +200,37 @@ def print_plan(datasets: list[Dataset], jobs: int, alpha: float) -> None:
     domains = sorted({d.domain for d in datasets})
     frames, seconds = sum(d.frames for d in datasets), sum(d.seconds for d in datasets)
     print(f"{len(domains)} domains ({', '.join(domains)}), {len({d.arm for d in datasets})} arms, "
-          f"{len({d.interface for d in datasets})} interfaces, {len({d.task for d in datasets})} tasks")
-    split = "an even split" if alpha == 0 else f"frames proportional to cost ** -{alpha:.2f} to fit the budget"
+          f"{len({d.interface for d in datasets})} interfaces, {len({d.task for d in datasets})} tasks; "
+          f"cameras {', '.join(sorted({c for d in datasets for c in d.cameras}))}")
+    split = ("the episodes of --like" if alpha is None else "an even split" if alpha == 0
+             else f"frames proportional to cost ** -{alpha:.2f} to fit the budget")
     print(f"{sum(d.episodes for d in datasets)} episodes, about {frames} frames ({split}); "
           f"ETA {seconds / parallel_speedup(jobs) / 60:.0f} min with {jobs} jobs ({seconds / 60:.0f} min of single-process work)",
           flush=True)
 
 
-def total_frames(root: Path) -> int:
+def _info(root: Path) -> dict | None:
     info = root / "meta" / "info.json"
-    return json.loads(info.read_text())["total_frames"] if info.exists() else 0
+    return json.loads(info.read_text()) if info.exists() else None
+
+
+def total_frames(root: Path) -> int:
+    info = _info(root)
+    return info["total_frames"] if info else 0
+
+
+def episodes_of(root: Path) -> int:
+    """The episodes an existing dataset holds (for --like)."""
+    info = _info(root)
+    if not info:
+        raise SystemExit(f"--like: {root} is not a dataset (no meta/info.json); give a data folder of the recipe's layout")
+    return info["total_episodes"]
 
 
 def collect_dataset(dataset: Dataset, workspace: Path, variant: str) -> dict:
     """Collect (or continue) one dataset; its report, with the frames it holds and this run added."""
     config = CollectConfig(
-        episodes=dataset.episodes, task=dataset.task, variant=variant, seed=dataset.seed, cameras=[CAMERA], scene=SCENE,
+        episodes=dataset.episodes, task=dataset.task, variant=variant, seed=dataset.seed, cameras=list(dataset.cameras), scene=SCENE,
     )
     before = total_frames(dataset.out)
     report = collect(load_workspace(workspace), dataset.out, config, resume=True, progress=False)
@@ -225,18 +247,20 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--variant", default="easy", help="Task variant of every dataset.")
     parser.add_argument("--jobs", type=int, default=2, help="Datasets collected at a time (one process each).")
     parser.add_argument("--minutes", type=float, default=60.0, help="Time budget: fewer frames go to the costlier domains when an even split would not fit.")
+    parser.add_argument("--like", type=Path, default=None,
+                        help="Give every dataset the episodes of its namesake in this data folder (same seeds, so the same episodes).")
     parser.add_argument("--dry-run", action="store_true", help="Print the plan only.")
     args = parser.parse_args(argv)
     frames = round(args.frames * args.scale)
     budget = args.minutes * 60 * parallel_speedup(args.jobs)
     if args.dry_run:
         with tempfile.TemporaryDirectory() as scratch:
-            datasets, _, alpha = plan(args.recipe, args.out, frames, args.variant, Path(scratch), budget, args.scale)
+            datasets, _, alpha = plan(args.recipe, args.out, frames, args.variant, Path(scratch), budget, args.scale, args.like)
             print_plan(datasets, args.jobs, alpha)
         return
     # The data folder holding the domains' folders (the recipe's runs/pretrain-data), or --out.
     data_root = args.out or load_pretrain_config(args.recipe).domains[0].datasets[0].parent.parent
-    datasets, workspaces, alpha = plan(args.recipe, args.out, frames, args.variant, data_root / "workspaces", budget, args.scale)
+    datasets, workspaces, alpha = plan(args.recipe, args.out, frames, args.variant, data_root / "workspaces", budget, args.scale, args.like)
     print_plan(datasets, args.jobs, alpha)
     started, done_frames, new_frames, new_episodes, estimated_done = time.monotonic(), 0, 0, 0, 0.0
     estimated_all = sum(d.seconds for d in datasets)

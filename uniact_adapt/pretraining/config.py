@@ -38,6 +38,9 @@ from uniact_adapt.training.optimizer import OptimizerSettings
 
 # Domain names become head names (heads/checkpoint.py) and column names of the curves.
 DOMAIN_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+# How `collect` names a camera's feature; the extractor's camera is the workspace's primary one.
+CAMERA_KEY_PREFIX = "observation.images."
+PRIMARY_CAMERA = "primary"
 
 
 def _resolve(path: Path, info: pydantic.ValidationInfo) -> Path:
@@ -73,7 +76,12 @@ class DomainConfig(StrictModel):
     # Action chunk the head predicts: the current action and chunk_length - 1 future ones; unset in
     # a recipe, the recipe's chunk_length.
     chunk_length: pydantic.PositiveInt = 4
+    # The extractor's camera, also the vision backbone's first view.
     camera_key: str = "observation.images.primary"
+    # More cameras the vision backbone encodes for the head, besides camera_key (unset in a domain:
+    # the recipe's extra_camera_keys); each `observation.images.<camera>`, the head then reading
+    # that workspace camera. The extractor and the object and goal terms read camera_key alone.
+    extra_camera_keys: list[str] = []
     action_key: str = "action"
     # The arm's state (joints, then gripper opening), read only when the recipe sets use_proprio.
     proprio_key: str = "observation.state"
@@ -87,6 +95,22 @@ class DomainConfig(StrictModel):
         if name not in interface_names():
             raise ValueError(f"allowed: {', '.join(interface_names())}")
         return name
+
+    @pydantic.field_validator("extra_camera_keys")
+    @classmethod
+    def _camera_keys_name_cameras(cls, keys: list[str], info: pydantic.ValidationInfo) -> list[str]:
+        for key in keys:
+            if not key.startswith(CAMERA_KEY_PREFIX) or key == CAMERA_KEY_PREFIX:
+                raise ValueError(f"{key!r} is not a camera key: allowed are {CAMERA_KEY_PREFIX}<camera>")
+        repeated = sorted({k for k in keys if keys.count(k) > 1 or k == info.data.get("camera_key")})
+        if repeated:
+            raise ValueError(f"{repeated[0]!r} is listed twice (camera_key is the backbone's first view already)")
+        return keys
+
+    @property
+    def backbone_cameras(self) -> list[str]:
+        """The backbone's views as workspace camera names, the extractor's camera first."""
+        return [PRIMARY_CAMERA, *(key.removeprefix(CAMERA_KEY_PREFIX) for key in self.extra_camera_keys)]
 
     @pydantic.field_validator("datasets")
     @classmethod
@@ -118,6 +142,9 @@ class PretrainConfig(OptimizerSettings, CropSettings):
     head: MLPHeadConfig = MLPHeadConfig()
     # The action chunk of every domain that does not set its own (official: 4).
     chunk_length: pydantic.PositiveInt = 4
+    # The backbone's cameras besides each domain's camera_key, for every domain that does not set
+    # its own (DomainConfig.extra_camera_keys; official pretraining data has wrist views too).
+    extra_camera_keys: list[str] = []
     # How `eval` and `Policy` execute a pretraining head's chunks (HeadConfig.execution; unset: replan).
     execution: ExecutionMode | None = None
     # Heads also read the domain's proprio (not in the paper). The arm's pose is then an input, so
@@ -191,10 +218,10 @@ class PretrainConfig(OptimizerSettings, CropSettings):
 
     @pydantic.model_validator(mode="before")
     @classmethod
-    def _domains_get_the_recipes_chunk(cls, data):
-        if isinstance(data, dict) and "chunk_length" in data and isinstance(data.get("domains"), list):
-            chunk = data["chunk_length"]
-            data = {**data, "domains": [{"chunk_length": chunk, **d} if isinstance(d, dict) else d for d in data["domains"]]}
+    def _domains_get_the_recipes_defaults(cls, data):
+        defaults = {key: data[key] for key in ("chunk_length", "extra_camera_keys") if isinstance(data, dict) and key in data}
+        if defaults and isinstance(data.get("domains"), list):
+            data = {**data, "domains": [{**defaults, **d} if isinstance(d, dict) else d for d in data["domains"]]}
         return data
 
     @property

@@ -1,10 +1,11 @@
-"""Frame stores: every primary-camera frame of a dataset, decoded once, at the model's size.
+"""Frame stores: every frame of one camera of a dataset, decoded once, at the model's size.
 
 Pretraining draws random batches from 200K frames for hours; decoding AV1 video for every sample
 would cost more than the model. A frame store decodes each frame once, resizes it exactly as the
 model resizes a camera image (`mini.resize_to_input`) and keeps it as uint8 in a memory-mapped
 `.npy` array, so a random batch is a cheap array gather. It also holds what training needs per
-frame: the action, the episode and the instruction.
+frame: the action, the episode and the instruction. A backbone that reads more cameras gets one
+store per camera.
 
 A store is keyed by everything that decides its content (the dataset's content fingerprint, the
 camera and action keys, the image size), so an edited dataset or another resolution gets a new
@@ -75,13 +76,20 @@ class DomainFrames:
     action_names: list[str]
     store_of: np.ndarray  # (N,) which store holds each frame
     row_in_store: np.ndarray  # (N,) the frame's row in its store
+    # The stores of each other camera the backbone reads (one per dataset, rows aligned with `stores`).
+    other_views: tuple[list[FrameStore], ...] = ()
 
     @classmethod
-    def join(cls, stores: list[FrameStore]) -> "DomainFrames":
+    def join(cls, stores: list[FrameStore], other_views: tuple[list[FrameStore], ...] = ()) -> "DomainFrames":
         for store in stores[1:]:
             if store.action_names != stores[0].action_names:
                 raise UniactError(f"frame store {store.folder}: action names {store.action_names} differ from "
                                   f"{stores[0].action_names} of the domain's first dataset")
+        for view in other_views:
+            for store, primary in zip(view, stores, strict=True):
+                if store.num_frames != primary.num_frames:
+                    raise UniactError(f"frame store {store.folder}: {store.num_frames} frames, but {primary.folder} of the "
+                                      f"same dataset has {primary.num_frames}")
         instructions = list(dict.fromkeys(text for store in stores for text in store.instructions))
         numbering = {text: i for i, text in enumerate(instructions)}
         episode_offsets = np.cumsum([0] + [store.num_episodes for store in stores[:-1]])
@@ -96,6 +104,7 @@ class DomainFrames:
             action_names=stores[0].action_names,
             store_of=np.concatenate([np.full(s.num_frames, i, dtype=np.int64) for i, s in enumerate(stores)]),
             row_in_store=np.concatenate([np.arange(s.num_frames) for s in stores]),
+            other_views=tuple(other_views),
         )
 
     @property
@@ -112,13 +121,20 @@ class DomainFrames:
         return np.concatenate([self.episodes[e][:count] for e in episodes]) if len(episodes) else np.zeros(0, dtype=np.int64)
 
     def images(self, index: np.ndarray) -> torch.Tensor:
-        """(B, 3, S, S) uint8 frames, in the order of `index`."""
+        """(B, 3, S, S) uint8 frames of the extractor's camera, in the order of `index`."""
+        return self._gather(self.stores, index)
+
+    def views(self, index: np.ndarray) -> torch.Tensor:
+        """(B, V, 3, S, S) uint8 frames of the backbone's views: the extractor's camera, then the others."""
+        return torch.stack([self.images(index), *(self._gather(view, index) for view in self.other_views)], dim=1)
+
+    def _gather(self, stores: list[FrameStore], index: np.ndarray) -> torch.Tensor:
         index = np.asarray(index)
-        first = self.stores[0].frames
+        first = stores[0].frames
         images = np.empty((len(index), *first.shape[1:]), dtype=first.dtype)
         for position in np.unique(self.store_of[index]):
             chosen = self.store_of[index] == position
-            images[chosen] = self.stores[position].frames[self.row_in_store[index[chosen]]]
+            images[chosen] = stores[position].frames[self.row_in_store[index[chosen]]]
         return torch.from_numpy(images)
 
     def instructions_of(self, index: np.ndarray) -> list[str]:

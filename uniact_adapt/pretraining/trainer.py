@@ -136,6 +136,7 @@ def _recorded_task(domain: DomainConfig, dataset: Path, field: str, config_path:
 def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progress: bool) -> Domain:
     domain = config.domains[index]
     tasks, stores, proprio, pixels = [], [], [], []
+    other_views = tuple([] for _ in domain.extra_camera_keys)
     for position, dataset in enumerate(domain.datasets):
         field = f"domains[{index}].datasets[{position}]"
         try:
@@ -143,7 +144,11 @@ def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progre
         except UniactError as error:
             raise ConfigError(str(config_path), field, str(error)) from None
         tasks.append(_recorded_task(domain, dataset, field, config_path))
-        stores.append(open_frame_store(dataset, config.frame_dir, config.model.image_size, domain.camera_key, domain.action_key, progress))
+        for view, camera_key in zip((stores, *other_views), (domain.camera_key, *domain.extra_camera_keys)):
+            try:
+                view.append(open_frame_store(dataset, config.frame_dir, config.model.image_size, camera_key, domain.action_key, progress))
+            except UniactError as error:
+                raise ConfigError(str(config_path), field, str(error)) from None
         for wanted, key_field, read in [(config.use_proprio, "proprio_key", proprio), (config.reads_pixels, "pixels_key", pixels)]:
             if not wanted:
                 continue
@@ -158,7 +163,7 @@ def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progre
     def joined(read: list) -> tuple[np.ndarray, list[str]] | None:
         return (np.concatenate([values for values, _ in read]), read[0][1]) if read else None
 
-    return build_domain(config, domain, DomainFrames.join(stores), tasks, joined(proprio), joined(pixels))
+    return build_domain(config, domain, DomainFrames.join(stores, other_views), tasks, joined(proprio), joined(pixels))
 
 
 def gripper_dimensions(names: list[str]) -> list[int]:
@@ -192,7 +197,8 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
     normalized = torch.as_tensor(Normalizer(normalization).normalize_actions(targets), dtype=torch.float32)
     past_end = torch.as_tensor(past_end)
     head_config = HeadConfig(type="mlp", chunk_length=domain.chunk_length, huber_delta=config.huber_delta, mlp=config.head,
-                             use_proprio=config.use_proprio, execution=config.execution)
+                             use_proprio=config.use_proprio, execution=config.execution,
+                             backbone_cameras=domain.backbone_cameras)
     if config.reads_pixels and (pixels is None or len(pixels[0]) != frames.num_frames):
         raise UniactError(f"domain {domain.name!r}: the object- and goal-position terms need one row of object pixels per frame")
     pixel_rows = None if pixels is None else torch.as_tensor(pixels[0], dtype=torch.float32).view(frames.num_frames, -1, 3)
@@ -250,17 +256,20 @@ class PretrainModel(nn.Module):
         self.object_head = object_head
         self.goal_head = goal_head
 
-    def forward(self, images: torch.Tensor, instructions: list[str], domain: str, mode: CodeMode, temperature: float,
+    def forward(self, views: torch.Tensor, instructions: list[str], domain: str, mode: CodeMode, temperature: float,
                 proprio: torch.Tensor | None = None,
                 counterfactuals: Counterfactuals | None = None,
                 goal_only: bool = False) -> tuple[HeadOutput | None, UniversalAction, PositionGuesses]:
-        """The domain head's output, the universal action, and the training aids' guesses;
-        `goal_only`: the universal action and the goal guess alone (the goal warm-up's pass)."""
+        """The domain head's output, the universal action, and the training aids' guesses, from
+        (B, V, 3, S, S) views, the extractor's camera first; `goal_only`: the universal action and
+        the goal guess alone (the goal warm-up's pass)."""
+        images = views[:, 0]
         universal = self.extractor(images, instructions, mode=mode, temperature=temperature)
         if goal_only:
             return None, universal, PositionGuesses(goal=self.goal_head(universal.u))
-        vision = self.extractor.encode_views(images[:, None])  # the primary camera is the backbone's one view
-        guesses = PositionGuesses(objects=None if self.object_head is None else self.object_positions(vision.pooled),
+        vision = self.extractor.encode_views(views)
+        # The recorded object positions are the extractor camera's: its view's tokens alone.
+        guesses = PositionGuesses(objects=None if self.object_head is None else self.object_positions(vision.tokens[:, 0].mean(dim=1)),
                                   goal=None if self.goal_head is None else self.goal_head(universal.u))
         if counterfactuals is not None:
             named = self.extractor(images[counterfactuals.rows], counterfactuals.instructions, mode=mode, temperature=temperature)
@@ -338,20 +347,20 @@ def choose_domain(probabilities: torch.Tensor, generator: torch.Generator) -> in
     return int(torch.multinomial(probabilities, 1, generator=generator))
 
 
-def domain_loss(model: nn.Module, domain: Domain, index: np.ndarray, images: torch.Tensor, mode: CodeMode,
+def domain_loss(model: nn.Module, domain: Domain, index: np.ndarray, views: torch.Tensor, mode: CodeMode,
                 temperature: float, proprio_offset: torch.Tensor | None = None, crops: torch.Tensor | None = None,
                 counterfactuals: Counterfactuals | None = None) -> tuple[torch.Tensor, UniversalAction, dict[str, torch.Tensor]]:
-    """The masked Huber loss of the domain's head on these frames (images already on the device),
+    """The masked Huber loss of the domain's head on these frames ((B, V, 3, S, S) views already on the device),
     the universal action, and the losses of the training aids the model has ("object", "goal");
-    `proprio_offset` (B, P) is training noise added to the normalized proprio, `crops` the images'
-    augmentation; the goal term also counts the `counterfactuals`' guesses."""
+    `proprio_offset` (B, P) is training noise added to the normalized proprio, `crops` the (B, 2, 3)
+    augmentation of the extractor camera's images; the goal term also counts the `counterfactuals`' guesses."""
     rows = torch.as_tensor(index)
     proprio = None
     if domain.proprio is not None:
         proprio = domain.proprio[rows] if proprio_offset is None else domain.proprio[rows] + proprio_offset
-        proprio = proprio.to(images.device)
-    output, universal, guesses = model(images, domain.frames.instructions_of(index), domain.name, mode, temperature, proprio, counterfactuals)
-    targets, past_end = domain.targets[rows].to(images.device), domain.past_end[rows].to(images.device)
+        proprio = proprio.to(views.device)
+    output, universal, guesses = model(views, domain.frames.instructions_of(index), domain.name, mode, temperature, proprio, counterfactuals)
+    targets, past_end = domain.targets[rows].to(views.device), domain.past_end[rows].to(views.device)
     aids = {}
     if guesses.objects is not None:
         aids["object"] = _masked_position_loss(guesses.objects, *object_targets(domain.pixels[rows], domain.tcp_slots, crops))
@@ -391,16 +400,16 @@ def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelera
     global batch from its equally seeded generator and trains on its own slice of the batch."""
     domain = domains[choose_domain(probabilities, generator)]
     index = domain.train_frames[torch.randint(len(domain.train_frames), (config.batch_size,), generator=generator).numpy()]
-    images, crops = domain.frames.images(index), None
+    views, crops = domain.frames.views(index), None
     if config.augment:
-        images, crops = augment_views_and_crops(images[:, None], generator, config.crop_area, config.crop_aspect)
-        images = images[:, 0]
+        views, crops = augment_views_and_crops(views, generator, config.crop_area, config.crop_aspect)
+        crops = crops.unflatten(0, views.shape[:2])[:, 0]
     # Drawn for the whole batch from the shared generator, then sliced: N processes add what one adds.
     offset = None if domain.proprio_noise is None else torch.randn(config.batch_size, domain.proprio_dim, generator=generator) * domain.proprio_noise
     local = config.batch_size // accelerator.num_processes
     mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
     counterfactuals = None if domain.object_colours is None else draw_counterfactuals(domain, index, config.goal_counterfactual_share, generator, mine)
-    loss, universal, aids = domain_loss(trained, domain, index[mine], images[mine].to(accelerator.device), "soft", temperature,
+    loss, universal, aids = domain_loss(trained, domain, index[mine], views[mine].to(accelerator.device), "soft", temperature,
                                         None if offset is None else offset[mine], None if crops is None else crops[mine], counterfactuals)
     total = loss + config.codebook_usage_weight * codebook_usage_penalty(universal.code_logits) if config.codebook_usage_weight else loss
     weights = {"object": config.object_loss_weight, "goal": config.goal_loss_weight}
@@ -438,7 +447,7 @@ def goal_warmup_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accel
     local = config.batch_size // accelerator.num_processes
     mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
     images = domain.frames.images(index[mine]).to(accelerator.device)
-    _, universal, guesses = trained(images, instructions[mine], domain.name, "soft", temperature, goal_only=True)
+    _, universal, guesses = trained(images[:, None], instructions[mine], domain.name, "soft", temperature, goal_only=True)
     loss = _masked_position_loss(guesses.goal, *goal_targets(domain.pixels[torch.as_tensor(index[mine])], domain.tcp_slots, None, named[mine]))
     optimizer.zero_grad(set_to_none=True)
     accelerator.backward(loss)
@@ -464,8 +473,7 @@ def validation_loss(model: PretrainModel, domain: Domain, max_frames: int) -> fl
     total = 0.0
     for start in range(0, len(frames), VALIDATION_BATCH):
         index = frames[start:start + VALIDATION_BATCH]
-        images = domain.frames.images(index).to(device)
-        loss, _, _ = domain_loss(model, domain, index, images, "hard", 1.0)
+        loss, _, _ = domain_loss(model, domain, index, domain.frames.views(index).to(device), "hard", 1.0)
         total += float(loss) * len(index)
     return total / len(frames)
 
