@@ -249,7 +249,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         training, model, domain = time_training(config, Path(folder), args.frames_per_domain, args.steps, args.untimed, args.cpu_steps)
         policy = time_policy_step(model, domain, args.policy_calls)
-    size = config.model.image_size
+    size, views = config.model.image_size, max(len(d.backbone_cameras) for d in config.domains)
     result = {
         "recipe": str(args.config.relative_to(ROOT) if args.config.is_relative_to(ROOT) else args.config),
         "model": config.model.model_dump(mode="json"),
@@ -257,7 +257,8 @@ def main() -> None:
         "policy": policy,
         "memory": {
             "peak_rss_gb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2),
-            "frame_stores_gb_for_200k_frames": round(RECIPE_FRAMES * 3 * size * size / 2**30, 2),
+            # One store per camera the backbone reads.
+            "frame_stores_gb_for_200k_frames": round(RECIPE_FRAMES * views * 3 * size * size / 2**30, 2),
         },
         "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(), "platform": platform.platform(),
                     "python": sys.version.split()[0], "torch": torch.__version__,
