@@ -8,6 +8,9 @@ from __future__ import annotations
 
 from uniact_adapt.config import StrictModel
 
+# `collect` records camera <name> as the feature CAMERA_KEY_PREFIX + <name>.
+CAMERA_KEY_PREFIX = "observation.images."
+
 
 class FeatureMapping(StrictModel):
     # Robot-spec camera name → dataset video/image key.
@@ -19,4 +22,4 @@ class FeatureMapping(StrictModel):
 
     @classmethod
     def default_for(cls, camera_names: list[str]) -> "FeatureMapping":
-        return cls(cameras={name: f"observation.images.{name}" for name in camera_names})
+        return cls(cameras={name: CAMERA_KEY_PREFIX + name for name in camera_names})

@@ -40,6 +40,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.utils.utils import SuppressProgressBars
 
 from uniact_adapt.config import StrictModel, parse_model, write_text_atomic
+from uniact_adapt.data.features import CAMERA_KEY_PREFIX
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface
 from uniact_adapt.robot.kinematics import RobotKinematics
@@ -136,7 +137,7 @@ def dataset_features(spec: RobotSpec, interface: RobotInterface, cameras: list[s
         return {"dtype": "float32", "shape": (len(names),), "names": names}
 
     features = {
-        f"observation.images.{name}": {
+        CAMERA_KEY_PREFIX + name: {
             "dtype": "video",
             "shape": (spec.camera(name).height, spec.camera(name).width, 3),
             "names": ["height", "width", "channels"],
@@ -157,7 +158,7 @@ def lerobot_frames(record: EpisodeRecord) -> list[dict]:
     """The episode's rows as LeRobot `add_frame` dictionaries."""
     rows = []
     for t in range(record.length):
-        row = {f"observation.images.{name}": images[t] for name, images in record.images.items()}
+        row = {CAMERA_KEY_PREFIX + name: images[t] for name, images in record.images.items()}
         row["observation.state"] = record.state[t].astype(np.float32)
         row.update({f"observation.pixels.{name}": rows[t].astype(np.float32) for name, rows in record.pixels.items()})
         row["observation.tcp_pose"] = record.tcp_pose[t].astype(np.float32)

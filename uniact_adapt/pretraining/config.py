@@ -29,18 +29,18 @@ import pydantic
 
 from uniact_adapt.config import StrictModel, load_yaml, parse_model
 from uniact_adapt.errors import ConfigError
+from uniact_adapt.data.features import CAMERA_KEY_PREFIX
 from uniact_adapt.data.normalization import ModeField
 from uniact_adapt.extractors.mini import MiniConfig
-from uniact_adapt.heads.config import ExecutionMode, MLPHeadConfig
+from uniact_adapt.heads.config import ExecutionMode, HeadConfig, MLPHeadConfig
 from uniact_adapt.interfaces import interface_names
 from uniact_adapt.training.augment import CropSettings
 from uniact_adapt.training.optimizer import OptimizerSettings
 
 # Domain names become head names (heads/checkpoint.py) and column names of the curves.
 DOMAIN_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
-# How `collect` names a camera's feature; the extractor's camera is the workspace's primary one.
-CAMERA_KEY_PREFIX = "observation.images."
-PRIMARY_CAMERA = "primary"
+# The extractor's camera: the workspace's primary one, as a pretraining head's head.json says.
+PRIMARY_CAMERA = HeadConfig.model_fields["extractor_camera"].default
 
 
 def _resolve(path: Path, info: pydantic.ValidationInfo) -> Path:
