@@ -6,7 +6,7 @@
 # the extractor and the object and goal terms read the primary camera alone.
 # Measured 2026-12-20 (seed 0): 198 codes, perplexity 112.0, 108 min of training; frozen transfer
 # pretrained/100 56%, backbone_only/100 68% (50% and 44% shipped): the backbone gains, u* adds
-# nothing on top; over the 3 h budget with its data, so not shipped.
+# nothing on top; language test 8/50 (16/50 shipped); over the 3 h budget with its data: not shipped.
 # Data: the shipped recipe's episodes (same seeds), recorded with both cameras:
 #   .venv/bin/python tools/make_pretrain_data.py --recipe THIS --like runs/pretrain-data
 # Run: `uniact-adapt pretrain --config THIS`. Paths are relative to this file.
