@@ -35,7 +35,8 @@ The head is the AIRBOT workspace's default (`new-robot airbot`: the closed-loop 
 camera and proprio in, trained with the default proprio noise).
 
 Language: a two-cube task where only the instruction names the cube (`lift` easy, on a
-pretraining domain), run with the pretrained model and its own pretraining head; an episode
+pretraining domain), run with the pretrained model and its own pretraining head (shipped in the
+package beside the weights, or in the shipped run's folder for weights shipped without); an episode
 counts as following the instruction when the named cube is lifted and the other stays down.
 
 Codebook usage is the model card's (held-out pretraining frames), plus the codes the AIRBOT demos
@@ -84,7 +85,8 @@ def main() -> None:
     parser.add_argument("--language-domain", default="panda_abs_joint", help="pretraining domain whose head runs the language test")
     parser.add_argument("--language-episodes", type=int, default=50)
     parser.add_argument("--pretrain-run", type=Path, default=ROOT / "runs" / "pretrain" / "uniact-mini",
-                        help="the finished pretraining run that was shipped (its heads run the language test)")
+                        help="the finished pretraining run that was shipped: its heads run the language test where the "
+                             "package ships none (weights shipped before 2026-12-20)")
     parser.add_argument("--workers", type=int, default=2, help="collection processes")
     parser.add_argument("--collect-only", action="store_true", help="only collect the demos (they need no extractor)")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "transfer.json")
@@ -97,7 +99,7 @@ def main() -> None:
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.errors import UniactError
     from uniact_adapt.evaluation import evaluate, wilson_interval
-    from uniact_adapt.extractors.registry import EMBEDDED_WEIGHTS, load_extractor
+    from uniact_adapt.extractors.registry import EMBEDDED_HEADS, EMBEDDED_WEIGHTS, load_extractor
     from uniact_adapt.pretraining.card import codebook_usage
     from uniact_adapt.policy import Policy
     from uniact_adapt.sim.collect import CollectConfig, collect
@@ -131,6 +133,11 @@ def main() -> None:
     weights_sha = {name: extractor.identity().weights_sha256 for name, extractor in {**extractors, "uniact-mini": mini}.items()}
     card = json.loads(EMBEDDED_WEIGHTS.with_suffix(".json").read_text())["card"]
     language = None
+
+    def language_heads() -> Path | None:
+        """The folder holding the language test's pretraining head: the package's, else the shipped run's."""
+        return next((folder for folder in (EMBEDDED_HEADS, args.pretrain_run / "heads")
+                     if (folder / f"{args.language_domain}.json").is_file()), None)
 
     def adapt(setting: str, count: int) -> None:
         spec, demos = SETTINGS[setting], args.work / f"demos_{count}"
@@ -170,9 +177,7 @@ def main() -> None:
         domain = next((d for d in card["data_mix"]["domains"] if d["name"] == args.language_domain), None)
         if domain is None:
             raise UniactError(f"uniact-mini was not pretrained on domain {args.language_domain!r}")
-        heads = args.pretrain_run / "heads"
-        if not (heads / f"{args.language_domain}.json").is_file():
-            raise UniactError(f"{heads}: no pretraining head {args.language_domain!r}; pass --pretrain-run of the shipped run")
+        heads = language_heads()
         target = workspace(f"language_{args.language_domain}", domain["arm"], domain["interface"], LANGUAGE_TASK)
         out = args.work / "language"
 
@@ -271,13 +276,14 @@ def main() -> None:
             print(f"{args.results}: {json.dumps(result['success'])}")
 
     def language_result() -> dict | None:
-        """The language test; where the shipped pretraining run (its heads) is not on this machine,
-        the results file's earlier measurement of the same weights, marked as carried over."""
-        if (args.pretrain_run / "heads" / f"{args.language_domain}.json").is_file():
+        """The language test; where its pretraining head is neither shipped nor on this machine, the
+        results file's earlier measurement of the same weights, marked as carried over."""
+        if language_heads() is not None:
             return language_test()
         if earlier.get("language") and same_weights:
             return {**earlier["language"], "carried_over": earlier["language"].get("carried_over", carried_label)}
-        print(f"language test skipped: no pretraining run at {args.pretrain_run}", file=sys.stderr)
+        print(f"language test skipped: no {args.language_domain} head in {EMBEDDED_HEADS} or {args.pretrain_run / 'heads'}",
+              file=sys.stderr)
         return None
 
     # Cheapest first: frozen-extractor heads train in seconds; a trained backbone takes the whole budget.

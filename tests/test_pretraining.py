@@ -21,7 +21,7 @@ from typer.testing import CliRunner
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.mini import MiniConfig, resize_to_input
 from uniact_adapt.extractors.registry import EMBEDDED_CARD, load_embedded, load_extractor
-from uniact_adapt.heads.checkpoint import load_head
+from uniact_adapt.heads.checkpoint import list_heads, load_head
 from uniact_adapt.pretraining import trainer as pretrain_trainer
 from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, ship
 from uniact_adapt.pretraining.config import PretrainConfig, load_pretrain_config
@@ -500,8 +500,16 @@ def test_ship_writes_weights_the_loader_verifies(finished, tmp_path):
     model = load_embedded(weights, card)
     assert model.config == MiniConfig(image_size=32)
     assert not any(key.startswith("heads.") for key in load_file(weights))
-    # The pretraining heads name exactly these weights, so they run on the shipped extractor.
-    assert load_head(out / "heads", "z1_abs_eef").metadata.extractor == model.identity()
+    # Every pretraining head ships beside the weights, and names exactly them, so it runs on the shipped extractor.
+    assert report.heads == list_heads(out / "heads") and "z1_abs_eef" in report.heads
+    assert list_heads(tmp_path / "heads") == report.heads and sorted(p.name for p in (tmp_path / "heads").iterdir()) == sorted(
+        p.name for p in (out / "heads").iterdir())
+    assert load_head(tmp_path / "heads", "z1_abs_eef").metadata.extractor == model.identity()
+    # Shipping again replaces the heads folder whole: a head the new run lacks does not linger.
+    (tmp_path / "heads" / "stale.json").write_text("{}")
+    ship(out, tmp_path)
+    assert list_heads(tmp_path / "heads") == report.heads and not (tmp_path / "heads" / "stale.json").exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
     meta = json.loads(card.read_text())
     assert meta["card"]["codebook"]["codes_used"] == result.codes_used and "## Data mix" in (tmp_path / "uniact-mini.md").read_text()
 
@@ -712,3 +720,31 @@ def test_the_goal_warmup_trains_the_goal_term_alone_on_first_frames_before_the_r
     card = json.loads((config.out / "card.json").read_text())
     assert card["training"]["steps"] == 6 and card["training"]["goal_warmup_steps"] == 4
     assert "the first 4 of them the goal warm-up" in (config.out / "card.md").read_text()
+
+
+def test_head_refinement_trains_only_the_heads_on_frozen_features_and_resumes_per_head(finished, datasets, tmp_path):
+    recipe = write_recipe(tmp_path, datasets, head_refinement={"steps": 40, "batch_size": 8, "lr": 1e-3})
+    out = load_pretrain_config(recipe).out
+    run(recipe)
+    plain_out = load_pretrain_config(finished[0]).out
+    # The pretraining itself is the run without refinement, bit for bit; only the heads change after it.
+    assert (out / "extractor.safetensors").read_bytes() == (plain_out / "extractor.safetensors").read_bytes()
+    card = json.loads((out / "card.json").read_text())
+    assert card["codebook"] == json.loads((plain_out / "card.json").read_text())["codebook"]
+    for domain in ("panda_abs_joint", "z1_abs_eef"):
+        before = load_head(out / ".state" / "unrefined_heads", domain).head.state_dict()
+        assert all(torch.equal(value, load_head(plain_out / "heads", domain).head.state_dict()[key]) for key, value in before.items())
+        after = load_head(out / "heads", domain).head.state_dict()
+        assert not all(torch.equal(value, after[key]) for key, value in before.items())
+        loss = card["head_refinement"]["loss"][domain]
+        assert loss["train_after"] < loss["train_before"]  # it fits the hard codes and plain views a policy feeds it
+    assert card["head_refinement"]["steps"] == 40 and "## Head refinement" in (out / "card.md").read_text()
+
+    # Interrupted after the first head: a resumed run keeps that one and refines the other exactly as before.
+    refined = {domain: load_head(out / "heads", domain).head.state_dict() for domain in ("panda_abs_joint", "z1_abs_eef")}
+    for suffix in (".json", ".safetensors"):
+        (out / ".state" / "refined_heads" / f"z1_abs_eef{suffix}").unlink()
+    run(recipe, resume=True)
+    for domain, state in refined.items():
+        again = load_head(out / "heads", domain).head.state_dict()
+        assert all(torch.equal(value, again[key]) for key, value in state.items())

@@ -30,8 +30,10 @@ EXTRACTORS = ("uniact-mini", "uniact-0.5b", "uniact-mini-random")
 EMBEDDED_DIR = Path(__file__).parent / "embedded"
 EMBEDDED_WEIGHTS = EMBEDDED_DIR / "uniact-mini.safetensors"
 EMBEDDED_CARD = EMBEDDED_DIR / "uniact-mini.json"
-# What `uniact-adapt pretrain` leaves in its `out` folder (pretraining/card.py writes them).
-RUN_WEIGHTS, RUN_CARD = "extractor.safetensors", "card.json"
+# What `uniact-adapt pretrain` leaves in its `out` folder (pretraining/card.py writes them), and
+# its heads folder: one head per pretraining domain, shipped beside the weights.
+RUN_WEIGHTS, RUN_CARD, RUN_HEADS = "extractor.safetensors", "card.json", "heads"
+EMBEDDED_HEADS = EMBEDDED_DIR / RUN_HEADS
 
 
 def file_sha256(path: Path) -> str:

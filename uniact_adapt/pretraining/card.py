@@ -5,15 +5,19 @@ loss), the full config and how the codebook is used on held-out frames in HARD m
 adaptation sees): distinct codes and the perplexity exp(H) of the code histogram — 256 for a
 perfectly even use of every code, 1 for a collapsed codebook.
 
-`ship` copies the run's extractor (trunk, codebook, vision backbone; no heads) into
+`ship` copies the run's extractor (trunk, codebook, vision backbone) into
 `uniact_adapt/extractors/embedded/` as `uniact-mini.safetensors`, `uniact-mini.json` (config,
-weights SHA-256, card: what `registry.load_embedded` verifies) and `uniact-mini.md`.
+weights SHA-256, card: what `registry.load_embedded` verifies) and `uniact-mini.md`, and the
+run's pretraining heads, one per domain, into `embedded/heads/` (as the official release ships
+its LIBERO and Bridge heads): they drive the pretraining arms, and the language test runs one.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import shutil
+import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -24,7 +28,8 @@ from uniact_adapt.config import write_safetensors_atomic, write_text_atomic
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.codebook import NUM_CODES
 from uniact_adapt.extractors.mini import MiniExtractor
-from uniact_adapt.extractors.registry import EMBEDDED_DIR, RUN_CARD, RUN_WEIGHTS, file_sha256, load_pretraining_run
+from uniact_adapt.extractors.registry import EMBEDDED_DIR, RUN_CARD, RUN_HEADS, RUN_WEIGHTS, file_sha256, load_pretraining_run
+from uniact_adapt.heads.checkpoint import METADATA_SUFFIX, WEIGHTS_SUFFIX, list_heads
 from uniact_adapt.pretraining.frames import DomainFrames
 
 CARD_JSON = RUN_CARD
@@ -141,6 +146,22 @@ def card_markdown(card: dict) -> str:
             f"(counterfactual instructions on {_number(goal.get('counterfactual_share', 0.0))} of the frames).",
             "",
         ]
+    if "head_refinement" in card:
+        refinement = card["head_refinement"]
+        lines += [
+            "## Head refinement",
+            "",
+            f"After pretraining, every head trained {refinement['steps']} more steps of batch {refinement['batch_size']} "
+            f"(lr {refinement['lr']}) on frozen features of its domain's frames: hard codes and unaugmented views, "
+            f"what a policy feeds it ({refinement['seconds']:.0f} s in all). Loss from hard codes, before and after:",
+            "",
+            "| domain | training frames | held-out frames |",
+            "|---|---|---|",
+            *(f"| {name} | {_number(loss['train_before'])} → {_number(loss['train_after'])} "
+              f"| {_number(loss['validation_before'])} → {_number(loss['validation_after'])} |"
+              for name, loss in refinement["loss"].items()),
+            "",
+        ]
     lines += [
         "## Config",
         "",
@@ -166,14 +187,16 @@ class ShipReport:
     megabytes: float
     codes_used: int
     perplexity: float
+    heads: list[str]  # the pretraining heads shipped beside the weights
 
     def to_json(self) -> dict:
         return asdict(self)
 
 
 def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
-    """Publish a finished run's extractor as the embedded uniact-mini (weights, then JSON: an
-    interruption between the two leaves a hash mismatch that loading refuses, never a silent mix)."""
+    """Publish a finished run's extractor as the embedded uniact-mini with its pretraining heads
+    (heads, weights, then JSON: an interruption leaves heads or weights that do not match the JSON,
+    which loading refuses, never a silent mix)."""
     run = Path(run)
     weights_path = run / EXTRACTOR_FILE
     if not (weights_path.is_file() and (run / CARD_JSON).is_file()):
@@ -181,11 +204,15 @@ def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
     model = load_pretraining_run(run)  # refuses weights that do not fit the card's config
     card = json.loads((run / CARD_JSON).read_text())
     tensors = {key: value.contiguous() for key, value in model.state_dict().items()}
-    size = sum(t.numel() * t.element_size() for t in tensors.values())
+    heads = list_heads(run / RUN_HEADS)
+    head_files = [run / RUN_HEADS / f"{name}{suffix}" for name in heads for suffix in (WEIGHTS_SUFFIX, METADATA_SUFFIX)]
+    size = sum(t.numel() * t.element_size() for t in tensors.values()) + sum(path.stat().st_size for path in head_files)
     if size > MAX_SHIPPED_BYTES:
-        raise UniactError(f"{weights_path}: {size / 2**20:.1f} MB of weights; the embedded model must stay under {MAX_SHIPPED_BYTES // 2**20} MB")
+        raise UniactError(f"{run}: {size / 2**20:.1f} MB of weights and heads; the embedded model must stay under {MAX_SHIPPED_BYTES // 2**20} MB")
 
     embedded_dir = Path(embedded_dir)
+    embedded_dir.mkdir(parents=True, exist_ok=True)
+    _replace_folder(embedded_dir / RUN_HEADS, head_files)
     target = embedded_dir / f"{EMBEDDED_NAME}.safetensors"
     write_safetensors_atomic(tensors, target)
     digest = file_sha256(target)
@@ -193,5 +220,18 @@ def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
     write_text_atomic(embedded_dir / f"{EMBEDDED_NAME}.json", json.dumps(meta, indent=2) + "\n")
     write_text_atomic(embedded_dir / f"{EMBEDDED_NAME}.md", card_markdown(card))
     codebook = card["codebook"]
-    return ShipReport(weights=str(target), weights_file_sha256=digest, megabytes=round(target.stat().st_size / 2**20, 2),
-                      codes_used=codebook["codes_used"], perplexity=codebook["perplexity"])
+    return ShipReport(weights=str(target), weights_file_sha256=digest, megabytes=round(size / 2**20, 2),
+                      codes_used=codebook["codes_used"], perplexity=codebook["perplexity"], heads=heads)
+
+
+def _replace_folder(folder: Path, files: list[Path]) -> None:
+    """`folder` holding copies of `files` and nothing else, swapped in whole by renames."""
+    staged = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
+    for path in files:
+        shutil.copy2(path, staged / path.name)
+    retired = folder.with_name(f".{folder.name}-retired")
+    shutil.rmtree(retired, ignore_errors=True)
+    if folder.exists():
+        folder.rename(retired)
+    staged.rename(folder)
+    shutil.rmtree(retired, ignore_errors=True)

@@ -127,6 +127,16 @@ class DomainConfig(StrictModel):
         return fixed
 
 
+class HeadRefinement(OptimizerSettings):
+    """Recipe `head_refinement` (pretraining/refinement.py): `steps` of batch `batch_size` for
+    every domain's head on frozen features. The defaults are those of a new robot's MLP head
+    (`uniact-adapt train`)."""
+
+    steps: pydantic.PositiveInt = 5_000
+    batch_size: pydantic.PositiveInt = 128
+    lr: pydantic.PositiveFloat = 3e-4
+
+
 class PretrainConfig(OptimizerSettings, CropSettings):
     """A pretraining recipe. Most likely changed: `domains` (the data mix and its weights), `steps`,
     `batch_size` and `lr`. The defaults are the paper's scheme, every addition to it off (the
@@ -188,6 +198,9 @@ class PretrainConfig(OptimizerSettings, CropSettings):
     # steps (benchmarks/grounding_probe.py), which the full recipe's mixed batches do not get past.
     goal_warmup_steps: pydantic.NonNegativeInt = 0
     goal_warmup_frames: pydantic.PositiveInt = 8
+    # After the steps above, every head trained further on frozen features of its domain's frames:
+    # hard u* and unaugmented views, what a policy feeds it (pretraining/refinement.py; unset: none).
+    head_refinement: HeadRefinement | None = None
     # Huber threshold on normalized actions (official: 0.1).
     huber_delta: pydantic.PositiveFloat = 0.1
     normalization: ModeField = "mean_std"

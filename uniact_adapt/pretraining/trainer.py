@@ -38,6 +38,7 @@ from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.base import Extractor
 from uniact_adapt.extractors.codebook import CODE_DIM, NUM_CODES, CodeMode, TemperatureSchedule, UniversalAction, codebook_usage_penalty
 from uniact_adapt.extractors.mini import MiniExtractor
+from uniact_adapt.extractors.registry import RUN_HEADS
 from uniact_adapt.extractors.vision_backbone import BACKBONE_DIM
 from uniact_adapt.heads.base import HeadOutput
 from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
@@ -46,6 +47,7 @@ from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.interfaces.robot_interface import GRIPPER
 from uniact_adapt.pretraining import card as model_card
 from uniact_adapt.pretraining.config import DomainConfig, PretrainConfig
+from uniact_adapt.pretraining.refinement import refine_heads
 from uniact_adapt.pretraining.counterfactuals import counterfactual_goals, episode_object_colours
 from uniact_adapt.pretraining.frames import DomainFrames, check_is_dataset, open_frame_store, read_frame_vectors
 from uniact_adapt.sim.tasks import get_task
@@ -55,7 +57,6 @@ from uniact_adapt.training.state import load_state_meta, restore_state, save_sta
 from uniact_adapt.training.trainer import normalized_proprio_noise, split_episodes, write_curves
 
 STATE_DIR = ".state"
-HEADS_DIR = "heads"
 RECORDING_INFO = "meta/uniact.json"  # written by `uniact-adapt collect`: robot, interface, task
 VALIDATION_BATCH = 256
 
@@ -744,24 +745,30 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
     model = accelerator.unwrap_model(trained).cpu().eval()
     result = None
     if accelerator.is_main_process:
-        result = finish_run(config, Path(config_path).resolve().parent, model, domains, rows, step, train_seconds, probabilities.tolist())
+        result = finish_run(config, Path(config_path).resolve().parent, model, domains, rows, step, train_seconds, probabilities.tolist(),
+                            progress)
     accelerator.wait_for_everyone()
     return result
 
 
 def finish_run(config: PretrainConfig, recipe_dir: Path, model: PretrainModel, domains: list[Domain], rows: list[dict],
-               steps: int, train_seconds: float, probabilities: list[float]) -> PretrainResult:
+               steps: int, train_seconds: float, probabilities: list[float], progress: bool = False) -> PretrainResult:
     """Extractor weights, one head checkpoint per domain, and the model card (its paths relative to the recipe)."""
     out = Path(config.out)
     extractor = model.extractor
     tensors = {key: value.detach().contiguous() for key, value in extractor.state_dict().items()}
     write_safetensors_atomic(tensors, out / model_card.EXTRACTOR_FILE)
     identity = extractor.identity()
+
+    def metadata_of(domain: Domain, head: nn.Module) -> HeadMetadata:
+        return HeadMetadata.for_head(head, robot=domain.config.arm, interface=domain.config.interface,
+                                     action_names=domain.frames.action_names, normalization=domain.normalization, extractor=identity)
+
+    refinement = None
+    if config.head_refinement is not None:
+        refinement = refine_heads(model, domains, config.head_refinement, config.seed, out / STATE_DIR, metadata_of, progress)
     for domain in domains:
-        head = model.heads[domain.name]
-        metadata = HeadMetadata.for_head(head, robot=domain.config.arm, interface=domain.config.interface,
-                                         action_names=domain.frames.action_names, normalization=domain.normalization, extractor=identity)
-        save_head(out / HEADS_DIR, domain.name, head, metadata)
+        save_head(out / RUN_HEADS, domain.name, model.heads[domain.name], metadata_of(domain, model.heads[domain.name]))
 
     codes = {d.name: model_card.hard_codes(extractor, d.frames, d.held_out_frames) for d in domains}
     usage = model_card.codebook_usage(np.concatenate(list(codes.values())))
@@ -804,6 +811,8 @@ def finish_run(config: PretrainConfig, recipe_dir: Path, model: PretrainModel, d
         card["goal_positions"] = {"weight": config.goal_loss_weight, "counterfactual_share": config.goal_counterfactual_share,
                                   "train_loss": last("goal_loss"),
                                   **goal_position_scores(model, domains, config.model.image_size, config.validation_frames)}
+    if refinement is not None:
+        card["head_refinement"] = refinement
     model_card.write_card(out, card)
     return PretrainResult(out=str(out), steps=steps, train_seconds=round(train_seconds, 3), frames=card["data_mix"]["frames"],
                           loss=loss, codes_used=usage.codes_used, perplexity=round(usage.perplexity, 3))
