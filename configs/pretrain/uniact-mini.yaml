@@ -7,7 +7,7 @@
 # episodes more (25K frames). Paths are relative to this file. Budget (issue 5): data + training
 # <= 3 h on 2 CPU cores, <= 12 GB peak memory: the data took 43 + 13 min, the training of the
 # shipped weights 87.7 min at two threads (2026-12-19); `benchmarks/pretrain_speed.py` projects it.
-# How it grew (README, uniact-mini; each step an experiment in experiments/): the recipe shipped
+# How it grew (docs/uniact-mini-experiments.md; each step an experiment in experiments/): the recipe shipped
 # on 2026-12-18 (experiments/uniact-mini-shipped-2026-12-18.yaml), counterfactual instructions
 # for the goal term, a goal warm-up, closed-loop heads, more `lift` data.
 out: ../../runs/pretrain/uniact-mini
