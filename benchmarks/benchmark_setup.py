@@ -58,3 +58,29 @@ def repo_relative(value, root: Path):
     if isinstance(value, list):
         return [repo_relative(item, root) for item in value]
     return value
+
+
+# A 3 cm cube's footprint radius plus a little.
+REACHED = 0.03
+
+
+def instruction_scores(results_file: Path) -> dict:
+    """Which cube an evaluation's episodes went for, from the closest approaches `eval` records.
+
+    `lift` lists the named cube first among its objects; a head that goes for it reaches it
+    before it reaches the other one, whether or not the grasp and lift then work."""
+    import json
+
+    import numpy as np
+
+    from uniact_adapt.evaluation import wilson_interval
+
+    approaches = [e["closest_approach"] for e in json.loads(Path(results_file).read_text())["per_episode"]]
+    reached = sum(a[0] <= REACHED and a[0] < min(a[1:]) for a in approaches)
+    nearer = sum(a[0] < min(a[1:]) for a in approaches)
+    return {"reached_named_cube": reached / len(approaches), "reached_named_cube_ci95": list(wilson_interval(reached, len(approaches))),
+            "reached_means": f"the TCP came within {REACHED * 100:.0f} cm of the named cube's centre and nearer than to the other cube",
+            # Which cube the head went for, however far it got, and how far it got.
+            "named_cube_nearer": nearer / len(approaches),
+            "median_closest_approach_m": {"named_cube": float(np.median([a[0] for a in approaches])),
+                                          "other_cube": float(np.median([min(a[1:]) for a in approaches]))}}

@@ -51,14 +51,10 @@ import os
 import sys
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 TASK, VARIANT, INTERFACE = "stack_cube", "easy", "abs_joint"
 # How near (m) the TCP must come to a cube's centre to count as having reached it: inside the
-# 3 cm cube's footprint radius plus a little.
-REACHED = 0.03
 SETTINGS = {
     "pretrained": {"extractor": "uniact-mini", "train": {}, "flags": ""},
     "backbone_only": {"extractor": "uniact-mini", "train": {"universal_action": False}, "flags": " --no-universal-action"},
@@ -94,11 +90,11 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from benchmark_setup import reuse_or_run, workspace_for_task
+    from benchmark_setup import instruction_scores, reuse_or_run, workspace_for_task
 
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.errors import UniactError
-    from uniact_adapt.evaluation import evaluate, wilson_interval
+    from uniact_adapt.evaluation import evaluate
     from uniact_adapt.extractors.registry import EMBEDDED_HEADS, EMBEDDED_WEIGHTS, load_extractor
     from uniact_adapt.pretraining.card import codebook_usage
     from uniact_adapt.policy import Policy
@@ -187,19 +183,9 @@ def main() -> None:
 
         report = reuse_or_run(out / "benchmark-eval.json", {"domain": args.language_domain, "extractor": weights_sha["uniact-mini"],
                                                              "episodes": args.language_episodes}, run_language)
-        # `lift` lists the named cube first among its objects; a head that goes for it reaches it
-        # before it reaches the other one, whether or not the grasp and lift then work.
-        approaches = [e["closest_approach"] for e in json.loads(Path(report["results_file"]).read_text())["per_episode"]]
-        reached = sum(a[0] <= REACHED and a[0] < min(a[1:]) for a in approaches)
-        nearer = sum(a[0] < min(a[1:]) for a in approaches)
         return {"task": f"{LANGUAGE_TASK}/{VARIANT} (two cubes; only the instruction names the one to lift)",
                 "domain": args.language_domain, "follows_instruction": report["success_rate"], "ci95": report["ci95"],
-                "reached_named_cube": reached / len(approaches), "reached_named_cube_ci95": list(wilson_interval(reached, len(approaches))),
-                "reached_means": f"the TCP came within {REACHED * 100:.0f} cm of the named cube's centre and nearer than to the other cube",
-                # Which cube the head went for, however far it got, and how far it got.
-                "named_cube_nearer": nearer / len(approaches),
-                "median_closest_approach_m": {"named_cube": float(np.median([a[0] for a in approaches])),
-                                              "other_cube": float(np.median([min(a[1:]) for a in approaches]))},
+                **instruction_scores(report["results_file"]),
                 "episodes": report["episodes"], "chance": 0.5, "results_file": report["results_file"], "videos": report["videos"],
                 "commands": [f"uniact-adapt eval {target.root} --head {heads} --head-name {args.language_domain} "
                              f"--episodes {args.language_episodes} --variant {VARIANT} --seed {EVAL_SEED} --video 2"]}

@@ -1,0 +1,23 @@
+"""The language scoring the benchmarks share: which cube an evaluation's episodes went for."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from conftest import load_script
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_instruction_scores_count_the_named_cube_only_when_nearest(tmp_path, monkeypatch):
+    setup = load_script(REPO / "benchmarks" / "benchmark_setup.py", monkeypatch)
+    # closest approaches in metres, the named cube first
+    episodes = [[0.01, 0.20], [0.02, 0.015], [0.10, 0.30], [0.05, 0.01]]
+    results = tmp_path / "eval.json"
+    results.write_text(json.dumps({"per_episode": [{"closest_approach": a} for a in episodes]}))
+    scores = setup.instruction_scores(results)
+    # within 3 cm and nearer than the other: only the first (the second is nearer the other cube)
+    assert scores["reached_named_cube"] == pytest.approx(1 / 4)
+    assert scores["named_cube_nearer"] == pytest.approx(2 / 4)
+    assert scores["median_closest_approach_m"] == {"named_cube": pytest.approx(0.035), "other_cube": pytest.approx(0.1075)}
