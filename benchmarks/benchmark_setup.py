@@ -60,7 +60,8 @@ def repo_relative(value, root: Path):
     return value
 
 
-# A 3 cm cube's footprint radius plus a little.
+# How near (m) the TCP must come to a cube's centre to count as having reached it: inside the
+# 3 cm cube's footprint radius plus a little.
 REACHED = 0.03
 
 

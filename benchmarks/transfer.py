@@ -54,7 +54,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 TASK, VARIANT, INTERFACE = "stack_cube", "easy", "abs_joint"
-# How near (m) the TCP must come to a cube's centre to count as having reached it: inside the
 SETTINGS = {
     "pretrained": {"extractor": "uniact-mini", "train": {}, "flags": ""},
     "backbone_only": {"extractor": "uniact-mini", "train": {"universal_action": False}, "flags": " --no-universal-action"},
