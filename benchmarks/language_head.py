@@ -35,7 +35,6 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 ROBOT, INTERFACE, TASK, VARIANT = "panda", "abs_joint", "lift", "easy"
 CAMERAS = ["primary"]
 DEMO_SEED = 80000  # the pretraining recipe's `lift_more` seeds
-EVAL_SEED = 100000  # the language test's
 
 
 def main() -> None:
@@ -44,7 +43,7 @@ def main() -> None:
     parser.add_argument("--demos", type=int, nargs="+", default=[300, 600])
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--eval-episodes", type=int, default=50)
-    parser.add_argument("--eval-seed", type=int, default=EVAL_SEED)
+    parser.add_argument("--eval-seed", type=int, help="first evaluation seed (default: task.yaml's, 100000, the language test's)")
     parser.add_argument("--checkpoint", type=Path, help="a pretraining run of your own (default: the shipped uniact-mini)")
     parser.add_argument("--workers", type=int, default=2, help="collection processes")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "language_head.json")
@@ -70,6 +69,7 @@ def main() -> None:
         head = workspace.head.model_copy(update={"backbone_cameras": CAMERAS})
         write_text_atomic(folder / HEAD_FILE, dump_model(head, "Head config: the primary view only, as the pretraining heads read."))
         workspace = load_workspace(folder)
+    eval_seed = workspace.task.seed if args.eval_seed is None else args.eval_seed
 
     extractor = load_extractor("uniact-mini", checkpoint=args.checkpoint)
     weights_sha = extractor.identity().weights_sha256
@@ -88,9 +88,9 @@ def main() -> None:
         settings = {"demos": count, "extractor_sha256": weights_sha, "train": config.model_dump(mode="json")}
         trained = reuse_or_run(heads / "benchmark-train.json", settings, lambda: train_head(
             workspace, demos, heads, extractor, config, resume=heads.exists(), progress=not quiet).to_json())
-        report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes, "eval_seed": args.eval_seed},
+        report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes, "eval_seed": eval_seed},
                               lambda: evaluate(Policy.load(workspace, heads, checkpoint=args.checkpoint), episodes=args.eval_episodes,
-                                               variant=VARIANT, seed=args.eval_seed, out=heads, progress=not quiet).summary())
+                                               variant=VARIANT, seed=eval_seed, out=heads, progress=not quiet).summary())
         rows[str(count)] = {
             "follows_instruction": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
             **instruction_scores(report["results_file"]),
@@ -101,7 +101,7 @@ def main() -> None:
                 f"uniact-adapt train {folder} --dataset {demos} --extractor uniact-mini{checkpoint_flag} --steps {config.steps} "
                 f"--seed 0 --out {heads}",
                 f"uniact-adapt eval {folder} --head {heads}{checkpoint_flag} --episodes {args.eval_episodes} --variant {VARIANT} "
-                f"--seed {args.eval_seed}"]}
+                f"--seed {eval_seed}"]}
 
     result = {"task": f"{TASK}/{VARIANT} on {ROBOT} {INTERFACE} (two cubes; only the instruction names the one to lift)",
               "extractor": {"name": "uniact-mini", "checkpoint": str(args.checkpoint) if args.checkpoint else "shipped",
