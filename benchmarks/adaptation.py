@@ -43,9 +43,10 @@ def main() -> None:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("UNIACT_ADAPT_CACHE", str(args.work / "feature-cache"))
 
-    from benchmark_setup import default_extractor_name, reuse_or_run, workspace_at
+    from benchmark_setup import default_extractor_name, repo_relative, reuse_or_run, workspace_at
     from lerobot_act_baseline import ACTAdapter, train_act
 
+    from uniact_adapt.config import write_text_atomic
     from uniact_adapt.data.relabel import relabel
     from uniact_adapt.evaluation import evaluate
     from uniact_adapt.extractors.registry import load_extractor
@@ -109,7 +110,7 @@ def main() -> None:
         budgets["lerobot_act/abs_joint/easy"] = budget
         commands.append(f"lerobot ACTPolicy (defaults, pretrained_backbone_weights=None), {act['steps']} steps in {budget:.0f} s wall clock")
 
-    result = {
+    result = repo_relative({
         "success": success,
         "ci95": ci95,
         "budget_seconds": {k: round(v, 1) for k, v in budgets.items()},
@@ -117,9 +118,8 @@ def main() -> None:
         "demos": args.demos, "eval_episodes": args.eval_episodes, "steps": args.steps,
         "seeds": {"demos": "0..", "eval": "100000.."},
         "commands": commands,
-    }
-    args.results.parent.mkdir(parents=True, exist_ok=True)
-    args.results.write_text(json.dumps(result, indent=2) + "\n")
+    }, ROOT)
+    write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
 
 

@@ -82,6 +82,9 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
+    from benchmark_setup import repo_relative
+
+    from uniact_adapt.config import write_text_atomic
     from uniact_adapt.extractors.registry import EMBEDDED_WEIGHTS
     from uniact_adapt.scaffold import new_robot
     from uniact_adapt.sim.collect import CollectConfig, collect
@@ -103,7 +106,7 @@ def main() -> None:
     head_folder = trained["head_folder"]
     evaluated, _, eval_peak_gb = run_measured(["eval", str(folder), "--head", head_folder, "--episodes", "5"], env)
     uncached = uncached_step_seconds(workspace, dataset, extractor)
-    result = {
+    result = repo_relative({
         "machine": f"{os.cpu_count()} CPU cores, torch {torch.__version__}",
         "extractor": extractor,
         "frames": trained["frames"],
@@ -121,10 +124,8 @@ def main() -> None:
             f"uniact-adapt train {folder} --dataset {dataset} --extractor {extractor} --steps 10000",
             f"uniact-adapt eval {folder} --head {head_folder} --episodes 5",
         ],
-    }
-    out = ROOT / "benchmarks" / "results" / "head_training.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
+    }, ROOT)
+    write_text_atomic(ROOT / "benchmarks" / "results" / "head_training.json", json.dumps(result, indent=2) + "\n")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
 
 

@@ -89,7 +89,7 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from benchmark_setup import instruction_scores, reuse_or_run, workspace_for_task
+    from benchmark_setup import instruction_scores, repo_relative, reuse_or_run, workspace_for_task
 
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.errors import UniactError
@@ -241,7 +241,7 @@ def main() -> None:
     def write_results() -> None:
         """After every run, so that a long benchmark reports what it has so far."""
         all_runs = with_carried(runs)
-        result = {
+        result = repo_relative({
             "success": {key: row["success_rate"] for key, row in all_runs.items()},
             "runs": all_runs,
             "codes_used": card["codebook"]["codes_used"],
@@ -255,7 +255,7 @@ def main() -> None:
             # Every row's commands (collect, train, eval), a carried row's with it.
             "commands": list(dict.fromkeys([command for row in all_runs.values() for command in row["commands"]]
                                            + (language or {}).get("commands", []))),
-        }
+        }, ROOT)
         write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
         if not quiet:
             print(f"{args.results}: {json.dumps(result['success'])}")

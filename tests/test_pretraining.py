@@ -198,6 +198,45 @@ def test_the_data_tool_splits_the_frames_over_the_task_datasets_and_adds_the_fix
         planned()
 
 
+def test_the_data_tool_keeps_the_split_its_first_run_planned_when_the_costs_come_out_otherwise(tmp_path, monkeypatch):
+    tool = load_script(REPO / "tools" / "make_pretrain_data.py", monkeypatch)
+    # 50-step expert episodes; each domain's cost per frame as measured now (the workspace folder is the domain's name).
+    cost = {"panda_abs_joint": 0.01, "z1_abs_eef": 0.01}
+    monkeypatch.setattr(tool, "expert_steps", lambda arm, task, variant, workspace: 50.0)
+    monkeypatch.setattr(tool, "rendered_seconds_per_step",
+                        lambda workspace, task, variant, cameras: cost[Path(workspace).name] - tool.WRITE_SECONDS_PER_FRAME)
+    data = tmp_path / "data"
+    recipe = tmp_path / "recipe.yaml"
+    domains = [{"name": "panda_abs_joint", "arm": "panda", "interface": "abs_joint",
+                "datasets": [str(data / "panda_abs_joint" / name) for name in ("lift", "lift_more")],
+                "fixed_datasets": {"lift_more": {"task": "lift", "episodes": 30, "seed": 9000}}},
+               {"name": "z1_abs_eef", "arm": "z1", "interface": "abs_eef", "datasets": [str(data / "z1_abs_eef" / "push")]}]
+    recipe.write_text(yaml.safe_dump({"out": "run", "frame_dir": "frames", "domains": domains}))
+
+    def planned() -> tuple[dict, int]:
+        # 2000 frames within 30 single-process seconds: an even split at 10 ms a frame (20 s).
+        datasets, _, _ = tool.plan(recipe, None, 2000, "easy", tmp_path / "workspaces", 30.0)
+        datasets, kept = tool.keep_saved_plan(datasets, data)
+        tool.save_plan(datasets, data)
+        return {f"{d.domain}/{d.out.name}": (d.episodes, d.seed) for d in datasets}, kept
+
+    first = {"panda_abs_joint/lift": (20, 0), "panda_abs_joint/lift_more": (30, 9000), "z1_abs_eef/push": (20, 2000)}
+    assert planned() == (first, 0)
+    assert json.loads((data / tool.PLAN_FILE).read_text())["datasets"]["panda_abs_joint/lift"] == {"task": "lift", "seed": 0, "episodes": 20}
+    # Panda measured 4x dearer: a fresh plan would give it fewer frames; the saved plan stands.
+    cost["panda_abs_joint"] = 0.04
+    fresh, _, alpha = tool.plan(recipe, None, 2000, "easy", tmp_path / "workspaces", 30.0)
+    assert alpha > 0 and fresh[0].episodes < 20
+    assert planned() == (first, 2)
+    # A fixed dataset follows the recipe; a dataset whose seed moved (one inserted before it) is planned afresh.
+    domains[0]["fixed_datasets"]["lift_more"]["episodes"] = 40
+    domains[0]["datasets"].insert(0, str(data / "panda_abs_joint" / "push"))
+    recipe.write_text(yaml.safe_dump({"out": "run", "frame_dir": "frames", "domains": domains}))
+    now, kept = planned()
+    assert now["panda_abs_joint/lift_more"] == (40, 9000) and kept == 0
+    assert now["panda_abs_joint/lift"][1] == 2000 and now["panda_abs_joint/lift"][0] != 20
+
+
 def test_a_recipe_starts_from_its_base_whose_paths_stay_relative_to_the_base(tmp_path):
     base = tmp_path / "shipped" / "recipe.yaml"
     base.parent.mkdir()

@@ -31,8 +31,10 @@ datasets in progress, and running the same command again continues where it stop
 The cost per frame of a domain is the CPU time of one rendered expert episode, measured when the
 plan is made, plus the writing cost measured for `collect` (`WRITE_SECONDS_PER_FRAME`); the ETA
 divides their sum by the speed-up of two processes on two cores, so other work on the machine
-makes the real run slower. Resuming with another plan is fine: a dataset is continued to its
-new size.
+makes the real run slower. Measured costs vary from run to run (other load, CPU steal), and with
+them the split, so the first run writes its plan to `plan.json` in the data folder and every
+later run keeps the episodes it gave each split dataset still at the same seed (`--replan`
+plans afresh; a dataset is then continued to its new size).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from uniact_adapt.pretraining.config import load_pretrain_config
@@ -82,6 +84,7 @@ class Dataset:
     cameras: tuple[str, ...]
     steps_per_episode: float  # the expert's, measured
     seconds_per_frame: float  # estimated: simulation and rendering, plus writing
+    fixed: bool = False  # one of the recipe's fixed_datasets, not of the split
 
     @property
     def frames(self) -> int:
@@ -182,9 +185,42 @@ def plan(
         datasets.append(Dataset(
             domain=domain.name, arm=domain.arm, interface=domain.interface, task=task,
             out=(out / path.parent.name / path.name) if out else path, seed=seed, episodes=episodes,
-            cameras=tuple(domain.backbone_cameras), steps_per_episode=steps, seconds_per_frame=cost,
+            cameras=tuple(domain.backbone_cameras), steps_per_episode=steps, seconds_per_frame=cost, fixed=fixed is not None,
         ))
     return datasets, workspaces, alpha
+
+
+PLAN_FILE = "plan.json"  # in the data folder: the episodes each dataset was planned to hold
+
+
+def keep_saved_plan(datasets: list[Dataset], data_root: Path) -> tuple[list[Dataset], int]:
+    """`datasets` with the episodes of the data folder's saved plan for each split dataset that
+    it lists at the same task and seed (a fixed dataset's episodes are the recipe's), and how many
+    it kept."""
+    saved_file = data_root / PLAN_FILE
+    saved = json.loads(saved_file.read_text())["datasets"] if saved_file.is_file() else {}
+
+    def kept(dataset: Dataset) -> Dataset:
+        entry = saved.get(plan_key(dataset, data_root))
+        if dataset.fixed or entry is None or (entry["task"], entry["seed"]) != (dataset.task, dataset.seed):
+            return dataset
+        return replace(dataset, episodes=entry["episodes"])
+
+    result = [kept(d) for d in datasets]
+    return result, sum(a is not b for a, b in zip(result, datasets))
+
+
+def plan_key(dataset: Dataset, data_root: Path) -> str:
+    return dataset.out.relative_to(data_root).as_posix() if dataset.out.is_relative_to(data_root) else str(dataset.out)
+
+
+def save_plan(datasets: list[Dataset], data_root: Path) -> None:
+    from uniact_adapt.config import write_text_atomic
+
+    saved_file = data_root / PLAN_FILE
+    saved = json.loads(saved_file.read_text())["datasets"] if saved_file.is_file() else {}
+    saved |= {plan_key(d, data_root): {"task": d.task, "seed": d.seed, "episodes": d.episodes} for d in datasets}
+    write_text_atomic(saved_file, json.dumps({"datasets": dict(sorted(saved.items()))}, indent=2) + "\n")
 
 
 def parallel_speedup(jobs: int) -> float:
@@ -192,7 +228,18 @@ def parallel_speedup(jobs: int) -> float:
     return 1.0 if jobs == 1 else 1.4
 
 
-def print_plan(datasets: list[Dataset], jobs: int, alpha: float | None) -> None:
+def split_label(datasets: list[Dataset], alpha: float | None, kept: int = 0) -> str:
+    """How the split datasets were sized (`alpha`: the fresh plan's; None: --like; `kept` of them
+    as the saved plan had them), for the plan's summary line."""
+    if alpha is None:
+        return "the episodes of --like"
+    fresh = "an even split" if alpha == 0 else f"frames proportional to cost ** -{alpha:.2f} to fit the budget"
+    if kept == sum(not d.fixed for d in datasets):
+        return f"as {PLAN_FILE} planned them"
+    return fresh if not kept else f"{kept} split datasets as {PLAN_FILE} planned them, the others {fresh}"
+
+
+def print_plan(datasets: list[Dataset], jobs: int, split: str) -> None:
     print(f"{'dataset':<40} {'episodes':>8} {'steps/ep':>8} {'frames':>7} {'ms/frame':>8} {'minutes':>7}")
     for d in datasets:
         print(f"{d.domain + '/' + d.out.name:<40} {d.episodes:>8} {d.steps_per_episode:>8.0f} {d.frames:>7} "
@@ -202,8 +249,6 @@ def print_plan(datasets: list[Dataset], jobs: int, alpha: float | None) -> None:
     print(f"{len(domains)} domains ({', '.join(domains)}), {len({d.arm for d in datasets})} arms, "
           f"{len({d.interface for d in datasets})} interfaces, {len({d.task for d in datasets})} tasks; "
           f"cameras {', '.join(sorted({c for d in datasets for c in d.cameras}))}")
-    split = ("the episodes of --like" if alpha is None else "an even split" if alpha == 0
-             else f"frames proportional to cost ** -{alpha:.2f} to fit the budget")
     print(f"{sum(d.episodes for d in datasets)} episodes, about {frames} frames ({split}); "
           f"ETA {seconds / parallel_speedup(jobs) / 60:.0f} min with {jobs} jobs ({seconds / 60:.0f} min of single-process work)",
           flush=True)
@@ -249,19 +294,29 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--minutes", type=float, default=60.0, help="Time budget: fewer frames go to the costlier domains when an even split would not fit.")
     parser.add_argument("--like", type=Path, default=None,
                         help="Give every dataset the episodes of its namesake in this data folder (same seeds, so the same episodes).")
+    parser.add_argument("--replan", action="store_true", help=f"Split the frames afresh, not as the data folder's {PLAN_FILE} did.")
     parser.add_argument("--dry-run", action="store_true", help="Print the plan only.")
     args = parser.parse_args(argv)
     frames = round(args.frames * args.scale)
     budget = args.minutes * 60 * parallel_speedup(args.jobs)
-    if args.dry_run:
-        with tempfile.TemporaryDirectory() as scratch:
-            datasets, _, alpha = plan(args.recipe, args.out, frames, args.variant, Path(scratch), budget, args.scale, args.like)
-            print_plan(datasets, args.jobs, alpha)
-        return
     # The data folder holding the domains' folders (the recipe's runs/pretrain-data), or --out.
     data_root = args.out or load_pretrain_config(args.recipe).domains[0].datasets[0].parent.parent
-    datasets, workspaces, alpha = plan(args.recipe, args.out, frames, args.variant, data_root / "workspaces", budget, args.scale, args.like)
-    print_plan(datasets, args.jobs, alpha)
+
+    def planned(workspace_root: Path) -> tuple[list[Dataset], dict[str, Path], str]:
+        datasets, workspaces, alpha = plan(args.recipe, args.out, frames, args.variant, workspace_root, budget, args.scale, args.like)
+        kept = 0
+        if not (args.replan or args.like):
+            datasets, kept = keep_saved_plan(datasets, data_root)
+        return datasets, workspaces, split_label(datasets, alpha, kept)
+
+    if args.dry_run:
+        with tempfile.TemporaryDirectory() as scratch:
+            datasets, _, split = planned(Path(scratch))
+            print_plan(datasets, args.jobs, split)
+        return
+    datasets, workspaces, split = planned(data_root / "workspaces")
+    print_plan(datasets, args.jobs, split)
+    save_plan(datasets, data_root)
     started, done_frames, new_frames, new_episodes, estimated_done = time.monotonic(), 0, 0, 0, 0.0
     estimated_all = sum(d.seconds for d in datasets)
     # Longest first, so that the last datasets running side by side finish close together.
