@@ -144,13 +144,16 @@ def test_every_committed_recipe_loads_and_reads_the_shipped_recipes_data(recipe)
     for domain, shipped_domain in zip(config.domains, shipped.domains):
         # tools/make_pretrain_data.py, run on the shipped recipe, writes everything any recipe reads,
         # but for a recipe whose backbone reads more cameras: the same datasets recorded with them
-        # (the tool's --like), in a data folder of the same layout.
+        # (the tool's --like), in a data folder of the same layout; and but for a recipe's own
+        # fixed datasets, which the tool adds when run on that recipe.
         if domain.extra_camera_keys:
             layout = {(path.parent.name, path.name) for path in shipped_domain.datasets}
             assert {(path.parent.name, path.name) for path in domain.datasets} <= layout
             assert not set(domain.datasets) & set(shipped_domain.datasets)
         else:
-            assert set(domain.datasets) <= set(shipped_domain.datasets)
+            added = set(domain.datasets) - set(shipped_domain.datasets)
+            assert {path.name for path in added} <= set(domain.fixed_datasets) - set(shipped_domain.fixed_datasets)
+            assert {path.parent for path in added} <= {path.parent for path in shipped_domain.datasets}
     assert config.frame_dir == shipped.frame_dir
     assert (config.out == shipped.out) == (recipe == REPO / "configs" / "pretrain" / "uniact-mini.yaml")  # experiments keep their own runs
 
