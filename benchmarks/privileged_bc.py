@@ -27,10 +27,12 @@ import numpy as np
 import torch
 from torch import nn
 
+from uniact_adapt.sim.task_config import TaskConfig
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 CHUNK = 16
-EVAL_SEED = 100000
+EVAL_SEED = TaskConfig.model_fields["seed"].default  # a workspace's first evaluation seed, as `eval` uses it
 TRAIN_STEPS, BATCH, LR = 6000, 256, 1e-3
 
 

@@ -63,7 +63,6 @@ SETTINGS = {
                 "flags": " --train-vision-backbone --no-universal-action"},
 }
 LANGUAGE_TASK = "lift"
-EVAL_SEED = 100000
 
 
 def main() -> None:
@@ -151,7 +150,7 @@ def main() -> None:
             return train_head(airbot, demos, heads, extractors[spec["extractor"]], config, resume=heads.exists(), progress=not quiet).to_json()
 
         def run_eval() -> dict:
-            return evaluate(Policy.load(airbot, heads), episodes=args.eval_episodes, variant=VARIANT, seed=EVAL_SEED, out=heads,
+            return evaluate(Policy.load(airbot, heads), episodes=args.eval_episodes, variant=VARIANT, seed=airbot.task.seed, out=heads,
                             progress=not quiet).summary()
 
         trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
@@ -165,7 +164,7 @@ def main() -> None:
                                           f"uniact-adapt train {airbot.root} --dataset {demos} --extractor {spec['extractor']} "
                                           f"--steps {config.steps} --seed 0 --out {heads}{flags}",
                                           f"uniact-adapt eval {airbot.root} --head {heads} --episodes {args.eval_episodes} "
-                                          f"--variant {VARIANT} --seed {EVAL_SEED}"]}
+                                          f"--variant {VARIANT} --seed {airbot.task.seed}"]}
 
     def language_test() -> dict:
         """The pretraining head of one domain on a task where only the instruction names the cube."""
@@ -178,7 +177,8 @@ def main() -> None:
 
         def run_language() -> dict:
             policy = Policy.load(target, heads, head_name=args.language_domain)
-            return evaluate(policy, episodes=args.language_episodes, variant=VARIANT, seed=EVAL_SEED, videos=2, out=out, progress=not quiet).summary()
+            return evaluate(policy, episodes=args.language_episodes, variant=VARIANT, seed=target.task.seed, videos=2, out=out,
+                            progress=not quiet).summary()
 
         report = reuse_or_run(out / "benchmark-eval.json", {"domain": args.language_domain, "extractor": weights_sha["uniact-mini"],
                                                              "episodes": args.language_episodes}, run_language)
@@ -187,7 +187,7 @@ def main() -> None:
                 **instruction_scores(report["results_file"]),
                 "episodes": report["episodes"], "chance": 0.5, "results_file": report["results_file"], "videos": report["videos"],
                 "commands": [f"uniact-adapt eval {target.root} --head {heads} --head-name {args.language_domain} "
-                             f"--episodes {args.language_episodes} --variant {VARIANT} --seed {EVAL_SEED} --video 2"]}
+                             f"--episodes {args.language_episodes} --variant {VARIANT} --seed {target.task.seed} --video 2"]}
 
     airbot_demos = open_demos(args.work / f"demos_{max(args.demos)}", airbot, airbot.interface())
     codes_found: dict = {}
@@ -251,7 +251,7 @@ def main() -> None:
             "extractor_sha256": weights_sha["uniact-mini"],
             "task": task_label, "head": head_now,
             "steps": args.steps, "eval_episodes": args.eval_episodes,
-            "seeds": {"demos": "0..N-1", "eval": f"{EVAL_SEED}..", "training": 0},
+            "seeds": {"demos": "0..N-1", "eval": f"{airbot.task.seed}..", "training": 0},
             # Every row's commands (collect, train, eval), a carried row's with it.
             "commands": list(dict.fromkeys([command for row in all_runs.values() for command in row["commands"]]
                                            + (language or {}).get("commands", []))),
