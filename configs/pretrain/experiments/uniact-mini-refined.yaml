@@ -5,6 +5,8 @@
 # test runs the panda_abs_joint head in closed loop on hard codes; a new head on the frozen shipped
 # extractor follows the instruction in 80% of episodes with 600 `lift` demos (68% with 300;
 # benchmarks/language_head.py), the shipped pretraining head in 32%.
+# Measured 2026-12-21 (seed 0): data 79.6 min, training 47.2 min, refinement 10 min; 215 codes,
+# perplexity 118.1; language test 68% (34/50; 56% with the heads before refinement): not shipped.
 # Data: the shipped recipe's datasets, and lift_extra:
 #   .venv/bin/python tools/make_pretrain_data.py --recipe THIS
 # Run: `uniact-adapt pretrain --config THIS`. Paths are relative to this file.
