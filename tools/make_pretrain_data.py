@@ -197,8 +197,7 @@ def keep_saved_plan(datasets: list[Dataset], data_root: Path) -> tuple[list[Data
     """`datasets` with the episodes of the data folder's saved plan for each split dataset that
     it lists at the same task and seed (a fixed dataset's episodes are the recipe's), and how many
     it kept."""
-    saved_file = data_root / PLAN_FILE
-    saved = json.loads(saved_file.read_text())["datasets"] if saved_file.is_file() else {}
+    saved = saved_plan(data_root)
 
     def kept(dataset: Dataset) -> Dataset:
         entry = saved.get(plan_key(dataset, data_root))
@@ -210,6 +209,12 @@ def keep_saved_plan(datasets: list[Dataset], data_root: Path) -> tuple[list[Data
     return result, sum(a is not b for a, b in zip(result, datasets))
 
 
+def saved_plan(data_root: Path) -> dict[str, dict]:
+    """The data folder's plan.json entries by dataset (empty before the first run)."""
+    saved_file = data_root / PLAN_FILE
+    return json.loads(saved_file.read_text())["datasets"] if saved_file.is_file() else {}
+
+
 def plan_key(dataset: Dataset, data_root: Path) -> str:
     return dataset.out.relative_to(data_root).as_posix() if dataset.out.is_relative_to(data_root) else str(dataset.out)
 
@@ -217,10 +222,9 @@ def plan_key(dataset: Dataset, data_root: Path) -> str:
 def save_plan(datasets: list[Dataset], data_root: Path) -> None:
     from uniact_adapt.config import write_text_atomic
 
-    saved_file = data_root / PLAN_FILE
-    saved = json.loads(saved_file.read_text())["datasets"] if saved_file.is_file() else {}
+    saved = saved_plan(data_root)
     saved |= {plan_key(d, data_root): {"task": d.task, "seed": d.seed, "episodes": d.episodes} for d in datasets}
-    write_text_atomic(saved_file, json.dumps({"datasets": dict(sorted(saved.items()))}, indent=2) + "\n")
+    write_text_atomic(data_root / PLAN_FILE, json.dumps({"datasets": dict(sorted(saved.items()))}, indent=2) + "\n")
 
 
 def parallel_speedup(jobs: int) -> float:
