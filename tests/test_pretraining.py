@@ -22,7 +22,7 @@ from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.mini import MiniConfig, resize_to_input
 from uniact_adapt.extractors.registry import EMBEDDED_CARD, load_embedded, load_extractor
 from uniact_adapt.heads.checkpoint import list_heads, load_head
-from uniact_adapt.pretraining import trainer as pretrain_trainer
+from uniact_adapt.pretraining import refinement, trainer as pretrain_trainer
 from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, ship
 from uniact_adapt.pretraining.config import PretrainConfig, load_pretrain_config
 from uniact_adapt.pretraining.frames import open_frame_store, read_dataset, read_frame_vectors
@@ -781,6 +781,17 @@ def test_head_refinement_trains_only_the_heads_on_frozen_features_and_resumes_pe
         loss = card["head_refinement"]["loss"][domain]
         assert loss["train_after"] < loss["train_before"]  # it fits the hard codes and plain views a policy feeds it
     assert card["head_refinement"]["steps"] == 40 and "## Head refinement" in (out / "card.md").read_text()
+
+    # What benchmarks/head_refinement.py rests on: the finished run's extractor and unrefined head,
+    # refined again with the recipe's settings and domain seed, give the run's refined head.
+    config = load_pretrain_config(recipe)
+    position = [d.name for d in config.domains].index("z1_abs_eef")
+    domain = pretrain_trainer.prepare_domain(config, position, recipe, progress=False)
+    head = load_head(out / ".state" / "unrefined_heads", "z1_abs_eef").head
+    refinement.refine_head(head, domain, refinement.domain_inputs(load_extractor("uniact-mini", checkpoint=out).eval(), domain, False)["train"],
+                           config.head_refinement, refinement.domain_seed(config.seed, position), progress=False)
+    shipped = load_head(out / "heads", "z1_abs_eef").head.state_dict()
+    assert all(torch.equal(value, shipped[key]) for key, value in head.state_dict().items())
 
     # Interrupted after the first head: a resumed run keeps that one and refines the other exactly as before.
     refined = {domain: load_head(out / "heads", domain).head.state_dict() for domain in ("panda_abs_joint", "z1_abs_eef")}

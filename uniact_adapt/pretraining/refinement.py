@@ -26,6 +26,7 @@ from uniact_adapt.pretraining.config import HeadRefinement
 from uniact_adapt.training.feature_cache import vision_mode
 
 if TYPE_CHECKING:
+    from uniact_adapt.extractors.base import Extractor
     from uniact_adapt.pretraining.trainer import Domain, PretrainModel
 
 REFINED_DIR = "refined_heads"  # in the run's state folder: heads refined so far
@@ -37,8 +38,7 @@ class HeadInputs:
     """What a head reads at run time, for every frame of a domain: hard u* and its backbone tokens
     (each view's mean where the head pools by mean; every token where it pools a grid)."""
 
-    def __init__(self, model: PretrainModel, domain: Domain, frames: np.ndarray, progress=None):
-        extractor = model.extractor
+    def __init__(self, extractor: Extractor, domain: Domain, frames: np.ndarray, progress=None):
         pooled = vision_mode(domain.head_config) == "pooled"
         device = next(extractor.parameters()).device
         u, vision = [], []
@@ -64,8 +64,23 @@ class HeadInputs:
         return head_loss(output, domain.targets[frames], domain.past_end[frames], domain.head_config).total
 
 
+def domain_inputs(extractor: Extractor, domain: Domain, progress: bool = True) -> dict[str, HeadInputs]:
+    """What the domain's head reads at run time on its training and its held-out frames."""
+    from tqdm.auto import tqdm
+
+    with tqdm(total=len(domain.train_frames) + len(domain.held_out_frames), desc=f"refinement inputs {domain.name}",
+              unit="frame", disable=not progress) as bar:
+        return {"train": HeadInputs(extractor, domain, domain.train_frames, bar.update),
+                "validation": HeadInputs(extractor, domain, domain.held_out_frames, bar.update)}
+
+
+def domain_seed(seed: int, position: int) -> int:
+    """The seed of the refinement of the recipe's `position`-th domain."""
+    return seed + 1 + position
+
+
 @torch.no_grad()
-def _mean_loss(head: torch.nn.Module, domain: Domain, inputs: HeadInputs) -> float | None:
+def mean_loss(head: torch.nn.Module, domain: Domain, inputs: HeadInputs) -> float | None:
     if len(inputs.frames) == 0:
         return None
     was_training = head.training
@@ -80,8 +95,6 @@ def refine_heads(model: PretrainModel, domains: list[Domain], settings: HeadRefi
     """Refine every domain's head of `model` in place (extractor frozen); returns the card's
     section: per domain the loss on training and on held-out frames (hard codes, as
     `validation_loss` scores them) before and after."""
-    from tqdm.auto import tqdm
-
     refined_dir, unrefined_dir = Path(state_folder) / REFINED_DIR, Path(state_folder) / UNREFINED_DIR
     done = set(list_heads(refined_dir))
     started = time.perf_counter()
@@ -91,25 +104,24 @@ def refine_heads(model: PretrainModel, domains: list[Domain], settings: HeadRefi
         head = model.heads[domain.name]
         if domain.name not in list_heads(unrefined_dir):
             save_head(unrefined_dir, domain.name, head, metadata_of(domain, head))
-        with tqdm(total=len(domain.train_frames) + len(domain.held_out_frames), desc=f"refinement inputs {domain.name}",
-                  unit="frame", disable=not progress) as bar:
-            inputs = {"train": HeadInputs(model, domain, domain.train_frames, bar.update),
-                      "validation": HeadInputs(model, domain, domain.held_out_frames, bar.update)}
+        inputs = domain_inputs(model.extractor, domain, progress)
         unrefined = load_head(unrefined_dir, domain.name).head
         if domain.name in done:
             head.load_state_dict(load_head(refined_dir, domain.name).head.state_dict())
         else:
-            _train(head, domain, inputs["train"], settings, torch.Generator().manual_seed(seed + 1 + position), progress)
+            refine_head(head, domain, inputs["train"], settings, domain_seed(seed, position), progress)
             save_head(refined_dir, domain.name, head, metadata_of(domain, head))
-        report[domain.name] = {f"{split}_{when}": _mean_loss(which, domain, inputs[split])
+        report[domain.name] = {f"{split}_{when}": mean_loss(which, domain, inputs[split])
                                for split in inputs for when, which in (("before", unrefined), ("after", head))}
     return {**settings.model_dump(mode="json"), "seconds": round(time.perf_counter() - started, 1), "loss": report}
 
 
-def _train(head: torch.nn.Module, domain: Domain, inputs: HeadInputs, settings: HeadRefinement, generator: torch.Generator,
-           progress: bool) -> None:
+def refine_head(head: torch.nn.Module, domain: Domain, inputs: HeadInputs, settings: HeadRefinement, seed: int,
+                progress: bool = True) -> None:
+    """Train `head` in place for `settings.steps` on `inputs` (the domain's training frames)."""
     from tqdm.auto import tqdm
 
+    generator = torch.Generator().manual_seed(seed)
     optimizer = settings.adamw(head.parameters())
     head.train()
     for _ in tqdm(range(settings.steps), desc=f"refining {domain.name}", unit="step", disable=not progress):
