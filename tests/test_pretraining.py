@@ -764,13 +764,14 @@ def test_the_goal_warmup_trains_the_goal_term_alone_on_first_frames_before_the_r
     assert "the first 4 of them the goal warm-up" in (config.out / "card.md").read_text()
 
 
-def test_head_refinement_trains_only_the_heads_on_frozen_features_and_resumes_per_head(finished, datasets, tmp_path):
+def test_head_refinement_trains_only_the_heads_on_frozen_features_and_resumes_per_head(finished, datasets, tmp_path, monkeypatch):
     recipe = write_recipe(tmp_path, datasets, head_refinement={"steps": 40, "batch_size": 8, "lr": 1e-3})
     out = load_pretrain_config(recipe).out
     run(recipe)
     plain_out = load_pretrain_config(finished[0]).out
     # The pretraining itself is the run without refinement, bit for bit; only the heads change after it.
-    assert (out / "extractor.safetensors").read_bytes() == (plain_out / "extractor.safetensors").read_bytes()
+    extractor_bytes = (out / "extractor.safetensors").read_bytes()
+    assert extractor_bytes == (plain_out / "extractor.safetensors").read_bytes()
     card = json.loads((out / "card.json").read_text())
     assert card["codebook"] == json.loads((plain_out / "card.json").read_text())["codebook"]
     for domain in ("panda_abs_joint", "z1_abs_eef"):
@@ -782,16 +783,21 @@ def test_head_refinement_trains_only_the_heads_on_frozen_features_and_resumes_pe
         assert loss["train_after"] < loss["train_before"]  # it fits the hard codes and plain views a policy feeds it
     assert card["head_refinement"]["steps"] == 40 and "## Head refinement" in (out / "card.md").read_text()
 
-    # What benchmarks/head_refinement.py rests on: the finished run's extractor and unrefined head,
-    # refined again with the recipe's settings and domain seed, give the run's refined head.
-    config = load_pretrain_config(recipe)
-    position = [d.name for d in config.domains].index("z1_abs_eef")
-    domain = pretrain_trainer.prepare_domain(config, position, recipe, progress=False)
-    head = load_head(out / ".state" / "unrefined_heads", "z1_abs_eef").head
-    refinement.refine_head(head, domain, refinement.domain_inputs(load_extractor("uniact-mini", checkpoint=out).eval(), domain, False)["train"],
-                           config.head_refinement, refinement.domain_seed(config.seed, position), progress=False)
-    shipped = load_head(out / "heads", "z1_abs_eef").head.state_dict()
-    assert all(torch.equal(value, shipped[key]) for key, value in head.state_dict().items())
+    def same(first: dict, second: dict) -> bool:
+        return all(torch.equal(value, second[key]) for key, value in first.items())
+
+    def refined_again() -> dict:
+        """What benchmarks/head_refinement.py rests on: the finished run's extractor and unrefined
+        head, refined with the recipe's settings and domain seed, give the run's refined head."""
+        config = load_pretrain_config(recipe)
+        position = [d.name for d in config.domains].index("z1_abs_eef")
+        domain = pretrain_trainer.prepare_domain(config, position, recipe, progress=False)
+        head = load_head(out / ".state" / "unrefined_heads", "z1_abs_eef").head
+        inputs = refinement.domain_inputs(load_extractor("uniact-mini", checkpoint=out).eval(), domain, progress=False)
+        refinement.refine_head(head, domain, inputs["train"], config.head_refinement, refinement.domain_seed(config.seed, position), progress=False)
+        return head.state_dict()
+
+    assert same(refined_again(), load_head(out / "heads", "z1_abs_eef").head.state_dict())
 
     # Interrupted after the first head: a resumed run keeps that one and refines the other exactly as before.
     refined = {domain: load_head(out / "heads", domain).head.state_dict() for domain in ("panda_abs_joint", "z1_abs_eef")}
@@ -799,5 +805,15 @@ def test_head_refinement_trains_only_the_heads_on_frozen_features_and_resumes_pe
         (out / ".state" / "refined_heads" / f"z1_abs_eef{suffix}").unlink()
     run(recipe, resume=True)
     for domain, state in refined.items():
-        again = load_head(out / "heads", domain).head.state_dict()
-        assert all(torch.equal(value, again[key]) for key, value in state.items())
+        assert same(state, load_head(out / "heads", domain).head.state_dict())
+
+    # Resumed with other refinement settings, the finished run refines every head afresh from the
+    # unrefined ones, and trains nothing else.
+    write_recipe(tmp_path, datasets, head_refinement={"steps": 60, "batch_size": 8, "lr": 1e-3})
+    monkeypatch.setattr(pretrain_trainer, "training_step", lambda *args: pytest.fail("a pretraining step ran"))
+    run(recipe, resume=True)
+    assert (out / "extractor.safetensors").read_bytes() == extractor_bytes
+    assert json.loads((out / "card.json").read_text())["head_refinement"]["steps"] == 60
+    for domain, state in refined.items():
+        assert not same(state, load_head(out / "heads", domain).head.state_dict())
+    assert same(refined_again(), load_head(out / "heads", "z1_abs_eef").head.state_dict())

@@ -253,8 +253,9 @@ class PretrainConfig(OptimizerSettings, CropSettings):
 
     def resume_relevant(self) -> dict:
         """What a resumed run must share with the saved one: everything that changes the result
-        (logging and checkpoint intervals, and where outputs and frame stores live, may change)."""
-        unchanging = {key: True for key in ("log_every", "validate_every", "checkpoint_every", "out", "frame_dir")}
+        (logging and checkpoint intervals, where outputs and frame stores live, and the head
+        refinement after training, which keeps its own record, may change)."""
+        unchanging = {key: True for key in ("log_every", "validate_every", "checkpoint_every", "out", "frame_dir", "head_refinement")}
         return self.model_dump(mode="json", exclude={**unchanging, "domains": {"__all__": {"fixed_datasets"}}})
 
     def as_written(self, base: Path) -> dict:

@@ -9,10 +9,14 @@ head gets on cached features (`uniact-adapt train`), for the pretraining heads.
 
 Each refined head is kept in the run's state folder as soon as it is done, so a resumed run
 refines only the heads still missing; the heads as pretraining left them are kept beside them.
+The settings they were refined with are kept too: a finished run resumed with other settings
+refines every head afresh, with no pretraining step run again.
 """
 
 from __future__ import annotations
 
+import json
+import shutil
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -20,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from uniact_adapt.config import write_text_atomic
 from uniact_adapt.heads.checkpoint import list_heads, load_head, save_head
 from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.pretraining.config import HeadRefinement
@@ -31,6 +36,7 @@ if TYPE_CHECKING:
 
 REFINED_DIR = "refined_heads"  # in the run's state folder: heads refined so far
 UNREFINED_DIR = "unrefined_heads"  # in the run's state folder: the heads before refinement, for comparison
+SETTINGS_FILE = "refinement.json"  # in REFINED_DIR: the settings its heads were refined with
 FEATURE_BATCH = 256
 
 
@@ -96,6 +102,12 @@ def refine_heads(model: PretrainModel, domains: list[Domain], settings: HeadRefi
     section: per domain the loss on training and on held-out frames (hard codes, as
     `validation_loss` scores them) before and after."""
     refined_dir, unrefined_dir = Path(state_folder) / REFINED_DIR, Path(state_folder) / UNREFINED_DIR
+    wanted = settings.model_dump(mode="json")
+    recorded = refined_dir / SETTINGS_FILE
+    if refined_dir.exists() and (not recorded.is_file() or json.loads(recorded.read_text()) != wanted):
+        shutil.rmtree(refined_dir)  # refined with other settings: start again from the unrefined heads
+    refined_dir.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(recorded, json.dumps(wanted, indent=2) + "\n")
     done = set(list_heads(refined_dir))
     started = time.perf_counter()
     report = {}
@@ -113,7 +125,7 @@ def refine_heads(model: PretrainModel, domains: list[Domain], settings: HeadRefi
             save_head(refined_dir, domain.name, head, metadata_of(domain, head))
         report[domain.name] = {f"{split}_{when}": mean_loss(which, domain, inputs[split])
                                for split in inputs for when, which in (("before", unrefined), ("after", head))}
-    return {**settings.model_dump(mode="json"), "seconds": round(time.perf_counter() - started, 1), "loss": report}
+    return {**wanted, "seconds": round(time.perf_counter() - started, 1), "loss": report}
 
 
 def refine_head(head: torch.nn.Module, domain: Domain, inputs: HeadInputs, settings: HeadRefinement, seed: int,
