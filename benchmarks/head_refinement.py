@@ -95,7 +95,7 @@ def main() -> None:
             return {split: mean_loss(head, domain, inputs[split]) for split in inputs}
 
         loss = reuse_or_run(heads / "benchmark-refine.json", key, refine)
-        report = reuse_or_run(heads / "benchmark-eval.json", {**key, "eval_episodes": args.eval_episodes, "eval_seed": args.eval_seed},
+        report = reuse_or_run(heads / f"benchmark-eval-seed{args.eval_seed}.json", {**key, "eval_episodes": args.eval_episodes, "eval_seed": args.eval_seed},
                               lambda: evaluate(Policy.load(target, heads, head_name=args.domain, checkpoint=args.pretrain_run),
                                                episodes=args.eval_episodes, variant=VARIANT, seed=args.eval_seed, out=heads,
                                                progress=not quiet).summary())

@@ -547,6 +547,7 @@ def test_ship_writes_weights_the_loader_verifies(finished, tmp_path):
     assert list_heads(tmp_path / "heads") == report.heads and sorted(p.name for p in (tmp_path / "heads").iterdir()) == sorted(
         p.name for p in (out / "heads").iterdir())
     assert load_head(tmp_path / "heads", "z1_abs_eef").metadata.extractor == model.identity()
+    assert (tmp_path / "heads").stat().st_mode & 0o777 == 0o755  # readable by every user of the package
     # Shipping again replaces the heads folder whole: a head the new run lacks does not linger.
     (tmp_path / "heads" / "stale.json").write_text("{}")
     ship(out, tmp_path)

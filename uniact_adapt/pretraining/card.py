@@ -227,6 +227,7 @@ def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
 def _replace_folder(folder: Path, files: list[Path]) -> None:
     """`folder` holding copies of `files` and nothing else, swapped in whole by renames."""
     staged = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
+    staged.chmod(0o755)  # mkdtemp's folder is private; the package's must be readable by all
     for path in files:
         shutil.copy2(path, staged / path.name)
     retired = folder.with_name(f".{folder.name}-retired")
