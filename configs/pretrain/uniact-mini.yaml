@@ -3,13 +3,16 @@
 # Data (`tools/make_pretrain_data.py` writes every dataset listed here): 5 arms (AIRBOT held out,
 # as in the paper) x 2 control interfaces each = 10 domains, every interface on 2-3 arms; each
 # domain holds one dataset per task, written by `uniact-adapt collect` (about 5K frames each, 200K
-# in all) into runs/pretrain-data/<arm>_<interface>/<task>, and panda_abs_joint also 300 `lift`
-# episodes more (25K frames). Paths are relative to this file. Budget (issue 5): data + training
-# <= 3 h on 2 CPU cores, <= 12 GB peak memory: the data took 43 + 13 min, the training of the
-# shipped weights 87.7 min at two threads (2026-12-19); `benchmarks/pretrain_speed.py` projects it.
+# in all) into runs/pretrain-data/<arm>_<interface>/<task>, and panda_abs_joint also 600 `lift`
+# episodes more (51K frames). Paths are relative to this file. Budget (issue 5): data + training
+# <= 3 h on 2 CPU cores, <= 12 GB peak memory: for the shipped weights (2026-12-21) the data took
+# 79.6 min (tests beside it for 45 of them), the training 47.2 min at two threads and the head
+# refinement 10 min; `benchmarks/pretrain_speed.py` projects the training.
 # How it grew (docs/uniact-mini-experiments.md; each step an experiment in experiments/): the recipe shipped
 # on 2026-12-18 (experiments/uniact-mini-shipped-2026-12-18.yaml), counterfactual instructions
-# for the goal term, a goal warm-up, closed-loop heads, more `lift` data.
+# for the goal term, a goal warm-up, closed-loop heads, more `lift` data (the recipe shipped on
+# 2026-12-20: experiments/uniact-mini-shipped-2026-12-20.yaml), 300 `lift` episodes more and the
+# head refinement (measured as experiments/uniact-mini-refined.yaml).
 out: ../../runs/pretrain/uniact-mini
 frame_dir: ../../runs/pretrain-frames
 domains:
@@ -20,9 +23,9 @@ domains:
   - name: panda_abs_joint
     arm: panda
     interface: abs_joint
-    datasets: [../../runs/pretrain-data/panda_abs_joint/lift, ../../runs/pretrain-data/panda_abs_joint/pick_place, ../../runs/pretrain-data/panda_abs_joint/push, ../../runs/pretrain-data/panda_abs_joint/stack_colors, ../../runs/pretrain-data/panda_abs_joint/lift_more]
-    # 300 more `lift` episodes for the head the language test runs (the Language section below)
-    fixed_datasets: {lift_more: {task: lift, episodes: 300, seed: 80000}}
+    datasets: [../../runs/pretrain-data/panda_abs_joint/lift, ../../runs/pretrain-data/panda_abs_joint/pick_place, ../../runs/pretrain-data/panda_abs_joint/push, ../../runs/pretrain-data/panda_abs_joint/stack_colors, ../../runs/pretrain-data/panda_abs_joint/lift_more, ../../runs/pretrain-data/panda_abs_joint/lift_extra]
+    # 600 more `lift` episodes for the head the language test runs (the Language section below)
+    fixed_datasets: {lift_more: {task: lift, episodes: 300, seed: 80000}, lift_extra: {task: lift, episodes: 300, seed: 80300}}
     weight: 4.0
   - name: kuka_iiwa_abs_eef
     arm: kuka_iiwa
@@ -92,3 +95,7 @@ codebook_usage_weight: 0.05
 goal_loss_weight: 1.0
 goal_counterfactual_share: 0.5
 goal_warmup_steps: 6000
+# The head refinement (pretraining/refinement.py; README, uniact-mini): after training, every head
+# trains 5000 more steps on frozen features of its frames, hard u* and plain views, what a policy
+# feeds it. The language test's head: 56% before, 68% after (experiments/uniact-mini-refined.yaml).
+head_refinement: {}

@@ -7,6 +7,6 @@
 # 196 codes, perplexity 107.0; language test 19/50 (16/50 shipped); frozen transfer pretrained/100
 # 58%, backbone_only/100 58% (50% and 44% shipped), all within the noise: not shipped.
 # Run: `uniact-adapt pretrain --config THIS` on the shipped recipe's data. Paths are relative to this file.
-base: ../uniact-mini.yaml
+base: uniact-mini-shipped-2026-12-20.yaml
 out: ../../../runs/pretrain/uniact-mini-grid-heads
 head: {hidden_sizes: [512, 512], vision_pooling: grid}

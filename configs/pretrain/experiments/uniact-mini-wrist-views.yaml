@@ -10,7 +10,7 @@
 # Data: the shipped recipe's episodes (same seeds), recorded with both cameras:
 #   .venv/bin/python tools/make_pretrain_data.py --recipe THIS --like runs/pretrain-data
 # Run: `uniact-adapt pretrain --config THIS`. Paths are relative to this file.
-base: ../uniact-mini.yaml
+base: uniact-mini-shipped-2026-12-20.yaml
 out: ../../../runs/pretrain/uniact-mini-wrist-views
 extra_camera_keys: [observation.images.wrist]
 domains:
