@@ -65,6 +65,13 @@ def repo_relative(value, root: Path):
 REACHED = 0.03
 
 
+def instruction_result(report: dict) -> dict:
+    """A language-test evaluation's row: an `eval` summary scored as following the instruction, and
+    which cube its episodes went for (instruction_scores)."""
+    return {"follows_instruction": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
+            **instruction_scores(report["results_file"]), "results_file": report["results_file"]}
+
+
 def instruction_scores(results_file: Path) -> dict:
     """Which cube an evaluation's episodes went for, from the closest approaches `eval` records.
 

@@ -44,7 +44,7 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from benchmark_setup import instruction_scores, repo_relative, reuse_or_run, workspace_for_task
+    from benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
 
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.errors import UniactError
@@ -100,9 +100,7 @@ def main() -> None:
                                                episodes=args.eval_episodes, variant=VARIANT, seed=args.eval_seed, out=heads,
                                                progress=not quiet).summary())
         rows[str(steps)] = {
-            "follows_instruction": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
-            **instruction_scores(report["results_file"]), "train_loss": loss["train"], "held_out_loss": loss["validation"],
-            "results_file": report["results_file"],
+            **instruction_result(report), "train_loss": loss["train"], "held_out_loss": loss["validation"],
             "command": f"uniact-adapt eval {target.root} --head {heads} --head-name {args.domain} --checkpoint {args.pretrain_run} "
                        f"--episodes {args.eval_episodes} --variant {VARIANT} --seed {args.eval_seed}"}
 

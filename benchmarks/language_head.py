@@ -51,7 +51,7 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from benchmark_setup import instruction_scores, repo_relative, reuse_or_run, workspace_for_task
+    from benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
 
     from uniact_adapt.config import dump_model, write_text_atomic
     from uniact_adapt.evaluation import evaluate
@@ -92,9 +92,7 @@ def main() -> None:
                               lambda: evaluate(Policy.load(workspace, heads, checkpoint=args.checkpoint), episodes=args.eval_episodes,
                                                variant=VARIANT, seed=eval_seed, out=heads, progress=not quiet).summary())
         rows[str(count)] = {
-            "follows_instruction": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
-            **instruction_scores(report["results_file"]),
-            "train_seconds": trained["train_seconds"], "validation_loss": trained["validation_loss"], "results_file": report["results_file"],
+            **instruction_result(report), "train_seconds": trained["train_seconds"], "validation_loss": trained["validation_loss"],
             "commands": [
                 f"uniact-adapt collect {folder} --episodes {count} --task {TASK} --variant {VARIANT} --seed {DEMO_SEED} "
                 f"--cameras {','.join(CAMERAS)} --randomize --out {demos}",

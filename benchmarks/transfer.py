@@ -88,7 +88,7 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from benchmark_setup import instruction_scores, repo_relative, reuse_or_run, workspace_for_task
+    from benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
 
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.errors import UniactError
@@ -183,9 +183,7 @@ def main() -> None:
         report = reuse_or_run(out / "benchmark-eval.json", {"domain": args.language_domain, "extractor": weights_sha["uniact-mini"],
                                                              "episodes": args.language_episodes}, run_language)
         return {"task": f"{LANGUAGE_TASK}/{VARIANT} (two cubes; only the instruction names the one to lift)",
-                "domain": args.language_domain, "follows_instruction": report["success_rate"], "ci95": report["ci95"],
-                **instruction_scores(report["results_file"]),
-                "episodes": report["episodes"], "chance": 0.5, "results_file": report["results_file"], "videos": report["videos"],
+                "domain": args.language_domain, **instruction_result(report), "chance": 0.5, "videos": report["videos"],
                 "commands": [f"uniact-adapt eval {target.root} --head {heads} --head-name {args.language_domain} "
                              f"--episodes {args.language_episodes} --variant {VARIANT} --seed {target.task.seed} --video 2"]}
 
