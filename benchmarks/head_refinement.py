@@ -3,7 +3,8 @@
     python benchmarks/head_refinement.py --pretrain-run runs/pretrain/uniact-mini-refined \\
         --recipe configs/pretrain/experiments/uniact-mini-refined.yaml --steps 5000 10000 20000 40000 \\
         --eval-seed 200000 --results benchmarks/results/head_refinement.json     # choose on other seeds
-    python benchmarks/head_refinement.py ... --steps 20000 --eval-seed 100000        # then score the choice
+    python benchmarks/head_refinement.py ... --steps 10000 --eval-seed 100000 \\
+        --results benchmarks/results/head_refinement_seed100000.json                 # then score the choice
     python benchmarks/head_refinement.py --pretrain-run RUN --recipe RECIPE --steps 20 --eval-episodes 1 \\
         --work /tmp/refinement-quick --results /tmp/refinement-quick.json             # a quick check
 
