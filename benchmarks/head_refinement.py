@@ -71,9 +71,10 @@ def main() -> None:
     except UniactError as error:
         raise SystemExit(f"{args.pretrain_run}: no unrefined {args.domain} head ({error}); is it a finished run of {args.recipe}?")
     extractor = load_extractor("uniact-mini", checkpoint=args.pretrain_run).eval()
-    if extractor.identity() != unrefined.metadata.extractor:
+    identity = extractor.identity()  # hashes the weights
+    if identity != unrefined.metadata.extractor:
         raise SystemExit(f"{args.pretrain_run}: its extractor is not the one its heads were trained on")
-    weights_sha = extractor.identity().weights_sha256
+    weights_sha = identity.weights_sha256
     domain_config = config.domains[position]
     target = workspace_for_task(args.work / f"language_{args.domain}", domain_config.arm, interface=domain_config.interface,
                                 task=TASK, variant=VARIANT, episodes=args.eval_episodes)
