@@ -27,6 +27,7 @@ from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, shi
 from uniact_adapt.pretraining.config import PretrainConfig, load_pretrain_config
 from uniact_adapt.pretraining.frames import open_frame_store, read_dataset, read_frame_vectors
 from uniact_adapt.pretraining.trainer import choose_domain, pretrain
+from uniact_adapt.sim.collect import CollectReport
 from uniact_adapt.training.demos import Demos, fingerprint_dataset
 from uniact_adapt.training.trainer import split_episodes
 
@@ -199,6 +200,30 @@ def test_the_data_tool_splits_the_frames_over_the_task_datasets_and_adds_the_fix
     recipe.write_text(recipe.read_text().replace("seed: 9000", "seed: 4000"))
     with pytest.raises(SystemExit, match="lift_more: seed 4000 falls in the split datasets' seed ranges; use a seed >= 6000"):
         planned()
+
+
+def test_a_fixed_dataset_may_move_the_cameras_less_than_the_data_tools_scenes(tmp_path, monkeypatch):
+    tool = load_script(REPO / "tools" / "make_pretrain_data.py", monkeypatch)
+    monkeypatch.setattr(tool, "expert_steps", lambda arm, task, variant, workspace: 50.0)
+    monkeypatch.setattr(tool, "rendered_seconds_per_step", lambda workspace, task, variant, cameras: 0.01)
+    data = tmp_path / "data" / "panda_abs_joint"
+    recipe = tmp_path / "recipe.yaml"
+    recipe.write_text(yaml.safe_dump({"out": "run", "frame_dir": "frames", "domains": [
+        {"name": "panda_abs_joint", "arm": "panda", "interface": "abs_joint",
+         "datasets": [str(data / name) for name in ("lift", "lift_more", "lift_demos")],
+         "fixed_datasets": {"lift_more": {"task": "lift", "episodes": 3, "seed": 9000},
+                            "lift_demos": {"task": "lift", "episodes": 3, "seed": 9000, "camera_jitter": 0.01}}}]}))
+    datasets, _, _ = tool.plan(recipe, None, 300, "easy", tmp_path / "workspaces", 1e9)
+    jitter = {d.out.name: d.camera_jitter for d in datasets}
+    assert jitter == {"lift": tool.SCENE.camera_jitter, "lift_more": tool.SCENE.camera_jitter, "lift_demos": 0.01}
+    assert tool.SCENE.camera_jitter == 0.03
+    # The collection records its scenes with that jitter and the data tool's other randomization.
+    scenes = []
+    monkeypatch.setattr(tool, "collect", lambda workspace, out, config, **_: scenes.append(config.scene) or CollectReport(out, 3, 3, 3, 0, 0.0, None))
+    monkeypatch.setattr(tool, "load_workspace", lambda workspace: None)
+    monkeypatch.setattr(tool, "total_frames", lambda root: 0)
+    tool.collect_dataset(datasets[-1], tmp_path / "workspaces" / "panda_abs_joint", "easy")
+    assert scenes == [tool.SCENE.model_copy(update={"camera_jitter": 0.01})] and scenes[0].randomize_table_colour
 
 
 def test_the_data_tool_keeps_the_split_its_first_run_planned_when_the_costs_come_out_otherwise(tmp_path, monkeypatch):

@@ -21,8 +21,9 @@ layout under `--out`), so the recipe trains on what it generates:
 - the template workspace of each domain (`new-robot ARM --interface IFACE`) under
   `<data folder>/workspaces/`, recording its `primary` camera (128 x 128), and the cameras of
   the domain's `extra_camera_keys` (e.g. `wrist`) where the recipe's backbone reads more views;
-- randomized table colour, light direction and camera pose (`SCENE`), one seed range per
-  dataset (split dataset k starts at seed k * SEED_STRIDE), the task variant `--variant` (easy).
+- randomized table colour, light direction and camera pose (`SCENE`; a fixed dataset may set its
+  own `camera_jitter`), one seed range per dataset (split dataset k starts at seed k *
+  SEED_STRIDE), the task variant `--variant` (easy).
 
 Datasets are collected `--jobs` at a time (one process each, longest first), every one with
 `collect(..., resume=True)`: an interrupted run loses at most the uncommitted episodes of the
@@ -85,6 +86,7 @@ class Dataset:
     steps_per_episode: float  # the expert's, measured
     seconds_per_frame: float  # estimated: simulation and rendering, plus writing
     fixed: bool = False  # one of the recipe's fixed_datasets, not of the split
+    camera_jitter: float = SCENE.camera_jitter
 
     @property
     def frames(self) -> int:
@@ -186,6 +188,7 @@ def plan(
             domain=domain.name, arm=domain.arm, interface=domain.interface, task=task,
             out=(out / path.parent.name / path.name) if out else path, seed=seed, episodes=episodes,
             cameras=tuple(domain.backbone_cameras), steps_per_episode=steps, seconds_per_frame=cost, fixed=fixed is not None,
+            camera_jitter=SCENE.camera_jitter if fixed is None or fixed.camera_jitter is None else fixed.camera_jitter,
         ))
     return datasets, workspaces, alpha
 
@@ -279,7 +282,8 @@ def episodes_of(root: Path) -> int:
 def collect_dataset(dataset: Dataset, workspace: Path, variant: str) -> dict:
     """Collect (or continue) one dataset; its report, with the frames it holds and this run added."""
     config = CollectConfig(
-        episodes=dataset.episodes, task=dataset.task, variant=variant, seed=dataset.seed, cameras=list(dataset.cameras), scene=SCENE,
+        episodes=dataset.episodes, task=dataset.task, variant=variant, seed=dataset.seed, cameras=list(dataset.cameras),
+        scene=SCENE.model_copy(update={"camera_jitter": dataset.camera_jitter}),
     )
     before = total_frames(dataset.out)
     report = collect(load_workspace(workspace), dataset.out, config, resume=True, progress=False)

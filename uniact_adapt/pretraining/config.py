@@ -56,6 +56,9 @@ class FixedDataset(StrictModel):
     task: str = pydantic.Field(min_length=1)
     episodes: pydantic.PositiveInt
     seed: pydantic.NonNegativeInt
+    # How far each camera moves (m, per axis) from episode to episode; unset, the data tool's own
+    # jitter. 0.01 is what `collect --randomize` gives a new robot's demos.
+    camera_jitter: float | None = pydantic.Field(None, ge=0.0, le=0.05)
 
 
 class DomainConfig(StrictModel):
