@@ -85,7 +85,7 @@ def main() -> None:
                 return evaluate(Policy.load(workspace, heads), episodes=args.eval_episodes, variant=variant, out=heads,
                                 progress=not quiet).summary()
 
-            trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
+            trained = reuse_or_run(heads / "benchmark-train.json", settings, train, folder=heads)
             # Our adaptation run's wall time: feature caching + head training, as first measured.
             budgets[f"{interface}/{variant}"] = trained["cache_seconds"] + trained["train_seconds"]
             report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)

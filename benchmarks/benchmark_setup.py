@@ -33,9 +33,14 @@ def workspace_for_task(folder: Path, robot: str, *, task: str, variant: str, epi
     return load_workspace(folder)
 
 
-def reuse_or_run(path: Path, settings: dict, run):
-    """run()'s result, saved in `path` with the settings it was made with; reused by a rerun with the same settings."""
+def reuse_or_run(path: Path, settings: dict, run, folder: Path | None = None):
+    """run()'s result, saved in `path` with the settings it was made with; reused by a rerun with the same settings.
+
+    `folder`: what run() writes (e.g. a head it trains, resuming what it finds there). Where `path`
+    records other settings (weights shipped since, another budget) the folder is emptied first, so
+    the run starts afresh instead of resuming, or refusing to resume, the other run's state."""
     import json
+    import shutil
 
     from uniact_adapt.config import write_text_atomic
 
@@ -43,6 +48,8 @@ def reuse_or_run(path: Path, settings: dict, run):
         saved = json.loads(path.read_text())
         if saved["settings"] == settings:
             return saved["result"]
+        if folder is not None and folder.exists():
+            shutil.rmtree(folder)
     result = run()
     write_text_atomic(path, json.dumps({"settings": settings, "result": result}, indent=2) + "\n")
     return result

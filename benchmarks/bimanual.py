@@ -130,7 +130,7 @@ def main() -> None:
             report = evaluate(policy, episodes=args.eval_episodes, videos=videos, out=heads, progress=not quiet)
             return {**report.summary(), "execution": policy.execution}
 
-        trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
+        trained = reuse_or_run(heads / "benchmark-train.json", settings, train, folder=heads)
         evaluated = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes, "videos": videos,
                                                                 "execution": execution}, run_eval)
         commands.append(f"uniact-adapt train {workspace.root} --dataset {demos} --extractor {extractor_name} --steps {config.steps}")

@@ -87,7 +87,7 @@ def main() -> None:
         config = TrainConfig(steps=args.steps)
         settings = {"demos": count, "extractor_sha256": weights_sha, "train": config.model_dump(mode="json")}
         trained = reuse_or_run(heads / "benchmark-train.json", settings, lambda: train_head(
-            workspace, demos, heads, extractor, config, resume=heads.exists(), progress=not quiet).to_json())
+            workspace, demos, heads, extractor, config, resume=heads.exists(), progress=not quiet).to_json(), folder=heads)
         report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes, "eval_seed": eval_seed},
                               lambda: evaluate(Policy.load(workspace, heads, checkpoint=args.checkpoint), episodes=args.eval_episodes,
                                                variant=VARIANT, seed=eval_seed, out=heads, progress=not quiet).summary())

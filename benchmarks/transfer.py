@@ -153,7 +153,7 @@ def main() -> None:
             return evaluate(Policy.load(airbot, heads), episodes=args.eval_episodes, variant=VARIANT, seed=airbot.task.seed, out=heads,
                             progress=not quiet).summary()
 
-        trained = reuse_or_run(heads / "benchmark-train.json", settings, train)
+        trained = reuse_or_run(heads / "benchmark-train.json", settings, train, folder=heads)
         report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
         runs[f"{setting}/{count}"] = {"success_rate": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
                                       "train_seconds": trained["train_seconds"], "cache_seconds": trained["cache_seconds"],

@@ -25,3 +25,27 @@ def test_instruction_scores_count_the_named_cube_only_when_nearest(tmp_path, mon
     row = setup.instruction_result({"success_rate": 0.25, "ci95": [0.05, 0.7], "episodes": 4, "results_file": str(results)})
     assert (row["follows_instruction"], row["ci95"], row["episodes"], row["results_file"]) == (0.25, [0.05, 0.7], 4, str(results))
     assert row["named_cube_nearer"] == scores["named_cube_nearer"] and row["reached_named_cube"] == scores["reached_named_cube"]
+
+
+def test_a_benchmark_reuses_a_run_of_the_same_settings_and_starts_afresh_on_other_ones(tmp_path, monkeypatch):
+    setup = load_script(REPO / "benchmarks" / "benchmark_setup.py", monkeypatch)
+    heads = tmp_path / "heads"
+    record = heads / "benchmark-train.json"
+    seen = []
+
+    def train(weights: str):
+        def run():
+            # what a resumed training would find: the state an earlier run left in the folder
+            seen.append(sorted(path.name for path in heads.iterdir()) if heads.exists() else [])
+            heads.mkdir(exist_ok=True)
+            (heads / "state").write_text(weights)
+            return {"weights": weights}
+        return run
+
+    assert setup.reuse_or_run(record, {"weights": "a"}, train("a"), folder=heads) == {"weights": "a"}
+    assert setup.reuse_or_run(record, {"weights": "a"}, train("again"), folder=heads) == {"weights": "a"}  # reused, not rerun
+    assert seen == [[]]
+    # Weights shipped since: the earlier run's state is gone before the new run starts.
+    assert setup.reuse_or_run(record, {"weights": "b"}, train("b"), folder=heads) == {"weights": "b"}
+    assert seen == [[], []] and (heads / "state").read_text() == "b"
+    assert json.loads(record.read_text())["settings"] == {"weights": "b"}

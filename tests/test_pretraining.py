@@ -149,7 +149,8 @@ def test_every_committed_recipe_loads_and_reads_the_shipped_recipes_data(recipe)
         # fixed datasets, which the tool adds when run on that recipe.
         if domain.extra_camera_keys:
             layout = {(path.parent.name, path.name) for path in shipped_domain.datasets}
-            assert {(path.parent.name, path.name) for path in domain.datasets} <= layout
+            own = {(path.parent.name, path.name) for path in domain.datasets if path.name in domain.fixed_datasets}
+            assert {(path.parent.name, path.name) for path in domain.datasets} <= layout | own
             assert not set(domain.datasets) & set(shipped_domain.datasets)
         else:
             added = set(domain.datasets) - set(shipped_domain.datasets)

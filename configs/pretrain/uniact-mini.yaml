@@ -5,14 +5,16 @@
 # domain holds one dataset per task, written by `uniact-adapt collect` (about 5K frames each, 200K
 # in all) into runs/pretrain-data/<arm>_<interface>/<task>, and panda_abs_joint also 600 `lift`
 # episodes more (51K frames). Paths are relative to this file. Budget (issue 5): data + training
-# <= 3 h on 2 CPU cores, <= 12 GB peak memory: for the shipped weights (2026-12-21) the data took
-# 79.6 min (tests beside it for 45 of them), the training 47.2 min at two threads and the head
-# refinement 10 min; `benchmarks/pretrain_speed.py` projects the training.
+# <= 3 h on 2 CPU cores, <= 12 GB peak memory: the data took 79.6 min (2026-12-21, for the recipe
+# before, experiments/uniact-mini-refined.yaml, whose 600 `lift` episodes differ only in camera
+# jitter; tests beside it for 45 of them), the shipped weights' training 41.7 min at two threads
+# and their head refinement 9 min; `benchmarks/pretrain_speed.py` projects the training.
 # How it grew (docs/uniact-mini-experiments.md; each step an experiment in experiments/): the recipe shipped
 # on 2026-12-18 (experiments/uniact-mini-shipped-2026-12-18.yaml), counterfactual instructions
 # for the goal term, a goal warm-up, closed-loop heads, more `lift` data (the recipe shipped on
 # 2026-12-20: experiments/uniact-mini-shipped-2026-12-20.yaml), 300 `lift` episodes more and the
-# head refinement (measured as experiments/uniact-mini-refined.yaml).
+# head refinement (experiments/uniact-mini-refined.yaml), those 600 `lift` episodes with 1 cm of
+# camera jitter (measured as experiments/uniact-mini-lift-demos.yaml).
 out: ../../runs/pretrain/uniact-mini
 frame_dir: ../../runs/pretrain-frames
 domains:
@@ -23,9 +25,10 @@ domains:
   - name: panda_abs_joint
     arm: panda
     interface: abs_joint
-    datasets: [../../runs/pretrain-data/panda_abs_joint/lift, ../../runs/pretrain-data/panda_abs_joint/pick_place, ../../runs/pretrain-data/panda_abs_joint/push, ../../runs/pretrain-data/panda_abs_joint/stack_colors, ../../runs/pretrain-data/panda_abs_joint/lift_more, ../../runs/pretrain-data/panda_abs_joint/lift_extra]
-    # 600 more `lift` episodes for the head the language test runs (the Language section below)
-    fixed_datasets: {lift_more: {task: lift, episodes: 300, seed: 80000}, lift_extra: {task: lift, episodes: 300, seed: 80300}}
+    datasets: [../../runs/pretrain-data/panda_abs_joint/lift, ../../runs/pretrain-data/panda_abs_joint/pick_place, ../../runs/pretrain-data/panda_abs_joint/push, ../../runs/pretrain-data/panda_abs_joint/stack_colors, ../../runs/pretrain-data/panda_abs_joint/lift_demos]
+    # 600 more `lift` episodes for the head the language test runs, with the camera jitter of a new
+    # robot's demos (`collect --randomize`: 1 cm, where the other datasets have the data tool's 3 cm)
+    fixed_datasets: {lift_demos: {task: lift, episodes: 600, seed: 80000, camera_jitter: 0.01}}
     weight: 4.0
   - name: kuka_iiwa_abs_eef
     arm: kuka_iiwa
@@ -97,5 +100,6 @@ goal_counterfactual_share: 0.5
 goal_warmup_steps: 6000
 # The head refinement (pretraining/refinement.py; README, uniact-mini): after training, every head
 # trains 5000 more steps on frozen features of its frames, hard u* and plain views, what a policy
-# feeds it. The language test's head: 56% before, 68% after (experiments/uniact-mini-refined.yaml).
+# feeds it. The language test's head: 56% before, 68% after (experiments/uniact-mini-refined.yaml,
+# the first 50 episodes).
 head_refinement: {}
