@@ -9,8 +9,8 @@
 # refinement); frozen AIRBOT transfer (pretrained/100) 56%.
 # Data: `.venv/bin/python tools/make_pretrain_data.py --recipe THIS`
 # Run: `uniact-adapt pretrain --config THIS`. Paths are relative to this file.
+base: uniact-mini-shipped-2026-12-20.yaml
 out: ../../../runs/pretrain/uniact-mini-refined
-frame_dir: ../../../runs/pretrain-frames
 domains:
   - name: panda_rel_eef
     arm: panda
@@ -55,43 +55,4 @@ domains:
     arm: z1
     interface: rel_eef
     datasets: [../../../runs/pretrain-data/z1_rel_eef/lift, ../../../runs/pretrain-data/z1_rel_eef/pick_place, ../../../runs/pretrain-data/z1_rel_eef/push, ../../../runs/pretrain-data/z1_rel_eef/stack_colors]
-# The architecture is MiniConfig's default (extractors/mini.py): 96x96 input, 2.0M parameters.
-model: {}
-# 6000 goal warm-up steps (below), then 11000 x 64: 3.2 epochs of the training frames.
-steps: 11000
-batch_size: 64
-lr: 0.0005
-temperature_start: 2.0
-temperature_end: 0.5
-held_out_fraction: 0.05
-checkpoint_every: 500
-validate_every: 1000
-seed: 0
-# Crops that keep 80-100% of the image: the camera is fixed and the targets are absolute.
-crop_area: [0.8, 1.0]
-# Closed-loop pretraining heads, like the ones `new-robot` gives a new robot (the language test
-# runs one in closed loop): 512-512, the arm's proprio in (with noise), 16-step chunks, ensembled.
-head: {hidden_sizes: [512, 512]}
-chunk_length: 16
-use_proprio: true
-proprio_noise: 0.05
-execution: ensemble
-# The object-position term (README, uniact-mini): a small MLP on the backbone's pooled token learns
-# where the arm's TCP and the task's objects are in the image, so that a frozen backbone says where
-# things are; it is a training aid and is not shipped. With it, the codebook usage term needs 0.05
-# (0.02 before the term) to keep the held-out codebook use above 64 codes (61 at 0.02).
-object_loss_weight: 1.0
-codebook_usage_weight: 0.05
-# The goal-position term (README, uniact-mini): a small MLP on u* learns where the instruction's
-# object is in the image, so that u*, the one input of a head that depends on the instruction,
-# says which object it names; a training aid, not shipped. Half its frames name another object
-# than the episode's (counterfactual instructions), so that only the colour word tells the goal;
-# the first 6000 steps train it alone on the first 8 frames of every episode (the goal warm-up,
-# as benchmarks/grounding_probe.py found it must start), then everything trains together.
-goal_loss_weight: 1.0
-goal_counterfactual_share: 0.5
-goal_warmup_steps: 6000
-# The head refinement (pretraining/refinement.py; README, uniact-mini): after training, every head
-# trains 5000 more steps on frozen features of its frames, hard u* and plain views, what a policy
-# feeds it. The language test's head: 56% before, 68% after (experiments/uniact-mini-refined.yaml).
 head_refinement: {}
