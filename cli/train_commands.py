@@ -33,13 +33,15 @@ def train_command(
     no_universal_action: bool = typer.Option(False, "--no-universal-action",
                                              help="Ablation: feed the head zeros instead of u* (vision features only)."),
     crop_area: Optional[tuple[float, float]] = typer.Option(None, metavar="LOW HIGH",
-                                                            help="With --train-vision-backbone: fraction of each image's area its random crop keeps (default 0.5 1)."),
+                                                            help="With --train-vision-backbone or --feature-crops: fraction of each image's area its random crop keeps (default 0.5 1)."),
     crop_aspect: Optional[tuple[float, float]] = typer.Option(None, metavar="LOW HIGH",
-                                                              help="With --train-vision-backbone: the crops' width/height ratio (default 0.75 1.333)."),
+                                                              help="With --train-vision-backbone or --feature-crops: the crops' width/height ratio (default 0.75 1.333)."),
     extractor_lora: Optional[int] = typer.Option(None, "--extractor-lora", metavar="R",
                                                  help="Train PEFT LoRA adapters of rank R on the extractor with the head (u* recomputed every step, no u* cache)."),
     proprio_noise: Optional[float] = typer.Option(None, metavar="STD",
                                                   help="Std (rad or m) of Gaussian noise on proprio in training (heads with use_proprio; default 0.05)."),
+    feature_crops: Optional[int] = typer.Option(None, metavar="K",
+                                                help="Frozen backbone: cache K random crops (--crop-area, --crop-aspect; colour jitter) of every frame besides the frame, and train on them (default 0)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Train a new head on the frozen extractor and codebook, from cached features."""
@@ -52,7 +54,7 @@ def train_command(
         loaded.head.type, steps=steps, batch_size=batch_size, lr=lr, normalization=normalization,
         checkpoint_every=checkpoint_every, seed=seed, train_vision_backbone=train_vision_backbone or None,
         universal_action=False if no_universal_action else None, extractor_lora_rank=extractor_lora,
-        proprio_noise=proprio_noise, crop_area=crop_area, crop_aspect=crop_aspect,
+        proprio_noise=proprio_noise, crop_area=crop_area, crop_aspect=crop_aspect, feature_crops=feature_crops,
     )
     model = load_extractor(extractor, checkpoint, processor)
     result = train_head(loaded, dataset, out or workspace / "heads", model, config, head_name=name, resume=resume,

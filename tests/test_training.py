@@ -74,11 +74,11 @@ def test_damaged_cache_is_refused_with_the_way_out(airbot_workspace, demo_datase
     assert not result.cache_hit
 
 
-@pytest.mark.parametrize("proprio_noise", [0.0, 0.05])
-def test_resume_continues_exactly(airbot_workspace, demo_dataset, random_extractor, tmp_path, proprio_noise):
+@pytest.mark.parametrize("augmentation", [{"proprio_noise": 0.0}, {"proprio_noise": 0.05}, {"feature_crops": 2}])
+def test_resume_continues_exactly(airbot_workspace, demo_dataset, random_extractor, tmp_path, augmentation):
     workspace = airbot_workspace
     assert workspace.head.use_proprio  # the default MLP recipe reads proprio, so the noise applies
-    config = {**QUICK, "proprio_noise": proprio_noise}
+    config = {**QUICK, **augmentation}
     straight = tmp_path / "straight"
     train_head(workspace, demo_dataset, straight, random_extractor, TrainConfig(**config), progress=False)
     split = tmp_path / "split"
@@ -117,6 +117,71 @@ def test_proprio_noise_perturbs_training_batches_only():
     _loss_of(Recorder(), tensors, index, head)  # validation batches are never perturbed
     torch.testing.assert_close(seen[0], tensors.proprio + offset)
     assert torch.equal(seen[1], tensors.proprio)
+
+
+def test_feature_crops_cache_each_frame_and_crops_of_it(airbot_workspace, demo_dataset, random_extractor):
+    from uniact_adapt.training import feature_cache
+    from uniact_adapt.training.demos import open_demos
+
+    head = airbot_workspace.head
+    demos = open_demos(demo_dataset, airbot_workspace, airbot_workspace.interface())
+    crops = feature_cache.FeatureCrops(count=2, crop_area=(0.5, 0.6), crop_aspect=(0.75, 1.333), seed=0)
+    everything = list(range(len(demos.episodes)))
+    plain = feature_cache.compute_features(random_extractor, demos, head, "pooled", everything)
+    cropped = feature_cache.compute_features(random_extractor, demos, head, "pooled", everything, crops=crops)
+    frames, views = demos.num_frames, len(head.backbone_cameras)
+    assert cropped["u"].shape == (frames, 3, 128) and cropped["vision"].shape == (frames, 3, views, 1, 512)
+    # Copy 0 is the frame itself; the crops are other images of it, each its own.
+    torch.testing.assert_close(cropped["u"][:, 0], plain["u"])
+    torch.testing.assert_close(cropped["vision"][:, 0].float(), plain["vision"], rtol=1e-2, atol=1e-3)
+    for copy in (1, 2):
+        assert (cropped["vision"][:, copy].float() - plain["vision"]).abs().mean() > 0.05 * plain["vision"].abs().mean()
+    assert not torch.equal(cropped["vision"][:, 1], cropped["vision"][:, 2])
+    # The same crops whichever process caches an episode, so split caching gives the same cache.
+    halves = [feature_cache.compute_features(random_extractor, demos, head, "pooled", part, crops=crops)
+              for part in (everything[::2], everything[1::2])]
+    order = torch.argsort(torch.cat([h["index"] for h in halves]))
+    assert torch.equal(torch.cat([h["vision"] for h in halves])[order], cropped["vision"][torch.argsort(cropped["index"])])
+    # Caches without crops keep their keys; crops of another seed are another cache.
+    key, description = feature_cache.cache_key("sha", demos, head, "pooled")
+    assert "crops" not in description
+    other = dataclasses.replace(crops, seed=1)
+    keys = {key, feature_cache.cache_key("sha", demos, head, "pooled", crops)[0], feature_cache.cache_key("sha", demos, head, "pooled", other)[0]}
+    assert len(keys) == 3
+
+
+def test_feature_crops_train_on_the_copies_and_validate_on_the_frames():
+    from uniact_adapt.heads.base import HeadOutput
+    from uniact_adapt.heads.config import HeadConfig
+    from uniact_adapt.training.trainer import Augmentation, TrainingTensors, _loss_of
+
+    seen = []
+
+    class Recorder(torch.nn.Module):
+        def forward(self, vision, u, proprio, targets, past_end):
+            seen.append((vision, u))
+            return HeadOutput(actions=targets)
+
+    frames, copies = 6, 3
+    # Every copy's features hold its copy number, so what the head reads shows which copy it got.
+    marks = torch.arange(copies, dtype=torch.float32).view(1, copies, 1, 1, 1).expand(frames, copies, 2, 1, 4)
+    tensors = TrainingTensors(vision=marks.half(), u=marks[:, :, 0, 0, :1].expand(frames, copies, 8).contiguous(), proprio=None,
+                              targets=torch.zeros(frames, 4, 3), past_end=torch.zeros(frames, 4, dtype=torch.bool), feature_copies=True)
+    index, chosen = torch.tensor([0, 1, 2, 5]), torch.tensor([2, 0, 1, 2])
+    _loss_of(Recorder(), tensors, index, HeadConfig(), Augmentation(images=None, proprio_offset=None, feature_copy=chosen))
+    _loss_of(Recorder(), tensors, index, HeadConfig())  # validation
+    (vision, u), (validation_vision, validation_u) = seen
+    assert torch.equal(vision[:, 0, 0, 0].float(), chosen.float()) and torch.equal(u[:, 0], chosen.float())
+    assert not validation_vision.float().any() and not validation_u.any()
+
+
+def test_feature_crops_need_cached_features():
+    with pytest.raises(ValueError, match="--feature-crops augments cached features"):
+        TrainConfig(feature_crops=4, train_vision_backbone=True)
+    with pytest.raises(ValueError, match="--feature-crops augments cached features"):
+        TrainConfig(feature_crops=4, extractor_lora_rank=2)
+    crops = TrainConfig(feature_crops=4, crop_area=(0.8, 1.0), seed=3).crops()
+    assert (crops.count, crops.crop_area, crops.seed) == (4, (0.8, 1.0), 3) and TrainConfig().crops() is None
 
 
 @pytest.mark.parametrize("edit, refused", [({"chunk_length": 8}, True), ({"huber_delta": 1.0}, True), ({"execution": "replan"}, False)])

@@ -6,6 +6,10 @@ that determines its content: the extractor's weights hash, the dataset's content
 cameras and what the head reads (per-view mean features for an MLP head that pools by mean, all
 tokens for an ACT head or a grid-pooling MLP head). Any change gives a new key, so an edited dataset or new weights never reuse old features.
 
+With `train --feature-crops K` the cache holds K + 1 copies of every frame: the frame itself and K
+random resized crops with colour jitter (the augmentation of a trained backbone), each with its own
+u* and vision features, so a head on frozen features still trains on augmented images.
+
 Files: `<cache dir>/<key>.safetensors` (u, codes, vision) and `<key>.json` (what the key stands for).
 The cache dir is `$UNIACT_ADAPT_CACHE` or `~/.cache/uniact-adapt/features`.
 """
@@ -26,6 +30,7 @@ from safetensors.torch import load_file
 from uniact_adapt.config import write_safetensors_atomic, write_text_atomic
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.config import HeadConfig
+from uniact_adapt.training.augment import augment_views
 from uniact_adapt.training.demos import Demos
 
 CACHE_FORMAT = 1
@@ -46,13 +51,30 @@ def vision_mode(head: HeadConfig, backbone_trained: bool = False) -> str:
 
 @dataclass(frozen=True)
 class CachedFeatures:
+    # Without crops; with FeatureCrops each gains a copy axis after N (K + 1 copies, copy 0 the frame
+    # itself) and vision is float16, which halves the memory of the copies.
     u: torch.Tensor  # (N, 128) float32
     codes: torch.Tensor  # (N,) int64
     vision: torch.Tensor  # (N, V, n, 512): n = 1 (per-view mean) or the backbone's token count
     key: str
 
 
-def cache_key(extractor_sha256: str, demos: Demos, head: HeadConfig, mode: str) -> tuple[str, dict]:
+@dataclass(frozen=True)
+class FeatureCrops:
+    """Augmented copies of every frame: each copy's crops and colour jitter are drawn from the seed,
+    the episode, the batch and the copy, so caching split over processes gives the same cache."""
+
+    count: int
+    crop_area: tuple[float, float]
+    crop_aspect: tuple[float, float]
+    seed: int
+
+    def describe(self) -> dict:
+        return {"count": self.count, "crop_area": list(self.crop_area), "crop_aspect": list(self.crop_aspect), "seed": self.seed}
+
+
+def cache_key(extractor_sha256: str, demos: Demos, head: HeadConfig, mode: str,
+              crops: FeatureCrops | None = None) -> tuple[str, dict]:
     description = {
         "format": CACHE_FORMAT,
         "extractor_sha256": extractor_sha256,
@@ -62,39 +84,57 @@ def cache_key(extractor_sha256: str, demos: Demos, head: HeadConfig, mode: str) 
         "vision": mode,
         "frames": demos.num_frames,
     }
+    if crops is not None:  # only then, so caches without crops keep their keys
+        description["crops"] = crops.describe()
     key = hashlib.sha256(json.dumps(description, sort_keys=True).encode()).hexdigest()[:32]
     return key, description
 
 
 @torch.no_grad()
-def compute_features(extractor, demos: Demos, head: HeadConfig, mode: str, episodes: list[int], progress=None) -> dict[str, torch.Tensor]:
+def compute_features(extractor, demos: Demos, head: HeadConfig, mode: str, episodes: list[int], progress=None,
+                     crops: FeatureCrops | None = None) -> dict[str, torch.Tensor]:
     """Features of the frames of the given episodes (by position in demos.episodes), in frame order."""
     device = next(extractor.parameters()).device
+    cameras = list(head.backbone_cameras) if mode != "none" else []
+    # The extractor's camera is cropped like the backbone's views: one of them, or an extra view.
+    primary_view = cameras.index(head.extractor_camera) if head.extractor_camera in cameras else len(cameras)
     outputs = {"index": [], "u": [], "codes": [], "vision": []}
     for episode in episodes:
         frames = demos.episodes[episode]
         primary = demos.episode_images(frames, head.extractor_camera)
-        if mode != "none":
-            views = torch.stack([
-                primary if camera == head.extractor_camera else demos.episode_images(frames, camera)
-                for camera in head.backbone_cameras
-            ], dim=1)
+        images = torch.stack([primary if camera == head.extractor_camera else demos.episode_images(frames, camera)
+                              for camera in cameras] + ([primary] if primary_view == len(cameras) else []), dim=1)
         for start in range(0, len(frames), BATCH_FRAMES):
             batch = slice(start, start + BATCH_FRAMES)
             instructions = [demos.instructions[i] for i in frames[batch]]
-            universal = extractor(primary[batch].to(device), instructions, mode="hard")
-            if mode == "none":
-                vision = torch.zeros(len(instructions), 0)
-            else:
-                tokens = extractor.encode_views(views[batch].to(device)).tokens
-                vision = tokens.mean(dim=2, keepdim=True).float() if mode == "pooled" else tokens.half()
+            copies = [images[batch]]
+            if crops is not None:
+                as_bytes = (images[batch] * 255).round().to(torch.uint8)
+                for copy in range(1, crops.count + 1):
+                    generator = torch.Generator().manual_seed(hash((crops.seed, episode, start, copy)) & 0x7FFFFFFF)
+                    copies.append(augment_views(as_bytes, generator, crops.crop_area, crops.crop_aspect))
+            u, codes, vision = zip(*(_features_of(extractor, views.to(device), primary_view, len(cameras), instructions, mode)
+                                     for views in copies))
             outputs["index"].append(torch.as_tensor(frames[batch]))
-            outputs["u"].append(universal.u.float().cpu())
-            outputs["codes"].append(universal.code_index.cpu())
-            outputs["vision"].append(vision.cpu())
+            for name, parts in (("u", u), ("codes", codes), ("vision", vision)):
+                outputs[name].append(parts[0] if crops is None else torch.stack(parts, dim=1))
+            if crops is not None:
+                outputs["vision"][-1] = outputs["vision"][-1].half()
             if progress is not None:
                 progress(len(instructions))
     return {name: torch.cat(parts) for name, parts in outputs.items()}
+
+
+def _features_of(extractor, views: torch.Tensor, primary_view: int, backbone_views: int, instructions: list[str],
+                 mode: str) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """u*, code indices and vision features of one batch of (B, V, 3, H, W) views."""
+    universal = extractor(views[:, primary_view], instructions, mode="hard")
+    if mode == "none":
+        vision = torch.zeros(len(instructions), 0)
+    else:
+        tokens = extractor.encode_views(views[:, :backbone_views]).tokens
+        vision = tokens.mean(dim=2, keepdim=True).float() if mode == "pooled" else tokens.half()
+    return universal.u.float().cpu(), universal.code_index.cpu(), vision.cpu()
 
 
 def _paths(key: str, folder: Path) -> tuple[Path, Path]:

@@ -67,12 +67,25 @@ class TrainConfig(OptimizerSettings, CropSettings):
     # closed loop its own small errors feed back through proprio and run away: on AIRBOT
     # stack_cube 0.05 measured best of 0 / 0.02 / 0.05 / 0.1 (README, "Training a head").
     proprio_noise: float = pydantic.Field(0.05, ge=0.0)
+    # `--feature-crops K`: with the backbone and extractor frozen, the feature cache holds each frame
+    # and K crops of it (the crops above, colour jitter), and every training sample reads one of the
+    # K + 1 at random: augmentation for a head on cached features. 0: the frames only.
+    feature_crops: int = pydantic.Field(0, ge=0)
 
     @pydantic.model_validator(mode="after")
-    def _lora_needs_universal_action(self) -> "TrainConfig":
+    def _compatible_options(self) -> "TrainConfig":
         if self.extractor_lora_rank is not None and not self.universal_action:
             raise ValueError("--extractor-lora adapts u*, which --no-universal-action replaces by zeros; choose one")
+        if self.feature_crops and (self.train_vision_backbone or self.extractor_lora_rank is not None):
+            raise ValueError("--feature-crops augments cached features; with --train-vision-backbone or --extractor-lora "
+                             "nothing is cached (the backbone's images are augmented anyway); choose one")
         return self
+
+    def crops(self) -> feature_cache.FeatureCrops | None:
+        """The cache's augmented copies, or None without --feature-crops."""
+        if not self.feature_crops:
+            return None
+        return feature_cache.FeatureCrops(self.feature_crops, self.crop_area, self.crop_aspect, self.seed)
 
     def resume_relevant(self) -> dict:
         """The settings a resumed run must share with the saved one (the length and the logging
@@ -119,12 +132,14 @@ class TrainResult:
 class TrainingTensors:
     vision: torch.Tensor  # cached features (N, V, n, 512), or uint8 views (N, V, 3, H, W) when the backbone trains
     u: torch.Tensor | None  # cached u* (N, 128); None when the extractor trains (extractor LoRA)
+    # With --feature-crops, vision and u have a copy axis after N (copy 0: the frame itself).
     proprio: torch.Tensor | None
     targets: torch.Tensor  # (N, chunk, A) normalized
     past_end: torch.Tensor  # (N, chunk) bool
     # With extractor LoRA, what u* is computed from: uint8 primary-camera images (N, 3, H, W) and instructions.
     primary: torch.Tensor | None = None
     instructions: list[str] | None = None
+    feature_copies: bool = False
 
 
 class TrainedModel(nn.Module):
@@ -158,9 +173,10 @@ def _frames_of(demos: Demos, episodes: np.ndarray) -> np.ndarray:
     return np.concatenate([demos.episodes[e] for e in episodes]) if len(episodes) else np.zeros(0, dtype=np.int64)
 
 
-def build_features(extractor, identity, demos: Demos, workspace: Workspace, mode: str, accelerator, rebuild: bool, progress: bool):
+def build_features(extractor, identity, demos: Demos, workspace: Workspace, mode: str, accelerator, rebuild: bool, progress: bool,
+                   crops: feature_cache.FeatureCrops | None = None):
     """Load or compute the feature cache; computation is split over processes by episode."""
-    key, description = feature_cache.cache_key(identity.weights_sha256, demos, workspace.head, mode)
+    key, description = feature_cache.cache_key(identity.weights_sha256, demos, workspace.head, mode, crops)
     folder = feature_cache.cache_dir()
     if rebuild and accelerator.is_main_process:
         for suffix in (".safetensors", ".json"):
@@ -174,7 +190,7 @@ def build_features(extractor, identity, demos: Demos, workspace: Workspace, mode
     episodes = feature_cache.episodes_of_rank(len(demos.episodes), accelerator.process_index, accelerator.num_processes)
     frames = sum(len(demos.episodes[e]) for e in episodes)
     bar = tqdm(total=frames, desc="caching features", unit="frame", disable=not (progress and accelerator.is_main_process))
-    part = feature_cache.compute_features(extractor, demos, workspace.head, mode, episodes, progress=bar.update)
+    part = feature_cache.compute_features(extractor, demos, workspace.head, mode, episodes, progress=bar.update, crops=crops)
     bar.close()
     if accelerator.num_processes > 1:
         from accelerate.utils import gather_object
@@ -193,6 +209,7 @@ class Augmentation:
 
     images: torch.Generator | None  # draws the crops/colour jitter of a trained backbone's views
     proprio_offset: torch.Tensor | None  # (slice, P) noise added to normalized proprio
+    feature_copy: torch.Tensor | None = None  # (slice,) which cached copy of each frame (--feature-crops)
     crop_area: tuple[float, float] = CROP_AREA
     crop_aspect: tuple[float, float] = CROP_ASPECT
 
@@ -208,12 +225,19 @@ def _loss_of(model, tensors: TrainingTensors, index: torch.Tensor, config, augme
     """Loss on the frames `index`, on inputs perturbed as `augment` says (training batches only)."""
     proprio = tensors.proprio[index] if tensors.proprio is not None else None
     targets, past_end = tensors.targets[index], tensors.past_end[index]
-    vision = tensors.vision[index]
+    # Validation (no augment) reads the frames themselves, copy 0.
+    which = None
+    if tensors.feature_copies:
+        which = (augment.feature_copy if augment is not None else torch.zeros_like(index)).to(index.device)
+    vision = tensors.vision[index] if which is None else tensors.vision[index, which]
     if augment is not None and augment.images is not None:
         vision = augment_views(vision.cpu(), augment.images, augment.crop_area, augment.crop_aspect).to(vision.device)
     if augment is not None and augment.proprio_offset is not None:
         proprio = proprio + augment.proprio_offset.to(proprio.device)
-    u = tensors.u[index] if tensors.u is not None else (tensors.primary[index], [tensors.instructions[i] for i in index.tolist()])
+    if tensors.u is None:
+        u = (tensors.primary[index], [tensors.instructions[i] for i in index.tolist()])
+    else:
+        u = tensors.u[index] if which is None else tensors.u[index, which]
     output = model(vision, u, proprio, targets, past_end)
     return head_loss(output, targets, past_end, config).total
 
@@ -302,7 +326,8 @@ def train_head(
     mode = feature_cache.vision_mode(workspace.head, config.train_vision_backbone)
     # Built with extractor LoRA too: its vision features are still used (unless the backbone trains)
     # and its key, which covers the extractor and the data, is what --resume checks.
-    cached, cache_hit = build_features(extractor, identity, demos, workspace, mode, accelerator, rebuild_cache, progress)
+    cached, cache_hit = build_features(extractor, identity, demos, workspace, mode, accelerator, rebuild_cache, progress,
+                                       config.crops())
     cache_seconds = time.perf_counter() - started
 
     gripper_dims = interface.gripper_indices
@@ -322,6 +347,7 @@ def train_head(
         past_end=torch.as_tensor(past_end, device=device),
         primary=load_views(demos, [workspace.head.extractor_camera])[:, 0].to(device) if extractor_trains else None,
         instructions=demos.instructions if extractor_trains else None,
+        feature_copies=config.feature_crops > 0,
     )
     train_episodes, validation_episodes = split_episodes(len(demos.episodes), config.validation_fraction, config.seed)
     train_frames = torch.as_tensor(_frames_of(demos, train_episodes), device=device)
@@ -343,7 +369,7 @@ def train_head(
         """Generators per step: augmentation never shifts the shared batch stream, and a resumed run
         draws the same crops and noise without saving any augmentation state. Proprio noise is drawn
         for the whole batch and sliced, so N processes add exactly the noise one process adds."""
-        if not config.train_vision_backbone and proprio_noise is None:
+        if not config.train_vision_backbone and proprio_noise is None and not config.feature_crops:
             return None
         images = None
         if config.train_vision_backbone:
@@ -352,7 +378,12 @@ def train_head(
         if proprio_noise is not None:
             noise = torch.Generator().manual_seed(hash((config.seed, at_step, -1)) & 0x7FFFFFFF)  # ints: the same in every process
             offset = (torch.randn(config.batch_size, len(proprio_noise), generator=noise) * proprio_noise)[batch_slice]
-        return Augmentation(images=images, proprio_offset=offset, crop_area=config.crop_area, crop_aspect=config.crop_aspect)
+        which = None
+        if config.feature_crops:
+            draws = torch.Generator().manual_seed(hash((config.seed, at_step, -2)) & 0x7FFFFFFF)
+            which = torch.randint(config.feature_crops + 1, (config.batch_size,), generator=draws)[batch_slice]
+        return Augmentation(images=images, proprio_offset=offset, crop_area=config.crop_area, crop_aspect=config.crop_aspect,
+                            feature_copy=which)
     step, rows = 0, []
     trained_head = workspace.head.trained_fields()
     saved = load_state_meta(state_folder) if resume else None
