@@ -24,12 +24,15 @@ AIRBOT `stack_cube` easy, `abs_joint`, an MLP head trained in these settings, at
   images (`--train-vision-backbone`);
 - `scratch`: the same backbone architecture randomly initialized and trained with the head on
   augmented images (`--extractor uniact-mini-random --train-vision-backbone --no-universal-action`):
-  no pretraining at all.
+  no pretraining at all;
+- `pretrained_crops`, `backbone_only_crops`: `pretrained` and `backbone_only` with the head trained
+  on 16 cached crops of every frame besides the frame (`--feature-crops 16`, the crops of
+  `--crop-area`): augmentation as the trained backbones get it, with everything still frozen.
 
 The two settings that train a backbone share their own budget (`--backbone-steps`,
 `--backbone-batch-size`: a backbone step costs about 100 cached-feature steps on CPU) and crops
-that keep at least 80% of the image (`--crop-area`), since the camera is fixed and the targets
-are absolute joint positions.
+that keep at least 80% of the image (`--crop-area`, the `_crops` settings' crops too), since the
+camera is fixed and the targets are absolute joint positions.
 
 The head is the AIRBOT workspace's default (`new-robot airbot`: the closed-loop MLP recipe, every
 camera and proprio in, trained with the default proprio noise).
@@ -54,6 +57,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 TASK, VARIANT, INTERFACE = "stack_cube", "easy", "abs_joint"
+FEATURE_CROPS = 16
 SETTINGS = {
     "pretrained": {"extractor": "uniact-mini", "train": {}, "flags": ""},
     "backbone_only": {"extractor": "uniact-mini", "train": {"universal_action": False}, "flags": " --no-universal-action"},
@@ -61,6 +65,9 @@ SETTINGS = {
     "finetuned": {"extractor": "uniact-mini", "train": {"train_vision_backbone": True}, "flags": " --train-vision-backbone"},
     "scratch": {"extractor": "uniact-mini-random", "train": {"universal_action": False, "train_vision_backbone": True},
                 "flags": " --train-vision-backbone --no-universal-action"},
+    "pretrained_crops": {"extractor": "uniact-mini", "train": {"feature_crops": FEATURE_CROPS}, "flags": f" --feature-crops {FEATURE_CROPS}"},
+    "backbone_only_crops": {"extractor": "uniact-mini", "train": {"universal_action": False, "feature_crops": FEATURE_CROPS},
+                            "flags": f" --no-universal-action --feature-crops {FEATURE_CROPS}"},
 }
 LANGUAGE_TASK = "lift"
 
@@ -74,7 +81,8 @@ def main() -> None:
     parser.add_argument("--backbone-steps", type=int, default=5_000, help="steps of the settings that train a backbone")
     parser.add_argument("--backbone-batch-size", type=int, default=32)
     parser.add_argument("--backbone-demos", type=int, nargs="+", help="demo counts of the settings that train a backbone (default: --demos)")
-    parser.add_argument("--crop-area", type=float, nargs=2, default=(0.8, 1.0), help="crops of the settings that train a backbone")
+    parser.add_argument("--crop-area", type=float, nargs=2, default=(0.8, 1.0),
+                        help="crops of the settings that train a backbone, and of the cached crops of the _crops settings")
     parser.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS))
     parser.add_argument("--language-domain", default="panda_abs_joint", help="pretraining domain whose head runs the language test")
     parser.add_argument("--language-episodes", type=int, default=50)
@@ -137,14 +145,14 @@ def main() -> None:
         spec, demos = SETTINGS[setting], args.work / f"demos_{count}"
         heads = args.work / "heads" / f"{setting}_{count}"
         trains_backbone = _trains_backbone(setting)
-        budget = ({"steps": args.backbone_steps, "batch_size": args.backbone_batch_size, "crop_area": tuple(args.crop_area)}
-                  if trains_backbone else {"steps": args.steps})
-        config = TrainConfig(**budget, **spec["train"])
+        crops = trains_backbone or bool(spec["train"].get("feature_crops"))
+        budget = {"steps": args.backbone_steps, "batch_size": args.backbone_batch_size} if trains_backbone else {"steps": args.steps}
+        config = TrainConfig(**budget, **spec["train"], **({"crop_area": tuple(args.crop_area)} if crops else {}))
         # The weights' fingerprint too: a newly shipped uniact-mini must not reuse heads trained on the last one.
         settings = {"demos": count, "extractor": spec["extractor"], "extractor_sha256": weights_sha[spec["extractor"]],
                     "train": config.model_dump(mode="json")}
-        flags = spec["flags"] + (f" --batch-size {config.batch_size} --crop-area {config.crop_area[0]} {config.crop_area[1]}"
-                                 if trains_backbone else "")
+        flags = (spec["flags"] + (f" --batch-size {config.batch_size}" if trains_backbone else "")
+                 + (f" --crop-area {config.crop_area[0]} {config.crop_area[1]}" if crops else ""))
 
         def train() -> dict:
             return train_head(airbot, demos, heads, extractors[spec["extractor"]], config, resume=heads.exists(), progress=not quiet).to_json()
