@@ -115,11 +115,14 @@ def compute_features(extractor, demos: Demos, head: HeadConfig, mode: str, episo
                     copies.append(augment_views(as_bytes, generator, crops.crop_area, crops.crop_aspect))
             u, codes, vision = zip(*(_features_of(extractor, views.to(device), primary_view, len(cameras), instructions, mode)
                                      for views in copies))
+            if crops is None:
+                u, codes, vision = u[0], codes[0], vision[0]
+            else:
+                u, codes, vision = torch.stack(u, dim=1), torch.stack(codes, dim=1), torch.stack(vision, dim=1).half()
             outputs["index"].append(torch.as_tensor(frames[batch]))
-            for name, parts in (("u", u), ("codes", codes), ("vision", vision)):
-                outputs[name].append(parts[0] if crops is None else torch.stack(parts, dim=1))
-            if crops is not None:
-                outputs["vision"][-1] = outputs["vision"][-1].half()
+            outputs["u"].append(u)
+            outputs["codes"].append(codes)
+            outputs["vision"].append(vision)
             if progress is not None:
                 progress(len(instructions))
     return {name: torch.cat(parts) for name, parts in outputs.items()}
