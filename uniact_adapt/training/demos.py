@@ -65,10 +65,15 @@ def split_episodes_of(episode_index: np.ndarray) -> list[np.ndarray]:
     return np.split(np.arange(len(episode_index)), boundaries)
 
 
+def image_bytes(images: torch.Tensor) -> torch.Tensor:
+    """[0, 1] float images as the uint8 images the augmentation takes."""
+    return (images * 255).round().to(torch.uint8)
+
+
 def load_views(demos: Demos, cameras: list[str]) -> torch.Tensor:
     """Every frame of the given cameras as uint8 (N, V, 3, H, W), for training a backbone on images."""
     episodes = [
-        torch.stack([(demos.episode_images(frames, camera) * 255).round().to(torch.uint8) for camera in cameras], dim=1)
+        torch.stack([image_bytes(demos.episode_images(frames, camera)) for camera in cameras], dim=1)
         for frames in demos.episodes
     ]
     return torch.cat(episodes)

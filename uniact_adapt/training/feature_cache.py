@@ -31,7 +31,7 @@ from uniact_adapt.config import write_safetensors_atomic, write_text_atomic
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.config import HeadConfig
 from uniact_adapt.training.augment import augment_views
-from uniact_adapt.training.demos import Demos
+from uniact_adapt.training.demos import Demos, image_bytes
 
 CACHE_FORMAT = 1
 BATCH_FRAMES = 64
@@ -109,7 +109,7 @@ def compute_features(extractor, demos: Demos, head: HeadConfig, mode: str, episo
             instructions = [demos.instructions[i] for i in frames[batch]]
             copies = [images[batch]]
             if crops is not None:
-                as_bytes = (images[batch] * 255).round().to(torch.uint8)
+                as_bytes = image_bytes(images[batch])
                 for copy in range(1, crops.count + 1):
                     generator = torch.Generator().manual_seed(hash((crops.seed, episode, start, copy)) & 0x7FFFFFFF)
                     copies.append(augment_views(as_bytes, generator, crops.crop_area, crops.crop_aspect))
