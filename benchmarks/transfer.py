@@ -28,6 +28,9 @@ AIRBOT `stack_cube` easy, `abs_joint`, an MLP head trained in these settings, at
 - `pretrained_crops`, `backbone_only_crops`: `pretrained` and `backbone_only` with the head trained
   on 16 cached crops of every frame besides the frame (`--feature-crops 16`, the crops of
   `--crop-area`): augmentation as the trained backbones get it, with everything still frozen.
+- `pretrained_view_mean_crops`, `backbone_only_view_mean_crops`: the `_crops` settings with the
+  head reading each view's mean token instead of the mean of both views (`mlp.vision_pooling:
+  view_mean` in the head.yaml of a copy of the AIRBOT workspace, `airbot_view_mean`).
 
 The two settings that train a backbone share their own budget (`--backbone-steps`,
 `--backbone-batch-size`: a backbone step costs about 100 cached-feature steps on CPU) and crops
@@ -68,7 +71,13 @@ SETTINGS = {
     "pretrained_crops": {"extractor": "uniact-mini", "train": {"feature_crops": FEATURE_CROPS}, "flags": f" --feature-crops {FEATURE_CROPS}"},
     "backbone_only_crops": {"extractor": "uniact-mini", "train": {"universal_action": False, "feature_crops": FEATURE_CROPS},
                             "flags": f" --no-universal-action --feature-crops {FEATURE_CROPS}"},
+    "pretrained_view_mean_crops": {"extractor": "uniact-mini", "train": {"feature_crops": FEATURE_CROPS},
+                                   "flags": f" --feature-crops {FEATURE_CROPS}", "head": "view_mean"},
+    "backbone_only_view_mean_crops": {"extractor": "uniact-mini", "train": {"universal_action": False, "feature_crops": FEATURE_CROPS},
+                                      "flags": f" --no-universal-action --feature-crops {FEATURE_CROPS}", "head": "view_mean"},
 }
+# head.yaml `mlp:` changes of a setting's "head", each trained in its own copy of the AIRBOT workspace.
+HEAD_VARIANTS = {"view_mean": {"vision_pooling": "view_mean"}}
 LANGUAGE_TASK = "lift"
 
 
@@ -98,7 +107,7 @@ def main() -> None:
 
     from benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
 
-    from uniact_adapt.config import write_text_atomic
+    from uniact_adapt.config import dump_model, write_text_atomic
     from uniact_adapt.errors import UniactError
     from uniact_adapt.evaluation import evaluate
     from uniact_adapt.extractors.registry import EMBEDDED_HEADS, EMBEDDED_WEIGHTS, load_extractor
@@ -108,6 +117,7 @@ def main() -> None:
     from uniact_adapt.training import feature_cache
     from uniact_adapt.training.demos import open_demos
     from uniact_adapt.training.trainer import TrainConfig, train_head
+    from uniact_adapt.workspace import HEAD_FILE, load_workspace
 
     quiet = args.json
 
@@ -116,6 +126,17 @@ def main() -> None:
 
     airbot = workspace("airbot", "airbot", INTERFACE, TASK)
     runs = {}
+
+    def airbot_with_head(variant: str | None):
+        """The AIRBOT workspace, or for a head variant a copy of it whose head.yaml has the variant's `mlp:` changes."""
+        if variant is None:
+            return airbot
+        copy = workspace(f"airbot_{variant}", "airbot", INTERFACE, TASK)
+        head = airbot.head.model_copy(update={"mlp": airbot.head.mlp.model_copy(update=HEAD_VARIANTS[variant])})
+        if copy.head != head:
+            write_text_atomic(copy.root / HEAD_FILE, dump_model(head, f"The AIRBOT workspace's head with mlp: {HEAD_VARIANTS[variant]}."))
+            copy = load_workspace(copy.root)
+        return copy
 
     def collect_command(count: int) -> str:
         return (f"uniact-adapt collect {airbot.root} --episodes {count} --variant {VARIANT} --cameras {','.join(airbot.head.cameras)} "
@@ -143,6 +164,7 @@ def main() -> None:
 
     def adapt(setting: str, count: int) -> None:
         spec, demos = SETTINGS[setting], args.work / f"demos_{count}"
+        target = airbot_with_head(spec.get("head"))
         heads = args.work / "heads" / f"{setting}_{count}"
         trains_backbone = _trains_backbone(setting)
         crops = trains_backbone or bool(spec["train"].get("feature_crops"))
@@ -150,15 +172,15 @@ def main() -> None:
         config = TrainConfig(**budget, **spec["train"], **({"crop_area": tuple(args.crop_area)} if crops else {}))
         # The weights' fingerprint too: a newly shipped uniact-mini must not reuse heads trained on the last one.
         settings = {"demos": count, "extractor": spec["extractor"], "extractor_sha256": weights_sha[spec["extractor"]],
-                    "train": config.model_dump(mode="json")}
+                    "train": config.model_dump(mode="json"), **({"head": HEAD_VARIANTS[spec["head"]]} if "head" in spec else {})}
         flags = (spec["flags"] + (f" --batch-size {config.batch_size}" if trains_backbone else "")
                  + (f" --crop-area {config.crop_area[0]} {config.crop_area[1]}" if crops else ""))
 
         def train() -> dict:
-            return train_head(airbot, demos, heads, extractors[spec["extractor"]], config, resume=heads.exists(), progress=not quiet).to_json()
+            return train_head(target, demos, heads, extractors[spec["extractor"]], config, resume=heads.exists(), progress=not quiet).to_json()
 
         def run_eval() -> dict:
-            return evaluate(Policy.load(airbot, heads), episodes=args.eval_episodes, variant=VARIANT, seed=airbot.task.seed, out=heads,
+            return evaluate(Policy.load(target, heads), episodes=args.eval_episodes, variant=VARIANT, seed=target.task.seed, out=heads,
                             progress=not quiet).summary()
 
         trained = reuse_or_run(heads / "benchmark-train.json", settings, train, folder=heads)
@@ -169,10 +191,12 @@ def main() -> None:
                                       "steps": config.steps, "batch_size": config.batch_size,
                                       "commands": [
                                           collect_command(count),
-                                          f"uniact-adapt train {airbot.root} --dataset {demos} --extractor {spec['extractor']} "
+                                          *([f"cp -r {airbot.root} {target.root}  # then in head.yaml, mlp: {HEAD_VARIANTS[spec['head']]}"]
+                                            if "head" in spec else []),
+                                          f"uniact-adapt train {target.root} --dataset {demos} --extractor {spec['extractor']} "
                                           f"--steps {config.steps} --seed 0 --out {heads}{flags}",
-                                          f"uniact-adapt eval {airbot.root} --head {heads} --episodes {args.eval_episodes} "
-                                          f"--variant {VARIANT} --seed {airbot.task.seed}"]}
+                                          f"uniact-adapt eval {target.root} --head {heads} --episodes {args.eval_episodes} "
+                                          f"--variant {VARIANT} --seed {target.task.seed}"]}
 
     def language_test() -> dict:
         """The pretraining head of one domain on a task where only the instruction names the cube."""
@@ -267,16 +291,20 @@ def main() -> None:
             print(f"{args.results}: {json.dumps(result['success'])}")
 
     def language_result() -> dict | None:
-        """The language test; where its pretraining head is neither shipped nor on this machine, the
-        results file's earlier measurement of the same weights, marked as carried over."""
-        if language_heads() is not None:
+        """The language test; where it is left out (`--language-episodes 0`) or its pretraining head is
+        neither shipped nor on this machine, the results file's earlier measurement of the same
+        weights, marked as carried over."""
+        if args.language_episodes and language_heads() is not None:
             return language_test()
         if earlier.get("language") and same_weights:
             return {**earlier["language"], "carried_over": earlier["language"].get("carried_over", carried_label)}
-        print(f"language test skipped: no {args.language_domain} head in {EMBEDDED_HEADS} or {args.pretrain_run / 'heads'}",
-              file=sys.stderr)
+        if args.language_episodes:
+            print(f"language test skipped: no {args.language_domain} head in {EMBEDDED_HEADS} or {args.pretrain_run / 'heads'}",
+                  file=sys.stderr)
         return None
 
+    if not args.language_episodes:  # carried over from the start, so that every write of the results keeps it
+        language = language_result()
     # Cheapest first: frozen-extractor heads train in seconds; a trained backbone takes the whole budget.
     for setting in args.settings:
         if _trains_backbone(setting) and args.language_episodes and language is None:
@@ -285,7 +313,7 @@ def main() -> None:
         for count in (args.backbone_demos or args.demos) if _trains_backbone(setting) else args.demos:
             adapt(setting, count)
             write_results()
-    if args.language_episodes and language is None:
+    if language is None:
         language = language_result()
     write_results()
     if quiet:
