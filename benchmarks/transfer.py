@@ -71,13 +71,10 @@ SETTINGS = {
     "pretrained_crops": {"extractor": "uniact-mini", "train": {"feature_crops": FEATURE_CROPS}, "flags": f" --feature-crops {FEATURE_CROPS}"},
     "backbone_only_crops": {"extractor": "uniact-mini", "train": {"universal_action": False, "feature_crops": FEATURE_CROPS},
                             "flags": f" --no-universal-action --feature-crops {FEATURE_CROPS}"},
-    "pretrained_view_mean_crops": {"extractor": "uniact-mini", "train": {"feature_crops": FEATURE_CROPS},
-                                   "flags": f" --feature-crops {FEATURE_CROPS}", "head": "view_mean"},
-    "backbone_only_view_mean_crops": {"extractor": "uniact-mini", "train": {"universal_action": False, "feature_crops": FEATURE_CROPS},
-                                      "flags": f" --no-universal-action --feature-crops {FEATURE_CROPS}", "head": "view_mean"},
 }
 # head.yaml `mlp:` changes of a setting's "head", each trained in its own copy of the AIRBOT workspace.
 HEAD_VARIANTS = {"view_mean": {"vision_pooling": "view_mean"}}
+SETTINGS |= {f"{base}_view_mean_crops": {**SETTINGS[f"{base}_crops"], "head": "view_mean"} for base in ("pretrained", "backbone_only")}
 LANGUAGE_TASK = "lift"
 
 
