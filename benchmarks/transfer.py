@@ -161,6 +161,7 @@ def main() -> None:
 
     def adapt(setting: str, count: int) -> None:
         spec, demos = SETTINGS[setting], args.work / f"demos_{count}"
+        head_changes = HEAD_VARIANTS[spec["head"]] if "head" in spec else None
         target = airbot_with_head(spec.get("head"))
         heads = args.work / "heads" / f"{setting}_{count}"
         trains_backbone = _trains_backbone(setting)
@@ -169,7 +170,7 @@ def main() -> None:
         config = TrainConfig(**budget, **spec["train"], **({"crop_area": tuple(args.crop_area)} if crops else {}))
         # The weights' fingerprint too: a newly shipped uniact-mini must not reuse heads trained on the last one.
         settings = {"demos": count, "extractor": spec["extractor"], "extractor_sha256": weights_sha[spec["extractor"]],
-                    "train": config.model_dump(mode="json"), **({"head": HEAD_VARIANTS[spec["head"]]} if "head" in spec else {})}
+                    "train": config.model_dump(mode="json"), **({"head": head_changes} if head_changes else {})}
         flags = (spec["flags"] + (f" --batch-size {config.batch_size}" if trains_backbone else "")
                  + (f" --crop-area {config.crop_area[0]} {config.crop_area[1]}" if crops else ""))
 
@@ -188,8 +189,7 @@ def main() -> None:
                                       "steps": config.steps, "batch_size": config.batch_size,
                                       "commands": [
                                           collect_command(count),
-                                          *([f"cp -r {airbot.root} {target.root}  # then in head.yaml, mlp: {HEAD_VARIANTS[spec['head']]}"]
-                                            if "head" in spec else []),
+                                          *([f"cp -r {airbot.root} {target.root}  # then in head.yaml, mlp: {head_changes}"] if head_changes else []),
                                           f"uniact-adapt train {target.root} --dataset {demos} --extractor {spec['extractor']} "
                                           f"--steps {config.steps} --seed 0 --out {heads}{flags}",
                                           f"uniact-adapt eval {target.root} --head {heads} --episodes {args.eval_episodes} "
