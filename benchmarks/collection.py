@@ -35,7 +35,7 @@ from uniact_adapt.data.relabel import relabel
 from uniact_adapt.robot.templates import template_names
 from uniact_adapt.scaffold import new_robot
 from uniact_adapt.sim.collect import rollout_expert
-from uniact_adapt.sim.env import SimEnv
+from uniact_adapt.sim.env import SimEnv, robot_geometry
 from uniact_adapt.sim.replay import replay
 from uniact_adapt.sim.tasks import get_task, task_names
 from uniact_adapt.workspace import load_workspace
@@ -64,7 +64,7 @@ def expert_success(workspace_dir: Path, seeds: int) -> list[dict]:
         workspace = load_workspace(new_robot(robot, out=workspace_dir / f"expert_{robot}"))
         for name in task_names():
             task = get_task(name)
-            if not task.supports(workspace.robot):
+            if task.refusal(robot_geometry(workspace.robot, workspace.kinematics(), workspace.task)) is not None:
                 continue
             for variant in task.variants:
                 env = SimEnv.from_workspace(workspace, task=name, variant=variant, cameras=[])

@@ -26,9 +26,11 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from uniact_adapt.config import write_text_atomic
-from uniact_adapt.robot.templates import load_template, template_names
+from uniact_adapt.robot.kinematics import RobotKinematics
+from uniact_adapt.robot.templates import load_template, template_dir, template_names
+from uniact_adapt.robot.urdf import resolve_urdf
 from uniact_adapt.scaffold import new_robot
-from uniact_adapt.sim.env import SimEnv
+from uniact_adapt.sim.env import SimEnv, robot_geometry
 from uniact_adapt.sim.tasks import get_task, task_names
 from uniact_adapt.workspace import load_workspace
 
@@ -42,7 +44,9 @@ def rows_to_run(tasks: list[str], robots: list[str]) -> list[tuple[str, str, str
     for name in tasks:
         task = get_task(name)
         for robot in robots:
-            if task.supports(load_template(robot)[0]):
+            spec, task_config = load_template(robot)
+            kinematics = RobotKinematics(spec, resolve_urdf(spec.urdf, template_dir(robot)))
+            if task.refusal(robot_geometry(spec, kinematics, task_config)) is None:
                 rows += [(name, variant, robot) for variant in task.variants]
     return rows
 

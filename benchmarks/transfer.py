@@ -223,7 +223,7 @@ def main() -> None:
         """Codes the pretrained extractor picks on the AIRBOT demos (a robot it never saw), from the
         feature cache once a pretrained run has built it."""
         if not codes_found:
-            key, description = feature_cache.cache_key(weights_sha["uniact-mini"], airbot_demos, airbot.head,
+            key, description = feature_cache.cache_key(feature_cache.extractor_inputs(mini, weights_sha["uniact-mini"]), airbot_demos, airbot.head,
                                                        feature_cache.vision_mode(airbot.head, False))
             cached = feature_cache.load_cached(key, description, feature_cache.cache_dir())
             if cached is not None:

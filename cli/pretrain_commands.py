@@ -45,3 +45,5 @@ def pretrain_command(
     if report:
         typer.echo(f"shipped {report.weights} with {len(report.heads)} pretraining heads "
                    f"({report.megabytes} MB, sha256 {report.weights_file_sha256[:12]}…)")
+        if report.previous:
+            typer.echo(f"the model it replaced is kept in {report.previous}; to restore it: {report.restore}")

@@ -26,7 +26,7 @@ def collect_command(
     out: Path = typer.Option(..., "--out", help="Dataset folder to write (LeRobot v3)."),
     task: Optional[str] = typer.Option(None, help="Task name; default: the workspace's task.yaml."),
     variant: Optional[str] = typer.Option(None, help="Task variant, e.g. easy or hard; default: task.yaml's."),
-    seed: Optional[int] = typer.Option(None, help="Base seed (attempt k uses seed + k); default 0 (task.yaml's seed is for evaluation)."),
+    seed: Optional[int] = typer.Option(None, min=0, help="Base seed (attempt k uses seed + k); default 0 (task.yaml's seed is for evaluation)."),
     cameras: Optional[str] = typer.Option(None, help="Cameras to record, comma-separated; default: every camera of the robot."),
     workers: int = typer.Option(1, min=1, help="Parallel simulation processes."),
     resume: bool = typer.Option(False, "--resume", help="Continue the dataset at --out after its last saved episode."),

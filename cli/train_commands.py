@@ -71,12 +71,12 @@ def eval_command(
     workspace: Path = typer.Argument(..., help="Robot workspace folder."),
     head: Path = typer.Option(..., help="Head checkpoint folder (or one head's .json file)."),
     head_name: Optional[str] = typer.Option(None, help="Which head of the folder (default ROBOT_INTERFACE)."),
-    episodes: Optional[int] = typer.Option(None, help="Episodes (default: task.yaml, 50)."),
+    episodes: Optional[int] = typer.Option(None, min=1, help="Episodes (default: task.yaml, 50)."),
     variant: Optional[str] = typer.Option(None, help="Task variant, e.g. easy or hard (default: task.yaml)."),
-    seed: Optional[int] = typer.Option(None, help="Seed of the first episode (default: task.yaml)."),
-    video: int = typer.Option(0, "--video", help="Write MP4s of the first K episodes."),
+    seed: Optional[int] = typer.Option(None, min=0, help="Seed of the first episode (default: task.yaml)."),
+    video: int = typer.Option(0, "--video", min=0, help="Write MP4s of the first K episodes."),
     execution: Optional[str] = typer.Option(None, help="replan, open_loop or ensemble (default: head.yaml's execution; unset: ensemble for ACT, replan for MLP)."),
-    open_loop_steps: Optional[int] = typer.Option(None, help="Actions executed per chunk with --execution open_loop."),
+    open_loop_steps: Optional[int] = typer.Option(None, min=1, help="Actions executed per chunk with --execution open_loop."),
     ensemble_decay: Optional[float] = typer.Option(None, help="Temporal ensembling's weight decay (default: head.yaml's, 0.01)."),
     extractor: Optional[str] = typer.Option(None, help="Extractor (default: the one the head was trained on)."),
     checkpoint: Optional[Path] = typer.Option(None, help="basemodel.pt for uniact-0.5b, or a `pretrain` run folder for uniact-mini."),
@@ -94,11 +94,13 @@ def eval_command(
     folder = out or (head if head.is_dir() else head.parent)
     report = evaluate(policy, episodes=episodes, variant=variant, seed=seed, videos=video, out=folder, progress=not as_json)
     if as_json:
-        typer.echo(json.dumps({key: report.summary()[key] for key in ("success_rate", "ci95", "episodes", "latency_ms", "results_file", "videos")}))
+        typer.echo(json.dumps({key: report.summary()[key] for key in ("success_rate", "ci95", "episodes", "latency_ms", "refused_steps", "results_file", "videos")}))
         return
     low, high = report.ci95
     typer.echo(f"{report.task} ({report.variant}): success {report.success_rate:.0%} over {report.episodes} episodes "
                f"(95% CI {low:.0%}-{high:.0%}), policy latency {report.latency_ms:.1f} ms/step")
+    if report.refused_steps:
+        typer.echo(f"warning: {report.refused_steps} non-finite actions were refused (the last safe command held); see refused_steps per episode")
     typer.echo(f"per-episode results: {report.results_file}")
     for path in report.videos:
         typer.echo(f"video: {path}")

@@ -106,16 +106,22 @@ def write_demo_dataset(root, action_names, cameras=("primary", "wrist"), episode
     if objects:
         features["observation.pixels.primary"] = {"dtype": "float32", "shape": (len(names),), "names": names}
     dataset = LeRobotDataset.create("local/test", fps=20, root=root, features=features, use_videos=True)
+    # Gripper openings in the interfaces' [0, 1] (open_demos refuses others): the gripper actions,
+    # and as many last state entries (the proprio layout ends with one opening per arm).
+    grippers = [i for i, name in enumerate(action_names) if name.rsplit(".", 1)[-1] == "gripper"]
     for episode in range(episodes):
         for t in range(frames):
             frame = {k: rng.integers(0, 255, (size, size, 3), dtype=np.uint8) for k in features if k.startswith("observation.images")}
-            frame["observation.state"] = rng.normal(size=state_dim).astype(np.float32)
+            state = rng.normal(size=state_dim)
+            state[state_dim - len(grippers):] = 1 / (1 + np.exp(-state[state_dim - len(grippers):]))
+            frame["observation.state"] = state.astype(np.float32)
             if objects:
                 pixels = np.zeros((len(names) // 3, 3), dtype=np.float32)
                 pixels[: 1 + objects] = np.concatenate([rng.uniform(-0.8, 0.8, (1 + objects, 2)), np.ones((1 + objects, 1))], axis=1)
                 frame["observation.pixels.primary"] = pixels.reshape(-1)
             action = np.sin(np.arange(len(action_names)) + t / 5.0 + episode)
             action[-1] = float(t < frames // 2)
+            action[grippers] = np.clip(action[grippers], 0.0, 1.0)
             if action_fn is not None:
                 action = action_fn(episode, t, action)
             frame["action"] = np.asarray(action, dtype=np.float32)

@@ -5,17 +5,20 @@ from __future__ import annotations
 import importlib.util
 import itertools
 import math
+import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
+import pybullet as p
 import pytest
 
-pin = pytest.importorskip("pinocchio")
-p = pytest.importorskip("pybullet")
+from conftest import load_script
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "tools" / "make_airbot_urdf.py"
+ARM_SCRIPT = REPO / "tools" / "make_arm_with_gripper.py"
 SINGLE = REPO / "robot_templates" / "airbot" / "airbot.urdf"
 BIMANUAL = REPO / "robot_templates" / "airbot_bimanual" / "airbot_bimanual.urdf"
 
@@ -69,13 +72,55 @@ def rot_err(R_a, R_b) -> float:
 
 
 # ----------------------------------------------------------------------------- generation
-def test_repo_urdfs_match_generator(mk, tmp_path):
-    written = mk.generate(tmp_path)
-    assert len(written) == 2
-    for repo_file in (SINGLE, BIMANUAL):
-        generated = tmp_path / repo_file.relative_to(REPO)
-        assert generated.read_text() == repo_file.read_text(), f"{repo_file} is stale: rerun {SCRIPT.name}"
-    assert mk.render() == mk.render()  # deterministic
+@pytest.fixture(scope="module")
+def fresh_render(tmp_path_factory) -> Path:
+    """A root holding every URDF the two generator scripts write, rendered now."""
+    root = tmp_path_factory.mktemp("fresh")
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        monkeypatch.syspath_prepend(str(REPO / "tools"))  # the arm script imports the AIRBOT generator's pieces
+        airbot = load_script(SCRIPT, monkeypatch)
+        arms = load_script(ARM_SCRIPT, monkeypatch)
+        written = airbot.generate(root) + arms.generate(root)
+    assert len(written) == 2 + len(arms.ARMS)
+    return root
+
+
+def committed_urdfs(root: Path) -> set[Path]:
+    return {path.relative_to(root) for path in root.glob("robot_templates/*/*.urdf")}
+
+
+def stale_urdfs(committed_root: Path, fresh_root: Path) -> list[str]:
+    """Each template URDF under committed_root that differs from the fresh render, byte for byte."""
+    committed, fresh = committed_urdfs(committed_root), committed_urdfs(fresh_root)
+    return ([f"{rel}: no generator writes it" for rel in sorted(committed - fresh)]
+            + [f"{rel}: generated but not committed" for rel in sorted(fresh - committed)]
+            + [f"{rel}: differs from a fresh render" for rel in sorted(committed & fresh)
+               if (committed_root / rel).read_bytes() != (fresh_root / rel).read_bytes()])
+
+
+def test_repo_urdfs_match_generator(fresh_render):
+    assert len(committed_urdfs(REPO)) == 6  # airbot, airbot_bimanual and the four generated arms
+    stale = stale_urdfs(REPO, fresh_render)
+    assert not stale, f"{'; '.join(stale)}: rerun tools/{SCRIPT.name} and tools/{ARM_SCRIPT.name}"
+
+
+def test_urdf_comparison_reports_an_edited_missing_or_extra_file(fresh_render, tmp_path):
+    """The check above is only worth something if it fails: on copies of the committed files,
+    one edited character, one file deleted and one added are each reported."""
+    for rel in committed_urdfs(REPO):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(REPO / rel, tmp_path / rel)
+    assert stale_urdfs(tmp_path, fresh_render) == []
+    edited = tmp_path / "robot_templates" / "xarm6" / "xarm6.urdf"
+    edited.write_text(edited.read_text().replace('<robot name="xarm6">', '<robot name="xarm7">', 1))
+    (tmp_path / "robot_templates" / "airbot" / "airbot.urdf").unlink()
+    shutil.copytree(tmp_path / "robot_templates" / "z1", tmp_path / "robot_templates" / "z1_copy")
+    (tmp_path / "robot_templates" / "z1_copy" / "z1.urdf").rename(tmp_path / "robot_templates" / "z1_copy" / "z1_copy.urdf")
+    assert stale_urdfs(tmp_path, fresh_render) == [
+        "robot_templates/z1_copy/z1_copy.urdf: no generator writes it",
+        "robot_templates/airbot/airbot.urdf: generated but not committed",
+        "robot_templates/xarm6/xarm6.urdf: differs from a fresh render",
+    ]
 
 
 def test_structure_names_and_inertials():

@@ -190,9 +190,9 @@ def test_bad_input_is_refused_and_loses_nothing(dataset, workspaces, tmp_path):
     assert snapshot(dataset) == before
     with pytest.raises(UniactError, match="unknown task 'juggle'"):
         collect(workspace, tmp_path / "new", CollectConfig(episodes=1, task="juggle"), progress=False)
-    panda = load_workspace(new_robot("panda", out=tmp_path / "panda"))
-    with pytest.raises(UniactError, match="does not support robot 'panda'"):
-        collect(panda, tmp_path / "new", CollectConfig(episodes=1), progress=False)
+    bimanual = load_workspace(new_robot("airbot_bimanual", out=tmp_path / "bimanual"))
+    with pytest.raises(UniactError, match=r"task 'stack_cube' cannot run on robot 'airbot_bimanual': it needs 1 arm\(s\)"):
+        collect(bimanual, tmp_path / "new", CollectConfig(episodes=1, task="stack_cube"), progress=False)
     assert not (tmp_path / "new").exists()
     with pytest.raises(UniactError, match="holds abs_joint actions but workspace .* uses rel_eef; convert it with `uniact-adapt relabel"):
         replay(dataset, workspaces["rel_eef"], progress=False)
@@ -202,7 +202,7 @@ def test_bad_input_is_refused_and_loses_nothing(dataset, workspaces, tmp_path):
         relabel(dataset, "bimanual_abs_joint", tmp_path / "relabelled", progress=False)
     with pytest.raises(UniactError, match="already exists"):
         relabel(dataset, "rel_joint", dataset, progress=False)
-    with pytest.raises(UniactError, match="not a LeRobot dataset"):
+    with pytest.raises(UniactError, match="not a LeRobot v3 dataset"):
         replay(tmp_path, workspace, progress=False)
     assert snapshot(dataset) == before and not (tmp_path / "relabelled").exists()
 

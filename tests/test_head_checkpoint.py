@@ -211,7 +211,6 @@ def test_describe_a_plain_safetensors_weights_file(tmp_path):
 
 
 def test_info_command_prints_one_json_object(tmp_path):
-    pytest.importorskip("uniact_adapt_cli.main", reason="the CLI package is not installed")
     from typer.testing import CliRunner
 
     from uniact_adapt_cli import main, model_commands  # noqa: F401  (register the commands)

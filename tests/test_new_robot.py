@@ -71,7 +71,8 @@ def test_workspace_from_z1_urdf_through_the_cli(tmp_path):
     assert arm.joints == [f"joint{i}" for i in range(1, 7)] and arm.gripper.joints == ["jointGripper"]
     assert arm.lower[1] == 0.0 and arm.upper[1] == pytest.approx(2.96706, abs=1e-5)  # from the URDF
     assert arm.gripper.closed == [0.0] and arm.gripper.open == [pytest.approx(-1.5707)]
-    assert workspace.urdf_path == urdf
+    assert workspace.robot.urdf == "urdf/z1arm.urdf"  # the workspace's own copy (tests/test_urdf_import.py)
+    assert workspace.urdf_path == tmp_path / "z1arm" / "urdf" / "z1arm.urdf"
 
 
 @pytest.mark.parametrize(
@@ -118,7 +119,7 @@ def test_failure_while_writing_leaves_no_files(tmp_path, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(scaffold, "_workspace_readme", broken_readme)
-    with pytest.raises(OSError):
+    with pytest.raises(UniactError, match=r"airbot: cannot write the workspace \(disk full: .*airbot\); choose another --out"):
         new_robot("airbot", out=tmp_path / "airbot")
     assert list(tmp_path.iterdir()) == []
 

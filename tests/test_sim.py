@@ -18,7 +18,7 @@ from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Camera, Primitive, Scene, SceneConfig, p, place_apart, projection_matrix
 from uniact_adapt.sim.tasks import get_task, register_task, task_names
-from uniact_adapt.sim.tasks.stack_cube import CLUTTER_X, CLUTTER_Y, CUBE, CUBOID, FINGER_REACH, OBJECT_X, OBJECT_Y, StackCube
+from uniact_adapt.sim.tasks.stack_cube import CLUTTER_MARGIN, CUBE, CUBOID, FINGER_REACH, StackCube
 from uniact_adapt.sim.video import VideoWriter, tile
 from uniact_adapt.workspace import load_workspace
 
@@ -223,6 +223,11 @@ def test_randomization_changes_the_look_not_the_layout(workspace):
 
 
 def test_stack_cube_layouts_stay_in_the_workspace_and_apart(workspace):
+    """Objects in the AIRBOT's object region (task.yaml), clutter in it widened by the margins."""
+    region = workspace.task.object_region
+    near, far, side = CLUTTER_MARGIN
+    clutter_x, clutter_y = (region.x[0] - near, region.x[1] + far), (region.y[0] - side, region.y[1] + side)
+    assert clutter_x + clutter_y == pytest.approx((0.14, 0.44, -0.2, 0.2))
     for variant, seeds in (("easy", range(10)), ("hard", range(10))):
         env = SimEnv.from_workspace(workspace, variant=variant, cameras=[])
         try:
@@ -230,7 +235,7 @@ def test_stack_cube_layouts_stay_in_the_workspace_and_apart(workspace):
                 env.reset(seed)
                 cube, cuboid = env.scene.pose(env.episode.cube)[0], env.scene.pose(env.episode.cuboid)[0]
                 for xy in (cube[:2], cuboid[:2]):
-                    assert OBJECT_X[0] <= xy[0] <= OBJECT_X[1] and OBJECT_Y[0] <= xy[1] <= OBJECT_Y[1]
+                    assert region.x[0] <= xy[0] <= region.x[1] and region.y[0] <= xy[1] <= region.y[1]
                 assert np.linalg.norm(cube[:2] - cuboid[:2]) >= FINGER_REACH + CUBOID.footprint_radius
                 clutter = [b for b in range(p.getNumBodies(physicsClientId=env.scene.client))
                            if b not in (env.scene.table, env.robot.body, env.episode.cube, env.episode.cuboid)]
@@ -240,7 +245,7 @@ def test_stack_cube_layouts_stay_in_the_workspace_and_apart(workspace):
                 assert 3 <= len(clutter) <= 6
                 for body in clutter:
                     xy = env.scene.pose(body)[0][:2]
-                    assert CLUTTER_X[0] <= xy[0] <= CLUTTER_X[1] and CLUTTER_Y[0] <= xy[1] <= CLUTTER_Y[1]
+                    assert clutter_x[0] <= xy[0] <= clutter_x[1] and clutter_y[0] <= xy[1] <= clutter_y[1]
                     assert np.linalg.norm(xy - cube[:2]) > FINGER_REACH
         finally:
             env.close()
@@ -298,10 +303,10 @@ def test_task_lookup_names_the_alternatives(workspace, tmp_path):
     with pytest.raises(UniactError, match=r"unknown task 'stak_cube'; tasks: .*stack_cube"):
         get_task("stak_cube")
     with pytest.raises(UniactError, match="no variant 'medium'; variants: easy, hard"):
-        get_task("stack_cube", workspace.robot, "medium")
-    panda = load_workspace(new_robot("panda", out=tmp_path / "panda"))
-    with pytest.raises(UniactError, match="does not support robot 'panda'; it supports: airbot"):
-        SimEnv.from_workspace(panda)
+        get_task("stack_cube", variant="medium")
+    bimanual = load_workspace(new_robot("airbot_bimanual", out=tmp_path / "bimanual"))
+    with pytest.raises(UniactError, match=r"task 'stack_cube' cannot run on robot 'airbot_bimanual': it needs 1 arm\(s\), the robot has 2"):
+        SimEnv.from_workspace(bimanual, task="stack_cube")
     with pytest.raises(ValueError, match="registered twice"):
         register_task(StackCube)
 

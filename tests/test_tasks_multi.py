@@ -16,10 +16,10 @@ import pytest
 from uniact_adapt.errors import UniactError
 from uniact_adapt.robot.templates import load_template, template_names
 from uniact_adapt.scaffold import new_robot
-from uniact_adapt.sim.env import SimEnv
+from uniact_adapt.sim.env import SimEnv, robot_geometry
 from uniact_adapt.sim.scene import p
 from uniact_adapt.sim.tasks import cup_on_plate, get_task
-from uniact_adapt.sim.tasks.tabletop import ARM_REGIONS, COLOURS
+from uniact_adapt.sim.tasks.tabletop import COLOURS
 from uniact_adapt.sim.tasks.top_down import GRASP_HEIGHT, TRANSFER_HEIGHT, Grip, TopDownArm
 from uniact_adapt.sim.waypoints import ExpertCommand, follow_waypoints
 from uniact_adapt.workspace import load_workspace
@@ -27,6 +27,8 @@ from uniact_adapt.workspace import load_workspace
 from conftest import load_script, template_kinematics
 
 REPO = Path(__file__).resolve().parents[1]
+# The one-arm templates, each with the object region its task.yaml keeps.
+REGION_ARMS = sorted(name for name in template_names() if load_template(name)[1].object_region is not None)
 PRETRAINING_TASKS = ["lift", "pick_place", "push", "stack_colors"]
 BIMANUAL_TASKS = ["transport_pen", "cup_on_plate"]
 GENERATED_ARMS = ["kuka_iiwa", "xarm6", "ur5", "z1"]
@@ -84,7 +86,7 @@ def test_generated_arm_urdfs_are_reproduced_by_their_script(arm, tmp_path, monke
     assert written.read_text() == (REPO / "robot_templates" / arm / f"{arm}.urdf").read_text()
 
 
-@pytest.mark.parametrize("arm", sorted(ARM_REGIONS))
+@pytest.mark.parametrize("arm", REGION_ARMS)
 def test_every_arm_template_validates_and_points_its_tcp_down_at_home(arm, tmp_path):
     """new-robot checks the spec against the URDF in Pinocchio and PyBullet; at home the TCP's
     approach axis (z) points down, so every top-down motion starts without a wrist flip."""
@@ -95,7 +97,7 @@ def test_every_arm_template_validates_and_points_its_tcp_down_at_home(arm, tmp_p
     assert rotation[:, 2] @ np.array([0.0, 0.0, -1.0]) > 0.999
 
 
-@pytest.mark.parametrize("arm", sorted(ARM_REGIONS))
+@pytest.mark.parametrize("arm", REGION_ARMS)
 def test_each_arm_reaches_the_corners_of_its_region_top_down(arm, workspaces):
     """From home, the expert's straight TCP paths reach every corner of the arm's object region
     at the transfer and the grasp height, with the fingers turned 45 degrees either way."""
@@ -105,7 +107,7 @@ def test_each_arm_reaches_the_corners_of_its_region_top_down(arm, workspaces):
         env.reset(0)
         start = ExpertCommand(q=env.q_commanded, gripper=np.ones(1))
         hand = TopDownArm(env.robot, env.kinematics, start)
-        region, kinematics = ARM_REGIONS[arm], env.kinematics.arms[0]
+        region, kinematics = workspace.task.object_region, env.kinematics.arms[0]
         for x in region.x:
             for y in region.y:
                 for turn in (-math.pi / 4, math.pi / 4):
@@ -230,22 +232,38 @@ def test_a_grip_puts_the_tcp_where_the_held_object_lands_at_the_goal():
     assert tcp_yaw + grip.yaw == pytest.approx(1.0)
 
 
-def test_unsupported_robots_and_unknown_names_raise():
-    bimanual, panda = load_template("airbot_bimanual")[0], load_template("panda")[0]
+def template_geometry(robot: str, keep_region: bool = True):
+    spec, task_config = load_template(robot)
+    if not keep_region:
+        task_config = task_config.model_copy(update={"object_region": None})
+    return robot_geometry(spec, template_kinematics(robot), task_config)
+
+
+def test_tasks_refuse_robots_that_cannot_do_them_and_unknown_names():
+    bimanual, panda = template_geometry("airbot_bimanual"), template_geometry("panda")
     for task in PRETRAINING_TASKS:
-        with pytest.raises(UniactError, match=f"task '{task}' does not support robot 'airbot_bimanual'"):
+        with pytest.raises(UniactError, match=fr"task '{task}' cannot run on robot 'airbot_bimanual': it needs 1 arm\(s\), the robot has 2"):
             get_task(task, bimanual)
         with pytest.raises(UniactError, match=f"task '{task}' has no variant 'medium'"):
             get_task(task, panda, "medium")
     for task in BIMANUAL_TASKS:
-        with pytest.raises(UniactError, match=f"task '{task}' does not support robot 'panda'; it supports: airbot_bimanual"):
+        with pytest.raises(UniactError, match=fr"task '{task}' cannot run on robot 'panda': it needs 2 arm\(s\), the robot has 1"):
             get_task(task, panda)
-    # An arm without a known object region is not supported, even if it has one arm and a gripper.
-    renamed = panda.model_copy(update={"name": "my_panda"})
-    with pytest.raises(UniactError, match="does not support robot 'my_panda'"):
-        get_task("lift", renamed)
     with pytest.raises(UniactError, match="unknown task 'lfit'"):
         get_task("lfit")
+
+
+def test_a_renamed_arm_without_a_region_gets_one_from_its_geometry():
+    """No task knows robots by name: the Z1 under another name and without task.yaml's region
+    still runs lift, in the region its reach gives, which overlaps the hand-tuned one."""
+    spec, task_config = load_template("z1")
+    renamed = spec.model_copy(update={"name": "my_arm"})
+    geometry = robot_geometry(renamed, template_kinematics("z1"), task_config.model_copy(update={"object_region": None}))
+    region = get_task("lift", geometry).region
+    tuned = task_config.object_region
+    overlap_x = min(region.x[1], tuned.x[1]) - max(region.x[0], tuned.x[0])
+    overlap_y = min(region.y[1], tuned.y[1]) - max(region.y[0], tuned.y[0])
+    assert overlap_x > 0.1 and overlap_y > 0.25, region
 
 
 # Sweeps (-m slow) ------------------------------------------------------------------------
@@ -256,7 +274,7 @@ def sweep_rows() -> list[tuple[str, str, str]]:
     for name in PRETRAINING_TASKS + BIMANUAL_TASKS:
         task = get_task(name)
         for robot in template_names():
-            if task.supports(load_template(robot)[0]):
+            if task.refusal(template_geometry(robot)) is None:
                 rows += [(name, variant, robot) for variant in task.variants]
     return rows
 

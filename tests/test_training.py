@@ -34,10 +34,10 @@ def weights(folder: Path, name: str = "airbot_abs_joint") -> dict[str, torch.Ten
 def test_training_fits_the_demos_and_saves_a_complete_head(airbot_workspace, demo_dataset, random_extractor, tmp_path):
     result = train_head(airbot_workspace, demo_dataset, tmp_path / "heads", random_extractor,
                         TrainConfig(steps=600, batch_size=32, lr=1e-3, validate_every=200), progress=False)
-    curves = (tmp_path / "heads" / "curves.csv").read_text().splitlines()
+    curves = (tmp_path / "heads" / "airbot_abs_joint.curves.csv").read_text().splitlines()
     first_loss = float(curves[1].split(",")[1])
     assert result.train_loss < 0.3 * first_loss
-    assert (tmp_path / "heads" / "curves.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "heads" / "airbot_abs_joint.curves.png").read_bytes()[:4] == b"\x89PNG"
     head, metadata, _ = load_head(tmp_path / "heads", "airbot_abs_joint")
     assert metadata.robot == "airbot" and metadata.interface == "abs_joint"
     assert metadata.normalization.mode == "mean_std" and metadata.extractor == random_extractor.identity()
@@ -230,10 +230,14 @@ def cli(*args, env_extra=None, **kwargs):
 
 
 def test_kill_9_loses_at_most_one_checkpoint_interval(airbot_workspace, demo_dataset, tmp_path):
+    """A run killed with SIGKILL resumes from its last checkpoint, and the resumed head equals, weight
+    for weight, the head of an uninterrupted run of as many steps."""
+    def train(out: Path, steps: int, *extra: str) -> subprocess.Popen:
+        return cli("train", str(airbot_workspace.root), "--dataset", str(demo_dataset), "--out", str(out),
+                   "--extractor", "uniact-mini-random", "--steps", str(steps), "--batch-size", "8", "--checkpoint-every", "50", *extra)
+
     out = tmp_path / "heads"
-    args = ["train", str(airbot_workspace.root), "--dataset", str(demo_dataset), "--out", str(out), "--extractor", "uniact-mini-random",
-            "--steps", "100000", "--batch-size", "8", "--checkpoint-every", "50"]
-    process = cli(*args)
+    process = train(out, 100_000)
     state = out / ".train_state" / "airbot_abs_joint" / "state.json"
     deadline = time.time() + 240
     while time.time() < deadline and not (state.is_file() and json.loads(state.read_text())["step"] >= 100):
@@ -242,11 +246,20 @@ def test_kill_9_loses_at_most_one_checkpoint_interval(airbot_workspace, demo_dat
     process.wait()
     saved = json.loads(state.read_text())["step"]
     assert saved >= 100 and saved % 50 == 0
-    resumed = cli(*[a if a != "100000" else str(saved + 50) for a in args], "--resume", "--json")
-    stdout, stderr = resumed.communicate(timeout=240)
-    assert resumed.returncode == 0, stderr
-    assert json.loads(stdout)["steps"] == saved + 50
+    resumed = train(out, saved + 50, "--resume", "--json")
+    straight = train(tmp_path / "straight", saved + 50, "--json")  # the feature cache is built: both only train
+    records = {}
+    for name, run in (("resumed", resumed), ("straight", straight)):
+        stdout, stderr = run.communicate(timeout=240)
+        assert run.returncode == 0, stderr
+        records[name] = json.loads(stdout)
+    assert (records["resumed"]["steps"], records["resumed"]["steps_run"]) == (saved + 50, 50)
+    assert (records["straight"]["steps"], records["straight"]["steps_run"]) == (saved + 50, saved + 50)
     assert load_head(out, "airbot_abs_joint").metadata.robot == "airbot"
+    resumed_weights, straight_weights = weights(out), weights(tmp_path / "straight")
+    assert resumed_weights.keys() == straight_weights.keys()
+    for key, value in straight_weights.items():
+        torch.testing.assert_close(resumed_weights[key], value, rtol=0, atol=0, msg=f"{key} differs after the resume")
 
 
 def test_two_cpu_processes_match_one(airbot_workspace, demo_dataset, tmp_path):

@@ -55,7 +55,6 @@ from uniact_adapt.scaffold import new_robot
 from uniact_adapt.sim.collect import CollectConfig, collect, rollout_expert
 from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.scene import SceneConfig
-from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.workspace import load_workspace
 
 REPO = Path(__file__).resolve().parents[1]
@@ -167,7 +166,7 @@ def plan(
         if domain.name not in workspaces:
             workspaces[domain.name] = new_robot(domain.arm, interface=domain.interface, out=workspace_root / domain.name, force=True)
         workspace = workspaces[domain.name]
-        get_task(task, load_workspace(workspace).robot, variant)  # the folder's (or fixed dataset's) task must be one the arm has
+        SimEnv.from_workspace(load_workspace(workspace), task=task, variant=variant, cameras=[]).close()  # the arm must be able to do the task
         if domain.name not in step_cost:
             step_cost[domain.name] = rendered_seconds_per_step(workspace, task, variant, tuple(domain.backbone_cameras)) + WRITE_SECONDS_PER_FRAME
         measured.append((task, expert_steps(domain.arm, task, variant, workspace), step_cost[domain.name]))

@@ -62,11 +62,14 @@ def load_yaml(path: Path) -> object:
     if not path.is_file():
         raise ConfigError(str(path), "", "file not found")
     try:
-        return yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark else ""
         raise ConfigError(str(path), where, f"not valid YAML ({getattr(error, 'problem', error)})") from None
+    if data is None:  # no content, or only comments
+        raise ConfigError(str(path), "", "the file is empty (it holds no settings)")
+    return data
 
 
 def load_model(cls: type[M], path: Path, context: dict | None = None) -> M:

@@ -15,3 +15,15 @@ class ConfigError(UniactError):
         self.source = source
         self.field = field
         super().__init__(f"{source}: {field}: {message}" if field else f"{source}: {message}")
+
+
+class NonFiniteActionError(UniactError):
+    """An action, or the joint target or gripper opening it asks for, holds NaN or infinity.
+
+    Raised by `InterfaceExecutor(strict=True)` (a real-robot loop can catch it and stop); the
+    default executor holds the last safe command instead and reports `JointCommand.refused`.
+    """
+
+
+class NonFiniteObservationError(UniactError):
+    """A policy input (proprio or a camera image) holds NaN or infinity: the policy refuses it."""

@@ -4,6 +4,11 @@ Each episode resets the workspace's task with its own seed, then loops camera im
 policy → action → interface → joint command (safety envelope) → physics, until the task's
 success check holds or `max_steps` control steps pass. Reports the success rate with a Wilson
 95% interval, per-episode results and the policy's latency per control step.
+
+Results are named and labelled by head (`eval-HEAD-TASK-VARIANT-seedSEED.json`, videos alike), so
+heads sharing a folder keep their own; the file records the head's name and folder and the
+extractor (name, weights hash). Steps whose action the safety envelope refused as non-finite
+(the last safe command held) are counted per episode and in total.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import numpy as np
 import torch
 
 from uniact_adapt.config import write_text_atomic
+from uniact_adapt.errors import UniactError
 from uniact_adapt.policy import Policy
 from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.video import VideoWriter, tile
@@ -43,6 +49,7 @@ class EpisodeResult:
     clamped_steps: int  # steps the safety envelope changed
     # Per task object (the task's `object_centres` order): how close any TCP came to it (m).
     closest_approach: list[float]
+    refused_steps: int = 0  # steps whose non-finite action was refused (last safe command held)
 
 
 @dataclass(frozen=True)
@@ -56,24 +63,49 @@ class EvalReport:
     results_file: str
     videos: list[str]
     per_episode: list[EpisodeResult]
+    refused_steps: int = 0  # over all episodes
+    # Which policy was evaluated (None for stand-in policies without a head checkpoint).
+    head_name: str | None = None
+    head_folder: str | None = None
+    extractor: str | None = None
+    extractor_weights_sha256: str | None = None
 
     def summary(self) -> dict:
         return {"success_rate": self.success_rate, "ci95": list(self.ci95), "episodes": self.episodes, "latency_ms": self.latency_ms,
-                "task": self.task, "variant": self.variant, "results_file": self.results_file, "videos": self.videos}
+                "task": self.task, "variant": self.variant, "results_file": self.results_file, "videos": self.videos,
+                "refused_steps": self.refused_steps, "head_name": self.head_name, "head_folder": self.head_folder,
+                "extractor": self.extractor, "extractor_weights_sha256": self.extractor_weights_sha256}
 
 
 def policy_device(policy) -> str:
     return str(getattr(policy, "device", "cpu")).split(":")[0]
 
 
+def policy_identity(policy) -> dict:
+    """The head and extractor a policy runs, as EvalReport fields; stand-in policies (benchmark
+    baselines, test doubles) may lack them."""
+    extractor = getattr(policy.metadata, "extractor", None)
+    folder = getattr(policy, "head_folder", None)
+    return {"head_name": getattr(policy, "head_name", None), "head_folder": None if folder is None else str(folder),
+            "extractor": None if extractor is None else extractor.name,
+            "extractor_weights_sha256": None if extractor is None else extractor.weights_sha256}
+
+
+def check_counts(episodes: int, videos: int, max_steps: int, seed: int) -> None:
+    """Refuse counts that would give a meaningless report (a negative success rate, a seed numpy refuses)."""
+    for name, value, least in (("episodes", episodes, 1), ("videos", videos, 0), ("max_steps", max_steps, 1), ("seed", seed, 0)):
+        if value < least:
+            raise UniactError(f"evaluation: {name} must be at least {least}, got {value}")
+
+
 def run_episode(env: SimEnv, policy: Policy, seed: int, max_steps: int, video: VideoWriter | None) -> EpisodeResult:
     observation = env.reset(seed)
     policy.reset()
-    unreachable = clamped = 0
+    unreachable = clamped = refused = 0
     closest = np.full(len(env.episode.object_centres()), np.inf)
 
     def result_of(success: bool, steps: int) -> EpisodeResult:
-        return EpisodeResult(seed, success, steps, env.instruction, unreachable, clamped, [round(float(d), 4) for d in closest])
+        return EpisodeResult(seed, success, steps, env.instruction, unreachable, clamped, [round(float(d), 4) for d in closest], refused)
 
     for step in range(1, max_steps + 1):
         if video is not None:
@@ -83,6 +115,7 @@ def run_episode(env: SimEnv, policy: Policy, seed: int, max_steps: int, video: V
         observation = result.observation
         unreachable += not result.command.reachable
         clamped += result.command.clamped
+        refused += result.command.refused
         tcps = np.stack([env.robot.frame_pose(arm.tcp_frame)[0] for arm in env.spec.arms])
         objects = np.stack(env.episode.object_centres())
         closest = np.minimum(closest, np.linalg.norm(objects[:, None] - tcps[None], axis=-1).min(axis=1))
@@ -97,13 +130,17 @@ def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None
 
     workspace = policy.workspace
     task = workspace.task
-    episodes, variant = episodes or task.episodes, variant or task.variant
+    episodes = task.episodes if episodes is None else episodes
+    variant = variant or task.variant
     seed = task.seed if seed is None else seed
-    max_steps = max_steps or task.max_steps
+    max_steps = task.max_steps if max_steps is None else max_steps
+    check_counts(episodes, videos, max_steps, seed)
+    identity = policy_identity(policy)
     head = policy.metadata.head
     env = SimEnv.from_workspace(workspace, variant=variant, cameras=head.cameras)
     out = Path(out)
-    stem = f"eval-{task.task}-{variant}-seed{seed}"
+    named = [identity["head_name"]] if identity["head_name"] else []
+    stem = "-".join(["eval", *named, task.task, variant, f"seed{seed}"])
     results, video_paths = [], []
     successes = 0
     threads = torch.get_num_threads()
@@ -131,6 +168,7 @@ def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None
         ci95=tuple(round(x, 4) for x in wilson_interval(successes, episodes)),
         latency_ms=round(float(np.mean(policy.latencies_ms)), 3) if policy.latencies_ms else 0.0,
         results_file=str(out / f"{stem}.json"), videos=video_paths, per_episode=results,
+        refused_steps=sum(r.refused_steps for r in results), **identity,
     )
     write_text_atomic(out / f"{stem}.json", json.dumps({**report.summary(), **policy.execution_settings,
                                                          "per_episode": [asdict(r) for r in results]}, indent=2) + "\n")

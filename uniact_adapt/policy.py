@@ -16,11 +16,20 @@ action), `open_loop` (execute `open_loop_steps` actions of a chunk before predic
 `ensemble` (ACT temporal ensembling: average every chunk's prediction for the current step with
 exponential weights, oldest first). The default is head.yaml's `execution`; unset, ensemble for
 ACT heads and replan for MLP heads.
+
+Non-finite values: an observation whose proprio or camera image holds NaN or infinity is refused
+with NonFiniteObservationError before anything runs. A predicted chunk with a non-finite value is
+logged (once per episode) and never kept for later steps, where it would poison ensembling and
+open-loop execution; `act` then returns what the kept predictions give for this step (ensemble),
+else an all-NaN action, which `InterfaceExecutor` refuses, holding the last safe command (or
+raising NonFiniteActionError in strict mode). The policy invents no action of its own: repeating
+the previous one would keep moving under a relative interface.
 """
 
 from __future__ import annotations
 
 import copy
+import logging
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -31,7 +40,7 @@ import numpy as np
 import torch
 
 from uniact_adapt.data.normalization import Normalizer
-from uniact_adapt.errors import UniactError
+from uniact_adapt.errors import NonFiniteObservationError, UniactError
 from uniact_adapt.extractors.registry import load_extractor
 from uniact_adapt.extractors.weights import load_strict
 from uniact_adapt.heads.checkpoint import list_heads, load_extractor_lora_state, load_head
@@ -40,6 +49,7 @@ from uniact_adapt.training.lora import ExtractorLora
 from uniact_adapt.workspace import Workspace, load_workspace
 
 EXECUTION_MODES = get_args(ExecutionMode)
+logger = logging.getLogger(__name__)
 
 
 @dataclass
@@ -48,10 +58,13 @@ class ChunkPrediction:
     made_at: int  # control step of the prediction
 
 
-def ensembled_action(predictions, step: int, decay: float) -> np.ndarray:
+def ensembled_action(predictions, step: int, decay: float) -> np.ndarray | None:
     """ACT temporal ensembling: every prediction's action for `step` (oldest first; those whose
-    chunk has passed `step` are skipped), averaged with weights exp(-decay * i)."""
+    chunk has passed `step` are skipped), averaged with weights exp(-decay * i); None when no
+    prediction covers `step`."""
     current = [p.actions[step - p.made_at] for p in predictions if step - p.made_at < len(p.actions)]
+    if not current:
+        return None
     return np.average(np.stack(current), axis=0, weights=np.exp(-decay * np.arange(len(current))))
 
 
@@ -71,7 +84,10 @@ def resolve_head(path: Path, name: str | None, workspace: Workspace) -> tuple[Pa
 
 class Policy:
     def __init__(self, workspace: Workspace, head, metadata, extractor, execution: ExecutionMode = "replan",
-                 open_loop_steps: int | None = None, device: str = "cpu", ensemble_decay: float | None = None):
+                 open_loop_steps: int | None = None, device: str = "cpu", ensemble_decay: float | None = None,
+                 *, head_name: str | None = None, head_folder: Path | None = None):
+        """`head_name`, `head_folder`: where the head was loaded from (`load` sets them; they name
+        evaluation results)."""
         if execution not in EXECUTION_MODES:
             raise UniactError(f"unknown execution mode {execution!r}; valid: {', '.join(EXECUTION_MODES)}")
         interface = workspace.interface(metadata.interface)
@@ -83,11 +99,14 @@ class Policy:
         if metadata.action_names != interface.action_names:
             raise UniactError(f"head action names {metadata.action_names} differ from interface {interface.name}: {interface.action_names}")
         self.workspace = workspace
+        self.head_name, self.head_folder = head_name, head_folder
         self.head = head.to(device).eval()
         self.metadata = metadata
         self.extractor = extractor.to(device).eval()
         self.normalizer = Normalizer(metadata.normalization)
         self.execution = execution
+        if open_loop_steps is not None and open_loop_steps < 1:
+            raise UniactError(f"open-loop steps must be at least 1, got {open_loop_steps}")
         if ensemble_decay is not None and ensemble_decay < 0:
             raise UniactError(f"ensemble decay must be >= 0, got {ensemble_decay}")
         self.ensemble_decay = metadata.head.ensemble_decay if ensemble_decay is None else ensemble_decay
@@ -120,7 +139,8 @@ class Policy:
             load_strict(adapters, load_extractor_lora_state(folder, name, device), f"{folder / name}.safetensors")
         if execution is None:
             execution = loaded.metadata.head.default_execution
-        policy = cls(workspace, loaded.head, loaded.metadata, model, execution, open_loop_steps, device, ensemble_decay)
+        policy = cls(workspace, loaded.head, loaded.metadata, model, execution, open_loop_steps, device, ensemble_decay,
+                     head_name=name, head_folder=folder)
         if loaded.vision_backbone_state is not None:  # trained with --train-vision-backbone
             backbone = copy.deepcopy(model.vision_backbone)
             load_strict(backbone, loaded.vision_backbone_state, f"{folder / name}.safetensors")
@@ -137,20 +157,31 @@ class Policy:
         """Forget the predictions of the previous episode."""
         self._step = 0
         self._predictions: deque[ChunkPrediction] = deque(maxlen=self.chunk_length)
+        self._warned_non_finite = False
 
     def check_observation(self, observation: dict) -> None:
-        """Refuse an observation without a camera the head reads, or with proprio of another size."""
+        """Refuse an observation without a camera the head reads, with proprio of another size, or
+        with a non-finite proprio or image value (NonFiniteObservationError)."""
         missing = [c for c in self.metadata.head.cameras if c not in observation["images"]]
         if missing:
             raise UniactError(f"observation has no image from camera(s) {', '.join(missing)}")
+        for camera in self.metadata.head.cameras:
+            image = np.asarray(observation["images"][camera])
+            # Integer images are finite by construction: skip the per-pixel pass.
+            if not np.issubdtype(image.dtype, np.integer) and not np.isfinite(image).all():
+                raise NonFiniteObservationError(f"image from camera {camera!r} has non-finite pixel values")
         if self.metadata.inputs.proprio_dim:
-            shape = np.shape(observation["proprio"])
-            if shape != (self.metadata.inputs.proprio_dim,):
-                raise UniactError(f"proprio has shape {shape}, the head expects ({self.metadata.inputs.proprio_dim},)")
+            proprio = np.asarray(observation["proprio"], dtype=np.float64)
+            if proprio.shape != (self.metadata.inputs.proprio_dim,):
+                raise UniactError(f"proprio has shape {proprio.shape}, the head expects ({self.metadata.inputs.proprio_dim},)")
+            bad = np.flatnonzero(~np.isfinite(proprio))
+            if bad.size:
+                raise NonFiniteObservationError(f"proprio is not finite at index {', '.join(map(str, bad))} ({proprio[bad].tolist()})")
 
     @torch.no_grad()
     def predict_chunk(self, observation: dict) -> np.ndarray:
-        """(chunk, A) de-normalized actions for this observation."""
+        """(chunk, A) de-normalized actions for this observation, as the head predicted them: a
+        non-finite value is logged (once per episode), and `act` never executes it."""
         self.check_observation(observation)
         head_config = self.metadata.head
         images = observation["images"]
@@ -169,23 +200,43 @@ class Policy:
             raw = np.asarray(observation["proprio"], dtype=np.float64)
             proprio = torch.as_tensor(self.normalizer.normalize_proprio(raw), dtype=torch.float32, device=self.device)[None]
         output = self.head(tokens.float(), universal.float(), proprio)
-        return self.normalizer.denormalize_actions(output.actions[0].double().cpu().numpy())
+        actions = self.normalizer.denormalize_actions(output.actions[0].double().cpu().numpy())
+        if not np.isfinite(actions).all() and not self._warned_non_finite:
+            logger.warning("the head predicted non-finite actions at step %d; they are not executed "
+                           "(later ones of this episode are not logged)", self._step)
+            self._warned_non_finite = True
+        return actions
+
+    def _finite_prediction(self, observation: dict) -> ChunkPrediction | None:
+        """This step's chunk, or None when it holds a non-finite value (never kept)."""
+        actions = self.predict_chunk(observation)
+        return ChunkPrediction(actions, self._step) if np.isfinite(actions).all() else None
 
     def act(self, observation: dict) -> np.ndarray:
-        """The action to execute now, per the execution mode."""
+        """The action to execute now, per the execution mode; all NaN when the head predicted a
+        non-finite one (see the module docstring: the safety envelope then holds)."""
         started = time.perf_counter()
         self.check_observation(observation)  # every step: an open-loop step predicts nothing
         step = self._step
+        action = None
         if self.execution == "replan":
-            action = self.predict_chunk(observation)[0]
+            prediction = self._finite_prediction(observation)
+            action = None if prediction is None else prediction.actions[0]
         elif self.execution == "open_loop":
             if not self._predictions or step - self._predictions[-1].made_at >= self.open_loop_steps:
-                self._predictions.append(ChunkPrediction(self.predict_chunk(observation), step))
-            latest = self._predictions[-1]
-            action = latest.actions[step - latest.made_at]
+                prediction = self._finite_prediction(observation)
+                if prediction is not None:
+                    self._predictions.append(prediction)
+            latest = self._predictions[-1] if self._predictions else None
+            if latest is not None and step - latest.made_at < self.open_loop_steps:
+                action = latest.actions[step - latest.made_at]
         else:
-            self._predictions.append(ChunkPrediction(self.predict_chunk(observation), step))
+            prediction = self._finite_prediction(observation)
+            if prediction is not None:
+                self._predictions.append(prediction)
             action = ensembled_action(self._predictions, step, self.ensemble_decay)
+        if action is None:
+            action = np.full(len(self.action_names), np.nan)
         self._step += 1
         self.latencies_ms.append((time.perf_counter() - started) * 1000)
         return action

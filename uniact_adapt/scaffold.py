@@ -6,6 +6,7 @@ sibling folder and renamed into place, so a failure leaves no files behind.
 
 from __future__ import annotations
 
+import logging
 import math
 import shutil
 import tempfile
@@ -23,10 +24,16 @@ from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import CameraSpec, Intrinsics, RobotSpec
 from uniact_adapt.robot.templates import load_template, template_dir, template_names
 from uniact_adapt.robot.urdf import UrdfInfo, read_urdf, resolve_urdf
-from uniact_adapt.sim.task_config import TaskConfig
+from uniact_adapt.robot.urdf_import import copy_urdf_with_files
+from uniact_adapt.robot.gripper import gripper_kind
+from uniact_adapt.sim.task_config import RegionConfig, TaskConfig
+from uniact_adapt.sim.tasks import get_task
+from uniact_adapt.sim.tasks.reach import RobotGeometry
 from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, TASK_FILE, check_cameras, make_interface, validate_robot
 
 DEFAULT_TASK = "stack_cube"
+# Where a workspace made with --urdf keeps its copy of the URDF and the meshes it references.
+URDF_FOLDER = "urdf"
 DEFAULT_SPEED = math.pi  # rad/s, for URDF joints that declare no velocity limit
 # The sizes `--act-size` writes into head.yaml's `act:` block: UniAct's decoder (ACTHeadConfig's
 # defaults, about 21M parameters) for a GPU, and a CPU size that trains within about 25 minutes
@@ -61,7 +68,8 @@ def _spec_from_urdf(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
             if joint is None or joint.kind not in ("revolute", "prismatic"):
                 movable = ", ".join(n for n, j in urdf.joints.items() if j.kind in ("revolute", "prismatic"))
                 raise ConfigError(flag, "", f"no movable joint {joint_name!r} in {arm.urdf.name}; movable joints: {movable}")
-            if not (math.isfinite(joint.lower) and math.isfinite(joint.upper)) or joint.upper - joint.lower > 4 * math.pi:
+            # Two full turns are a real limit; URDFs write ±2π rounded up (xarm6: ±6.28318530718).
+            if not (math.isfinite(joint.lower) and math.isfinite(joint.upper)) or joint.upper - joint.lower > 4 * math.pi + 1e-6:
                 raise ConfigError(str(arm.urdf), joint_name, f"limits [{joint.lower}, {joint.upper}] are missing or unbounded; add a <limit> to the URDF")
             joints.append(joint)
     if arm.tcp_frame not in urdf.frames:
@@ -76,7 +84,11 @@ def _spec_from_urdf(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
         # Closed is the limit nearer zero (the usual URDF rest pose), open the other one.
         closed = [j.lower if abs(j.lower) <= abs(j.upper) else j.upper for j in gripper_joints]
         opened = [j.upper if c == j.lower else j.lower for j, c in zip(gripper_joints, closed)]
-        gripper = {"joints": [j.name for j in gripper_joints], "open": opened, "closed": closed}
+        try:
+            kind = gripper_kind([j.kind for j in gripper_joints])
+        except ValueError as error:
+            raise ConfigError("--gripper-joints", "", str(error)) from None
+        gripper = {"joints": [j.name for j in gripper_joints], "open": opened, "closed": closed, "kind": kind}
     data = {
         "name": name,
         "urdf": str(arm.urdf.resolve()),
@@ -90,6 +102,19 @@ def _spec_from_urdf(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
     # A spec without cameras cannot parse; place the default camera once the arm's reach is known.
     draft = parse_model(RobotSpec, {**data, "cameras": [_camera_looking_at(1.0)]}, source)
     return parse_model(RobotSpec, {**data, "cameras": [_camera_looking_at(_reach_estimate(draft, arm.urdf))]}, source)
+
+
+def _task_for_geometry(task: TaskConfig, spec: RobotSpec, urdf_path: Path) -> tuple[TaskConfig, str | None]:
+    """The default task with the object region computed from the arm's reach, or, when the arm
+    cannot do the task as the URDF sets it up (home, TCP frame), the task as it is and the reason
+    in numbers: the workspace is still written, for the user to fix robot.yaml, and `collect` and
+    `eval` refuse it with the same reason until then."""
+    geometry = RobotGeometry(spec, RobotKinematics(spec, urdf_path))
+    reason = get_task(task.task).refusal(geometry)
+    if reason is not None:
+        return task, reason
+    region = geometry.region(0)
+    return task.model_copy(update={"object_region": RegionConfig(x=list(region.x), y=list(region.y))}), None
 
 
 def _reach_estimate(spec: RobotSpec, urdf_path: Path) -> float:
@@ -113,6 +138,12 @@ def _camera_looking_at(reach: float) -> dict:
     ).model_dump()
 
 
+def _urdf_row(spec: RobotSpec) -> str:
+    if not spec.urdf.startswith(f"{URDF_FOLDER}/"):
+        return ""
+    return f"| `{URDF_FOLDER}/` | the robot's URDF (`{spec.urdf}`) and every mesh it references, copied by `new-robot --urdf`; mesh paths are relative to this folder |\n"
+
+
 def _workspace_readme(spec: RobotSpec, head: HeadConfig, task: TaskConfig, folder: Path) -> str:
     return f"""# Robot workspace: {spec.name}
 
@@ -124,7 +155,7 @@ Interface `{spec.interface}`, head `{head.type}`, task `{task.task}` ({task.vari
 | `{HEAD_FILE}` | head config: type, sizes, chunk length, cameras, proprio |
 | `{TASK_FILE}` | eval task: task name, variant, episodes, seed |
 | `{FEATURES_FILE}` | dataset keys, for a LeRobot dataset recorded elsewhere |
-
+{_urdf_row(spec)}
 Every file is validated when a command loads the workspace; edit them freely.
 
 Next steps:
@@ -181,6 +212,9 @@ def new_robot(
         base_dir, local_urdf = urdf.urdf.parent, False
     source = f"{template_dir(template) / ROBOT_FILE}" if template else "--urdf"
     urdf_info: UrdfInfo = validate_robot(spec, base_dir, source)
+    task_problem = None
+    if urdf is not None:
+        task, task_problem = _task_for_geometry(task, spec, urdf_info.path)
 
     try:
         head_config = HeadConfig.default_for(head, spec.camera_names, primary=spec.cameras[0].name, mlp_recipe=mlp_recipe)
@@ -193,24 +227,53 @@ def new_robot(
     if folder.exists() and not force:
         raise UniactError(f"{folder} already exists; pass --force to replace it")
 
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
+    except OSError as error:
+        raise _unwritable(folder, error) from None
     staging.chmod(0o777 & ~umask())  # mkdtemp makes it private; a workspace is an ordinary folder
     try:
+        robot_header = f"Robot spec of {name}. Units: m, rad, rad/s. See README.md."
         if local_urdf:
             shutil.copy2(urdf_info.path, staging / urdf_info.path.name)
             spec = spec.model_copy(update={"urdf": urdf_info.path.name})
-        write_text_atomic(staging / ROBOT_FILE, dump_model(spec, f"Robot spec of {name}. Units: m, rad, rad/s. See README.md."))
+        elif urdf is not None:
+            workspace_urdf = f"{URDF_FOLDER}/{name}.urdf"
+            copy_urdf_with_files(urdf_info.path, staging / workspace_urdf)
+            spec = spec.model_copy(update={"urdf": workspace_urdf})
+            robot_header += f"\n{workspace_urdf} and its meshes are copied from {urdf_info.path}."
+        write_text_atomic(staging / ROBOT_FILE, dump_model(spec, robot_header))
         head_header = f"Head config: which head decodes universal actions, and what it sees.\n{ACT_SIZE_NOTES[act_size]}"
         write_text_atomic(staging / HEAD_FILE, dump_model(head_config, head_header))
-        write_text_atomic(staging / TASK_FILE, dump_model(task, "Task run by `uniact-adapt collect` and `uniact-adapt eval`."))
+        task_header = "Task run by `uniact-adapt collect` and `uniact-adapt eval`."
+        if task_problem is not None:
+            task_header += f"\nNot yet runnable: {task.task} {task_problem}.\nEdit robot.yaml (home, tcp_frame) until `uniact-adapt collect` accepts it."
+            logging.getLogger(__name__).warning("%s: %s cannot run yet: %s", folder, task.task, task_problem)
+        elif urdf is not None:
+            task_header += ("\nobject_region: where the task puts objects (world x, y, m), computed by new-robot from the arm's\n"
+                            "top-down reach. Narrow it freely.")
+        write_text_atomic(staging / TASK_FILE, dump_model(task, task_header))
         write_text_atomic(staging / FEATURES_FILE, dump_model(features, "LeRobot dataset keys for each input (defaults: what `collect` writes)."))
         write_text_atomic(staging / "README.md", _workspace_readme(spec, head_config, task, folder))
         _replace_folder(staging, folder)
-    except BaseException:
+    except BaseException as error:
         shutil.rmtree(staging, ignore_errors=True)
+        if isinstance(error, OSError):
+            raise _unwritable(folder, error) from None
         raise
     return folder
+
+
+def _unwritable(folder: Path, error: OSError) -> UniactError:
+    """One line for a workspace folder that cannot be created or written (a file in the way, a
+    read-only or full disk)."""
+    in_the_way = next((parent for parent in folder.parents if parent.exists()), None)
+    if in_the_way is not None and not in_the_way.is_dir():
+        reason = f"{in_the_way} is a file, not a folder"
+    else:
+        reason = f"{error.strerror or error}: {error.filename or folder}"
+    return UniactError(f"{folder}: cannot write the workspace ({reason}); choose another --out")
 
 
 def _replace_folder(staging: Path, folder: Path) -> None:
@@ -222,5 +285,8 @@ def _replace_folder(staging: Path, folder: Path) -> None:
     if not folder.is_dir():
         raise UniactError(f"{folder} exists and is not a folder")
     for item in staging.iterdir():
-        item.replace(folder / item.name)
+        target = folder / item.name
+        if item.is_dir() and target.is_dir():
+            shutil.rmtree(target)  # the urdf/ folder: the old copy of the URDF and its meshes, replaced whole
+        item.replace(target)
     staging.rmdir()

@@ -22,6 +22,7 @@ from uniact_adapt.data.features import FeatureMapping
 from uniact_adapt.errors import ConfigError
 from uniact_adapt.heads.config import HeadConfig
 from uniact_adapt.interfaces import RobotInterface, interface_names
+from uniact_adapt.robot.gripper import check_gripper_kinds
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.robot.urdf import UrdfInfo, check_spec_against_urdf, read_urdf, resolve_urdf
@@ -64,6 +65,7 @@ def validate_robot(spec: RobotSpec, base_dir: Path, source: str) -> UrdfInfo:
     make_interface(spec, spec.interface, source)
     urdf = read_urdf(resolve_urdf(spec.urdf, base_dir))
     check_spec_against_urdf(spec, urdf, source)
+    check_gripper_kinds(spec, {name: joint.kind for name, joint in urdf.joints.items()}, source)
     return urdf
 
 

@@ -1,2 +1,7 @@
 task: stack_cube
 variant: easy
+# The object region this template's benchmarks were measured with, found by hand with the expert's
+# top-down paths from home (tests/test_tasks_multi.py re-checks its corners); remove it to use the
+# region computed from the arm's geometry (`uniact-adapt check` prints both).
+# The AIRBOT reaches the transfer height only near x = 0.20-0.35 m (shared/reference/airbot-play.md).
+object_region: {x: [0.2, 0.36], y: [-0.12, 0.12]}

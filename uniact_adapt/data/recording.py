@@ -40,6 +40,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.utils.utils import SuppressProgressBars
 
 from uniact_adapt.config import StrictModel, parse_model, write_text_atomic
+from uniact_adapt.data.dataset_check import check_local_dataset, hub_fallback_refused, read_info_json
 from uniact_adapt.data.features import CAMERA_KEY_PREFIX
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface
@@ -182,8 +183,7 @@ def read_info(root: Path) -> DatasetInfo:
     """The uniact metadata of a dataset folder; a folder without it is refused."""
     root = Path(root)
     path = root / INFO_FILE
-    if not (root / "meta" / "info.json").is_file():
-        raise UniactError(f"{root}: not a LeRobot dataset (no meta/info.json)")
+    read_info_json(root)
     if not path.is_file():
         raise UniactError(f"{root}: no {INFO_FILE}; this dataset was not recorded by `uniact-adapt collect`")
     try:
@@ -200,15 +200,21 @@ def write_info(root: Path, info: DatasetInfo) -> None:
     write_text_atomic(Path(root) / INFO_FILE, json.dumps(info.model_dump(mode="json"), indent=2) + "\n")
 
 
+def open_local(repo_id: str, root: Path, **kwargs) -> LeRobotDataset:
+    """The LeRobot dataset in the local folder `root`, checked file by file first; never goes to the hub."""
+    check_local_dataset(root)
+    with hub_fallback_refused(root):
+        return LeRobotDataset(repo_id, root=Path(root), video_backend=VIDEO_BACKEND, **kwargs)
+
+
 def open_dataset(root: Path, **kwargs):
-    """The dataset at `root`, loaded offline (always with `root`: without it LeRobot goes to the hub)."""
-    info = read_info(root)
-    return LeRobotDataset(info.repo_id, root=Path(root), video_backend=VIDEO_BACKEND, **kwargs)
+    """The dataset at `root`, recorded by `collect`."""
+    return open_local(read_info(root).repo_id, root, **kwargs)
 
 
 def open_any_dataset(root: Path) -> LeRobotDataset:
-    """Any LeRobot dataset at `root` (ours or a user's, with or without our info file), loaded offline."""
-    return LeRobotDataset(f"local/{Path(root).name}", root=Path(root), video_backend=VIDEO_BACKEND)
+    """Any LeRobot dataset at `root` (ours or a user's, with or without our info file)."""
+    return open_local(f"local/{Path(root).name}", root)
 
 
 def table_columns(dataset: LeRobotDataset, keys: list[str]) -> dict[str, np.ndarray]:
@@ -321,7 +327,7 @@ class DatasetWriter:
             shutil.rmtree(staging)
         if self.root.exists():
             _clone(self.root, staging)
-            return LeRobotDataset(self.info.repo_id, root=staging, video_backend=VIDEO_BACKEND)
+            return open_local(self.info.repo_id, staging)
         dataset = LeRobotDataset.create(
             self.info.repo_id, fps=fps_of(self.info.robot), features=self._features, root=staging,
             robot_type=self.info.robot.name, use_videos=True, video_backend=VIDEO_BACKEND,

@@ -18,19 +18,18 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 from lerobot.datasets.compute_stats import aggregate_stats, compute_episode_stats
-from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.datasets.utils import get_hf_features_from_features, load_info, write_stats
 from lerobot.datasets.utils import write_info as write_lerobot_info
 from lerobot.utils.utils import SuppressProgressBars
 from tqdm import tqdm
 
 from uniact_adapt.data.recording import (
-    VIDEO_BACKEND,
     DatasetInfo,
     check_episode_layout,
     dataset_kinematics,
     episode_columns,
     open_dataset,
+    open_local,
     read_info,
     recover,
     write_info,
@@ -86,7 +85,7 @@ def relabel(source: Path, interface_name: str, out: Path, *, progress: bool = Tr
             _replace_action_stats(staging, feature, actions, episodes, dataset.meta.stats)
             write_info(staging, info.model_copy(update={"interface": interface.name, "repo_id": f"uniact-adapt/{out.name}"}))
             with quiet_c_output():  # a dataset that does not load must not appear at `out`
-                LeRobotDataset(f"uniact-adapt/{out.name}", root=staging, video_backend=VIDEO_BACKEND)
+                open_local(f"uniact-adapt/{out.name}", staging)
         os.replace(staging, out)
     finally:
         shutil.rmtree(staging, ignore_errors=True)

@@ -4,11 +4,17 @@ The JSON says everything needed to rebuild and use the head without the workspac
 it: head config, robot, control interface, action names, input shapes, normalization mode and
 statistics, and which extractor produced its inputs. Several heads (robots × interfaces) share
 one folder and are selected by name. Writes are atomic; loads are validated and strict.
+
+The JSON records the SHA-256 of the weights file (`weights_sha256`, beside the metadata proper),
+and a load refuses weights of another hash: the two files are replaced one after the other, and a
+save cut short between them must never pair new weights with old normalization (or the reverse).
+Heads saved before the hash was recorded load unchecked.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
 from typing import Literal, NamedTuple
@@ -22,6 +28,7 @@ from uniact_adapt.config import StrictModel, parse_model, write_safetensors_atom
 from uniact_adapt.data.normalization import Normalization
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.base import ExtractorIdentity
+from uniact_adapt.extractors.registry import file_sha256
 from uniact_adapt.extractors.weights import first_line, load_strict
 from uniact_adapt.heads.act import ACTHead
 from uniact_adapt.heads.base import Head
@@ -31,6 +38,7 @@ from uniact_adapt.heads.mlp import MLPHead
 FORMAT_VERSION = 1
 WEIGHTS_SUFFIX = ".safetensors"
 METADATA_SUFFIX = ".json"
+WEIGHTS_HASH_FIELD = "weights_sha256"  # in the JSON file, not a HeadMetadata field: it describes the file pair
 _HEAD_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
@@ -138,15 +146,21 @@ def save_head(folder: Path, name: str, head: Head, metadata: HeadMetadata, visio
     if (extractor_lora is not None) != (metadata.extractor_lora is not None):
         raise UniactError(f"head {name!r}: metadata.extractor_lora does not fit the extractor adapters given")
     folder = Path(folder)
-    # Weights, then metadata: a new head is listed (its JSON exists) only once its weights are complete.
     state = dict(head.state_dict())
     if vision_backbone is not None:
         state |= {BACKBONE_PREFIX + key: value for key, value in vision_backbone.state_dict().items()}
     if extractor_lora is not None:
         state |= {EXTRACTOR_LORA_PREFIX + key: value for key, value in extractor_lora.state_dict().items()}
     tensors = {key: tensor.detach().cpu().contiguous() for key, tensor in state.items()}
-    write_safetensors_atomic(tensors, folder / f"{name}{WEIGHTS_SUFFIX}")
-    write_text_atomic(folder / f"{name}{METADATA_SUFFIX}", metadata.model_dump_json(indent=2) + "\n")
+    # Staged weights, then the JSON naming their hash, then the weights renamed in place. Cut short
+    # before the JSON, the old pair is intact; after it, the JSON's hash fits no weights there, which
+    # loading refuses (a new head's JSON alone is not listed): never a loadable mix.
+    weights_path = folder / f"{name}{WEIGHTS_SUFFIX}"
+    staged = folder / f".{name}{WEIGHTS_SUFFIX}.staged"
+    write_safetensors_atomic(tensors, staged)
+    record = {**metadata.model_dump(mode="json"), WEIGHTS_HASH_FIELD: file_sha256(staged)}
+    write_text_atomic(folder / f"{name}{METADATA_SUFFIX}", json.dumps(record, indent=2) + "\n")
+    os.replace(staged, weights_path)
 
 
 def list_heads(folder: Path) -> list[str]:
@@ -161,22 +175,38 @@ def list_heads(folder: Path) -> list[str]:
 
 
 def load_metadata(folder: Path, name: str) -> HeadMetadata:
+    return _read_metadata(folder, name)[0]
+
+
+def _read_metadata(folder: Path, name: str) -> tuple[HeadMetadata, str | None]:
+    """The metadata and the weights hash the JSON records (None in heads saved before it was)."""
     path = Path(folder) / f"{name}{METADATA_SUFFIX}"
     _check_present(Path(folder), name)
     try:
         data = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise UniactError(f"{path}: not valid JSON ({error})") from None
-    return parse_model(HeadMetadata, data, str(path))
+    recorded = data.pop(WEIGHTS_HASH_FIELD, None) if isinstance(data, dict) else None
+    return parse_model(HeadMetadata, data, str(path)), recorded
 
 
-def _read_weights(folder: Path, name: str, device: str | torch.device) -> tuple[HeadMetadata, dict[str, torch.Tensor], Path]:
-    metadata = load_metadata(folder, name)
+def _read_weights(folder: Path, name: str, device: str | torch.device) -> tuple[HeadMetadata, dict[str, torch.Tensor], Path, str | None]:
+    """Metadata, tensors, the weights file and the hash the JSON records for it."""
+    metadata, recorded = _read_metadata(folder, name)
     path = Path(folder) / f"{name}{WEIGHTS_SUFFIX}"
     try:
-        return metadata, load_file(path, device=str(device)), path
+        return metadata, load_file(path, device=str(device)), path, recorded
     except (SafetensorError, OSError) as error:
         raise UniactError(f"{path}: not a readable safetensors file ({first_line(error)})") from None
+
+
+def _check_pair(path: Path, recorded: str | None) -> None:
+    """Refuse weights other than those the JSON was saved with (after the more specific checks)."""
+    if recorded is not None and file_sha256(path) != recorded:
+        raise UniactError(
+            f"{path}: these weights are not the ones {path.with_suffix(METADATA_SUFFIX).name} was saved with "
+            f"({WEIGHTS_HASH_FIELD} differs): the head's save was cut short; save it again (`train --resume` with the "
+            f"same options finishes it) or retrain it")
 
 
 def _with_prefix(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
@@ -185,7 +215,7 @@ def _with_prefix(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, tor
 
 def load_head(folder: Path, name: str, device: str | torch.device = "cpu") -> LoadedHead:
     """Rebuild head `name` of `folder` from its metadata and load its weights strictly."""
-    metadata, tensors, path = _read_weights(folder, name, device)
+    metadata, tensors, path, recorded = _read_weights(folder, name, device)
     head = build_head(metadata.head, len(metadata.action_names), metadata.inputs.proprio_dim).to(device)
     backbone = _with_prefix(tensors, BACKBONE_PREFIX)
     if bool(backbone) != (metadata.vision_backbone == "fine-tuned"):
@@ -196,6 +226,7 @@ def load_head(folder: Path, name: str, device: str | torch.device = "cpu") -> Lo
         raise UniactError(f"{path}: extractor LoRA weights are {'present' if adapters else 'missing'}, "
                           f"but the JSON {'has no' if metadata.extractor_lora is None else 'has an'} extractor_lora entry")
     load_strict(head, {k: v for k, v in tensors.items() if not k.startswith((BACKBONE_PREFIX, EXTRACTOR_LORA_PREFIX))}, str(path))
+    _check_pair(path, recorded)
     return LoadedHead(head=head.eval(), metadata=metadata, vision_backbone_state=backbone or None)
 
 

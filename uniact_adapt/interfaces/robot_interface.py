@@ -7,6 +7,7 @@ dims, arm 1 gripper] in the spec's arm order, dimension names prefixed with the 
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,9 +15,12 @@ import numpy as np
 # Importing the modules registers the built-in interfaces.
 from uniact_adapt.interfaces import joint, eef  # noqa: F401  (joint first: listing order)
 from uniact_adapt.interfaces.base import ArmInterface, arm_interface, arm_interface_names
-from uniact_adapt.interfaces.safety import SafetyEnvelope
+from uniact_adapt.errors import NonFiniteActionError
+from uniact_adapt.interfaces.safety import SafetyEnvelope, require_finite
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
+
+logger = logging.getLogger(__name__)
 
 BIMANUAL_PREFIX = "bimanual_"
 GRIPPER = "gripper"
@@ -105,21 +109,55 @@ class JointCommand:
     gripper: np.ndarray  # one opening in [0, 1] per arm
     reachable: bool  # False when IK did not converge for some arm
     clamped: bool  # True when the safety envelope changed the target
+    # True when the action (or the joint target IK made of it) was not finite: q and gripper
+    # then hold the last safe command.
+    refused: bool = False
 
 
 class InterfaceExecutor:
-    """Turns a stream of actions into joint commands, keeping the commanded target as state."""
+    """Turns a stream of actions into joint commands, keeping the commanded target as state.
 
-    def __init__(self, interface: RobotInterface, kinematics: RobotKinematics, q_start: np.ndarray):
+    A non-finite action, or one whose joint target is not finite (IK), is refused: the step
+    returns the last safe command with `refused=True`, logs a warning (once per executor, i.e. per
+    episode in simulation) and leaves the commanded state as it was, so the next action acts
+    exactly as if the refused one never came. With `strict=True` the step raises
+    NonFiniteActionError instead (state unchanged too), for a real-robot loop that would rather stop.
+    """
+
+    def __init__(self, interface: RobotInterface, kinematics: RobotKinematics, q_start: np.ndarray,
+                 gripper_start: np.ndarray | None = None, strict: bool = False):
+        """`gripper_start`: the openings in force before the first action (default open, as a
+        simulated episode starts); held when the first action is refused."""
         self.interface = interface
         self.kinematics = kinematics
         self.envelope = SafetyEnvelope(interface.spec)
+        self.strict = strict
+        self._action_names = interface.action_names
         self.q_commanded = np.asarray(q_start, dtype=float).copy()
+        arms = len(interface.spec.arms)
+        self.gripper_commanded = np.ones(arms) if gripper_start is None else np.asarray(gripper_start, dtype=float).reshape(arms).copy()
+        self._warned = False
 
     def step(self, action: np.ndarray) -> JointCommand:
         action = np.asarray(action, dtype=float)
         if action.shape != (self.interface.action_dim,):
             raise ValueError(f"action has shape {action.shape}, interface {self.interface.name} expects ({self.interface.action_dim},)")
+        try:
+            command = self._command(action)
+        except NonFiniteActionError as error:
+            if self.strict:
+                raise
+            if not self._warned:
+                logger.warning("%s; holding the last safe command (later refusals are counted, not logged)", error)
+                self._warned = True
+            return JointCommand(q=self.q_commanded.copy(), gripper=self.gripper_commanded.copy(), reachable=True, clamped=False, refused=True)
+        self.q_commanded, self.gripper_commanded = command.q.copy(), command.gripper.copy()
+        return command
+
+    def _command(self, action: np.ndarray) -> JointCommand:
+        """The safe command for a finite action, else NonFiniteActionError; changes no state."""
+        # Checked before IK: NaN must not reach the solver, and the message names the dimensions.
+        require_finite(action, f"{self.interface.name} action", self._action_names)
         target = self.q_commanded.copy()
         reachable = True
         for a, arm in enumerate(self.interface.layout):
@@ -129,6 +167,5 @@ class InterfaceExecutor:
             reachable &= ok
         safe = self.envelope.clamp(target, self.q_commanded)
         clamped = bool(np.any(np.abs(safe - target) > 1e-9))
-        self.q_commanded = safe
-        gripper = np.clip(action[self.interface.gripper_indices], 0.0, 1.0)
-        return JointCommand(q=safe.copy(), gripper=gripper, reachable=reachable, clamped=clamped)
+        gripper = self.envelope.clamp_gripper(action[self.interface.gripper_indices])
+        return JointCommand(q=safe, gripper=gripper, reachable=reachable, clamped=clamped)

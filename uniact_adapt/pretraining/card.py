@@ -10,12 +10,17 @@ perfectly even use of every code, 1 for a collapsed codebook.
 weights SHA-256, card: what `registry.load_embedded` verifies) and `uniact-mini.md`, and the
 run's pretraining heads, one per domain, into `embedded/heads/` (as the official release ships
 its LIBERO and Bridge heads): they drive the pretraining arms, and the language test runs one.
+What it replaces is kept first: the shipped weights, JSON, card and heads are copied to
+`embedded/previous/<first 12 hex digits of the weights' SHA-256>/` (heads trained on those weights
+load only with them), and `ShipReport.restore` is the command that puts them back:
+`rm -r embedded/heads && cp -r embedded/previous/<sha>/. embedded/`.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import shlex
 import shutil
 import tempfile
 from dataclasses import asdict, dataclass
@@ -36,6 +41,8 @@ CARD_JSON = RUN_CARD
 CARD_MARKDOWN = "card.md"
 EXTRACTOR_FILE = RUN_WEIGHTS
 EMBEDDED_NAME = "uniact-mini"
+EMBEDDED_SUFFIXES = (".safetensors", ".json", ".md")  # the shipped weights, their config + hash, the card
+PREVIOUS_DIR = "previous"  # in the embedded folder: what each ship replaced, by weights hash (not packaged)
 MAX_SHIPPED_BYTES = 50 * 1024 * 1024  # the package must stay installable offline and small
 CODE_BATCH = 256
 
@@ -188,6 +195,8 @@ class ShipReport:
     codes_used: int
     perplexity: float
     heads: list[str]  # the pretraining heads shipped beside the weights
+    previous: str | None  # where the model this ship replaced was kept (None: there was none)
+    restore: str | None  # the shell command that puts that model back
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -196,7 +205,8 @@ class ShipReport:
 def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
     """Publish a finished run's extractor as the embedded uniact-mini with its pretraining heads
     (heads, weights, then JSON: an interruption leaves heads or weights that do not match the JSON,
-    which loading refuses, never a silent mix)."""
+    which loading refuses, never a silent mix). The model it replaces is kept first in
+    `embedded_dir/previous/<sha prefix>/`; the report's `restore` says how to put it back."""
     run = Path(run)
     weights_path = run / EXTRACTOR_FILE
     if not (weights_path.is_file() and (run / CARD_JSON).is_file()):
@@ -212,6 +222,7 @@ def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
 
     embedded_dir = Path(embedded_dir)
     embedded_dir.mkdir(parents=True, exist_ok=True)
+    previous = keep_shipped(embedded_dir)
     _replace_folder(embedded_dir / RUN_HEADS, head_files)
     target = embedded_dir / f"{EMBEDDED_NAME}.safetensors"
     write_safetensors_atomic(tensors, target)
@@ -221,15 +232,52 @@ def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
     write_text_atomic(embedded_dir / f"{EMBEDDED_NAME}.md", card_markdown(card))
     codebook = card["codebook"]
     return ShipReport(weights=str(target), weights_file_sha256=digest, megabytes=round(size / 2**20, 2),
-                      codes_used=codebook["codes_used"], perplexity=codebook["perplexity"], heads=heads)
+                      codes_used=codebook["codes_used"], perplexity=codebook["perplexity"], heads=heads,
+                      previous=str(previous) if previous else None,
+                      restore=restore_command(previous, embedded_dir) if previous else None)
+
+
+def restore_command(backup: Path, embedded_dir: Path) -> str:
+    """The shell command that puts a model kept by `keep_shipped` back in place of the shipped one."""
+    return f"rm -r {shlex.quote(str(embedded_dir / RUN_HEADS))} && cp -r {shlex.quote(f'{backup}/.')} {shlex.quote(f'{embedded_dir}/')}"
+
+
+def keep_shipped(embedded_dir: Path) -> Path | None:
+    """Copy the model shipped in `embedded_dir` (weights, JSON, card, heads) to
+    `previous/<sha prefix>/`, whole or not at all; None where nothing is shipped there yet."""
+    weights = embedded_dir / f"{EMBEDDED_NAME}.safetensors"
+    if not weights.is_file():
+        return None
+    backup = embedded_dir / PREVIOUS_DIR / file_sha256(weights)[:12]
+    backup.parent.mkdir(exist_ok=True)
+    files = [path for path in (embedded_dir / f"{EMBEDDED_NAME}{suffix}" for suffix in EMBEDDED_SUFFIXES) if path.is_file()]
+    heads = embedded_dir / RUN_HEADS
+    head_files = [heads / f"{name}{suffix}" for name in list_heads(heads) for suffix in (WEIGHTS_SUFFIX, METADATA_SUFFIX)]
+    # Copied into a staged folder, so `backup` appears (by a rename) only when complete.
+    staged = Path(tempfile.mkdtemp(prefix=f".{backup.name}-", dir=backup.parent))
+    _copy_into(staged, files)
+    if head_files:
+        (staged / RUN_HEADS).mkdir()
+        _copy_into(staged / RUN_HEADS, head_files)
+    _swap_in(staged, backup)
+    return backup
 
 
 def _replace_folder(folder: Path, files: list[Path]) -> None:
     """`folder` holding copies of `files` and nothing else, swapped in whole by renames."""
     staged = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
-    staged.chmod(0o755)  # mkdtemp's folder is private; the package's must be readable by all
+    _copy_into(staged, files)
+    _swap_in(staged, folder)
+
+
+def _copy_into(folder: Path, files: list[Path]) -> None:
+    folder.chmod(0o755)  # mkdtemp's folder is private; the package's must be readable by all
     for path in files:
-        shutil.copy2(path, staged / path.name)
+        shutil.copy2(path, folder / path.name)
+
+
+def _swap_in(staged: Path, folder: Path) -> None:
+    """Put the finished folder `staged` in the place of `folder` by renames."""
     retired = folder.with_name(f".{folder.name}-retired")
     shutil.rmtree(retired, ignore_errors=True)
     if folder.exists():

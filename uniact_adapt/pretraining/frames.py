@@ -32,6 +32,7 @@ from safetensors import SafetensorError
 from safetensors.numpy import load_file, save_file
 
 from uniact_adapt.config import write_text_atomic
+from uniact_adapt.data.dataset_check import INFO_JSON, read_info_json
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.mini import resize_to_input
 from uniact_adapt.training.demos import Demos, fingerprint_dataset, split_episodes_of
@@ -142,11 +143,10 @@ class DomainFrames:
 
 
 def check_is_dataset(root: Path) -> Path:
-    """The dataset's `meta/info.json`, or an error saying the folder is not a LeRobot v3 dataset."""
-    info_path = Path(root) / "meta" / "info.json"
-    if not info_path.is_file():
-        raise UniactError(f"{root}: not a LeRobot v3 dataset (no meta/info.json)")
-    return info_path
+    """The dataset's `meta/info.json`, or an error saying the folder is not a LeRobot v3 dataset
+    or the file is broken."""
+    read_info_json(root)
+    return Path(root) / INFO_JSON
 
 
 def read_dataset(root: Path, camera_key: str, action_key: str, fingerprint: str) -> tuple[Demos, list[str]]:

@@ -6,6 +6,12 @@ The Pinocchio model is built once per robot and shared; every `ArmKinematics` ow
 Poses are expressed in the arm's `base_frame`. IK is damped least squares (Levenberg-style),
 warm-started from the caller's joint vector (the last commanded one, to stay on the same branch
 of a 6-DoF arm), with a small null-space pull toward home for redundant arms.
+
+Arms with fewer than six joints cannot meet every pose. Their IK weighs the error: position 1,
+tilt of the approach axis (TCP z) `TILT_WEIGHT`, turn about it (yaw) `YAW_WEIGHT`, so it meets
+the position exactly, the approach axis as well as the arm allows and the yaw last (free when
+the arm cannot hold it). It converges when the position is met and the weighted error stops
+shrinking; `rotation_error` then reports what was left.
 """
 
 from __future__ import annotations
@@ -17,6 +23,15 @@ import numpy as np
 import pinocchio as pin
 
 from uniact_adapt.robot.spec import ArmSpec, RobotSpec
+
+
+# Error weights of the IK of arms with fewer than six joints (see the module docstring).
+TILT_WEIGHT = 0.3
+YAW_WEIGHT = 0.03
+# A step smaller than this (rad) ends the IK of such an arm: the best it can do.
+STATIONARY_STEP = 1e-7
+SECONDARY_DAMPING = 1e-3
+MAX_STEP = 0.3  # rad (norm of one step): keeps the iteration on the branch it started on
 
 
 @dataclass(frozen=True)
@@ -61,6 +76,13 @@ class ArmKinematics:
         tcp = self.data.oMf[self._base_id].actInv(self.data.oMf[self._tcp_id])
         return tcp.translation.copy(), tcp.rotation.copy()
 
+    def base_placement(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position and rotation of the arm's base frame in the URDF root's frame (fixed: no arm
+        joint moves an arm's own base)."""
+        self._update(self.home)
+        base = self.data.oMf[self._base_id]
+        return base.translation.copy(), base.rotation.copy()
+
     def fk_many(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """FK of a (T, dof) trajectory: positions (T, 3), rotations (T, 3, 3)."""
         poses = [self.fk(row) for row in np.asarray(q, dtype=float)]
@@ -85,6 +107,7 @@ class ArmKinematics:
         target = pin.SE3(np.asarray(rotation, dtype=float), np.asarray(position, dtype=float))
         q = np.clip(np.asarray(q_init, dtype=float), self.lower, self.upper)
         best = None
+        last_step = np.zeros(self.arm.dof)
         for iteration in range(max_iterations + 1):
             self._update(q)
             base = self.data.oMf[self._base_id]
@@ -94,7 +117,9 @@ class ArmKinematics:
             rotation_error = pin.log3(target.rotation @ current.rotation.T)
             error = np.concatenate([position_error, rotation_error])
             p_err, r_err = float(np.linalg.norm(position_error)), float(np.linalg.norm(rotation_error))
-            if best is None or p_err + 0.1 * r_err < best.position_error + 0.1 * best.rotation_error:
+            # Arms with fewer than six joints trade rotation for position, never the other way.
+            rotation_share = 0.1 if self.arm.dof >= 6 else 1e-3
+            if best is None or p_err + rotation_share * r_err < best.position_error + rotation_share * best.rotation_error:
                 best = IKResult(q.copy(), False, p_err, r_err, iteration)
             if p_err < position_tolerance and r_err < rotation_tolerance:
                 return IKResult(q.copy(), True, p_err, r_err, iteration)
@@ -105,8 +130,13 @@ class ArmKinematics:
             )[:, self._v_index]
             rot_base_t = base.rotation.T
             jacobian = np.vstack([rot_base_t @ jacobian_world[:3], rot_base_t @ jacobian_world[3:]])
-            jjt = jacobian @ jacobian.T + damping * np.eye(6)
-            step = jacobian.T @ np.linalg.solve(jjt, error)
+            if self.arm.dof < 6:
+                if p_err < position_tolerance and iteration and float(np.linalg.norm(last_step)) < STATIONARY_STEP:
+                    return IKResult(q.copy(), True, p_err, r_err, iteration)
+                step = last_step = self._position_first_step(jacobian, error, target.rotation, damping)
+            else:
+                jjt = jacobian @ jacobian.T + damping * np.eye(6)
+                step = jacobian.T @ np.linalg.solve(jjt, error)
             if nullspace_gain and self.arm.dof > 6:
                 # The exact null space (pseudo-inverse), not the damped one: the damped projector
                 # leaks into the task, and on 7-DoF arms the error then stalled near 1e-6, so
@@ -115,6 +145,24 @@ class ArmKinematics:
                 step += projector @ (nullspace_gain * (self.home - q))
             q = np.clip(q + step, self.lower, self.upper)
         return best
+
+
+    def _position_first_step(self, jacobian: np.ndarray, error: np.ndarray, target_rotation: np.ndarray, damping: float) -> np.ndarray:
+        """A joint step that reduces the position error, and the weighted rotation error (tilt of
+        the approach axis before yaw, in the target TCP's axes) only within what leaves the
+        position alone: the null space of the position rows."""
+        position_rows, position_error = jacobian[:3], error[:3]
+        weights = np.array([TILT_WEIGHT, TILT_WEIGHT, YAW_WEIGHT])
+        rotation_rows = weights[:, None] * (target_rotation.T @ jacobian[3:])
+        rotation_error = weights * (target_rotation.T @ error[3:])
+        step = position_rows.T @ np.linalg.solve(position_rows @ position_rows.T + damping * np.eye(3), position_error)
+        null = np.eye(self.arm.dof) - np.linalg.pinv(position_rows) @ position_rows
+        projected = rotation_rows @ null
+        # The rotation the arm cannot make leaves near-zero singular values here: damp them hard.
+        secondary = projected.T @ np.linalg.solve(projected @ projected.T + SECONDARY_DAMPING * np.eye(3), rotation_error - rotation_rows @ step)
+        step = step + null @ secondary
+        norm = float(np.linalg.norm(step))
+        return step if norm <= MAX_STEP else step * (MAX_STEP / norm)
 
 
 class RobotKinematics:

@@ -15,7 +15,7 @@ Conventions (also in the README):
 from __future__ import annotations
 
 import math
-from typing import Annotated
+from typing import Annotated, Literal
 
 import pydantic
 
@@ -23,6 +23,7 @@ from uniact_adapt.config import StrictModel
 
 Vec3 = Annotated[list[float], pydantic.Field(min_length=3, max_length=3)]
 Name = Annotated[str, pydantic.Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")]
+GripperKind = Literal["prismatic_fingers", "revolute_jaws"]
 
 
 def _finite(values: list[float], what: str) -> list[float]:
@@ -42,6 +43,9 @@ class GripperSpec(StrictModel):
     joints: list[Name] = pydantic.Field(min_length=1)
     open: list[float]
     closed: list[float]
+    # `prismatic_fingers` or `revolute_jaws` (uniact_adapt.robot.gripper); checked against the
+    # URDF's joint types. Left out, the joint types alone say it.
+    kind: GripperKind | None = None
 
     @pydantic.model_validator(mode="after")
     def _one_position_per_joint(self) -> "GripperSpec":

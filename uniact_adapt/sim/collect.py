@@ -7,6 +7,8 @@ arrays; the parent alone writes the dataset, in attempt order, so the result doe
 the number of workers. The dataset is committed every `commit_every` kept episodes and always
 loads (see `uniact_adapt.data.recording`); `resume` continues after the last committed episode
 and, since an attempt depends only on its seed, produces what an uninterrupted run would have.
+One run at a time writes a dataset: it holds the lock `.<name>.lock` beside the folder (a second
+run is refused, naming the first's pid), since each would delete the other's staging copy.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from tqdm import tqdm
 from uniact_adapt.config import StrictModel
 from uniact_adapt.data.recording import DatasetInfo, DatasetWriter, EpisodeRecord, dataset_features, read_info, recover
 from uniact_adapt.errors import UniactError
+from uniact_adapt.locking import exclusive
 from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.scene import SceneConfig
 from uniact_adapt.sim.video import VideoWriter, tile
@@ -217,8 +220,13 @@ def collect(
     progress: bool = True,
 ) -> CollectReport:
     """Collect until the dataset at `out` holds `config.episodes` episodes."""
-    started = time.monotonic()
     out = Path(out)
+    with exclusive(out.with_name(f".{out.name}.lock"), f"dataset {out}"):
+        return _collect(workspace, out, config, resume, video, progress)
+
+
+def _collect(workspace: Workspace, out: Path, config: CollectConfig, resume: bool, video: Path | None, progress: bool) -> CollectReport:
+    started = time.monotonic()
     recover(out)
     existing = read_info(out) if resume and out.exists() else None
     requested = _recording(workspace, out, config, existing)

@@ -5,7 +5,8 @@
     result = env.step(action)        # an action of the interface, e.g. from a policy
 
 Actions go through `InterfaceExecutor` (IK for end-effector interfaces, relative actions on the
-commanded target, the safety envelope), exactly as on the real robot. An episode is a pure
+commanded target, the safety envelope), exactly as on the real robot; a non-finite action is
+refused and the last safe command held (`StepResult.command.refused`). An episode is a pure
 function of its seed: the seed drives the scene (randomization) and the task (object layout)
 through separate streams, so turning randomization on does not move the objects.
 """
@@ -24,7 +25,10 @@ from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Camera, Scene, SceneConfig
+from uniact_adapt.sim.task_config import TaskConfig
 from uniact_adapt.sim.tasks import Task, TaskEpisode, get_task
+from uniact_adapt.sim.tasks.reach import RobotGeometry
+from uniact_adapt.sim.tasks.tabletop import Region
 from uniact_adapt.sim.waypoints import ExpertCommand
 from uniact_adapt.workspace import Workspace
 
@@ -49,6 +53,12 @@ class StepResult:
     observation: Observation
     success: bool  # the task's goal holds after this step
     command: JointCommand  # what the interface turned the action into
+
+
+def robot_geometry(spec: RobotSpec, kinematics: RobotKinematics, task_config: TaskConfig) -> RobotGeometry:
+    """The robot's geometry as tasks see it, with task.yaml's object region where it sets one."""
+    override = task_config.object_region
+    return RobotGeometry(spec, kinematics, Region(tuple(override.x), tuple(override.y)) if override is not None else None)
 
 
 class SimEnv:
@@ -77,7 +87,6 @@ class SimEnv:
         self.episode: TaskEpisode | None = None
         self.executor: InterfaceExecutor | None = None
         self._cameras: list[Camera] = []
-        self._gripper = np.ones(len(spec.arms))
 
     @classmethod
     def from_workspace(
@@ -92,9 +101,11 @@ class SimEnv:
         """The workspace's task (task.yaml) and interface unless named; checks that the task
         exists, supports the robot and has the variant."""
         task_name, variant = task or workspace.task.task, variant or workspace.task.variant
+        kinematics = workspace.kinematics()
         return cls(
-            workspace.robot, workspace.urdf_path, workspace.kinematics(),
-            get_task(task_name, workspace.robot, variant), variant, workspace.interface(interface), cameras, scene_config,
+            workspace.robot, workspace.urdf_path, kinematics,
+            get_task(task_name, robot_geometry(workspace.robot, kinematics, workspace.task), variant), variant, workspace.interface(interface), cameras,
+            scene_config,
         )
 
     def close(self) -> None:
@@ -110,10 +121,10 @@ class SimEnv:
         self.scene.reset(scene_rng)
         self._cameras = self.scene.cameras(self.camera_specs, scene_rng)
         self.robot = SimRobot(self.scene, self.spec, self.urdf_path)
-        self._gripper = np.ones(len(self.spec.arms))
-        self.robot.reset(q_start, self._gripper)
+        gripper_open = np.ones(len(self.spec.arms))
+        self.robot.reset(q_start, gripper_open)
         self.episode = self.task.build(self.scene, self.robot, self.variant, task_rng)
-        self.executor = InterfaceExecutor(self.interface, self.kinematics, q_start)
+        self.executor = InterfaceExecutor(self.interface, self.kinematics, q_start, gripper_open)
         # Let the spawned objects settle on the table before the first observation.
         for _ in range(2):
             self.scene.step()
@@ -130,7 +141,7 @@ class SimEnv:
 
     def expert(self) -> Iterator[ExpertCommand]:
         """The task's scripted expert for this episode, from the command in force."""
-        return self.episode.expert(self.kinematics, ExpertCommand(q=self.q_commanded, gripper=self._gripper.copy()))
+        return self.episode.expert(self.kinematics, ExpertCommand(q=self.q_commanded, gripper=self.executor.gripper_commanded.copy()))
 
     def expert_actions(self) -> Iterator[np.ndarray]:
         """The expert's commands as actions of this env's interface, each relative to the command in
@@ -140,7 +151,6 @@ class SimEnv:
 
     def step(self, action: np.ndarray) -> StepResult:
         command = self.executor.step(action)
-        self._gripper = command.gripper
         self.robot.command(command.q, command.gripper)
         self.scene.step()
         return StepResult(observation=self.observe(), success=self.episode.success(), command=command)

@@ -9,7 +9,6 @@ episode, in order, when the feature cache is built.
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -17,8 +16,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from uniact_adapt.data.dataset_check import read_info_json
 from uniact_adapt.errors import UniactError
-from uniact_adapt.interfaces import RobotInterface
+from uniact_adapt.interfaces import RobotInterface, interface_names
 from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, Workspace
 
 @dataclass(frozen=True)
@@ -104,14 +104,42 @@ def proprio_size(interface: RobotInterface) -> int:
     return sum(arm.dof for arm in spec.arms) + len(spec.arms)
 
 
-def check_action_feature(feature: dict, interface: RobotInterface, root: Path, key: str) -> None:
+def proprio_gripper_columns(interface: RobotInterface) -> list[int]:
+    """Where the proprio vector holds the gripper openings: its last entry per arm."""
+    size = proprio_size(interface)
+    return list(range(size - len(interface.spec.arms), size))
+
+
+def _action_size_fix(interface: RobotInterface, root: Path, shape: tuple, workspace_root: Path) -> str:
+    """How to make a dataset's action fit the interface: `relabel` converts only datasets that
+    `collect` recorded; for any other, the key or the layout must change, or the interface."""
+    from uniact_adapt.data.recording import INFO_FILE as DATASET_INFO_FILE
+
+    if (root / DATASET_INFO_FILE).is_file():
+        fix = f"convert the dataset with `uniact-adapt relabel {root} --interface {interface.name} --out NEW_FOLDER`"
+    else:
+        fix = (f"point `action:` in {workspace_root / FEATURES_FILE} at a dataset key holding these {interface.action_dim} values "
+               "in this order, or record the action in this layout (`uniact-adapt interfaces` explains it)")
+    fitting = []
+    for name in interface_names():
+        try:
+            if len(shape) == 1 and RobotInterface(name, interface.spec).action_dim == shape[0]:
+                fitting.append(name)
+        except ValueError:  # an interface for another number of arms
+            pass
+    if fitting:
+        fix += f"; or, if the dataset's actions are in {' or '.join(fitting)}, set `interface:` in {workspace_root / ROBOT_FILE}"
+    return fix
+
+
+def check_action_feature(feature: dict, interface: RobotInterface, root: Path, key: str, workspace_root: Path) -> None:
     """The dataset's action matches the interface in size and, when the dataset names them, names."""
     shape = tuple(feature.get("shape", ()))
     expected = interface.action_names
     if shape != (len(expected),):
         raise UniactError(
             f"{root}: action {key!r} has shape {shape} but interface {interface.name} has {len(expected)} dims "
-            f"({', '.join(expected)}); relabel the dataset with `uniact-adapt relabel --interface {interface.name}`"
+            f"({', '.join(expected)}); {_action_size_fix(interface, root, shape, workspace_root)}"
         )
     names = feature.get("names")
     if isinstance(names, dict):  # lerobot allows {"axes": [...]} style
@@ -124,15 +152,12 @@ def check_action_feature(feature: dict, interface: RobotInterface, root: Path, k
 def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | None = None) -> Demos:
     """Open and check a dataset for training a head of this workspace."""
     root = Path(root)
-    info_path = root / "meta" / "info.json"
-    if not info_path.is_file():
-        raise UniactError(f"{root}: not a LeRobot v3 dataset (no meta/info.json)")
-    info = json.loads(info_path.read_text())
+    info = read_info_json(root)
     interface = interface or workspace.interface()
     mapping, head = workspace.features, workspace.head
     fix = f"edit {workspace.root / FEATURES_FILE}"
 
-    check_action_feature(_feature(info, mapping.action, root, "action", fix), interface, root, mapping.action)
+    check_action_feature(_feature(info, mapping.action, root, "action", fix), interface, root, mapping.action, workspace.root)
     cameras = head.cameras
     # A missing camera usually means the demos were recorded with fewer cameras than head.yaml reads.
     camera_fix = (f"the head reads {', '.join(cameras)} ({workspace.root / HEAD_FILE}): collect with `--cameras {','.join(cameras)}` "
@@ -169,12 +194,37 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
     if proprio is not None and not np.isfinite(proprio).all():
         first = int(np.flatnonzero(~np.isfinite(proprio).all(axis=1))[0])
         raise UniactError(f"{root}: state is NaN or inf in episode {episode_index[first]} frame {frame_index[first]}")
+    actions = _grippers_as_openings(actions, interface.gripper_indices, f"action {mapping.action!r}", root, workspace)
+    if proprio is not None:
+        proprio = _grippers_as_openings(proprio, proprio_gripper_columns(interface), f"state {mapping.state!r}", root, workspace)
     task_names = dataset.meta.tasks.index.tolist()
     instructions = [task_names[int(t)] for t in columns["task_index"]]
     return Demos(
         root=root, dataset=dataset, actions=actions, proprio=proprio, episode_index=episode_index,
         instructions=instructions, camera_keys=camera_keys, fingerprint=fingerprint_dataset(root),
     )
+
+
+# How far outside [0, 1] a gripper opening may go (a recording's overshoot), not a mistaken scale.
+GRIPPER_TOLERANCE = 0.05
+
+
+def _grippers_as_openings(values: np.ndarray, columns: list[int], what: str, root: Path, workspace: Workspace) -> np.ndarray:
+    """The values with their gripper columns mapped by features.yaml's gripper_range onto the
+    interface's openings (0 = closed, 1 = open), refusing a gripper recorded on another scale."""
+    recorded = values[:, columns]
+    openings = workspace.features.gripper_opening(recorded)
+    low, high = float(openings.min()), float(openings.max())
+    if low < -GRIPPER_TOLERANCE or high > 1 + GRIPPER_TOLERANCE:
+        raise UniactError(
+            f"{root}: {what} gripper values go from {recorded.min():g} to {recorded.max():g}, which gripper_range "
+            f"{list(workspace.features.gripper_range)} maps to {low:.3g}..{high:.3g}, outside the interface's 0 (closed) to 1 (open); "
+            f"set `gripper_range: [CLOSED, OPEN]` in {workspace.root / FEATURES_FILE} to the values this dataset records "
+            f"for a closed and an open gripper (e.g. [0, 100] for a percentage)"
+        )
+    values = values.copy()
+    values[:, columns] = openings
+    return values
 
 
 def action_chunks(actions: np.ndarray, episode_index: np.ndarray, chunk_length: int) -> tuple[np.ndarray, np.ndarray]:

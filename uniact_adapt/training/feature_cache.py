@@ -2,9 +2,12 @@
 
 With the extractor, codebook and vision backbone frozen, a head's inputs never change during
 training, so they are computed once and read back for every step. A cache is keyed by everything
-that determines its content: the extractor's weights hash, the dataset's content fingerprint, the
-cameras and what the head reads (per-view mean features for an MLP head that pools by mean, all
-tokens for an ACT head or a grid-pooling MLP head). Any change gives a new key, so an edited dataset or new weights never reuse old features.
+that determines its content: the extractor's weights hash and what else decides its features
+(`extractor_inputs`: its config's input size, its processor, its dtype), the dataset's content
+fingerprint, the cameras and which dataset key feeds each (`features.yaml`), and what the head reads
+(per-view mean features for an MLP head that pools by mean, all tokens for an ACT head or a
+grid-pooling MLP head). Any change gives a new key, so an edited dataset, a remapped camera or new
+weights never reuse old features, and `--rebuild-cache` only ever replaces the entry of this key.
 
 With `train --feature-crops K` the cache holds K + 1 copies of every frame: the frame itself and K
 random resized crops with colour jitter (the augmentation of a trained backbone), each with its own
@@ -19,10 +22,12 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pydantic
 import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file
@@ -31,9 +36,10 @@ from uniact_adapt.config import write_safetensors_atomic, write_text_atomic
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.config import HeadConfig
 from uniact_adapt.training.augment import augment_views
-from uniact_adapt.training.demos import Demos, image_bytes
+from uniact_adapt.training.demos import Demos, fingerprint_dataset, image_bytes
 
-CACHE_FORMAT = 1
+# 2: keys cover the camera → dataset key mapping and extractor_inputs.
+CACHE_FORMAT = 2
 BATCH_FRAMES = 64
 
 
@@ -73,14 +79,39 @@ class FeatureCrops:
         return {"count": self.count, "crop_area": list(self.crop_area), "crop_aspect": list(self.crop_aspect), "seed": self.seed}
 
 
-def cache_key(extractor_sha256: str, demos: Demos, head: HeadConfig, mode: str,
+def processor_sha256(processor) -> str:
+    """Content hash of a transformers processor (tokenizer, chat template, image and video
+    resizing and normalization): of the files it saves, which are what a processor folder holds."""
+    with tempfile.TemporaryDirectory(prefix="uniact-processor-") as folder:
+        processor.save_pretrained(folder)
+        return fingerprint_dataset(Path(folder))  # the folder content hash datasets use
+
+
+def extractor_inputs(extractor, weights_sha256: str) -> dict:
+    """Everything about an extractor its features depend on: the weights (`weights_sha256`, from its
+    identity) and what the weights hash leaves out: the dtype it computes in, its config (uniact-mini
+    resizes camera images to config.image_size), and the official extractor's processor folder."""
+    inputs = {"weights_sha256": weights_sha256, "dtype": str(next(extractor.parameters()).dtype)}
+    config = getattr(extractor, "config", None)
+    if isinstance(config, pydantic.BaseModel):
+        inputs["config"] = config.model_dump(mode="json")
+    processor = getattr(extractor, "processor", None)
+    if processor is not None:
+        inputs["processor_sha256"] = processor_sha256(processor)
+    return inputs
+
+
+def cache_key(extractor: dict, demos: Demos, head: HeadConfig, mode: str,
               crops: FeatureCrops | None = None) -> tuple[str, dict]:
+    """`extractor`: `extractor_inputs` of the extractor that computes the features."""
     description = {
         "format": CACHE_FORMAT,
-        "extractor_sha256": extractor_sha256,
+        "extractor": extractor,
         "dataset_fingerprint": demos.fingerprint,
         "extractor_camera": head.extractor_camera,
         "backbone_cameras": list(head.backbone_cameras),
+        # Which dataset key feeds each camera the features are computed from (features.yaml).
+        "camera_keys": dict(demos.camera_keys),
         "vision": mode,
         "frames": demos.num_frames,
     }

@@ -11,6 +11,7 @@ with the whole batch.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import json
@@ -28,8 +29,9 @@ from torch import nn
 from uniact_adapt.config import parse_model, write_text_atomic
 from uniact_adapt.data.normalization import ModeField, Normalization, Normalizer, fit_normalization
 from uniact_adapt.errors import UniactError
-from uniact_adapt.heads.checkpoint import HeadMetadata, build_head, save_head
+from uniact_adapt.heads.checkpoint import METADATA_SUFFIX, WEIGHTS_SUFFIX, HeadMetadata, build_head, save_head
 from uniact_adapt.heads.loss import head_loss
+from uniact_adapt.locking import exclusive
 from uniact_adapt.training import feature_cache
 from uniact_adapt.training.augment import CROP_AREA, CROP_ASPECT, CropSettings, augment_views
 from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos
@@ -39,6 +41,12 @@ from uniact_adapt.training.state import load_state_meta, restore_state, save_sta
 from uniact_adapt.workspace import HEAD_FILE, Workspace
 
 TRAIN_STATE_DIR = ".train_state"
+RECORD_SUFFIX = ".train.json"
+CURVES_SUFFIX = ".curves"  # <head>.curves.csv and <head>.curves.png: each head of a folder its own
+
+
+class NonFiniteLoss(UniactError):
+    """Training met a NaN or infinite loss or gradient; the weights were not updated by it."""
 
 
 class TrainConfig(OptimizerSettings, CropSettings):
@@ -176,7 +184,8 @@ def _frames_of(demos: Demos, episodes: np.ndarray) -> np.ndarray:
 def build_features(extractor, identity, demos: Demos, workspace: Workspace, mode: str, accelerator, rebuild: bool, progress: bool,
                    crops: feature_cache.FeatureCrops | None = None):
     """Load or compute the feature cache; computation is split over processes by episode."""
-    key, description = feature_cache.cache_key(identity.weights_sha256, demos, workspace.head, mode, crops)
+    inputs = feature_cache.extractor_inputs(extractor, identity.weights_sha256)
+    key, description = feature_cache.cache_key(inputs, demos, workspace.head, mode, crops)
     folder = feature_cache.cache_dir()
     if rebuild and accelerator.is_main_process:
         for suffix in (".safetensors", ".json"):
@@ -256,12 +265,12 @@ def validation_loss(model, tensors: TrainingTensors, frames: np.ndarray, config,
     return float(np.average(losses, weights=weights))
 
 
-def write_curves(folder: Path, rows: list[dict]) -> None:
-    """curves.csv and curves.png: train loss (smoothed per logging interval) and validation loss."""
+def write_curves(folder: Path, rows: list[dict], stem: str = "curves") -> None:
+    """<stem>.csv and <stem>.png: train loss (smoothed per logging interval) and validation loss."""
     if not rows:
         return
     lines = [",".join(rows[0].keys())] + [",".join("" if v is None else f"{v}" for v in row.values()) for row in rows]
-    write_text_atomic(folder / "curves.csv", "\n".join(lines) + "\n")
+    write_text_atomic(folder / f"{stem}.csv", "\n".join(lines) + "\n")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -278,14 +287,13 @@ def write_curves(folder: Path, rows: list[dict]) -> None:
     axis.set_yscale("log")
     axis.legend()
     figure.tight_layout()
-    tmp = folder / ".curves.png.tmp"
+    tmp = folder / f".{stem}.png.tmp"
     figure.savefig(tmp, format="png", dpi=100)
     plt.close(figure)
-    tmp.replace(folder / "curves.png")
+    tmp.replace(folder / f"{stem}.png")
 
 
-def _read_curves(folder: Path) -> list[dict]:
-    path = folder / "curves.csv"
+def _read_curves(path: Path) -> list[dict]:
     if not path.is_file():
         return []
     with open(path) as handle:
@@ -305,17 +313,34 @@ def train_head(
     progress: bool = True,
     accelerator=None,
 ) -> TrainResult:
+    """Train head `head_name` (default ROBOT_INTERFACE) into `out`; one run per head and folder at a
+    time (a second is refused, naming the first's pid)."""
     from accelerate import Accelerator
-    from tqdm.auto import tqdm
 
     accelerator = accelerator or Accelerator(cpu=not torch.cuda.is_available(),
                                              mixed_precision="bf16" if torch.cuda.is_available() else "no")
-    interface = workspace.interface()
-    head_name = head_name or f"{workspace.robot.name}_{interface.name}"
+    head_name = head_name or f"{workspace.robot.name}_{workspace.robot.interface}"
     out = Path(out)
+    # The main process alone writes, so it alone holds the lock.
+    lock = exclusive(out / f".{head_name}.lock", f"head {head_name!r} in {out}") if accelerator.is_main_process else contextlib.nullcontext()
+    with lock:
+        return _train_head(workspace, dataset, out, extractor, config, head_name, resume, rebuild_cache, progress, accelerator)
+
+
+def _train_head(workspace: Workspace, dataset: Path, out: Path, extractor, config: TrainConfig, head_name: str, resume: bool,
+                rebuild_cache: bool, progress: bool, accelerator) -> TrainResult:
+    from tqdm.auto import tqdm
+
+    interface = workspace.interface()
     state_folder = out / TRAIN_STATE_DIR / head_name
-    if not resume and (load_state_meta(state_folder) is not None or (out / f"{head_name}.json").exists()):
+    finished_files = [path.name for path in (out / f"{head_name}{suffix}" for suffix in (METADATA_SUFFIX, WEIGHTS_SUFFIX, RECORD_SUFFIX))
+                      if path.exists()]
+    if not resume and (load_state_meta(state_folder) is not None or finished_files):
         raise UniactError(f"{out} already holds head {head_name!r}; pass --resume to continue it or choose another --out")
+    if resume and load_state_meta(state_folder) is None and finished_files:
+        # Training from scratch would overwrite a finished head with a new one.
+        raise UniactError(f"--resume: {state_folder} holds no saved training state for head {head_name!r}, but {out} holds its "
+                          f"trained files ({', '.join(finished_files)}); remove them or choose another --out to start afresh")
     if config.batch_size % accelerator.num_processes:
         raise UniactError(f"batch size {config.batch_size} is not divisible by {accelerator.num_processes} processes")
 
@@ -393,23 +418,34 @@ def train_head(
             raise UniactError(f"{state_folder}: saved run trained another {HEAD_FILE}; start a new --out instead of --resume")
         if saved["config"] != config.resume_relevant() or saved["cache_key"] != cached.key:
             raise UniactError(f"{state_folder}: saved run used other settings or data; start a new --out instead of --resume")
-        recorded = TrainResult.recorded(out / f"{head_name}.train.json") if saved["step"] >= config.steps else None
+        recorded = TrainResult.recorded(out / f"{head_name}{RECORD_SUFFIX}") if saved["step"] >= config.steps else None
         if recorded is not None and recorded.steps == saved["step"]:
             return recorded  # finished before: nothing to train, and its record keeps the times it took
         step = restore_state(state_folder, model, optimizer, generator)["step"]
-        rows = [r for r in _read_curves(out) if r["step"] <= step]
+        rows = [r for r in _read_curves(out / f"{head_name}{CURVES_SUFFIX}.csv") if r["step"] <= step]
     start_step = step
+    last_saved = step if saved is not None else None
     model, optimizer = accelerator.prepare(model, optimizer)
     local = config.batch_size // accelerator.num_processes
     rank = accelerator.process_index
     log_every = max(1, min(100, config.steps // 50))
 
     def checkpoint(at_step: int) -> None:
+        nonlocal last_saved
         if accelerator.is_main_process:
             save_state(state_folder, at_step, accelerator.unwrap_model(model), optimizer, generator,
                        {"config": config.resume_relevant(), "cache_key": cached.key, "head": trained_head})
-            write_curves(out, rows)
+            write_curves(out, rows, f"{head_name}{CURVES_SUFFIX}")
+        last_saved = at_step
         accelerator.wait_for_everyone()
+
+    def non_finite(loss_value: float, grad_norm: float) -> NonFiniteLoss:
+        kept = (f"the last good checkpoint, step {last_saved}, is kept in {state_folder}" if last_saved is not None
+                else f"no checkpoint was saved yet (every {config.checkpoint_every} steps)")
+        return NonFiniteLoss(
+            f"training {head_name}: the loss is {loss_value} (gradient norm {grad_norm}) at step {step + 1}; stopped before it "
+            f"changed the weights, and {kept}. Lower --lr (in another --out: --resume keeps a run's settings) or check the "
+            f"dataset for outliers")
 
     model.train()
     threads = torch.get_num_threads()
@@ -422,29 +458,35 @@ def train_head(
                disable=not (progress and accelerator.is_main_process))
     running, running_count = 0.0, 0
     last_loss = rows[-1]["train_loss"] if rows else math.nan
-    while step < config.steps:
-        index = train_frames[torch.randint(len(train_frames), (config.batch_size,), generator=generator)]
-        mine = slice(rank * local, (rank + 1) * local)
-        loss = _loss_of(model, tensors, index[mine], workspace.head, augmentation(step, mine))
-        optimizer.zero_grad(set_to_none=True)
-        accelerator.backward(loss)
-        accelerator.clip_grad_norm_(model.parameters(), config.grad_clip)
-        optimizer.step()
-        step += 1
-        running, running_count = running + loss.item(), running_count + 1
-        if step % log_every == 0 or step == config.steps:
-            last_loss = running / running_count
-            validation = (validation_loss(accelerator.unwrap_model(model), tensors, validation_frames, workspace.head)
-                          if step % config.validate_every == 0 or step == config.steps else None)
-            rows.append({"step": step, "train_loss": last_loss, "validation_loss": validation})
-            running, running_count = 0.0, 0
-            bar.set_postfix(loss=f"{last_loss:.4f}", **({"val": f"{validation:.4f}"} if validation is not None else {}))
-        bar.update(1)
-        if step % config.checkpoint_every == 0 and step < config.steps:
-            checkpoint(step)
-    bar.close()
+    try:
+        while step < config.steps:
+            index = train_frames[torch.randint(len(train_frames), (config.batch_size,), generator=generator)]
+            mine = slice(rank * local, (rank + 1) * local)
+            loss = _loss_of(model, tensors, index[mine], workspace.head, augmentation(step, mine))
+            optimizer.zero_grad(set_to_none=True)
+            accelerator.backward(loss)
+            grad_norm = float(accelerator.clip_grad_norm_(model.parameters(), config.grad_clip))
+            loss_value = loss.item()
+            # The gradient norm is over the all-reduced gradient, so every process stops at the same step.
+            if not (math.isfinite(loss_value) and math.isfinite(grad_norm)):
+                raise non_finite(loss_value, grad_norm)
+            optimizer.step()
+            step += 1
+            running, running_count = running + loss_value, running_count + 1
+            if step % log_every == 0 or step == config.steps:
+                last_loss = running / running_count
+                validation = (validation_loss(accelerator.unwrap_model(model), tensors, validation_frames, workspace.head)
+                              if step % config.validate_every == 0 or step == config.steps else None)
+                rows.append({"step": step, "train_loss": last_loss, "validation_loss": validation})
+                running, running_count = 0.0, 0
+                bar.set_postfix(loss=f"{last_loss:.4f}", **({"val": f"{validation:.4f}"} if validation is not None else {}))
+            bar.update(1)
+            if step % config.checkpoint_every == 0 and step < config.steps:
+                checkpoint(step)
+    finally:
+        bar.close()
+        torch.set_num_threads(threads)
     train_seconds = time.perf_counter() - train_started
-    torch.set_num_threads(threads)
     checkpoint(step)
 
     final_validation = next((r["validation_loss"] for r in reversed(rows) if r["validation_loss"] is not None), None)
@@ -466,5 +508,5 @@ def train_head(
         floored_dimensions=[interface.action_names[d] for d in floored],
     )
     if accelerator.is_main_process:
-        write_text_atomic(out / f"{head_name}.train.json", json.dumps(result.to_json(), indent=2) + "\n")
+        write_text_atomic(out / f"{head_name}{RECORD_SUFFIX}", json.dumps(result.to_json(), indent=2) + "\n")
     return result

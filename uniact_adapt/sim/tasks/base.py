@@ -1,9 +1,13 @@
 """What a simulated task is, and the registry that finds tasks by name.
 
-A task is a stateless description (name, variants, the robots it supports) that builds one
+A task is a description (name, variants, what it needs of a robot) that builds one
 `TaskEpisode` per episode: the objects it spawned, the language instruction, the success check
 and a scripted expert. Keeping per-episode state in the episode object (not the task) means a
 task can be shared by many environments and worker processes.
+
+No task names the robots it runs on. It declares what it needs (`TaskNeeds`: arms, how far the
+gripper opens, how much table the arm serves top-down), and `get_task` checks that against the
+robot's measured geometry (`reach.RobotGeometry`), refusing with the numbers when it falls short.
 
 A new task is one new module in `uniact_adapt.sim.tasks` with a `@register_task` class; the
 package imports every module in it, so nothing else changes.
@@ -13,17 +17,20 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
-from typing import ClassVar
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from uniact_adapt.errors import UniactError
 from uniact_adapt.registry import Registry
 from uniact_adapt.robot.kinematics import RobotKinematics
-from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Scene
 from uniact_adapt.sim.waypoints import ExpertCommand
+
+if TYPE_CHECKING:
+    from uniact_adapt.sim.tasks.reach import RobotGeometry
 
 
 class TaskEpisode(ABC):
@@ -48,16 +55,67 @@ class TaskEpisode(ABC):
         control tick, starting from the command in force at `start`; it ends when done."""
 
 
+@dataclass(frozen=True)
+class TaskNeeds:
+    """What a task asks of a robot."""
+
+    arms: int = 1
+    # How far (m) every arm's gripper must open for the task's objects; None: no gripper needed.
+    opening: float | None = None
+    # The smallest (x, y) extent (m) of the first arm's top-down object region; None: the task
+    # places its objects itself (and checks them in `Task.refusal`).
+    region: tuple[float, float] | None = None
+    # Per arm, world (x, y) points where the task's objects stand at fixed places (bimanual tasks):
+    # the arm must point its TCP straight down over each.
+    places: tuple[tuple[tuple[float, float], ...], ...] = ()
+
+
 class Task(ABC):
     name: ClassVar[str]
     summary: ClassVar[str]
     variants: ClassVar[tuple[str, ...]]
-    # Robot spec names the expert was built and measured for (see `supports`).
-    robots: ClassVar[tuple[str, ...]]
-    def supports(self, spec: RobotSpec) -> bool:
-        """Whether the task runs on this robot; override with a predicate (e.g. every one-arm
-        robot with a gripper) for tasks that are not tied to named robots."""
-        return spec.name in self.robots
+    needs: ClassVar[TaskNeeds]
+
+    def __init__(self, geometry: RobotGeometry | None = None):
+        """`geometry`: the robot the task will be built for (None: only described, never built)."""
+        self.geometry = geometry
+
+    def refusal(self, geometry: RobotGeometry) -> str | None:
+        """Why the task cannot run on this robot, in numbers, or None when it can."""
+        spec, needs = geometry.spec, self.needs
+        if geometry.arm_count != needs.arms:
+            return f"it needs {needs.arms} arm(s), the robot has {geometry.arm_count}"
+        for index, arm in enumerate(spec.arms):
+            if needs.opening is None:
+                continue
+            opening = geometry.opening(index)
+            if opening is None:
+                return f"it needs a gripper, arm {arm.name!r} has none (robot.yaml arms[{index}].gripper)"
+            if opening < needs.opening:
+                return (f"the gripper of arm {arm.name!r} opens {opening * 1000:.0f} mm, the task's objects need "
+                        f"{needs.opening * 1000:.0f} mm (robot.yaml arms[{index}].gripper open/closed)")
+        for index, points in enumerate(needs.places):
+            for xy, reached in zip(points, geometry.reaches(index, points)):
+                if not reached:
+                    return (f"arm {spec.arms[index].name!r} cannot point its TCP straight down over x {xy[0]:.2f}, y {xy[1]:.2f} m "
+                            f"(world), where the task's objects stand; place the arms with base_pose in robot.yaml")
+        if needs.region is not None:
+            region = geometry.region(0)
+            if region is None:
+                return geometry.no_region_reason(0)
+            size = (region.x[1] - region.x[0], region.y[1] - region.y[0])
+            if size[0] < needs.region[0] - 1e-9 or size[1] < needs.region[1] - 1e-9:
+                return (f"the top-down object region of arm {spec.arms[0].name!r} is {size[0]:.2f} x {size[1]:.2f} m "
+                        f"(x {region.x[0]:.2f}..{region.x[1]:.2f}, y {region.y[0]:.2f}..{region.y[1]:.2f}), the task needs at least "
+                        f"{needs.region[0]:.2f} x {needs.region[1]:.2f} m")
+        return None
+
+    @property
+    def region(self):
+        """The first arm's object region (for tasks built with a geometry)."""
+        if self.geometry is None:
+            raise UniactError(f"task {self.name!r} was made without a robot geometry and cannot be built")
+        return self.geometry.region(0)
 
     def nameable_cubes(self, variant: str) -> int:
         """How many of an episode's first `object_centres` are cubes that the instruction's first
@@ -78,14 +136,14 @@ def task_names() -> list[str]:
     return sorted(_TASKS.names())
 
 
-def get_task(name: str, spec: RobotSpec | None = None, variant: str | None = None) -> Task:
-    """The named task, checked against a robot and a variant when given."""
+def get_task(name: str, geometry: RobotGeometry | None = None, variant: str | None = None) -> Task:
+    """The named task, checked against a robot's geometry and a variant when given."""
     if name not in _TASKS:
         raise UniactError(f"unknown task {name!r}; tasks: {', '.join(task_names())}")
-    task = _TASKS[name]()
-    if spec is not None and not task.supports(spec):
-        supported = ", ".join(task.robots) or "see the task's supports()"
-        raise UniactError(f"task {name!r} does not support robot {spec.name!r}; it supports: {supported}")
+    task = _TASKS[name](geometry)
+    reason = task.refusal(geometry) if geometry is not None else None
+    if reason is not None:
+        raise UniactError(f"task {name!r} cannot run on robot {geometry.spec.name!r}: {reason}")
     if variant is not None and variant not in task.variants:
         raise UniactError(f"task {name!r} has no variant {variant!r}; variants: {', '.join(task.variants)}")
     return task

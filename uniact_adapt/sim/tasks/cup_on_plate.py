@@ -19,8 +19,8 @@ import numpy as np
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Primitive, Scene
-from uniact_adapt.sim.tasks.base import Task, TaskEpisode, register_task
-from uniact_adapt.sim.tasks.tabletop import COLOURS, released
+from uniact_adapt.sim.tasks.base import Task, TaskEpisode, TaskNeeds, register_task
+from uniact_adapt.sim.tasks.tabletop import COLOURS, rectangle_corners, released
 from uniact_adapt.sim.tasks.top_down import APPROACH_SPEED, RELEASE_CLEARANCE, TRANSFER_HEIGHT, TopDownArm, follow_stages
 from uniact_adapt.sim.waypoints import ExpertCommand, Waypoint
 
@@ -132,7 +132,11 @@ class CupOnPlate(Task):
     name = "cup_on_plate"
     summary = "bimanual: the right arm brings a plate to the middle, the left arm puts a cup on it"
     variants = tuple(PLATES)
-    robots = ("airbot_bimanual",)
+    # Left (first) arm: the cup and the meeting point; right arm: the plate, the meeting point, its rest.
+    needs = TaskNeeds(arms=2, opening=2 * max(p.primitive.size[0] for p in PLATES.values()) + 0.006, places=(
+        (*rectangle_corners(CUP_X, CUP_Y), *rectangle_corners(MEETING_X, MEETING_Y)),
+        (*rectangle_corners(PLATE_X, PLATE_Y), *rectangle_corners(MEETING_X, MEETING_Y), RIGHT_REST_XY),
+    ))
 
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> CupOnPlateEpisode:
         cup = scene.spawn(CUP, np.array([rng.uniform(*CUP_X), rng.uniform(*CUP_Y)]))

@@ -15,9 +15,9 @@ import numpy as np
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Scene
-from uniact_adapt.sim.tasks.base import TaskEpisode, register_task
+from uniact_adapt.sim.tasks.base import TaskEpisode, TaskNeeds, register_task
 from uniact_adapt.sim.tasks.tabletop import (
-    ARM_REGIONS,
+    CUBE_GRIP_OPENING,
     CUBE_SIZE,
     TabletopTask,
     cube_centres,
@@ -69,12 +69,13 @@ class Lift(TabletopTask):
     name = "lift"
     summary = "lift the cube of the named colour (easy: two cubes; hard: three)"
     variants = tuple(CUBES)
+    needs = TaskNeeds(opening=CUBE_GRIP_OPENING, region=(0.10, 0.10))
 
     def nameable_cubes(self, variant: str) -> int:
         return CUBES[variant]
 
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> LiftEpisode:
         colours = distinct_colours(rng, CUBES[variant])
-        region = ARM_REGIONS[robot.spec.name]
+        region = self.region
         cubes = spawn_cubes(scene, rng, colours, sample_layout(lambda: cube_centres(rng, region, len(colours))))
         return LiftEpisode(scene, robot, cubes, target=colours[0])

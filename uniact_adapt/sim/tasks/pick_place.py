@@ -18,9 +18,9 @@ import numpy as np
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Scene, place_apart
-from uniact_adapt.sim.tasks.base import TaskEpisode, register_task
+from uniact_adapt.sim.tasks.base import TaskEpisode, TaskNeeds, register_task
 from uniact_adapt.sim.tasks.tabletop import (
-    ARM_REGIONS,
+    CUBE_GRIP_OPENING,
     CUBE_RADIUS,
     CUBE_SIZE,
     TabletopTask,
@@ -77,12 +77,13 @@ class PickPlace(TabletopTask):
     name = "pick_place"
     summary = "put the named cube in the named tray (two trays; easy: two cubes, hard: three)"
     variants = tuple(CUBES)
+    needs = TaskNeeds(opening=CUBE_GRIP_OPENING, region=(0.14, 0.20))
 
     def nameable_cubes(self, variant: str) -> int:
         return CUBES[variant]
 
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> PickPlaceEpisode:
-        region = ARM_REGIONS[robot.spec.name]
+        region = self.region
         colours = distinct_colours(rng, CUBES[variant] + TRAYS)
         cube_colours, tray_colours = colours[:-TRAYS], colours[-TRAYS:]
 

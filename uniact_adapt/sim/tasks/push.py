@@ -19,9 +19,8 @@ import numpy as np
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Scene, place_apart
-from uniact_adapt.sim.tasks.base import TaskEpisode, register_task
+from uniact_adapt.sim.tasks.base import TaskEpisode, TaskNeeds, register_task
 from uniact_adapt.sim.tasks.tabletop import (
-    ARM_REGIONS,
     CUBE_RADIUS,
     CUBE_SIZE,
     Region,
@@ -136,12 +135,13 @@ class Push(TabletopTask):
     name = "push"
     summary = "push the named cube onto the named square (two squares; easy: two cubes, hard: three)"
     variants = tuple(CUBES)
+    needs = TaskNeeds(region=(0.14, 0.20))
 
     def nameable_cubes(self, variant: str) -> int:
         return CUBES[variant]
 
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> PushEpisode:
-        region = ARM_REGIONS[robot.spec.name]
+        region = self.region
         colours = distinct_colours(rng, CUBES[variant] + SQUARES)
         cube_colours, square_colours = colours[:-SQUARES], colours[-SQUARES:]
         layout = sample_layout(lambda: _push_layout(rng, region, len(cube_colours) - 1))

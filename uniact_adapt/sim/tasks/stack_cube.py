@@ -1,10 +1,11 @@
 """`stack_cube`: the UniAct paper's AIRBOT task, "stack the small cube on the cuboid".
 
-- easy: a 3 cm cube and an 8 x 5 x 3 cm cuboid at random non-overlapping poses in the AIRBOT's
-  top-down workspace (x in [0.20, 0.36] m, y in [-0.12, 0.12] m of the world, the robot base
-  at the origin).
+- easy: a 3 cm cube and an 8 x 5 x 3 cm cuboid at random non-overlapping poses in the arm's
+  top-down object region (the AIRBOT's: x in [0.20, 0.36] m, y in [-0.12, 0.12] m of the world,
+  the robot base at the origin).
 - hard: the same plus 3-6 clutter objects (boxes, cylinders, spheres of random size and colour)
-  that neither overlap each other nor stand where the fingers go.
+  that neither overlap each other nor stand where the fingers go, in the region widened by
+  `CLUTTER_MARGIN`.
 
 The expert grasps the cube top-down with the fingers on two faces (the yaw closest to its own,
 by the cube's 90-degree symmetry), lifts it to 0.12 m, places it aligned with the cuboid and
@@ -22,7 +23,8 @@ import numpy as np
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Primitive, Scene, p, place_apart
-from uniact_adapt.sim.tasks.base import Task, TaskEpisode, register_task
+from uniact_adapt.sim.tasks.base import TaskEpisode, TaskNeeds, register_task
+from uniact_adapt.sim.tasks.tabletop import CUBE_GRIP_OPENING, TabletopTask
 from uniact_adapt.sim.waypoints import (
     ArmGoal,
     ExpertCommand,
@@ -37,10 +39,8 @@ INSTRUCTION = "stack the small cube on the cuboid"
 CUBE = Primitive("box", (0.03, 0.03, 0.03), (0.85, 0.12, 0.1, 1.0), mass=0.05)
 # Heavier than the cube so that placing the cube does not push it.
 CUBOID = Primitive("box", (0.08, 0.05, 0.03), (0.1, 0.3, 0.85, 1.0), mass=0.3)
-OBJECT_X = (0.20, 0.36)
-OBJECT_Y = (-0.12, 0.12)
-CLUTTER_X = (0.14, 0.44)
-CLUTTER_Y = (-0.2, 0.2)
+# How far clutter may stand beyond the object region: nearer the base, farther out, to each side (m).
+CLUTTER_MARGIN = (0.06, 0.08, 0.08)
 # Open fingers reach about 5 cm from the grasped cube's centre, whatever the yaw: clutter stays
 # outside this radius around the cube and the cuboid, and the cuboid outside it around the cube.
 FINGER_REACH = 0.055
@@ -125,20 +125,23 @@ class StackCubeEpisode(TaskEpisode):
 
 
 @register_task
-class StackCube(Task):
+class StackCube(TabletopTask):
     name = "stack_cube"
     summary = "stack the small cube on the cuboid (easy: two objects; hard: 3-6 clutter objects)"
     variants = ("easy", "hard")
-    robots = ("airbot",)
+    needs = TaskNeeds(opening=CUBE_GRIP_OPENING, region=(0.10, 0.12))
 
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> StackCubeEpisode:
-        cube_xy, cuboid_xy = place_apart(rng, [FINGER_REACH, CUBOID.footprint_radius], OBJECT_X, OBJECT_Y, gap=0.005)
+        region = self.region
+        cube_xy, cuboid_xy = place_apart(rng, [FINGER_REACH, CUBOID.footprint_radius], region.x, region.y, gap=0.005)
         cube = scene.spawn(CUBE, cube_xy, yaw=rng.uniform(-math.pi / 4, math.pi / 4))
         cuboid = scene.spawn(CUBOID, cuboid_xy, yaw=rng.uniform(-math.pi / 2, math.pi / 2))
         if variant == "hard":
             clutter = [_clutter(rng) for _ in range(rng.integers(3, 7))]
             keep_out = [(cube_xy, FINGER_REACH), (cuboid_xy, max(FINGER_REACH, CUBOID.footprint_radius))]
-            centres = place_apart(rng, [c.footprint_radius for c in clutter], CLUTTER_X, CLUTTER_Y, gap=0.01, occupied=keep_out)
+            near, far, side = CLUTTER_MARGIN
+            clutter_x, clutter_y = (region.x[0] - near, region.x[1] + far), (region.y[0] - side, region.y[1] + side)
+            centres = place_apart(rng, [c.footprint_radius for c in clutter], clutter_x, clutter_y, gap=0.01, occupied=keep_out)
             for primitive, xy in zip(clutter, centres):
                 scene.spawn(primitive, xy, yaw=rng.uniform(-math.pi, math.pi))
         return StackCubeEpisode(scene, robot, cube, cuboid)

@@ -1,12 +1,11 @@
 """The tabletop scene of the multi-robot and bimanual tasks: where each arm works, coloured cubes,
 trays and drawn markers, layouts, and the checks a success test is made of.
 
-Objects live in world coordinates, the table top is z = 0. Each arm's object region
-(`ARM_REGIONS`, world x/y of object centres, the arm's base at the origin) was found by IK: from
-the template's home posture, straight top-down paths (`top_down.py`) to every point of a
-2-5 cm grid at the transfer height and down to the grasp height, with the finger yaw turned by
-up to 45 degrees either way, converge without a branch jump; the region is a rectangle inside
-that set. `tests/test_tasks_multi.py` re-checks every region's corners.
+Objects live in world coordinates, the table top is z = 0. A task's objects stand in the arm's
+object region (`Region`, world x/y of object centres): task.yaml's `object_region` where set
+(the templates keep the regions they were measured with), else what `reach.top_down_reach`
+computes from the arm's geometry. `tests/test_tasks_multi.py` re-checks every template region's
+corners with the expert's paths.
 """
 
 from __future__ import annotations
@@ -18,7 +17,6 @@ from typing import TypeVar
 
 import numpy as np
 
-from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Primitive, Scene, p, place_apart
 from uniact_adapt.sim.tasks.base import Task
@@ -64,25 +62,14 @@ class Region:
         return bool(self.x[0] <= xy[0] <= self.x[1] and self.y[0] <= xy[1] <= self.y[1])
 
 
-ARM_REGIONS = {
-    # The AIRBOT reaches the transfer height only near x = 0.20-0.35 m (shared/reference/airbot-play.md).
-    "airbot": Region((0.20, 0.36), (-0.12, 0.12)),
-    "panda": Region((0.35, 0.65), (-0.2, 0.2)),
-    "kuka_iiwa": Region((0.45, 0.70), (-0.2, 0.2)),
-    "xarm6": Region((0.25, 0.55), (-0.2, 0.2)),
-    "ur5": Region((0.35, 0.65), (-0.2, 0.2)),
-    # The Z1's wrist pitch (+-87 degrees) allows a vertical gripper only close in.
-    "z1": Region((0.13, 0.28), (-0.16, 0.16)),
-}
+
+
+# A cube is gripped across two faces: the fingers open this much wider than it.
+CUBE_GRIP_OPENING = CUBE_SIZE + 0.006
 
 
 class TabletopTask(Task):
-    """A task for one arm with a gripper whose top-down region is known (`ARM_REGIONS`)."""
-
-    robots = tuple(ARM_REGIONS)
-
-    def supports(self, spec: RobotSpec) -> bool:
-        return spec.name in ARM_REGIONS and len(spec.arms) == 1 and spec.arms[0].gripper is not None
+    """A task for one arm with a gripper, its objects in the arm's top-down object region."""
 
 
 def spawn_cube(scene: Scene, colour: str, xy: np.ndarray, yaw: float, friction: float = GRASP_FRICTION) -> int:
@@ -201,6 +188,11 @@ def distinct_colours(rng: np.random.Generator, count: int) -> list[str]:
 def rotation_2d(yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s], [s, c]])
+
+
+def rectangle_corners(x: tuple[float, float], y: tuple[float, float]) -> tuple[tuple[float, float], ...]:
+    """The four corners of the table rectangle x by y (world ranges)."""
+    return tuple((cx, cy) for cx in x for cy in y)
 
 
 def in_rectangle(xy, centre, yaw: float, size: tuple[float, float]) -> bool:

@@ -25,8 +25,8 @@ import numpy as np
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Primitive, Scene
-from uniact_adapt.sim.tasks.base import Task, TaskEpisode, register_task
-from uniact_adapt.sim.tasks.tabletop import COLOURS, in_rectangle, released, spawn_marker
+from uniact_adapt.sim.tasks.base import Task, TaskEpisode, TaskNeeds, register_task
+from uniact_adapt.sim.tasks.tabletop import COLOURS, in_rectangle, rectangle_corners, released, spawn_marker
 from uniact_adapt.sim.tasks.top_down import APPROACH_SPEED, RELEASE_CLEARANCE, TRANSFER_HEIGHT, TopDownArm, follow_stages
 from uniact_adapt.sim.waypoints import ExpertCommand, Waypoint, finger_yaw, nearest_symmetric_yaw
 
@@ -134,7 +134,11 @@ class TransportPen(Task):
     name = "transport_pen"
     summary = "bimanual: the left arm hands a pen to the right arm, which lays it in a zone"
     variants = ("easy",)
-    robots = ("airbot_bimanual",)
+    # Left (first) arm: where the pen lies, and the handover; right arm: the handover and the zone.
+    needs = TaskNeeds(arms=2, opening=PEN.size[0] + 0.006, places=(
+        (*rectangle_corners(PEN_X, PEN_Y), (HANDOVER_XY[0], HANDOVER_XY[1] + HOLD_OFFSET)),
+        ((HANDOVER_XY[0], HANDOVER_XY[1] - HOLD_OFFSET), *rectangle_corners(ZONE_X, ZONE_Y)),
+    ))
 
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> TransportPenEpisode:
         pen_xy = np.array([rng.uniform(*PEN_X), rng.uniform(*PEN_Y)])

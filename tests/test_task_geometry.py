@@ -1,0 +1,118 @@
+"""Tasks from the robot's geometry, not its name: object regions, refusals in numbers, gripper
+kinds and openings, IK of arms with fewer than six joints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yaml
+
+from uniact_adapt.errors import ConfigError, UniactError
+from uniact_adapt.robot.gripper import gripper_opening
+from uniact_adapt.robot.kinematics import RobotKinematics
+from uniact_adapt.robot.spec import RobotSpec
+from uniact_adapt.robot.templates import load_template, template_dir
+from uniact_adapt.robot.urdf import resolve_urdf
+from uniact_adapt.scaffold import UrdfArm, new_robot
+from uniact_adapt.sim.env import SimEnv, robot_geometry
+from uniact_adapt.sim.task_config import RegionConfig
+from uniact_adapt.sim.tasks import get_task
+from uniact_adapt.sim.tasks.reach import largest_rectangle
+from uniact_adapt.workspace import load_workspace
+
+from conftest import template_kinematics
+
+Z1_URDF = "example-robot-data://z1_description/urdf/z1.urdf"
+SO101_URDF = "example-robot-data://so_arm_description/urdf/so101.urdf"
+
+
+def test_largest_rectangle_spans_the_biggest_block():
+    mask = np.zeros((6, 7), dtype=bool)
+    mask[1:5, 2:6] = True  # 4 x 4 cells: spans 3 x 3
+    mask[0, :] = True  # a one-cell strip alone spans nothing
+    mask[3, 1] = False
+    assert largest_rectangle(mask) == (0, 4, 2, 5)  # the strip extends the block by one row
+    assert largest_rectangle(np.zeros((3, 3), dtype=bool)) is None
+
+
+def airbot_geometry(**task_update):
+    spec, task = load_template("airbot")
+    return robot_geometry(spec, template_kinematics("airbot"), task.model_copy(update=task_update))
+
+
+def test_a_gripper_too_small_for_the_objects_is_refused_in_millimetres():
+    spec, task = load_template("airbot")
+    narrow = spec.model_copy(update={"arms": [spec.arms[0].model_copy(update={
+        "gripper": spec.arms[0].gripper.model_copy(update={"open": [0.01, 0.01]})})]})
+    kinematics = RobotKinematics(narrow, resolve_urdf(spec.urdf, template_dir("airbot")))
+    assert gripper_opening(kinematics, 0) == pytest.approx(0.02, abs=1e-6)
+    with pytest.raises(UniactError, match=r"task 'lift' cannot run on robot 'airbot': the gripper of arm 'arm' opens 20 mm, "
+                                          r"the task's objects need 36 mm"):
+        get_task("lift", robot_geometry(narrow, kinematics, task))
+
+
+def test_a_region_too_small_for_the_task_is_refused_with_its_size():
+    small = airbot_geometry(object_region=RegionConfig(x=[0.25, 0.30], y=[-0.05, 0.05]))
+    with pytest.raises(UniactError, match=r"the top-down object region of arm 'arm' is 0.05 x 0.10 m \(x 0.25..0.30, y -0.05..0.05\), "
+                                          r"the task needs at least 0.14 x 0.20 m"):
+        get_task("pick_place", small)
+    assert get_task("lift", airbot_geometry()).region.x == (0.2, 0.36)  # task.yaml's region
+
+
+def test_the_computed_airbot_region_covers_most_of_the_hand_tuned_one():
+    region = airbot_geometry(object_region=None).region(0)
+    assert region.x[0] <= 0.21 and region.x[1] >= 0.35 and region.y[0] <= -0.08 and region.y[1] >= 0.12, region
+
+
+def z1_from_urdf(tmp_path, **changes):
+    urdf = resolve_urdf(Z1_URDF, ".")
+    arm = UrdfArm(urdf=urdf, tcp_frame="gripperStator", arm_joints=[f"joint{i}" for i in range(1, 7)], gripper_joints=["jointGripper"])
+    return new_robot("z1arm", urdf=arm, out=tmp_path / "z1arm", **changes)
+
+
+def test_an_arm_that_cannot_do_the_task_yet_is_written_but_refused_by_collect(tmp_path):
+    """The raw Z1 URDF's zero posture points its TCP forward: new-robot writes the workspace and
+    says why the task cannot run; building the task refuses with the same reason."""
+    folder = z1_from_urdf(tmp_path)
+    task_text = (folder / "task.yaml").read_text()
+    assert "Not yet runnable: stack_cube arm 'arm' cannot point its TCP straight down" in task_text
+    assert yaml.safe_load(task_text)["object_region"] is None
+    with pytest.raises(UniactError, match="task 'stack_cube' cannot run on robot 'z1arm': arm 'arm' cannot point its TCP straight down"):
+        SimEnv.from_workspace(load_workspace(folder), cameras=[])
+
+
+def test_gripper_kind_is_inferred_from_the_urdf_and_checked(tmp_path):
+    folder = z1_from_urdf(tmp_path)
+    robot = yaml.safe_load((folder / "robot.yaml").read_text())
+    assert robot["arms"][0]["gripper"]["kind"] == "revolute_jaws"
+    robot["arms"][0]["gripper"]["kind"] = "prismatic_fingers"
+    (folder / "robot.yaml").write_text(yaml.safe_dump(robot))
+    with pytest.raises(ConfigError, match=r"arms\[0\].gripper.kind.*'prismatic_fingers' does not match the URDF's joints, which make it 'revolute_jaws'"):
+        load_workspace(folder)
+
+
+def so101_kinematics() -> RobotKinematics:
+    urdf = resolve_urdf(SO101_URDF, ".")
+    joints = ["shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll"]
+    spec = RobotSpec.model_validate({
+        "name": "so101", "urdf": str(urdf), "interface": "abs_joint",
+        "arms": [{"base_frame": "base_link", "tcp_frame": "gripper_frame_link", "joints": joints,
+                  "lower": [-1.9, -1.7, -1.6, -1.6, -2.7], "upper": [1.9, 1.7, 1.6, 1.6, 2.8], "max_speed": [3.0] * 5, "home": [0.0] * 5,
+                  "gripper": {"joints": ["gripper"], "open": [1.74533], "closed": [-0.174533]}}],
+        "cameras": [{"name": "primary", "position": [1, 0, 1], "look_at": [0, 0, 0], "width": 32, "height": 32,
+                     "intrinsics": {"fx": 30, "fy": 30, "cx": 16, "cy": 16}}],
+    })
+    return RobotKinematics(spec, urdf)
+
+
+def test_five_joint_ik_meets_the_position_exactly_when_the_rotation_cannot_be_met():
+    arm = so101_kinematics().arms[0]
+    q = np.array([0.3, 0.5, -0.8, 0.6, 0.2])
+    position, rotation = arm.fk(q)
+    exact = arm.ik(position, rotation, q + 0.1)
+    assert exact.converged and exact.position_error < 1e-6 and exact.rotation_error < 1e-6
+    tilted = arm.ik(position, pin.exp3(np.array([0.3, 0.2, 0.0])) @ rotation, q)
+    # Before the position-first IK, the 6-D least squares traded 3e-4 m of position for rotation.
+    assert tilted.position_error < 1e-6
+    assert np.linalg.norm(arm.fk(tilted.q)[0] - position) < 1e-6

@@ -1,0 +1,76 @@
+"""Grippers as URDFs give them: what kind a gripper is, and how far it opens, in metres.
+
+Kinds (`GripperSpec.kind` in robot.yaml):
+- `prismatic_fingers`: one or two sliding fingers (each listed, also when the URDF makes one a
+  `<mimic>` of the other: PyBullet ignores mimic joints);
+- `revolute_jaws`: one jaw turning against a fixed one (as on low-cost arms such as the SO-100),
+  or two turning jaws;
+- an arm without a gripper has no `gripper:` at all (push-only tasks).
+
+The opening is measured by forward kinematics: the TCP point is carried rigidly by each jaw from
+its closed position to its open one, and the opening is the sum of how far those points move.
+For a sliding finger that is the finger's stroke; for a turning jaw, the chord its tip (taken to
+be at the TCP) sweeps. With the jaws touching when closed, that is the widest object they take.
+"""
+
+from __future__ import annotations
+
+from typing import get_args
+
+import numpy as np
+import pinocchio as pin
+
+from uniact_adapt.errors import ConfigError
+from uniact_adapt.robot.kinematics import RobotKinematics, frame_id
+from uniact_adapt.robot.spec import GripperKind, RobotSpec
+
+GRIPPER_KINDS = get_args(GripperKind)
+
+
+def gripper_kind(joint_kinds: list[str]) -> str:
+    """The kind of a gripper from its joints' URDF types ("prismatic", "revolute", ...)."""
+    if all(kind == "prismatic" for kind in joint_kinds):
+        return "prismatic_fingers"
+    if all(kind in ("revolute", "continuous") for kind in joint_kinds):
+        return "revolute_jaws"
+    raise ValueError(f"gripper joints mix types {sorted(set(joint_kinds))}; use only prismatic or only revolute joints")
+
+
+def gripper_opening(kinematics: RobotKinematics, arm_index: int) -> float | None:
+    """How far the arm's gripper opens (m), or None when the arm has none."""
+    arm = kinematics.spec.arms[arm_index]
+    if arm.gripper is None:
+        return None
+    model = kinematics.model
+    data = model.createData()
+    tcp = frame_id(model, arm.tcp_frame)
+
+    def placements(positions: list[float]) -> tuple[pin.SE3, list[pin.SE3]]:
+        q = pin.neutral(model)
+        for name, value in zip(arm.joints + arm.gripper.joints, list(arm.home) + positions):
+            q[model.joints[model.getJointId(name)].idx_q] = value
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        return data.oMf[tcp].copy(), [data.oMi[model.getJointId(name)].copy() for name in arm.gripper.joints]
+
+    tcp_closed, jaws_closed = placements(arm.gripper.closed)
+    _, jaws_open = placements(arm.gripper.open)
+    opening = 0.0
+    for closed, opened in zip(jaws_closed, jaws_open):
+        tip = closed.actInv(tcp_closed.translation)  # the TCP point in the jaw's own frame
+        opening += float(np.linalg.norm(opened.act(tip) - closed.act(tip)))
+    return opening
+
+
+def check_gripper_kinds(spec: RobotSpec, joint_kinds: dict[str, str], source: str) -> None:
+    """A `kind` written in robot.yaml must match its joints' URDF types (a ConfigError otherwise)."""
+    for index, arm in enumerate(spec.arms):
+        if arm.gripper is None or arm.gripper.kind is None:
+            continue
+        try:
+            actual = gripper_kind([joint_kinds[name] for name in arm.gripper.joints])
+        except ValueError as error:
+            raise ConfigError(source, f"arms[{index}].gripper.joints", str(error)) from None
+        if actual != arm.gripper.kind:
+            raise ConfigError(source, f"arms[{index}].gripper.kind",
+                              f"{arm.gripper.kind!r} does not match the URDF's joints, which make it {actual!r}; allowed: {', '.join(GRIPPER_KINDS)}")

@@ -1,0 +1,72 @@
+"""Copying a URDF and every file it references into a workspace, so that the workspace alone
+defines the robot (a later edit or move of the user's files changes nothing).
+
+The copy is `<folder>/<name>.urdf` with the files under `<folder>/meshes/`, laid out as they lay
+below their deepest common folder: a mesh's own relative references (an OBJ's material library,
+a COLLADA file's textures) still hold, and the URDF's filenames are rewritten to relative paths.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from urllib.parse import unquote
+
+from uniact_adapt.config import write_text_atomic
+from uniact_adapt.robot.urdf import parse_urdf_xml, urdf_file_references
+
+MESH_FOLDER = "meshes"
+# .mtl statements whose last word is a texture file.
+_MTL_TEXTURE_KEYS = ("map_ka", "map_kd", "map_ks", "map_ns", "map_d", "map_bump", "bump", "disp", "decal", "refl")
+
+
+def copy_urdf_with_files(source: Path, destination: Path) -> None:
+    """Write the URDF at `source` to `destination`, and the files it references below
+    `destination`'s folder. A referenced file that cannot be found is refused before any write."""
+    source = Path(source)
+    root = parse_urdf_xml(source)
+    references = urdf_file_references(root, source)
+    files = _with_companions(sorted({reference.path for reference in references}))
+    if files:
+        common = Path(os.path.commonpath([file.parent for file in files]))
+        copied = {file: Path(MESH_FOLDER) / file.relative_to(common) for file in files}
+        for file, relative in copied.items():
+            target = destination.parent / relative
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(file, target)
+        for reference in references:
+            reference.element.set("filename", copied[reference.path].as_posix())
+    write_text_atomic(destination, '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n")
+
+
+def _with_companions(meshes: list[Path]) -> list[Path]:
+    """The meshes and the files they load in turn, where present. A missing companion is left out:
+    PyBullet and Pinocchio load the mesh without its material or texture, and so does the copy."""
+    found = list(meshes)
+    for file in found:  # grows while it is walked: an OBJ names an MTL, which names textures
+        for name in _companion_names(file):
+            companion = (file.parent / name).resolve()
+            # Absolute names are skipped: the mesh file would still point at the original.
+            if not Path(name).is_absolute() and companion.is_file() and companion not in found:
+                found.append(companion)
+    return found
+
+
+def _companion_names(file: Path) -> list[str]:
+    suffix = file.suffix.lower()
+    if suffix not in (".obj", ".mtl", ".dae"):
+        return []
+    text = file.read_text(errors="replace")
+    if suffix == ".dae":
+        return [unquote(name.removeprefix("file://")) for name in re.findall(r"<init_from>\s*([^<]+?)\s*</init_from>", text)]
+    names = []
+    for line in text.splitlines():
+        words = line.split()
+        if suffix == ".obj" and words[:1] == ["mtllib"]:
+            names += words[1:]
+        elif suffix == ".mtl" and len(words) > 1 and words[0].lower() in _MTL_TEXTURE_KEYS:
+            names.append(words[-1])
+    return names
