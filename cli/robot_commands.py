@@ -1,4 +1,4 @@
-"""Robot workspace commands: new-robot, robots, interfaces."""
+"""Robot workspace commands: new-robot, robots, interfaces, check."""
 
 from __future__ import annotations
 
@@ -71,3 +71,23 @@ def interfaces_command(
         typer.echo(f"{item['name']} ({item['action_dim']} dims on {item['robot']}): {item['summary']}")
         typer.echo(f"  frame: {item['frame']}; rotation: {item['rotation']}; {'relative' if item['relative'] else 'absolute'}")
         typer.echo(f"  [{', '.join(item['action_names'])}]\n")
+
+
+@app.command("check")
+def check_command(
+    workspace: Path = typer.Argument(..., help="Robot workspace folder (from `uniact-adapt new-robot`)."),
+    seeds: int = typer.Option(10, min=1, help="Run the scripted expert on seeds 0..N-1."),
+    out: Optional[Path] = typer.Option(None, help="Folder for the camera views check-<camera>.png (default: WORKSPACE/check)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Check a workspace before collecting: gripper opening, top-down region and IK success, camera
+    views with the region drawn, a verdict per task and the expert's success, with advice on what
+    to change. Exit status 0 when the workspace's task can run and its expert succeeds on at least
+    90% of the seeds, else 1."""
+    from uniact_adapt.check import check_workspace
+    from uniact_adapt.workspace import load_workspace
+
+    report = check_workspace(load_workspace(workspace), seeds=seeds, out=out or workspace / "check", progress=not as_json)
+    typer.echo(json.dumps(report.to_json()) if as_json else report.summary())
+    if not report.ok:
+        raise typer.Exit(1)

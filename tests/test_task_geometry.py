@@ -12,12 +12,14 @@ from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.robot.gripper import gripper_opening
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
+from uniact_adapt.robot.tcp_convention import convention_rotation, needs_new_frame
 from uniact_adapt.robot.templates import load_template, template_dir
 from uniact_adapt.robot.urdf import resolve_urdf
 from uniact_adapt.scaffold import UrdfArm, new_robot
 from uniact_adapt.sim.env import SimEnv, robot_geometry
 from uniact_adapt.sim.task_config import RegionConfig
 from uniact_adapt.sim.tasks import get_task
+from uniact_adapt.sim.tasks.placement import BASE_HEIGHTS
 from uniact_adapt.sim.tasks.reach import largest_rectangle
 from uniact_adapt.workspace import load_workspace
 
@@ -71,15 +73,21 @@ def z1_from_urdf(tmp_path, **changes):
     return new_robot("z1arm", urdf=arm, out=tmp_path / "z1arm", **changes)
 
 
-def test_an_arm_that_cannot_do_the_task_yet_is_written_but_refused_by_collect(tmp_path):
-    """The raw Z1 URDF's zero posture points its TCP forward: new-robot writes the workspace and
-    says why the task cannot run; building the task refuses with the same reason."""
+def test_a_raw_urdf_gets_the_tcp_convention_a_top_down_home_and_its_region(tmp_path):
+    """The raw Z1 URDF: its gripper frame is turned to z = approach in a frame added to the
+    workspace's copy, home points that down at the transfer height, and task.yaml gets the
+    region computed from the arm's reach."""
     folder = z1_from_urdf(tmp_path)
-    task_text = (folder / "task.yaml").read_text()
-    assert "Not yet runnable: stack_cube arm 'arm' cannot point its TCP straight down" in task_text
-    assert yaml.safe_load(task_text)["object_region"] is None
-    with pytest.raises(UniactError, match="task 'stack_cube' cannot run on robot 'z1arm': arm 'arm' cannot point its TCP straight down"):
-        SimEnv.from_workspace(load_workspace(folder), cameras=[])
+    workspace = load_workspace(folder)
+    arm = workspace.robot.arms[0]
+    assert arm.tcp_frame == "gripperStator_uniact_tcp"
+    assert 'link name="gripperStator_uniact_tcp"' in (folder / workspace.robot.urdf).read_text()
+    position, rotation = workspace.kinematics().arms[0].fk(np.asarray(arm.home))
+    assert rotation[:, 2] @ np.array([0.0, 0.0, -1.0]) > 0.999
+    assert position[2] + workspace.robot.base_pose.xyz[2] == pytest.approx(0.12, abs=1e-3)
+    region = workspace.task.object_region
+    assert region is not None and region.x[1] - region.x[0] >= 0.10 and region.y[1] - region.y[0] >= 0.12
+    assert get_task("stack_cube", robot_geometry(workspace.robot, workspace.kinematics(), workspace.task)).region.x == tuple(region.x)
 
 
 def test_gripper_kind_is_inferred_from_the_urdf_and_checked(tmp_path):
@@ -116,3 +124,33 @@ def test_five_joint_ik_meets_the_position_exactly_when_the_rotation_cannot_be_me
     # Before the position-first IK, the 6-D least squares traded 3e-4 m of position for rotation.
     assert tilted.position_error < 1e-6
     assert np.linalg.norm(arm.fk(tilted.q)[0] - position) < 1e-6
+
+
+def test_a_raw_five_joint_arm_gets_a_top_down_home_and_a_refusal_in_numbers(tmp_path):
+    """The SO-101's zero posture stretches it out flat. new-robot finds a home pointing its TCP
+    straight down at the transfer height, on a pedestal if it must, and measures its region: a
+    thin arc, too small for stack_cube, which says so with the sizes."""
+    urdf = resolve_urdf(SO101_URDF, ".")
+    arm = UrdfArm(urdf=urdf, tcp_frame="gripper_frame_link", arm_joints=["shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll"],
+                  gripper_joints=["gripper"])
+    folder = new_robot("so101", urdf=arm, out=tmp_path / "so101")
+    workspace = load_workspace(folder)
+    spec = workspace.robot
+    assert spec.base_pose.xyz[2] in BASE_HEIGHTS and spec.arms[0].gripper.kind == "revolute_jaws"
+    kinematics = workspace.kinematics().arms[0]
+    position, rotation = kinematics.fk(np.asarray(spec.arms[0].home))
+    assert rotation[:, 2] @ np.array([0.0, 0.0, -1.0]) > 0.999
+    assert position[2] + spec.base_pose.xyz[2] == pytest.approx(0.12, abs=1e-3)  # the transfer height above the table
+    with pytest.raises(UniactError, match=r"task 'stack_cube' cannot run on robot 'so101': the top-down object region of arm 'arm' is "
+                                          r"0\.\d\d x 0\.\d\d m .*the task needs at least 0\.10 x 0\.12 m"):
+        SimEnv.from_workspace(workspace, cameras=[])
+
+
+def test_a_tcp_frame_that_follows_the_convention_is_kept():
+    """The AIRBOT's `tcp` already has z = approach and x = finger opening: no frame is added."""
+    spec = load_template("airbot")[0]
+    arm = spec.arms[0]
+    rotation = convention_rotation(resolve_urdf(spec.urdf, template_dir("airbot")), arm.tcp_frame, arm.joints, arm.gripper.joints,
+                                   arm.gripper.open, arm.gripper.closed)
+    assert not needs_new_frame(rotation)
+    assert np.allclose(rotation, np.eye(3), atol=1e-3)

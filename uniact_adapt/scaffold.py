@@ -10,7 +10,7 @@ import logging
 import math
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,11 +23,13 @@ from uniact_adapt.interfaces import interface_names
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import CameraSpec, Intrinsics, RobotSpec
 from uniact_adapt.robot.templates import load_template, template_dir, template_names
-from uniact_adapt.robot.urdf import UrdfInfo, read_urdf, resolve_urdf
+from uniact_adapt.robot.urdf import UrdfInfo, parse_urdf_xml, read_urdf, resolve_urdf
 from uniact_adapt.robot.urdf_import import copy_urdf_with_files
 from uniact_adapt.robot.gripper import gripper_kind
+from uniact_adapt.robot.tcp_convention import add_fixed_frame, convention_rotation, needs_new_frame
 from uniact_adapt.sim.task_config import RegionConfig, TaskConfig
 from uniact_adapt.sim.tasks import get_task
+from uniact_adapt.sim.tasks.placement import place_arm
 from uniact_adapt.sim.tasks.reach import RobotGeometry
 from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, TASK_FILE, check_cameras, make_interface, validate_robot
 
@@ -58,6 +60,39 @@ class UrdfArm:
     gripper_joints: list[str]
 
 
+def _imported(arm: UrdfArm, name: str, scratch: Path) -> UrdfArm:
+    """The arm with its URDF copied (meshes included) into `scratch`, checked on the user's file
+    first so errors name it, and the TCP frame turned to the toolkit's convention where it is not."""
+    urdf = read_urdf(arm.urdf)
+    copy = scratch / f"{name}.urdf"
+    copy_urdf_with_files(urdf.path, copy)
+    tcp_link = _link_of(urdf.path, arm.tcp_frame)
+    joints = urdf.joints
+    gripper = [joints[j] for j in arm.gripper_joints if j in joints]
+    closed = [j.lower if abs(j.lower) <= abs(j.upper) else j.upper for j in gripper]
+    opened = [j.upper if c == j.lower else j.lower for j, c in zip(gripper, closed)]
+    if tcp_link is None or any(j not in joints for j in arm.arm_joints):
+        return replace(arm, urdf=copy)  # _spec_from_urdf names what is missing
+    rotation = convention_rotation(copy, tcp_link, arm.arm_joints, [j.name for j in gripper], opened, closed)
+    if not needs_new_frame(rotation):
+        return replace(arm, urdf=copy)
+    frame = f"{tcp_link}_uniact_tcp"
+    add_fixed_frame(copy, tcp_link, frame, rotation)
+    return replace(arm, urdf=copy, tcp_frame=frame)
+
+
+def _link_of(urdf_path: Path, frame: str) -> str | None:
+    """The link a frame name stands for (a link, or a joint's child link), None when unknown."""
+    root = parse_urdf_xml(urdf_path)
+    if any(link.get("name") == frame for link in root.iter("link")):
+        return frame
+    for joint in root.iter("joint"):
+        child = joint.find("child")
+        if joint.get("name") == frame and child is not None:
+            return child.get("link")
+    return None
+
+
 def _spec_from_urdf(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
     source = "--urdf"
     urdf = read_urdf(arm.urdf)
@@ -78,6 +113,7 @@ def _spec_from_urdf(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
     lower = [j.lower for j in arm_joints]
     upper = [j.upper for j in arm_joints]
     speed = [j.velocity if 0 < j.velocity < 1e6 else DEFAULT_SPEED for j in arm_joints]
+    # The zero posture, clipped into the limits, until a top-down one is found below.
     home = [min(max(0.0, lo), hi) for lo, hi in zip(lower, upper)]
     gripper = None
     if gripper_joints:
@@ -101,6 +137,10 @@ def _spec_from_urdf(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
     }
     # A spec without cameras cannot parse; place the default camera once the arm's reach is known.
     draft = parse_model(RobotSpec, {**data, "cameras": [_camera_looking_at(1.0)]}, source)
+    placement = place_arm(draft, RobotKinematics(draft, arm.urdf))
+    if placement is not None:  # else the zero posture stays, and the task says why it cannot run yet
+        data["arms"][0]["home"] = [round(float(v), 6) for v in placement.home]
+        data["base_pose"] = placement.base_pose.model_dump()
     return parse_model(RobotSpec, {**data, "cameras": [_camera_looking_at(_reach_estimate(draft, arm.urdf))]}, source)
 
 
@@ -183,6 +223,15 @@ def new_robot(
     force: bool = False,
 ) -> Path:
     """Validate and write a robot workspace; returns its folder."""
+    # A URDF given with --urdf is imported (copied with its meshes, the TCP convention added)
+    # into a scratch folder first: everything is checked on that copy before the workspace gets it.
+    with tempfile.TemporaryDirectory(prefix="uniact-urdf-") as scratch:
+        return _new_robot(name, interface=interface, template=template, urdf=urdf, head=head, act_size=act_size,
+                          mlp_recipe=mlp_recipe, out=out, force=force, scratch=Path(scratch))
+
+
+def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: UrdfArm | None, head: str, act_size: str,
+               mlp_recipe: str, out: Path | None, force: bool, scratch: Path) -> Path:
     if interface is not None and interface not in interface_names():
         raise ConfigError("--interface", "", f"unknown interface {interface!r}; valid: {', '.join(interface_names())}")
     if head not in ("mlp", "act"):
@@ -207,9 +256,9 @@ def new_robot(
         local_urdf = "://" not in spec.urdf and not Path(spec.urdf).is_absolute()
         spec = parse_model(RobotSpec, spec.model_dump(), f"new-robot {name}")
     else:
-        spec = _spec_from_urdf(name, urdf, interface or "abs_joint")
+        spec = _spec_from_urdf(name, _imported(urdf, name, scratch), interface or "abs_joint")
         task = TaskConfig(task=DEFAULT_TASK)
-        base_dir, local_urdf = urdf.urdf.parent, False
+        base_dir, local_urdf = scratch, False
     source = f"{template_dir(template) / ROBOT_FILE}" if template else "--urdf"
     urdf_info: UrdfInfo = validate_robot(spec, base_dir, source)
     task_problem = None
@@ -242,7 +291,10 @@ def new_robot(
             workspace_urdf = f"{URDF_FOLDER}/{name}.urdf"
             copy_urdf_with_files(urdf_info.path, staging / workspace_urdf)
             spec = spec.model_copy(update={"urdf": workspace_urdf})
-            robot_header += f"\n{workspace_urdf} and its meshes are copied from {urdf_info.path}."
+            robot_header += f"\n{workspace_urdf} and its meshes are copied from {urdf.urdf.resolve()}."
+            if spec.arms[0].tcp_frame != urdf.tcp_frame:
+                robot_header += (f"\nTCP frame {spec.arms[0].tcp_frame}: {urdf.tcp_frame} turned to the toolkit's convention "
+                                 f"(z = approach, x = finger opening), added to that copy.")
         write_text_atomic(staging / ROBOT_FILE, dump_model(spec, robot_header))
         head_header = f"Head config: which head decodes universal actions, and what it sees.\n{ACT_SIZE_NOTES[act_size]}"
         write_text_atomic(staging / HEAD_FILE, dump_model(head_config, head_header))

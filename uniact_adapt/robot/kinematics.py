@@ -102,8 +102,19 @@ class ArmKinematics:
     ) -> IKResult:
         """Joint vector reaching the TCP pose (base frame), clamped to the joint limits.
 
-        Returns the best iterate with `converged=False` when the pose is out of reach.
+        Returns the best iterate with `converged=False` when the pose is out of reach. An arm with
+        fewer than six joints first tries the whole pose (fast where the arm can make it), then,
+        from the best of that, the position first (see the module docstring).
         """
+        options = dict(max_iterations=max_iterations, position_tolerance=position_tolerance, rotation_tolerance=rotation_tolerance,
+                       damping=damping, nullspace_gain=nullspace_gain)
+        whole = self._solve(position, rotation, q_init, position_first=False, **options)
+        if whole.converged or self.arm.dof >= 6:
+            return whole
+        return self._solve(position, rotation, whole.q, position_first=True, **options)
+
+    def _solve(self, position, rotation, q_init, *, position_first: bool, max_iterations: int, position_tolerance: float,
+               rotation_tolerance: float, damping: float, nullspace_gain: float) -> IKResult:
         target = pin.SE3(np.asarray(rotation, dtype=float), np.asarray(position, dtype=float))
         q = np.clip(np.asarray(q_init, dtype=float), self.lower, self.upper)
         best = None
@@ -118,7 +129,7 @@ class ArmKinematics:
             error = np.concatenate([position_error, rotation_error])
             p_err, r_err = float(np.linalg.norm(position_error)), float(np.linalg.norm(rotation_error))
             # Arms with fewer than six joints trade rotation for position, never the other way.
-            rotation_share = 0.1 if self.arm.dof >= 6 else 1e-3
+            rotation_share = 1e-3 if position_first else 0.1
             if best is None or p_err + rotation_share * r_err < best.position_error + rotation_share * best.rotation_error:
                 best = IKResult(q.copy(), False, p_err, r_err, iteration)
             if p_err < position_tolerance and r_err < rotation_tolerance:
@@ -130,7 +141,7 @@ class ArmKinematics:
             )[:, self._v_index]
             rot_base_t = base.rotation.T
             jacobian = np.vstack([rot_base_t @ jacobian_world[:3], rot_base_t @ jacobian_world[3:]])
-            if self.arm.dof < 6:
+            if position_first:
                 if p_err < position_tolerance and iteration and float(np.linalg.norm(last_step)) < STATIONARY_STEP:
                     return IKResult(q.copy(), True, p_err, r_err, iteration)
                 step = last_step = self._position_first_step(jacobian, error, target.rotation, damping)

@@ -31,6 +31,9 @@ GRID_STEP = 0.025  # m between the object centres tried
 YAW_TURNS = (-math.pi / 4, 0.0, math.pi / 4)  # finger yaw relative to the arm's own at home
 POSITION_TOLERANCE = 1e-3  # m: a top-down pose counts as reached within this...
 ROTATION_TOLERANCE = 1e-2  # ...and this (rad)
+# Arms with fewer than six joints: the approach axis within this of vertical (rad) is top-down
+# enough (the IK meets the position first, then tilt, then yaw; kinematics.py).
+MAX_TILT = math.radians(20)
 # Largest joint change between the transfer and the grasp solution over one cell: more means the
 # descent switched IK branch (a wrist flip), which the expert's straight path cannot do.
 BRANCH_JUMP = 0.6
@@ -79,14 +82,19 @@ class _TopDownSolver:
     def solve(self, xy, height: float, yaw: float, q_init: np.ndarray) -> np.ndarray | None:
         position, rotation = self.goal(xy, height, yaw)
         result = self.arm.ik(position, rotation, q_init, max_iterations=60, position_tolerance=1e-4, rotation_tolerance=1e-3)
-        ok = result.position_error < POSITION_TOLERANCE and result.rotation_error < ROTATION_TOLERANCE
-        return result.q if ok else None
+        if result.position_error >= POSITION_TOLERANCE:
+            return None
+        if self.arm.arm.dof >= 6:
+            return result.q if result.rotation_error < ROTATION_TOLERANCE else None
+        # An arm with fewer joints points its approach axis down as well as it can: within MAX_TILT.
+        reached = self.arm.fk(result.q)[1]
+        tilt = math.acos(min(1.0, float(reached[:, 2] @ rotation[:, 2])))
+        return result.q if tilt < MAX_TILT else None
 
     def local_x(self, xy) -> float:
-        """How far a table point lies in front of the arm base, along the base's forward axis."""
-        forward = self.base_rotation[:2, 0]
-        norm = np.linalg.norm(forward)
-        return float((np.asarray(xy) - self.base_position[:2]) @ (forward / norm)) if norm > 1e-9 else 0.0
+        """How far a table point lies in front of the arm base: along world +x, where the tasks and
+        the cameras look (a new arm's base is turned to face it, `placement.place_arm`)."""
+        return float(np.asarray(xy)[0] - self.base_position[0])
 
 
 def _sampled_reach(solver: _TopDownSolver) -> float:
@@ -158,28 +166,90 @@ def _capped(low: float, high: float, cap: float, centre: float) -> tuple[float, 
 def _corners_reached(solver: _TopDownSolver, kinematics: RobotKinematics, arm_index: int, region: Region, rate_hz: float) -> bool:
     """The expert's own straight paths from home reach each corner top-down, at the transfer and
     then the grasp height, with the fingers turned 45 degrees either way."""
+    return all(
+        _expert_path_reaches(solver, kinematics, arm_index, (x, y), solver.home_yaw + turn, rate_hz)
+        for x in region.x for y in region.y for turn in (YAW_TURNS[0], YAW_TURNS[-1])
+    )
+
+
+def _expert_path_reaches(solver: _TopDownSolver, kinematics: RobotKinematics, arm_index: int, xy, yaw: float, rate_hz: float) -> bool:
+    """The expert's straight path from home brings the TCP top-down over the world (x, y) with this
+    finger yaw, at the transfer and then the grasp height."""
     home = np.concatenate([a.home for a in kinematics.arms])
     start = ExpertCommand(q=home, gripper=np.ones(len(kinematics.arms)))
     offset = sum(a.arm.dof for a in kinematics.arms[:arm_index])
-    for x in region.x:
-        for y in region.y:
-            for turn in (YAW_TURNS[0], YAW_TURNS[-1]):
+    goals = []
+    for height in (TRANSFER_HEIGHT, GRASP_HEIGHT):
+        arm_goals = [None] * len(kinematics.arms)
+        arm_goals[arm_index] = ArmGoal(*solver.goal(xy, height, yaw), 1.0)
+        goals.append(Waypoint(tuple(arm_goals)))
+    last = None
+    for last in follow_waypoints(kinematics, start, goals, rate_hz):
+        pass
+    position, rotation = solver.arm.fk(last.q[offset:offset + solver.arm.arm.dof])
+    target_position, target_rotation = solver.goal(xy, GRASP_HEIGHT, yaw)
+    return bool(np.linalg.norm(position - target_position) <= POSITION_TOLERANCE
+                and np.linalg.norm(pin.log3(target_rotation @ rotation.T)) <= ROTATION_TOLERANCE)
+
+
+@dataclass(frozen=True)
+class TopDownSuccess:
+    """How many of a region's grid goals the expert's straight paths from home reach top-down."""
+
+    tried: int
+    failed: tuple[tuple[float, float, float], ...]  # (x, y, finger yaw turn in degrees) not reached
+
+    @property
+    def fraction(self) -> float:
+        return (self.tried - len(self.failed)) / self.tried if self.tried else 0.0
+
+
+def _chain_bound(spec: RobotSpec, solver: _TopDownSolver) -> tuple[np.ndarray, float]:
+    """The world position of the arm's first joint and a bound no posture's TCP gets farther from
+    it: the distances from joint to joint (fixed for a turning joint) and to the TCP, plus each
+    sliding joint's stroke (and the gripper's, should the TCP ride on a finger)."""
+    arm = solver.arm
+    model, data = arm.model, arm.model.createData()
+    q = pin.neutral(model)
+    joints = [model.getJointId(name) for name in arm.arm.joints]
+    for joint, value in zip(joints, arm.home):
+        q[model.joints[joint].idx_q] = value
+    pin.forwardKinematics(model, data, q)
+    root_rotation = pin.rpy.rpyToMatrix(*spec.base_pose.rpy)
+    points = [np.asarray(spec.base_pose.xyz) + root_rotation @ data.oMi[joint].translation for joint in joints]
+    points.append(solver.home_tcp)
+    bound = sum(float(np.linalg.norm(b - a)) for a, b in zip(points, points[1:]))
+    bound += sum(high - low for joint, low, high in zip(joints, arm.lower, arm.upper) if model.joints[joint].shortname().startswith("JointModelP"))
+    gripper = arm.arm.gripper
+    if gripper is not None:
+        bound += sum(abs(o - c) for o, c in zip(gripper.open, gripper.closed))
+    return points[0], bound
+
+
+def top_down_success(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int, region: Region, points_per_side: int = 5) -> TopDownSuccess:
+    """The expert's straight paths from home to a `points_per_side` x `points_per_side` grid over
+    the region (corners included), at each finger yaw turn, descending to the grasp height."""
+    solver = _TopDownSolver(spec, kinematics, arm_index)
+    first_joint, bound = _chain_bound(spec, solver)
+    failed = []
+    for x in np.linspace(*region.x, points_per_side):
+        for y in np.linspace(*region.y, points_per_side):
+            # Beyond the chain's length no path can help (and a path to it costs the most IK).
+            beyond = max(float(np.linalg.norm(np.array([x, y, height]) - first_joint)) for height in (TRANSFER_HEIGHT, GRASP_HEIGHT)) > bound
+            for turn in YAW_TURNS:
                 yaw = solver.home_yaw + turn
-                goals = []
-                for height in (TRANSFER_HEIGHT, GRASP_HEIGHT):
-                    arm_goals = [None] * len(kinematics.arms)
-                    arm_goals[arm_index] = ArmGoal(*solver.goal((x, y), height, yaw), 1.0)
-                    goals.append(Waypoint(tuple(arm_goals)))
-                last = None
-                for last in follow_waypoints(kinematics, start, goals, rate_hz):
-                    pass
-                position, rotation = solver.arm.fk(last.q[offset:offset + solver.arm.arm.dof])
-                target_position, target_rotation = solver.goal((x, y), GRASP_HEIGHT, yaw)
-                if np.linalg.norm(position - target_position) > POSITION_TOLERANCE:
-                    return False
-                if np.linalg.norm(pin.log3(target_rotation @ rotation.T)) > ROTATION_TOLERANCE:
-                    return False
-    return True
+                if beyond:
+                    failed.append((round(float(x), 3), round(float(y), 3), round(math.degrees(turn))))
+                    continue
+                # IK straight from home settles most goals in milliseconds; only where it fails
+                # (another branch, or out of reach) the expert's path, tick by tick, decides.
+                q_transfer = solver.solve((x, y), TRANSFER_HEIGHT, yaw, solver.arm.home)
+                q_grasp = None if q_transfer is None else solver.solve((x, y), GRASP_HEIGHT, yaw, q_transfer)
+                if q_grasp is not None and float(np.abs(q_grasp - q_transfer).max()) < BRANCH_JUMP:
+                    continue
+                if not _expert_path_reaches(solver, kinematics, arm_index, (x, y), yaw, spec.control_rate_hz):
+                    failed.append((round(float(x), 3), round(float(y), 3), round(math.degrees(turn))))
+    return TopDownSuccess(points_per_side * points_per_side * len(YAW_TURNS), tuple(failed))
 
 
 def top_down_reach(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int = 0) -> TopDownReach:
@@ -253,9 +323,11 @@ class RobotGeometry:
 
     def no_region_reason(self, arm_index: int = 0) -> str:
         arm = self.spec.arms[arm_index]
-        return (f"arm {arm.name!r} cannot point its TCP straight down {TRANSFER_HEIGHT} m above the table at its finger yaw "
-                f"+-45 degrees anywhere at least {MIN_FORWARD} m in front of its base (top-down reach "
-                f"{self.top_down(arm_index).reach:.2f} m); check home and base_pose in robot.yaml")
+        reach = _sampled_reach(_TopDownSolver(self.spec, self.kinematics, arm_index))
+        return (f"arm {arm.name!r} cannot point its TCP straight down {TRANSFER_HEIGHT} m above the table, and then at the grasp "
+                f"height, at its finger yaw +-45 degrees anywhere at least {MIN_FORWARD} m in front of its base (its TCP reaches "
+                f"{reach:.2f} m from the base in any posture); check home, base_pose and that tcp_frame's z is the approach "
+                f"direction in robot.yaml")
 
     def opening(self, arm_index: int = 0) -> float | None:
         return gripper_opening(self.kinematics, arm_index)

@@ -1,0 +1,132 @@
+"""Arms no template covers, through the CLI only, as a user would bring them up (issue: your own
+robot, end to end), against the AIRBOT template with the same recipe and demo count:
+
+    new-robot --urdf … → check → collect N → train (the workspace's default head) → eval M
+
+    python benchmarks/new_arms.py --json                   # writes benchmarks/results/new_arms.json
+    python benchmarks/new_arms.py --demos 2 --eval-episodes 1 --steps 20 --work /tmp/arms-quick --results /tmp/arms-quick.json
+
+An arm stops at the first stage that refuses it, and its row says which and why (the command's
+one-line error). Every stage's output is kept in `<work>/<arm>/`, and a rerun with the same
+settings reuses the finished stages. Seeds: demos 0..N-1, training 0, eval 100000.. (task.yaml).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+# name → new-robot arguments (a template name, or --urdf and what it needs); the URDFs ship with
+# example-robot-data, the first arm with fewer than six joints and a revolute jaw, the second with
+# a revolute jaw.
+ARMS = {
+    "airbot": ["airbot", "--interface", "abs_joint"],
+    "so101": ["so101", "--interface", "abs_joint", "--urdf", "example-robot-data://so_arm_description/urdf/so101.urdf",
+              "--tcp-frame", "gripper_frame_link", "--arm-joints", "shoulder_pan,shoulder_lift,elbow_flex,wrist_flex,wrist_roll",
+              "--gripper-joints", "gripper"],
+    "talos_left_arm": ["talos_left_arm", "--interface", "abs_joint", "--urdf", "example-robot-data://talos_data/robots/talos_left_arm.urdf",
+                       "--tcp-frame", "gripper_left_fingertip_3_link", "--arm-joints", ",".join(f"arm_left_{i}_joint" for i in range(2, 8)),
+                       "--gripper-joints", "gripper_left_joint"],
+}
+TARGET_GAP = 0.15  # each new arm within 15 points of the AIRBOT's success
+
+
+def uniact(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "uniact_adapt_cli.main", *args], capture_output=True, text=True)
+
+
+def resolved(arguments: list[str]) -> list[str]:
+    """new-robot arguments with `example-robot-data://` URDFs as the files a user would pass."""
+    from uniact_adapt.robot.urdf import resolve_urdf
+
+    return [str(resolve_urdf(a, ".")) if a.startswith("example-robot-data://") else a for a in arguments]
+
+
+def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int, extractor: str) -> dict:
+    """Every stage for one arm; stops at the first that fails, saying why."""
+    from benchmark_setup import reuse_or_run
+
+    folder.mkdir(parents=True, exist_ok=True)
+    workspace = folder / "workspace"
+    row: dict = {"arm": name, "commands": []}
+
+    def stage(key: str, args: list[str], settings: dict) -> dict | None:
+        row["commands"].append("uniact-adapt " + " ".join(args))
+
+        def run() -> dict:
+            done = uniact(*args)
+            last = done.stdout.strip().splitlines()[-1] if done.stdout.strip() else ""
+            return {"returncode": done.returncode, "json": json.loads(last) if last.startswith("{") else None,
+                    "error": done.stderr.strip().splitlines()[-1] if done.returncode and done.stderr.strip() else None}
+
+        result = reuse_or_run(folder / f"{key}.json", settings, run)
+        row[key] = result
+        if result["returncode"] != 0:
+            row["stopped_at"] = key
+            return None
+        return result
+
+    if stage("new_robot", ["new-robot", *resolved(ARMS[name]), "--out", str(workspace), "--force"], {"args": ARMS[name]}) is None:
+        return row
+    # check exits 1 unless the task runs and its expert succeeds on 90% of the seeds: the issue's bar.
+    if stage("check", ["check", str(workspace), "--seeds", "10", "--json"], {"args": ARMS[name], "seeds": 10}) is None:
+        return row
+    dataset = folder / "demos"
+    if stage("collect", ["collect", str(workspace), "--episodes", str(demos), "--out", str(dataset), "--resume", "--json"],
+             {"args": ARMS[name], "demos": demos}) is None:
+        return row
+    heads = folder / "heads"
+    if stage("train", ["train", str(workspace), "--dataset", str(dataset), "--out", str(heads), "--extractor", extractor,
+                       "--steps", str(steps), "--seed", "0", "--json"], {"args": ARMS[name], "demos": demos, "steps": steps}) is None:
+        return row
+    stage("eval", ["eval", str(workspace), "--head", str(heads), "--episodes", str(eval_episodes), "--json"],
+          {"args": ARMS[name], "demos": demos, "steps": steps, "eval_episodes": eval_episodes})
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-new-arms")
+    parser.add_argument("--arms", nargs="+", default=list(ARMS), choices=list(ARMS))
+    parser.add_argument("--demos", type=int, default=100)
+    parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
+    parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "new_arms.json")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    os.environ.setdefault("UNIACT_ADAPT_CACHE", str(args.work / "feature-cache"))
+
+    from benchmark_setup import default_extractor_name, repo_relative
+
+    from uniact_adapt.config import write_text_atomic
+
+    extractor = default_extractor_name(args.extractor)
+    rows = [run_arm(name, args.work / name, args.demos, args.eval_episodes, args.steps, extractor) for name in args.arms]
+    for row in rows:
+        row["success_rate"] = row["eval"]["json"]["success_rate"] if "eval" in row and not row.get("stopped_at") else None
+    success = {row["arm"]: row["success_rate"] for row in rows}
+    airbot = success.get("airbot")
+    for row in rows:
+        if row["arm"] != "airbot" and airbot is not None:
+            row["within_target"] = row["success_rate"] is not None and row["success_rate"] >= airbot - TARGET_GAP
+    results = repo_relative({"extractor": extractor, "demos": args.demos, "eval_episodes": args.eval_episodes, "steps": args.steps,
+                             "target": f"each arm within {TARGET_GAP:.0%} of the AIRBOT's success", "rows": rows}, ROOT)
+    write_text_atomic(args.results, json.dumps(results, indent=2) + "\n")
+    if args.json:
+        print(json.dumps({"results": str(args.results), "success": success}))
+    else:
+        for row in rows:
+            print(f"{row['arm']}: success {row['success_rate']}; stopped at {row.get('stopped_at') or 'eval'}")
+
+
+if __name__ == "__main__":
+    main()
