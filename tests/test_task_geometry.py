@@ -12,7 +12,7 @@ from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.robot.gripper import gripper_opening
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
-from uniact_adapt.robot.tcp_convention import convention_rotation, needs_new_frame
+from uniact_adapt.robot.tcp_convention import ONE_JAW_OFFSET, convention_rotation, needs_new_frame
 from uniact_adapt.robot.templates import load_template, template_dir
 from uniact_adapt.robot.urdf import resolve_urdf
 from uniact_adapt.scaffold import UrdfArm, new_robot
@@ -57,7 +57,7 @@ def test_a_gripper_too_small_for_the_objects_is_refused_in_millimetres():
 def test_a_region_too_small_for_the_task_is_refused_with_its_size():
     small = airbot_geometry(object_region=RegionConfig(x=[0.25, 0.30], y=[-0.05, 0.05]))
     with pytest.raises(UniactError, match=r"the top-down object region of arm 'arm' is 0.05 x 0.10 m \(x 0.25..0.30, y -0.05..0.05\), "
-                                          r"the task needs at least 0.14 x 0.20 m"):
+                                          r"the task needs at least 0.14 x 0.20 m \(either way round\)"):
         get_task("pick_place", small)
     assert get_task("lift", airbot_geometry()).region.x == (0.2, 0.36)  # task.yaml's region
 
@@ -126,10 +126,12 @@ def test_five_joint_ik_meets_the_position_exactly_when_the_rotation_cannot_be_me
     assert np.linalg.norm(arm.fk(tilted.q)[0] - position) < 1e-6
 
 
-def test_a_raw_five_joint_arm_gets_a_top_down_home_and_a_refusal_in_numbers(tmp_path):
-    """The SO-101's zero posture stretches it out flat. new-robot finds a home pointing its TCP
-    straight down at the transfer height, on a pedestal if it must, and measures its region: a
-    thin arc, too small for stack_cube, which says so with the sizes."""
+def test_a_raw_five_joint_arm_with_one_jaw_is_brought_to_the_table(tmp_path):
+    """The SO-101's zero posture stretches it out flat and its tool frame marks the fixed jaw's
+    tip. new-robot puts the TCP beside the fixed jaw (ONE_JAW_OFFSET toward the moving one, in a
+    frame added to the workspace's URDF), finds a home pointing it straight down at the transfer
+    height, on a pedestal if it must, and writes the arm's region, a strip along y that holds
+    stack_cube's two objects."""
     urdf = resolve_urdf(SO101_URDF, ".")
     arm = UrdfArm(urdf=urdf, tcp_frame="gripper_frame_link", arm_joints=["shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll"],
                   gripper_joints=["gripper"])
@@ -137,13 +139,19 @@ def test_a_raw_five_joint_arm_gets_a_top_down_home_and_a_refusal_in_numbers(tmp_
     workspace = load_workspace(folder)
     spec = workspace.robot
     assert spec.base_pose.xyz[2] in BASE_HEIGHTS and spec.arms[0].gripper.kind == "revolute_jaws"
+    assert spec.arms[0].tcp_frame == "gripper_frame_link_uniact_tcp"
+    model = workspace.kinematics().model
+    tool, tcp = (model.frames[model.getFrameId(name)].placement for name in ("gripper_frame_link", "gripper_frame_link_uniact_tcp"))
+    offset = tcp.translation - tool.translation
+    assert np.linalg.norm(offset) == pytest.approx(ONE_JAW_OFFSET, abs=1e-3)  # across the jaws: the fingertips were 1 cm on already
     kinematics = workspace.kinematics().arms[0]
     position, rotation = kinematics.fk(np.asarray(spec.arms[0].home))
     assert rotation[:, 2] @ np.array([0.0, 0.0, -1.0]) > 0.999
     assert position[2] + spec.base_pose.xyz[2] == pytest.approx(0.12, abs=1e-3)  # the transfer height above the table
-    with pytest.raises(UniactError, match=r"task 'stack_cube' cannot run on robot 'so101': the top-down object region of arm 'arm' is "
-                                          r"0\.\d\d x 0\.\d\d m .*the task needs at least 0\.10 x 0\.12 m"):
-        SimEnv.from_workspace(workspace, cameras=[])
+    region = workspace.task.object_region
+    short, long = sorted((region.x[1] - region.x[0], region.y[1] - region.y[0]))
+    assert short >= 0.06 and long >= 0.2, region
+    get_task("stack_cube", robot_geometry(spec, workspace.kinematics(), workspace.task))
 
 
 def test_a_tcp_frame_that_follows_the_convention_is_kept():

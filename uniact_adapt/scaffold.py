@@ -26,7 +26,15 @@ from uniact_adapt.robot.templates import load_template, template_dir, template_n
 from uniact_adapt.robot.urdf import UrdfInfo, parse_urdf_xml, read_urdf, resolve_urdf
 from uniact_adapt.robot.urdf_import import copy_urdf_with_files
 from uniact_adapt.robot.gripper import gripper_kind
-from uniact_adapt.robot.tcp_convention import add_fixed_frame, convention_rotation, needs_new_frame
+from uniact_adapt.robot.tcp_convention import (
+    CLEARANCE_TOLERANCE,
+    FINGERTIP_CLEARANCE,
+    ONE_JAW_OFFSET,
+    convention_rotation,
+    fingertip_depth,
+    needs_new_frame,
+    set_fixed_frame,
+)
 from uniact_adapt.sim.task_config import RegionConfig, TaskConfig
 from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.sim.tasks.placement import place_arm
@@ -60,7 +68,17 @@ class UrdfArm:
     gripper_joints: list[str]
 
 
-def _imported(arm: UrdfArm, name: str, scratch: Path) -> UrdfArm:
+@dataclass(frozen=True)
+class _ToolFrame:
+    """Where the TCP of an imported URDF goes: a frame on `parent` (the user's tool link), turned
+    by `rotation` to the toolkit's convention."""
+
+    parent: str
+    name: str
+    rotation: np.ndarray
+
+
+def _imported(arm: UrdfArm, name: str, scratch: Path) -> tuple[UrdfArm, _ToolFrame | None]:
     """The arm with its URDF copied (meshes included) into `scratch`, checked on the user's file
     first so errors name it, and the TCP frame turned to the toolkit's convention where it is not."""
     urdf = read_urdf(arm.urdf)
@@ -68,17 +86,22 @@ def _imported(arm: UrdfArm, name: str, scratch: Path) -> UrdfArm:
     copy_urdf_with_files(urdf.path, copy)
     tcp_link = _link_of(urdf.path, arm.tcp_frame)
     joints = urdf.joints
-    gripper = [joints[j] for j in arm.gripper_joints if j in joints]
-    closed = [j.lower if abs(j.lower) <= abs(j.upper) else j.upper for j in gripper]
-    opened = [j.upper if c == j.lower else j.lower for j, c in zip(gripper, closed)]
-    if tcp_link is None or any(j not in joints for j in arm.arm_joints):
-        return replace(arm, urdf=copy)  # _spec_from_urdf names what is missing
-    rotation = convention_rotation(copy, tcp_link, arm.arm_joints, [j.name for j in gripper], opened, closed)
+    if tcp_link is None or any(j not in joints for j in arm.arm_joints + arm.gripper_joints):
+        return replace(arm, urdf=copy), None  # _spec_from_urdf names what is missing
+    gripper = [joints[j] for j in arm.gripper_joints]
+    closed, opened = _gripper_limits(gripper)
+    rotation = convention_rotation(copy, tcp_link, arm.arm_joints, arm.gripper_joints, opened, closed)
+    tool = _ToolFrame(tcp_link, f"{tcp_link}_uniact_tcp", rotation)
     if not needs_new_frame(rotation):
-        return replace(arm, urdf=copy)
-    frame = f"{tcp_link}_uniact_tcp"
-    add_fixed_frame(copy, tcp_link, frame, rotation)
-    return replace(arm, urdf=copy, tcp_frame=frame)
+        return replace(arm, urdf=copy), tool
+    set_fixed_frame(copy, tool.parent, tool.name, rotation)
+    return replace(arm, urdf=copy, tcp_frame=tool.name), tool
+
+
+def _gripper_limits(joints) -> tuple[list[float], list[float]]:
+    """Closed and open positions: closed is the limit nearer zero (the usual URDF rest pose)."""
+    closed = [j.lower if abs(j.lower) <= abs(j.upper) else j.upper for j in joints]
+    return closed, [j.upper if c == j.lower else j.lower for j, c in zip(joints, closed)]
 
 
 def _link_of(urdf_path: Path, frame: str) -> str | None:
@@ -93,7 +116,25 @@ def _link_of(urdf_path: Path, frame: str) -> str | None:
     return None
 
 
-def _spec_from_urdf(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
+def _spec_from_urdf(name: str, arm: UrdfArm, interface: str, tool: _ToolFrame | None = None) -> RobotSpec:
+    """The spec of a URDF arm: limits, gripper, a top-down home and base height (`place_arm`), a
+    camera; with `tool`, the TCP moved along the approach to sit `FINGERTIP_CLEARANCE` short of
+    the fingertips (measured at that home) and, for a single jaw, `ONE_JAW_OFFSET` toward it from
+    the fixed one; then the home found again for it."""
+    spec = _spec_with_home(name, arm, interface)
+    if tool is None:
+        return spec
+    depth = fingertip_depth(arm.urdf, spec)
+    along = depth - FINGERTIP_CLEARANCE if depth is not None and abs(depth - FINGERTIP_CLEARANCE) > CLEARANCE_TOLERANCE else 0.0
+    gripper = spec.arms[0].gripper
+    across = ONE_JAW_OFFSET if gripper is not None and gripper.kind == "revolute_jaws" and len(gripper.joints) == 1 else 0.0
+    if not (along or across):
+        return spec
+    set_fixed_frame(arm.urdf, tool.parent, tool.name, tool.rotation, tool.rotation @ np.array([across, 0.0, along]))
+    return _spec_with_home(name, replace(arm, tcp_frame=tool.name), interface)
+
+
+def _spec_with_home(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
     source = "--urdf"
     urdf = read_urdf(arm.urdf)
     joints = []
@@ -117,9 +158,7 @@ def _spec_from_urdf(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
     home = [min(max(0.0, lo), hi) for lo, hi in zip(lower, upper)]
     gripper = None
     if gripper_joints:
-        # Closed is the limit nearer zero (the usual URDF rest pose), open the other one.
-        closed = [j.lower if abs(j.lower) <= abs(j.upper) else j.upper for j in gripper_joints]
-        opened = [j.upper if c == j.lower else j.lower for j, c in zip(gripper_joints, closed)]
+        closed, opened = _gripper_limits(gripper_joints)
         try:
             kind = gripper_kind([j.kind for j in gripper_joints])
         except ValueError as error:
@@ -256,7 +295,8 @@ def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: 
         local_urdf = "://" not in spec.urdf and not Path(spec.urdf).is_absolute()
         spec = parse_model(RobotSpec, spec.model_dump(), f"new-robot {name}")
     else:
-        spec = _spec_from_urdf(name, _imported(urdf, name, scratch), interface or "abs_joint")
+        imported, tool = _imported(urdf, name, scratch)
+        spec = _spec_from_urdf(name, imported, interface or "abs_joint", tool)
         task = TaskConfig(task=DEFAULT_TASK)
         base_dir, local_urdf = scratch, False
     source = f"{template_dir(template) / ROBOT_FILE}" if template else "--urdf"
@@ -294,7 +334,8 @@ def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: 
             robot_header += f"\n{workspace_urdf} and its meshes are copied from {urdf.urdf.resolve()}."
             if spec.arms[0].tcp_frame != urdf.tcp_frame:
                 robot_header += (f"\nTCP frame {spec.arms[0].tcp_frame}: {urdf.tcp_frame} turned to the toolkit's convention "
-                                 f"(z = approach, x = finger opening), added to that copy.")
+                                 f"(z = approach, x = finger opening, {FINGERTIP_CLEARANCE * 100:.0f} cm short of the fingertips), "
+                                 f"added to that copy.")
         write_text_atomic(staging / ROBOT_FILE, dump_model(spec, robot_header))
         head_header = f"Head config: which head decodes universal actions, and what it sees.\n{ACT_SIZE_NOTES[act_size]}"
         write_text_atomic(staging / HEAD_FILE, dump_model(head_config, head_header))

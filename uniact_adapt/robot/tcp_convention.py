@@ -5,8 +5,10 @@ direction and its x axis as the finger opening axis (the AIRBOT template's `tcp`
 tool frame may point any way. `convention_rotation` measures, at the zero posture, the approach
 direction (from the last arm joint to the tool frame) and the opening direction (how the first
 gripper jaw's tip, taken at the tool frame, moves from closed to open), and gives the rotation
-from the tool frame to a frame with those axes; `add_fixed_frame` writes that frame into a URDF
+from the tool frame to a frame with those axes; `set_fixed_frame` writes that frame into a URDF
 as a massless link on a fixed joint, so both simulators see it and nothing else changes.
+`fingertip_depth` measures how far the gripper reaches beyond the TCP, so that the TCP can be
+moved to sit `FINGERTIP_CLEARANCE` short of the fingertips, where the experts expect it.
 """
 
 from __future__ import annotations
@@ -20,10 +22,22 @@ import pinocchio as pin
 
 from uniact_adapt.config import write_text_atomic
 from uniact_adapt.robot.kinematics import frame_id
-from uniact_adapt.robot.urdf import parse_urdf_xml
+from uniact_adapt.robot.spec import RobotSpec
+from uniact_adapt.robot.urdf import parse_urdf_xml, quiet_c_output
+
+with quiet_c_output():
+    import pybullet as p  # prints its build time on first import
 
 # Below this angle (rad) a tool frame already follows the convention and is kept as it is.
 KEEP_ANGLE = math.radians(5)
+# The TCP sits this far short of the fingertips along the approach, as on the templates (the
+# experts' grasp heights assume it), within this tolerance.
+FINGERTIP_CLEARANCE = 0.01
+CLEARANCE_TOLERANCE = 0.003
+# A single jaw closing against a fixed one holds an object against the fixed jaw, whose tip a
+# URDF's tool frame usually marks: the TCP goes this far toward the moving jaw (along x), where
+# the centre of the tasks' 3 cm cubes then sits (half the cube and a few mm of the jaw's pad).
+ONE_JAW_OFFSET = 0.018
 # A tool frame this close (m) to the last arm joint says nothing about the approach direction:
 # its own z is taken as the approach.
 MIN_TOOL_LENGTH = 0.01
@@ -85,10 +99,14 @@ def needs_new_frame(rotation: np.ndarray) -> bool:
     return float(np.linalg.norm(pin.log3(rotation))) > KEEP_ANGLE
 
 
-def add_fixed_frame(urdf_path: Path, parent_link: str, name: str, rotation: np.ndarray) -> None:
-    """Add link `name` on a fixed joint to `parent_link`, turned by `rotation`, to the URDF file
-    (rewritten in place; a tiny inertial, since PyBullet gives a link without one 1 kg)."""
+def set_fixed_frame(urdf_path: Path, parent_link: str, name: str, rotation: np.ndarray, translation=(0.0, 0.0, 0.0)) -> None:
+    """Put link `name` on a fixed joint to `parent_link`, turned by `rotation` and moved by
+    `translation` (in the parent's axes), into the URDF file, replacing an earlier one of that
+    name (rewritten in place; a tiny inertial, since PyBullet gives a link without one 1 kg)."""
     robot = parse_urdf_xml(Path(urdf_path))  # keeps the file's comments
+    for element in list(robot):
+        if (element.tag == "link" and element.get("name") == name) or (element.tag == "joint" and element.get("name") == f"{name}_joint"):
+            robot.remove(element)
     link = ET.SubElement(robot, "link", name=name)
     inertial = ET.SubElement(link, "inertial")
     ET.SubElement(inertial, "mass", value="1e-6")
@@ -97,6 +115,49 @@ def add_fixed_frame(urdf_path: Path, parent_link: str, name: str, rotation: np.n
     ET.SubElement(joint, "parent", link=parent_link)
     ET.SubElement(joint, "child", link=name)
     rpy = pin.rpy.matrixToRpy(rotation)
-    ET.SubElement(joint, "origin", xyz="0 0 0", rpy=" ".join(f"{v:.9f}" for v in rpy))
+    ET.SubElement(joint, "origin", xyz=" ".join(f"{v:.6f}" for v in translation), rpy=" ".join(f"{v:.9f}" for v in rpy))
     ET.indent(robot)
     write_text_atomic(Path(urdf_path), ET.tostring(robot, encoding="unicode") + "\n")
+
+
+def fingertip_depth(urdf_path: Path, spec: RobotSpec, arm_index: int = 0) -> float | None:
+    """How far beyond the TCP, along its approach axis, the gripper reaches (m): at home with the
+    gripper open, the farthest corner of PyBullet's bounding boxes of every link after the last
+    arm joint. None when the robot has no such link."""
+    arm = spec.arms[arm_index]
+    client = p.connect(p.DIRECT)
+    try:
+        with quiet_c_output():
+            body = p.loadURDF(str(urdf_path), basePosition=spec.base_pose.xyz, baseOrientation=p.getQuaternionFromEuler(spec.base_pose.rpy),
+                              useFixedBase=True, physicsClientId=client)
+        infos = [p.getJointInfo(body, index, physicsClientId=client) for index in range(p.getNumJoints(body, physicsClientId=client))]
+        joint_index = {info[1].decode(): info[0] for info in infos}
+        link_index = {info[12].decode(): info[0] for info in infos}
+        for name, value in zip(arm.joints, arm.home):
+            p.resetJointState(body, joint_index[name], value, physicsClientId=client)
+        if arm.gripper is not None:
+            for name, value in zip(arm.gripper.joints, arm.gripper.open):
+                p.resetJointState(body, joint_index[name], value, physicsClientId=client)
+        wrist = joint_index[arm.joints[-1]]
+        parents = {info[0]: info[16] for info in infos}
+
+        def after_wrist(index: int) -> bool:
+            while index >= 0:
+                if index == wrist:
+                    return True
+                index = parents[index]
+            return False
+
+        tcp = link_index.get(arm.tcp_frame, joint_index.get(arm.tcp_frame))
+        state = p.getLinkState(body, tcp, computeForwardKinematics=True, physicsClientId=client)
+        position, rotation = np.array(state[4]), np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        depths = []
+        for index in (i for i in parents if after_wrist(i)):
+            low, high = (np.array(corner) for corner in p.getAABB(body, index, physicsClientId=client))
+            if np.all(high - low < 1e-6):
+                continue  # a frame-only link
+            corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
+            depths.append(float(np.max((corners - position) @ rotation[:, 2])))
+        return max(depths) if depths else None
+    finally:
+        p.disconnect(client)

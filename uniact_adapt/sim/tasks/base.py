@@ -62,7 +62,8 @@ class TaskNeeds:
     arms: int = 1
     # How far (m) every arm's gripper must open for the task's objects; None: no gripper needed.
     opening: float | None = None
-    # The smallest (x, y) extent (m) of the first arm's top-down object region; None: the task
+    # The smallest sides (m) of the first arm's top-down object region, the shorter first, either
+    # way round (a narrow arc of a small arm holds objects along its length); None: the task
     # places its objects itself (and checks them in `Task.refusal`).
     region: tuple[float, float] | None = None
     # Per arm, world (x, y) points where the task's objects stand at fixed places (bimanual tasks):
@@ -104,10 +105,11 @@ class Task(ABC):
             if region is None:
                 return geometry.no_region_reason(0)
             size = (region.x[1] - region.x[0], region.y[1] - region.y[0])
-            if size[0] < needs.region[0] - 1e-9 or size[1] < needs.region[1] - 1e-9:
+            short, long = sorted(size)
+            if short < needs.region[0] - 1e-9 or long < needs.region[1] - 1e-9:
                 return (f"the top-down object region of arm {spec.arms[0].name!r} is {size[0]:.2f} x {size[1]:.2f} m "
                         f"(x {region.x[0]:.2f}..{region.x[1]:.2f}, y {region.y[0]:.2f}..{region.y[1]:.2f}), the task needs at least "
-                        f"{needs.region[0]:.2f} x {needs.region[1]:.2f} m")
+                        f"{needs.region[0]:.2f} x {needs.region[1]:.2f} m (either way round)")
         return None
 
     @property

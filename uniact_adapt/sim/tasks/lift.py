@@ -69,7 +69,7 @@ class Lift(TabletopTask):
     name = "lift"
     summary = "lift the cube of the named colour (easy: two cubes; hard: three)"
     variants = tuple(CUBES)
-    needs = TaskNeeds(opening=CUBE_GRIP_OPENING, region=(0.10, 0.10))
+    needs = TaskNeeds(opening=CUBE_GRIP_OPENING, region=(0.06, 0.17))
 
     def nameable_cubes(self, variant: str) -> int:
         return CUBES[variant]

@@ -18,8 +18,8 @@ import numpy as np
 
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import Pose, RobotSpec
-from uniact_adapt.sim.tasks.reach import BRANCH_JUMP, _sampled_reach, _TopDownSolver
-from uniact_adapt.sim.tasks.top_down import GRASP_HEIGHT, TRANSFER_HEIGHT
+from uniact_adapt.sim.tasks.reach import _sampled_reach, _TopDownSolver
+from uniact_adapt.sim.tasks.top_down import TRANSFER_HEIGHT
 
 # Heights (m) of the robot's base above the table, lowest first.
 BASE_HEIGHTS = (0.0, 0.03, 0.06, 0.09, 0.12, 0.15, 0.2, 0.25)
@@ -28,6 +28,9 @@ BASE_HEIGHTS = (0.0, 0.03, 0.06, 0.09, 0.12, 0.15, 0.2, 0.25)
 HOME_REACH_FRACTIONS = (0.5, 0.4, 0.6, 0.3)
 HOME_YAWS = (math.pi / 2, 0.0)
 HOME_SEEDS = 20
+# A home must keep every joint this far (a fraction of its range) from its limits: the expert
+# turns the fingers 45 degrees either way and moves over the region from there.
+HOME_MIN_MARGIN = 0.05
 
 
 @dataclass(frozen=True)
@@ -51,12 +54,12 @@ def top_down_home(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int =
         for yaw in HOME_YAWS:
             for seed in seeds:
                 q = solver.solve(xy, TRANSFER_HEIGHT, yaw, seed)
-                grasp = solver.solve(xy, GRASP_HEIGHT, yaw, q) if q is not None else None
-                if grasp is not None and float(np.abs(grasp - q).max()) < BRANCH_JUMP:
+                if q is not None and solver.descend(xy, yaw, q) is not None:
                     solutions.append(q)
-        if solutions:
-            span = arm.upper - arm.lower
-            return max(solutions, key=lambda q: float(np.min(np.minimum(q - arm.lower, arm.upper - q) / span)))
+        span = arm.upper - arm.lower
+        margins = [float(np.min(np.minimum(q - arm.lower, arm.upper - q) / span)) for q in solutions]
+        if margins and max(margins) >= HOME_MIN_MARGIN:
+            return solutions[int(np.argmax(margins))]
     return None
 
 

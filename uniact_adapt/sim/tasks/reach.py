@@ -34,9 +34,12 @@ ROTATION_TOLERANCE = 1e-2  # ...and this (rad)
 # Arms with fewer than six joints: the approach axis within this of vertical (rad) is top-down
 # enough (the IK meets the position first, then tilt, then yaw; kinematics.py).
 MAX_TILT = math.radians(20)
-# Largest joint change between the transfer and the grasp solution over one cell: more means the
-# descent switched IK branch (a wrist flip), which the expert's straight path cannot do.
+# Largest joint change between neighbouring solutions (2.5 cm apart: grid neighbours, or steps of
+# the descent from the transfer to the grasp height): more means the IK switched branch (a wrist
+# flip), which the expert's straight paths cannot do. A small arm's joints turn far over a
+# descent, so the descent is followed in steps rather than judged end to end.
 BRANCH_JUMP = 0.6
+DESCENT_STEPS = 4
 # The largest template region: objects spread wider than this get few pixels in the default
 # cameras, and a bigger region does not make a task more useful.
 MAX_REGION = (0.30, 0.40)
@@ -82,14 +85,29 @@ class _TopDownSolver:
     def solve(self, xy, height: float, yaw: float, q_init: np.ndarray) -> np.ndarray | None:
         position, rotation = self.goal(xy, height, yaw)
         result = self.arm.ik(position, rotation, q_init, max_iterations=60, position_tolerance=1e-4, rotation_tolerance=1e-3)
-        if result.position_error >= POSITION_TOLERANCE:
-            return None
+        return result.q if self.reached(result.q, position, rotation) else None
+
+    def descend(self, xy, yaw: float, q_transfer: np.ndarray) -> np.ndarray | None:
+        """The grasp-height solution reached from the transfer-height one down a straight descent
+        on the same branch, or None."""
+        q = q_transfer
+        for height in np.linspace(TRANSFER_HEIGHT, GRASP_HEIGHT, DESCENT_STEPS + 1)[1:]:
+            q_next = self.solve(xy, float(height), yaw, q)
+            if q_next is None or float(np.abs(q_next - q).max()) >= BRANCH_JUMP:
+                return None
+            q = q_next
+        return q
+
+    def reached(self, q: np.ndarray, position: np.ndarray, rotation: np.ndarray) -> bool:
+        """Whether joints q put the TCP at a top-down goal (base frame) closely enough: the pose
+        within the tolerances, or for an arm with fewer than six joints, which points its approach
+        axis down as well as it can, the position and the approach axis within MAX_TILT."""
+        reached_position, reached_rotation = self.arm.fk(q)
+        if np.linalg.norm(reached_position - position) >= POSITION_TOLERANCE:
+            return False
         if self.arm.arm.dof >= 6:
-            return result.q if result.rotation_error < ROTATION_TOLERANCE else None
-        # An arm with fewer joints points its approach axis down as well as it can: within MAX_TILT.
-        reached = self.arm.fk(result.q)[1]
-        tilt = math.acos(min(1.0, float(reached[:, 2] @ rotation[:, 2])))
-        return result.q if tilt < MAX_TILT else None
+            return float(np.linalg.norm(pin.log3(rotation @ reached_rotation.T))) < ROTATION_TOLERANCE
+        return math.acos(min(1.0, float(reached_rotation[:, 2] @ rotation[:, 2]))) < MAX_TILT
 
     def local_x(self, xy) -> float:
         """How far a table point lies in front of the arm base: along world +x, where the tasks and
@@ -120,8 +138,7 @@ def _served_cells(solver: _TopDownSolver, xs: np.ndarray, ys: np.ndarray, yaw: f
     while queue:
         cell = queue.popleft()
         q_transfer = solutions[cell]
-        q_grasp = solver.solve((xs[cell[0]], ys[cell[1]]), GRASP_HEIGHT, yaw, q_transfer)
-        served[cell] = q_grasp is not None and float(np.abs(q_grasp - q_transfer).max()) < BRANCH_JUMP
+        served[cell] = solver.descend((xs[cell[0]], ys[cell[1]]), yaw, q_transfer) is not None
         for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
             neighbour = (cell[0] + dx, cell[1] + dy)
             if not (0 <= neighbour[0] < len(xs) and 0 <= neighbour[1] < len(ys)) or neighbour in solutions or not allowed[neighbour]:
@@ -186,10 +203,7 @@ def _expert_path_reaches(solver: _TopDownSolver, kinematics: RobotKinematics, ar
     last = None
     for last in follow_waypoints(kinematics, start, goals, rate_hz):
         pass
-    position, rotation = solver.arm.fk(last.q[offset:offset + solver.arm.arm.dof])
-    target_position, target_rotation = solver.goal(xy, GRASP_HEIGHT, yaw)
-    return bool(np.linalg.norm(position - target_position) <= POSITION_TOLERANCE
-                and np.linalg.norm(pin.log3(target_rotation @ rotation.T)) <= ROTATION_TOLERANCE)
+    return solver.reached(last.q[offset:offset + solver.arm.arm.dof], *solver.goal(xy, GRASP_HEIGHT, yaw))
 
 
 @dataclass(frozen=True)
@@ -244,8 +258,7 @@ def top_down_success(spec: RobotSpec, kinematics: RobotKinematics, arm_index: in
                 # IK straight from home settles most goals in milliseconds; only where it fails
                 # (another branch, or out of reach) the expert's path, tick by tick, decides.
                 q_transfer = solver.solve((x, y), TRANSFER_HEIGHT, yaw, solver.arm.home)
-                q_grasp = None if q_transfer is None else solver.solve((x, y), GRASP_HEIGHT, yaw, q_transfer)
-                if q_grasp is not None and float(np.abs(q_grasp - q_transfer).max()) < BRANCH_JUMP:
+                if q_transfer is not None and solver.descend((x, y), yaw, q_transfer) is not None:
                     continue
                 if not _expert_path_reaches(solver, kinematics, arm_index, (x, y), yaw, spec.control_rate_hz):
                     failed.append((round(float(x), 3), round(float(y), 3), round(math.degrees(turn))))

@@ -80,7 +80,7 @@ class StackColors(TabletopTask):
     name = "stack_colors"
     summary = "stack the named cube on the other named cube (easy: three cubes; hard: four)"
     variants = tuple(CUBES)
-    needs = TaskNeeds(opening=CUBE_GRIP_OPENING, region=(0.10, 0.12))
+    needs = TaskNeeds(opening=CUBE_GRIP_OPENING, region=(0.06, 0.17))
 
     def nameable_cubes(self, variant: str) -> int:
         return CUBES[variant]

@@ -129,7 +129,7 @@ class StackCube(TabletopTask):
     name = "stack_cube"
     summary = "stack the small cube on the cuboid (easy: two objects; hard: 3-6 clutter objects)"
     variants = ("easy", "hard")
-    needs = TaskNeeds(opening=CUBE_GRIP_OPENING, region=(0.10, 0.12))
+    needs = TaskNeeds(opening=CUBE_GRIP_OPENING, region=(0.06, 0.12))
 
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> StackCubeEpisode:
         region = self.region
