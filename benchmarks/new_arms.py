@@ -119,7 +119,7 @@ def main() -> None:
         if row["arm"] != "airbot" and airbot is not None:
             row["within_target"] = row["success_rate"] is not None and row["success_rate"] >= airbot - TARGET_GAP
     results = repo_relative({"extractor": extractor, "demos": args.demos, "eval_episodes": args.eval_episodes, "steps": args.steps,
-                             "target": f"each arm within {TARGET_GAP:.0%} of the AIRBOT's success", "rows": rows}, ROOT)
+                             "target": f"each arm within {TARGET_GAP * 100:.0f} points of the AIRBOT's success", "rows": rows}, ROOT)
     write_text_atomic(args.results, json.dumps(results, indent=2) + "\n")
     if args.json:
         print(json.dumps({"results": str(args.results), "success": success}))
