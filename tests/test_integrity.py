@@ -23,7 +23,6 @@ from uniact_adapt.locking import LockHeld, exclusive
 from uniact_adapt.pretraining.card import ship
 from uniact_adapt.training import feature_cache, trainer
 from uniact_adapt.training.demos import open_demos
-from uniact_adapt.training.state import restore_state
 from uniact_adapt.training.trainer import NonFiniteLoss, TrainConfig, train_head
 
 from test_head_checkpoint import mlp_head

@@ -12,11 +12,11 @@ from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.robot.gripper import gripper_opening
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
-from uniact_adapt.robot.tcp_convention import ONE_JAW_OFFSET, convention_rotation, needs_new_frame
+from uniact_adapt.robot.tcp_convention import FINGERTIP_CLEARANCE, ONE_JAW_OFFSET, convention_rotation, fingertip_depth, needs_new_frame
 from uniact_adapt.robot.templates import load_template, template_dir
 from uniact_adapt.robot.urdf import resolve_urdf
 from uniact_adapt.scaffold import UrdfArm, new_robot
-from uniact_adapt.sim.env import SimEnv, robot_geometry
+from uniact_adapt.sim.env import robot_geometry
 from uniact_adapt.sim.task_config import RegionConfig
 from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.sim.tasks.placement import BASE_HEIGHTS
@@ -155,10 +155,12 @@ def test_a_raw_five_joint_arm_with_one_jaw_is_brought_to_the_table(tmp_path):
 
 
 def test_a_tcp_frame_that_follows_the_convention_is_kept():
-    """The AIRBOT's `tcp` already has z = approach and x = finger opening: no frame is added."""
+    """The AIRBOT's `tcp` already has z = approach, x = finger opening and the clearance: no frame is added."""
     spec = load_template("airbot")[0]
     arm = spec.arms[0]
     rotation = convention_rotation(resolve_urdf(spec.urdf, template_dir("airbot")), arm.tcp_frame, arm.joints, arm.gripper.joints,
                                    arm.gripper.open, arm.gripper.closed)
     assert not needs_new_frame(rotation)
     assert np.allclose(rotation, np.eye(3), atol=1e-3)
+    # and it sits 1 cm short of the fingertips, as the measure that places new arms' TCPs finds
+    assert fingertip_depth(resolve_urdf(spec.urdf, template_dir("airbot")), spec) == pytest.approx(FINGERTIP_CLEARANCE, abs=5e-4)

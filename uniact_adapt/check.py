@@ -14,8 +14,6 @@ The first command after `new-robot`. It measures, without training anything:
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,7 +21,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 from tqdm import tqdm
 
-from uniact_adapt.config import umask
+from uniact_adapt.config import write_file_atomic
 from uniact_adapt.robot.gripper import gripper_kind
 from uniact_adapt.robot.urdf import read_urdf
 from uniact_adapt.sim.collect import rollout_expert
@@ -208,19 +206,6 @@ def _own_task_verdict(workspace: Workspace, verdicts: dict[str, str]) -> str:
     return verdicts[name]
 
 
-def _write_png_atomic(image: np.ndarray, path: Path) -> None:
-    """Write an RGB image as PNG so that no half-written file is ever at `path`."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        Image.fromarray(image).save(tmp, format="PNG")
-        os.chmod(tmp, 0o666 & ~umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _draw_regions(image: np.ndarray, camera: Camera, pose, regions: list[Region | None]) -> np.ndarray:
     """The image with each region's outline on the table (z = 0), one colour per arm."""
     canvas = Image.fromarray(image)
@@ -244,7 +229,8 @@ def _render_views(scene: Scene, robot: SimRobot, workspace: Workspace, regions: 
         camera = Camera(spec)
         pose = WORLD_POSE if spec.frame == "world" else robot.frame_pose(spec.frame)
         path = out / f"check-{spec.name}.png"
-        _write_png_atomic(_draw_regions(scene.render(camera, *pose), camera, pose, regions), path)
+        image = _draw_regions(scene.render(camera, *pose), camera, pose, regions)
+        write_file_atomic(path, lambda tmp: Image.fromarray(image).save(tmp, format="PNG"))
         images[spec.name] = path
     return images
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
@@ -122,17 +123,22 @@ def write_text_atomic(path: Path, text: str) -> None:
         raise
 
 
-def write_safetensors_atomic(tensors: dict, path: Path) -> None:
-    """Like write_text_atomic, for a safetensors file of named tensors."""
-    from safetensors.torch import save_file
-
+def write_file_atomic(path: Path, write: Callable[[str], None]) -> None:
+    """Like write_text_atomic, for a file that `write(temporary_path)` produces (an image, tensors)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
-        save_file(tensors, tmp)
+        write(tmp)
         _publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_safetensors_atomic(tensors: dict, path: Path) -> None:
+    """Like write_text_atomic, for a safetensors file of named tensors."""
+    from safetensors.torch import save_file
+
+    write_file_atomic(path, lambda tmp: save_file(tensors, tmp))

@@ -23,7 +23,7 @@ from uniact_adapt.interfaces import interface_names
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import CameraSpec, Intrinsics, RobotSpec
 from uniact_adapt.robot.templates import load_template, template_dir, template_names
-from uniact_adapt.robot.urdf import UrdfInfo, parse_urdf_xml, read_urdf, resolve_urdf
+from uniact_adapt.robot.urdf import UrdfInfo, parse_urdf_xml, read_urdf
 from uniact_adapt.robot.urdf_import import copy_urdf_with_files
 from uniact_adapt.robot.gripper import gripper_kind
 from uniact_adapt.robot.tcp_convention import (

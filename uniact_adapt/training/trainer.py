@@ -26,7 +26,7 @@ import pydantic
 import torch
 from torch import nn
 
-from uniact_adapt.config import parse_model, write_text_atomic
+from uniact_adapt.config import parse_model, write_file_atomic, write_text_atomic
 from uniact_adapt.data.normalization import ModeField, Normalization, Normalizer, fit_normalization
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.checkpoint import METADATA_SUFFIX, WEIGHTS_SUFFIX, HeadMetadata, build_head, save_head
@@ -287,10 +287,10 @@ def write_curves(folder: Path, rows: list[dict], stem: str = "curves") -> None:
     axis.set_yscale("log")
     axis.legend()
     figure.tight_layout()
-    tmp = folder / f".{stem}.png.tmp"
-    figure.savefig(tmp, format="png", dpi=100)
-    plt.close(figure)
-    tmp.replace(folder / f"{stem}.png")
+    try:
+        write_file_atomic(folder / f"{stem}.png", lambda tmp: figure.savefig(tmp, format="png", dpi=100))
+    finally:
+        plt.close(figure)
 
 
 def _read_curves(path: Path) -> list[dict]:

@@ -86,9 +86,7 @@ class Task(ABC):
         spec, needs = geometry.spec, self.needs
         if geometry.arm_count != needs.arms:
             return f"it needs {needs.arms} arm(s), the robot has {geometry.arm_count}"
-        for index, arm in enumerate(spec.arms):
-            if needs.opening is None:
-                continue
+        for index, arm in enumerate(spec.arms if needs.opening is not None else []):
             opening = geometry.opening(index)
             if opening is None:
                 return f"it needs a gripper, arm {arm.name!r} has none (robot.yaml arms[{index}].gripper)"
