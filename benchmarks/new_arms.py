@@ -24,13 +24,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 # name → new-robot arguments (a template name, or --urdf and what it needs); the URDFs ship with
-# example-robot-data, the first arm with fewer than six joints and a revolute jaw, the second with
-# a revolute jaw.
+# example-robot-data: the SO-101 has five arm joints and one revolute jaw against a fixed one,
+# Baxter's left arm seven joints and two prismatic fingers (the whole robot's URDF, the other arm
+# and the head left as they are), the Talos left arm six joints and a revolute jaw.
 ARMS = {
     "airbot": ["airbot", "--interface", "abs_joint"],
     "so101": ["so101", "--interface", "abs_joint", "--urdf", "example-robot-data://so_arm_description/urdf/so101.urdf",
               "--tcp-frame", "gripper_frame_link", "--arm-joints", "shoulder_pan,shoulder_lift,elbow_flex,wrist_flex,wrist_roll",
               "--gripper-joints", "gripper"],
+    "baxter_left_arm": ["baxter_left_arm", "--interface", "abs_joint", "--urdf", "example-robot-data://baxter_description/urdf/baxter.urdf",
+                        "--tcp-frame", "left_gripper", "--arm-joints", "left_s0,left_s1,left_e0,left_e1,left_w0,left_w1,left_w2",
+                        "--gripper-joints", "l_gripper_l_finger_joint,l_gripper_r_finger_joint"],
     "talos_left_arm": ["talos_left_arm", "--interface", "abs_joint", "--urdf", "example-robot-data://talos_data/robots/talos_left_arm.urdf",
                        "--tcp-frame", "gripper_left_fingertip_3_link", "--arm-joints", ",".join(f"arm_left_{i}_joint" for i in range(2, 8)),
                        "--gripper-joints", "gripper_left_joint"],

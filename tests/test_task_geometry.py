@@ -3,6 +3,9 @@ kinds and openings, IK of arms with fewer than six joints."""
 
 from __future__ import annotations
 
+import math
+import textwrap
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -12,14 +15,15 @@ from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.robot.gripper import gripper_opening
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
-from uniact_adapt.robot.tcp_convention import FINGERTIP_CLEARANCE, ONE_JAW_OFFSET, convention_rotation, fingertip_depth, needs_new_frame
+from uniact_adapt.robot.tcp_convention import FINGERTIP_CLEARANCE, convention_rotation, fingertip_depth, needs_new_frame
 from uniact_adapt.robot.templates import load_template, template_dir
-from uniact_adapt.robot.urdf import resolve_urdf
+from uniact_adapt.robot.urdf import read_urdf, resolve_urdf
+from uniact_adapt.robot.urdf_import import bound_continuous_joints
 from uniact_adapt.scaffold import UrdfArm, new_robot
 from uniact_adapt.sim.env import robot_geometry
 from uniact_adapt.sim.task_config import RegionConfig
 from uniact_adapt.sim.tasks import get_task
-from uniact_adapt.sim.tasks.placement import BASE_HEIGHTS
+from uniact_adapt.sim.tasks.placement import _base_turns, down_pointing_side
 from uniact_adapt.sim.tasks.reach import largest_rectangle
 from uniact_adapt.workspace import load_workspace
 
@@ -126,34 +130,6 @@ def test_five_joint_ik_meets_the_position_exactly_when_the_rotation_cannot_be_me
     assert np.linalg.norm(arm.fk(tilted.q)[0] - position) < 1e-6
 
 
-def test_a_raw_five_joint_arm_with_one_jaw_is_brought_to_the_table(tmp_path):
-    """The SO-101's zero posture stretches it out flat and its tool frame marks the fixed jaw's
-    tip. new-robot puts the TCP beside the fixed jaw (ONE_JAW_OFFSET toward the moving one, in a
-    frame added to the workspace's URDF), finds a home pointing it straight down at the transfer
-    height, on a pedestal if it must, and writes the arm's region, a strip along y that holds
-    stack_cube's two objects."""
-    urdf = resolve_urdf(SO101_URDF, ".")
-    arm = UrdfArm(urdf=urdf, tcp_frame="gripper_frame_link", arm_joints=["shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll"],
-                  gripper_joints=["gripper"])
-    folder = new_robot("so101", urdf=arm, out=tmp_path / "so101")
-    workspace = load_workspace(folder)
-    spec = workspace.robot
-    assert spec.base_pose.xyz[2] in BASE_HEIGHTS and spec.arms[0].gripper.kind == "revolute_jaws"
-    assert spec.arms[0].tcp_frame == "gripper_frame_link_uniact_tcp"
-    model = workspace.kinematics().model
-    tool, tcp = (model.frames[model.getFrameId(name)].placement for name in ("gripper_frame_link", "gripper_frame_link_uniact_tcp"))
-    offset = tcp.translation - tool.translation
-    assert np.linalg.norm(offset) == pytest.approx(ONE_JAW_OFFSET, abs=1e-3)  # across the jaws: the fingertips were 1 cm on already
-    kinematics = workspace.kinematics().arms[0]
-    position, rotation = kinematics.fk(np.asarray(spec.arms[0].home))
-    assert rotation[:, 2] @ np.array([0.0, 0.0, -1.0]) > 0.999
-    assert position[2] + spec.base_pose.xyz[2] == pytest.approx(0.12, abs=1e-3)  # the transfer height above the table
-    region = workspace.task.object_region
-    short, long = sorted((region.x[1] - region.x[0], region.y[1] - region.y[0]))
-    assert short >= 0.06 and long >= 0.2, region
-    get_task("stack_cube", robot_geometry(spec, workspace.kinematics(), workspace.task))
-
-
 def test_a_tcp_frame_that_follows_the_convention_is_kept():
     """The AIRBOT's `tcp` already has z = approach, x = finger opening and the clearance: no frame is added."""
     spec = load_template("airbot")[0]
@@ -164,3 +140,49 @@ def test_a_tcp_frame_that_follows_the_convention_is_kept():
     assert np.allclose(rotation, np.eye(3), atol=1e-3)
     # and it sits 1 cm short of the fingertips, as the measure that places new arms' TCPs finds
     assert fingertip_depth(resolve_urdf(spec.urdf, template_dir("airbot")), spec) == pytest.approx(FINGERTIP_CLEARANCE, abs=5e-4)
+
+
+TALOS_LEFT_ARM_URDF = "example-robot-data://talos_data/robots/talos_left_arm.urdf"
+
+
+def test_an_arm_that_works_to_its_side_is_turned_to_face_the_table():
+    """The Talos left arm points its TCP down on its base's +y side (the humanoid's left): the base
+    turns to try are the URDF's own and about a quarter turn that brings that side to the table (+x)."""
+    urdf = resolve_urdf(TALOS_LEFT_ARM_URDF, ".")
+    joints = [f"arm_left_{i}_joint" for i in range(2, 8)]
+    model = pin.buildModelFromUrdf(str(urdf))
+    limits = [(model.lowerPositionLimit[model.joints[model.getJointId(j)].idx_q], model.upperPositionLimit[model.joints[model.getJointId(j)].idx_q]) for j in joints]
+    spec = RobotSpec.model_validate({
+        "name": "talos_left_arm", "urdf": str(urdf), "interface": "abs_joint",
+        "arms": [{"base_frame": "arm_left_1_link", "tcp_frame": "gripper_left_fingertip_3_link", "joints": joints,
+                  "lower": [lo for lo, _ in limits], "upper": [hi for _, hi in limits], "max_speed": [1.0] * 6, "home": [0.0] * 6}],
+        "cameras": [{"name": "primary", "position": [1, 0, 1], "look_at": [0, 0, 0], "width": 32, "height": 32,
+                     "intrinsics": {"fx": 30, "fy": 30, "cx": 16, "cy": 16}}],
+    })
+    kinematics = RobotKinematics(spec, urdf)
+    assert down_pointing_side(spec, kinematics) == pytest.approx(math.pi / 2, abs=math.radians(20))
+    given, turned = _base_turns(spec, kinematics, 0)
+    assert given == 0.0 and turned == pytest.approx(-math.pi / 2, abs=math.radians(20))
+
+
+def test_continuous_joints_are_bounded_and_unaligned_hinges_are_revolute(tmp_path):
+    """Pinocchio stores a continuous joint as (cos, sin); the toolkit needs limits, so new-robot
+    bounds the named ones to a turn either way in its URDF copy. A hinge about 0 0 -1 (Pinocchio's
+    JointModelRevoluteUnaligned, like the Bravo 7's first finger) is an ordinary revolute joint."""
+    urdf = tmp_path / "arm.urdf"
+    link = '<link name="{}"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
+    urdf.write_text(textwrap.dedent(f"""\
+        <robot name="arm">
+          {link.format("base")}{link.format("a")}{link.format("b")}
+          <joint name="roll" type="continuous"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
+            <limit effort="5" velocity="2"/></joint>
+          <joint name="jaw" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 0 0.1"/><axis xyz="0 0 -1"/>
+            <limit lower="0" upper="1" effort="5" velocity="2"/></joint>
+        </robot>"""))
+    before = read_urdf(urdf).joints
+    assert before["roll"].kind == "continuous" and before["jaw"].kind == "revolute"
+    assert bound_continuous_joints(urdf, ["roll", "jaw"]) == ["roll"]
+    after = read_urdf(urdf).joints["roll"]
+    assert after.kind == "revolute" and (after.lower, after.upper) == (pytest.approx(-2 * math.pi), pytest.approx(2 * math.pi))
+    assert after.velocity == pytest.approx(2.0)  # the URDF's own limits kept
+

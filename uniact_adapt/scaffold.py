@@ -20,21 +20,24 @@ from uniact_adapt.data.features import FeatureMapping
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.heads.config import ACTHeadConfig, HeadConfig
 from uniact_adapt.interfaces import interface_names
+from uniact_adapt.robot.collision_parts import split_gripper_collisions
+from uniact_adapt.robot.gripper import gripper_kind
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import CameraSpec, Intrinsics, RobotSpec
-from uniact_adapt.robot.templates import load_template, template_dir, template_names
-from uniact_adapt.robot.urdf import UrdfInfo, parse_urdf_xml, read_urdf
-from uniact_adapt.robot.urdf_import import copy_urdf_with_files
-from uniact_adapt.robot.gripper import gripper_kind
 from uniact_adapt.robot.tcp_convention import (
     CLEARANCE_TOLERANCE,
     FINGERTIP_CLEARANCE,
-    ONE_JAW_OFFSET,
+    FIXED_JAW_TO_TCP,
+    ONE_JAW_CLEARANCE,
     convention_rotation,
     fingertip_depth,
+    fixed_jaw_face,
     needs_new_frame,
     set_fixed_frame,
 )
+from uniact_adapt.robot.templates import load_template, template_dir, template_names
+from uniact_adapt.robot.urdf import UrdfInfo, parse_urdf_xml, read_urdf
+from uniact_adapt.robot.urdf_import import bound_continuous_joints, copy_urdf_with_files
 from uniact_adapt.sim.task_config import RegionConfig, TaskConfig
 from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.sim.tasks.placement import place_arm
@@ -78,24 +81,28 @@ class _ToolFrame:
     rotation: np.ndarray
 
 
-def _imported(arm: UrdfArm, name: str, scratch: Path) -> tuple[UrdfArm, _ToolFrame | None]:
+def _imported(arm: UrdfArm, name: str, scratch: Path) -> tuple[UrdfArm, _ToolFrame | None, list[str]]:
     """The arm with its URDF copied (meshes included) into `scratch`, checked on the user's file
-    first so errors name it, and the TCP frame turned to the toolkit's convention where it is not."""
-    urdf = read_urdf(arm.urdf)
+    first so errors name it, its named continuous joints bounded to a turn either way, and the TCP frame
+    turned to the toolkit's convention where it is not; also the names of the bounded joints."""
+    read_urdf(arm.urdf)
     copy = scratch / f"{name}.urdf"
-    copy_urdf_with_files(urdf.path, copy)
-    tcp_link = _link_of(urdf.path, arm.tcp_frame)
+    copy_urdf_with_files(arm.urdf, copy)
+    bounded = bound_continuous_joints(copy, arm.arm_joints + arm.gripper_joints)
+    split_gripper_collisions(copy, arm.gripper_joints)
+    urdf = read_urdf(copy)
+    tcp_link = _link_of(copy, arm.tcp_frame)
     joints = urdf.joints
     if tcp_link is None or any(j not in joints for j in arm.arm_joints + arm.gripper_joints):
-        return replace(arm, urdf=copy), None  # _spec_from_urdf names what is missing
+        return replace(arm, urdf=copy), None, bounded  # _spec_from_urdf names what is missing
     gripper = [joints[j] for j in arm.gripper_joints]
     closed, opened = _gripper_limits(gripper)
     rotation = convention_rotation(copy, tcp_link, arm.arm_joints, arm.gripper_joints, opened, closed)
     tool = _ToolFrame(tcp_link, f"{tcp_link}_uniact_tcp", rotation)
     if not needs_new_frame(rotation):
-        return replace(arm, urdf=copy), tool
+        return replace(arm, urdf=copy), tool, bounded
     set_fixed_frame(copy, tool.parent, tool.name, rotation)
-    return replace(arm, urdf=copy, tcp_frame=tool.name), tool
+    return replace(arm, urdf=copy, tcp_frame=tool.name), tool, bounded
 
 
 def _gripper_limits(joints) -> tuple[list[float], list[float]]:
@@ -119,15 +126,18 @@ def _link_of(urdf_path: Path, frame: str) -> str | None:
 def _spec_from_urdf(name: str, arm: UrdfArm, interface: str, tool: _ToolFrame | None = None) -> RobotSpec:
     """The spec of a URDF arm: limits, gripper, a top-down home and base height (`place_arm`), a
     camera; with `tool`, the TCP moved along the approach to sit `FINGERTIP_CLEARANCE` short of
-    the fingertips (measured at that home) and, for a single jaw, `ONE_JAW_OFFSET` toward it from
-    the fixed one; then the home found again for it."""
+    the fingertips (measured at that home) or, for a single jaw, `ONE_JAW_CLEARANCE` short of them
+    and `FIXED_JAW_TO_TCP` from the fixed jaw's face toward it; then the home found again for it."""
     spec = _spec_with_home(name, arm, interface)
     if tool is None:
         return spec
-    depth = fingertip_depth(arm.urdf, spec)
-    along = depth - FINGERTIP_CLEARANCE if depth is not None and abs(depth - FINGERTIP_CLEARANCE) > CLEARANCE_TOLERANCE else 0.0
     gripper = spec.arms[0].gripper
-    across = ONE_JAW_OFFSET if gripper is not None and gripper.kind == "revolute_jaws" and len(gripper.joints) == 1 else 0.0
+    one_jaw = gripper is not None and gripper.kind == "revolute_jaws" and len(gripper.joints) == 1
+    clearance = ONE_JAW_CLEARANCE if one_jaw else FINGERTIP_CLEARANCE
+    depth = fingertip_depth(arm.urdf, spec)
+    along = depth - clearance if depth is not None and abs(depth - clearance) > CLEARANCE_TOLERANCE else 0.0
+    face = fixed_jaw_face(arm.urdf, spec) if one_jaw else None
+    across = face + FIXED_JAW_TO_TCP if face is not None else 0.0
     if not (along or across):
         return spec
     set_fixed_frame(arm.urdf, tool.parent, tool.name, tool.rotation, tool.rotation @ np.array([across, 0.0, along]))
@@ -142,7 +152,7 @@ def _spec_with_home(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
         for joint_name in names:
             joint = urdf.joints.get(joint_name)
             if joint is None or joint.kind not in ("revolute", "prismatic"):
-                movable = ", ".join(n for n, j in urdf.joints.items() if j.kind in ("revolute", "prismatic"))
+                movable = ", ".join(n for n, j in urdf.joints.items() if j.kind in ("revolute", "prismatic", "continuous"))
                 raise ConfigError(flag, "", f"no movable joint {joint_name!r} in {arm.urdf.name}; movable joints: {movable}")
             # Two full turns are a real limit; URDFs write ±2π rounded up (xarm6: ±6.28318530718).
             if not (math.isfinite(joint.lower) and math.isfinite(joint.upper)) or joint.upper - joint.lower > 4 * math.pi + 1e-6:
@@ -176,7 +186,7 @@ def _spec_with_home(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
     }
     # A spec without cameras cannot parse; place the default camera once the arm's reach is known.
     draft = parse_model(RobotSpec, {**data, "cameras": [_camera_looking_at(1.0)]}, source)
-    placement = place_arm(draft, RobotKinematics(draft, arm.urdf))
+    placement = place_arm(draft, RobotKinematics(draft, arm.urdf), region_sides=get_task(DEFAULT_TASK).needs.region)
     if placement is not None:  # else the zero posture stays, and the task says why it cannot run yet
         data["arms"][0]["home"] = [round(float(v), 6) for v in placement.home]
         data["base_pose"] = placement.base_pose.model_dump()
@@ -295,7 +305,7 @@ def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: 
         local_urdf = "://" not in spec.urdf and not Path(spec.urdf).is_absolute()
         spec = parse_model(RobotSpec, spec.model_dump(), f"new-robot {name}")
     else:
-        imported, tool = _imported(urdf, name, scratch)
+        imported, tool, bounded = _imported(urdf, name, scratch)
         spec = _spec_from_urdf(name, imported, interface or "abs_joint", tool)
         task = TaskConfig(task=DEFAULT_TASK)
         base_dir, local_urdf = scratch, False
@@ -332,6 +342,8 @@ def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: 
             copy_urdf_with_files(urdf_info.path, staging / workspace_urdf)
             spec = spec.model_copy(update={"urdf": workspace_urdf})
             robot_header += f"\n{workspace_urdf} and its meshes are copied from {urdf.urdf.resolve()}."
+            if bounded:
+                robot_header += f"\nContinuous joints {', '.join(bounded)} are revolute in that copy, limited to a turn either way (-2pi..2pi)."
             if spec.arms[0].tcp_frame != urdf.tcp_frame:
                 robot_header += (f"\nTCP frame {spec.arms[0].tcp_frame}: {urdf.tcp_frame} turned to the toolkit's convention "
                                  f"(z = approach, x = finger opening, {FINGERTIP_CLEARANCE * 100:.0f} cm short of the fingertips), "

@@ -179,7 +179,12 @@ class ArmKinematics:
 class RobotKinematics:
     """Kinematics of every arm of a robot, sharing one Pinocchio model."""
 
-    def __init__(self, spec: RobotSpec, urdf_path: Path):
+    def __init__(self, spec: RobotSpec, urdf_path: Path | None = None, model: pin.Model | None = None):
+        """From the URDF, or sharing an already built `model` of it."""
         self.spec = spec
-        self.model = pin.buildModelFromUrdf(str(urdf_path))
+        self.model = model if model is not None else pin.buildModelFromUrdf(str(urdf_path))
         self.arms = [ArmKinematics(self.model, arm) for arm in spec.arms]
+
+    def with_spec(self, spec: RobotSpec) -> RobotKinematics:
+        """The same robot with the arms (home, limits) as `spec` has them, without parsing the URDF again."""
+        return RobotKinematics(spec, model=self.model)

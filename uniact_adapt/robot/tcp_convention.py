@@ -8,19 +8,24 @@ gripper jaw's tip, taken at the tool frame, moves from closed to open), and give
 from the tool frame to a frame with those axes; `set_fixed_frame` writes that frame into a URDF
 as a massless link on a fixed joint, so both simulators see it and nothing else changes.
 `fingertip_depth` measures how far the gripper reaches beyond the TCP, so that the TCP can be
-moved to sit `FINGERTIP_CLEARANCE` short of the fingertips, where the experts expect it.
+moved to sit `FINGERTIP_CLEARANCE` short of the fingertips, where the experts expect it, and
+`fixed_jaw_face` where a fixed jaw's inner face is, for a gripper with one moving jaw.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from uniact_adapt.config import write_text_atomic
+from uniact_adapt.robot.collision_parts import read_triangles
 from uniact_adapt.robot.kinematics import frame_id
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.robot.urdf import parse_urdf_xml, quiet_c_output
@@ -34,10 +39,17 @@ KEEP_ANGLE = math.radians(5)
 # experts' grasp heights assume it), within this tolerance.
 FINGERTIP_CLEARANCE = 0.01
 CLEARANCE_TOLERANCE = 0.003
-# A single jaw closing against a fixed one holds an object against the fixed jaw, whose tip a
-# URDF's tool frame usually marks: the TCP goes this far toward the moving jaw (along x), where
-# the centre of the tasks' 3 cm cubes then sits (half the cube and a few mm of the jaw's pad).
-ONE_JAW_OFFSET = 0.018
+# A single jaw closing against a fixed one holds an object against the fixed jaw: the TCP goes
+# this far from the fixed jaw's inner face (`fixed_jaw_face`, its innermost collision point
+# within `JAW_FACE_BAND` of its tip) toward the moving jaw, so that a 3 cm cube's side is beside
+# the fixed jaw and the moving jaw does not shove the cube across; and it sits this far short of
+# the fingertips, so that the tapered tips of such jaws hold the cube with their broad part (3 mm
+# above the table at the grasp height). Measured on the SO-101 with its collision meshes split
+# (collision_parts), stack_cube's expert on 20 seeds: 18-20/20 from 11 to 14 mm from the face
+# (13 mm: 20/20) and 16-22 mm short of the tips; 2/10 at 1 cm short; 2/10 at 24 mm from the face.
+FIXED_JAW_TO_TCP = 0.013
+ONE_JAW_CLEARANCE = 0.019
+JAW_FACE_BAND = 0.02
 # A tool frame this close (m) to the last arm joint says nothing about the approach direction:
 # its own z is taken as the approach.
 MIN_TOOL_LENGTH = 0.01
@@ -120,10 +132,58 @@ def set_fixed_frame(urdf_path: Path, parent_link: str, name: str, rotation: np.n
     write_text_atomic(Path(urdf_path), ET.tostring(robot, encoding="unicode") + "\n")
 
 
-def fingertip_depth(urdf_path: Path, spec: RobotSpec, arm_index: int = 0) -> float | None:
-    """How far beyond the TCP, along its approach axis, the gripper reaches (m): at home with the
-    gripper open, the farthest corner of PyBullet's bounding boxes of every link after the last
-    arm joint. None when the robot has no such link."""
+@dataclass
+class _PosedGripper:
+    """The robot in a PyBullet client at home with the gripper open, and its TCP frame there."""
+
+    client: int
+    body: int
+    parents: dict[int, int]  # link index → parent link index (-1: the base)
+    fixed: dict[int, bool]  # link index → whether its joint is fixed
+    wrist: int  # the last arm joint's link index
+    moving_jaws: list[int]  # the gripper joints' link indices
+    tcp_position: np.ndarray
+    tcp_rotation: np.ndarray
+
+    def after(self, index: int, ancestor: int) -> bool:
+        while index >= 0:
+            if index == ancestor:
+                return True
+            index = self.parents[index]
+        return False
+
+    def gripper_links(self) -> list[int]:
+        return [i for i in self.parents if self.after(i, self.wrist)]
+
+    def corners(self, index: int) -> np.ndarray | None:
+        """The corners of a link's bounding box (world), None for a frame-only link."""
+        low, high = (np.array(corner) for corner in p.getAABB(self.body, index, physicsClientId=self.client))
+        if np.all(high - low < 1e-6):
+            return None
+        return np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
+
+    def collision_points(self, index: int) -> np.ndarray | None:
+        """World points of a link's collision shapes: mesh vertices where the mesh can be read,
+        else the bounding box's corners."""
+        shapes = p.getCollisionShapeData(self.body, index, physicsClientId=self.client)
+        if not shapes:
+            return None  # a frame-only link (PyBullet still gives it a millimetre box)
+        state = p.getLinkState(self.body, index, computeForwardKinematics=True, physicsClientId=self.client)
+        points = []
+        for shape in shapes:
+            geometry, scale, mesh = shape[2], np.array(shape[3]), shape[4].decode()
+            triangles = read_triangles(Path(mesh)) if geometry == p.GEOM_MESH and mesh else None
+            if triangles is None:
+                return self.corners(index)
+            # Shape frames are given in the link's inertial frame, as the link's world pose is.
+            position, orientation = p.multiplyTransforms(state[0], state[1], shape[5], shape[6])
+            rotation = np.array(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+            points.append((triangles.reshape(-1, 3) * scale) @ rotation.T + np.array(position))
+        return np.concatenate(points)
+
+
+@contextlib.contextmanager
+def _posed_gripper(urdf_path: Path, spec: RobotSpec, arm_index: int) -> Iterator[_PosedGripper]:
     arm = spec.arms[arm_index]
     client = p.connect(p.DIRECT)
     try:
@@ -135,29 +195,59 @@ def fingertip_depth(urdf_path: Path, spec: RobotSpec, arm_index: int = 0) -> flo
         link_index = {info[12].decode(): info[0] for info in infos}
         for name, value in zip(arm.joints, arm.home):
             p.resetJointState(body, joint_index[name], value, physicsClientId=client)
-        if arm.gripper is not None:
-            for name, value in zip(arm.gripper.joints, arm.gripper.open):
-                p.resetJointState(body, joint_index[name], value, physicsClientId=client)
-        wrist = joint_index[arm.joints[-1]]
-        parents = {info[0]: info[16] for info in infos}
-
-        def after_wrist(index: int) -> bool:
-            while index >= 0:
-                if index == wrist:
-                    return True
-                index = parents[index]
-            return False
-
+        jaws = arm.gripper.joints if arm.gripper is not None else []
+        for name, value in zip(jaws, arm.gripper.open if arm.gripper is not None else []):
+            p.resetJointState(body, joint_index[name], value, physicsClientId=client)
         tcp = link_index.get(arm.tcp_frame, joint_index.get(arm.tcp_frame))
         state = p.getLinkState(body, tcp, computeForwardKinematics=True, physicsClientId=client)
-        position, rotation = np.array(state[4]), np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
-        depths = []
-        for index in (i for i in parents if after_wrist(i)):
-            low, high = (np.array(corner) for corner in p.getAABB(body, index, physicsClientId=client))
-            if np.all(high - low < 1e-6):
-                continue  # a frame-only link
-            corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
-            depths.append(float(np.max((corners - position) @ rotation[:, 2])))
-        return max(depths) if depths else None
+        yield _PosedGripper(
+            client, body, {info[0]: info[16] for info in infos}, {info[0]: info[2] == p.JOINT_FIXED for info in infos},
+            joint_index[arm.joints[-1]], [joint_index[name] for name in jaws],
+            np.array(state[4]), np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3),
+        )
     finally:
         p.disconnect(client)
+
+
+def fingertip_depth(urdf_path: Path, spec: RobotSpec, arm_index: int = 0) -> float | None:
+    """How far beyond the TCP, along its approach axis, the gripper reaches (m): at home with the
+    gripper open, the farthest corner of PyBullet's bounding boxes of every link after the last
+    arm joint. None when the robot has no such link."""
+    with _posed_gripper(urdf_path, spec, arm_index) as posed:
+        depths = []
+        for index in posed.gripper_links():
+            corners = posed.corners(index)
+            if corners is not None:
+                depths.append(float(np.max((corners - posed.tcp_position) @ posed.tcp_rotation[:, 2])))
+        return max(depths) if depths else None
+
+
+def fixed_jaw_face(urdf_path: Path, spec: RobotSpec, arm_index: int = 0) -> float | None:
+    """For one moving jaw against a fixed one: where the fixed jaw's inner face lies along the
+    TCP's x axis (toward the moving jaw), from the TCP (m), at home with the gripper open: the
+    farthest collision point of the links rigidly attached to the jaw's parent (the moving jaw
+    excluded) within `JAW_FACE_BAND` of the fingertips. None when there are no such points."""
+    with _posed_gripper(urdf_path, spec, arm_index) as posed:
+        if len(posed.moving_jaws) != 1:
+            return None
+        jaw = posed.moving_jaws[0]
+        holder = posed.parents[jaw]
+        if holder < 0:
+            return None  # a jaw on the robot's root link: no arm before it
+        rigid = [holder] + [i for i in posed.parents if i != jaw and not posed.after(i, jaw) and _rigidly_on(posed, i, holder)]
+        points = [c for c in (posed.collision_points(i) for i in rigid) if c is not None]
+        if not points:
+            return None
+        local = (np.concatenate(points) - posed.tcp_position) @ posed.tcp_rotation
+        tips = local[:, 2].max()
+        near_tips = local[local[:, 2] > tips - JAW_FACE_BAND]
+        return float(near_tips[:, 0].max())
+
+
+def _rigidly_on(posed: _PosedGripper, index: int, holder: int) -> bool:
+    """Whether link `index` hangs from `holder` through fixed joints only."""
+    while index >= 0 and index != holder:
+        if not posed.fixed[index]:
+            return False
+        index = posed.parents[index]
+    return index == holder

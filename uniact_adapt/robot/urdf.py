@@ -292,7 +292,9 @@ def _pybullet_joint_names(path: Path, resolved: ET.Element) -> list[str]:
 
 def _pinocchio_kind(joint_model: pin.JointModel) -> str:
     short = joint_model.shortname()
-    if short.startswith("JointModelR") and "U" in short:
+    # A continuous joint is stored as (cos, sin): two coordinates for one velocity. The names do not
+    # tell ("JointModelRevoluteUnaligned" is a bounded hinge about an axis like 0 0 -1).
+    if short.startswith("JointModelR") and joint_model.nq == 2 and joint_model.nv == 1:
         return "continuous"
     if short.startswith("JointModelR"):
         return "revolute"

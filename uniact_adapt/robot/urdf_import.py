@@ -8,6 +8,7 @@ a COLLADA file's textures) still hold, and the URDF's filenames are rewritten to
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import shutil
@@ -70,3 +71,27 @@ def _companion_names(file: Path) -> list[str]:
         elif suffix == ".mtl" and len(words) > 1 and words[0].lower() in _MTL_TEXTURE_KEYS:
             names.append(words[-1])
     return names
+
+
+def bound_continuous_joints(urdf_path: Path, names: list[str]) -> list[str]:
+    """Turn the continuous joints among `names` into revolute ones limited to a turn either way,
+    [-2 pi, 2 pi], in the URDF file (rewritten in place), and return their names. The toolkit
+    commands joint angles within limits (home margins, IK clamping); a turn either way keeps every
+    orientation away from them (one turn, [-pi, pi], would put the Bravo 7's home, which faces
+    its base's -x, on a limit). The URDF's effort and velocity limits are kept."""
+    robot = parse_urdf_xml(Path(urdf_path))
+    bounded = []
+    for joint in robot.findall("joint"):
+        if joint.get("type") != "continuous" or joint.get("name") not in names:
+            continue
+        joint.set("type", "revolute")
+        limit = joint.find("limit")
+        if limit is None:
+            limit = ET.SubElement(joint, "limit", effort="100", velocity="1")
+        limit.set("lower", f"{-2 * math.pi:.9f}")
+        limit.set("upper", f"{2 * math.pi:.9f}")
+        bounded.append(joint.get("name"))
+    if bounded:
+        write_text_atomic(Path(urdf_path), '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n")
+    return bounded
+

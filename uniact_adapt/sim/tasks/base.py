@@ -103,8 +103,7 @@ class Task(ABC):
             if region is None:
                 return geometry.no_region_reason(0)
             size = (region.x[1] - region.x[0], region.y[1] - region.y[0])
-            short, long = sorted(size)
-            if short < needs.region[0] - 1e-9 or long < needs.region[1] - 1e-9:
+            if not region.holds(needs.region):
                 return (f"the top-down object region of arm {spec.arms[0].name!r} is {size[0]:.2f} x {size[1]:.2f} m "
                         f"(x {region.x[0]:.2f}..{region.x[1]:.2f}, y {region.y[0]:.2f}..{region.y[1]:.2f}), the task needs at least "
                         f"{needs.region[0]:.2f} x {needs.region[1]:.2f} m (either way round)")

@@ -61,6 +61,11 @@ class Region:
     def contains(self, xy) -> bool:
         return bool(self.x[0] <= xy[0] <= self.x[1] and self.y[0] <= xy[1] <= self.y[1])
 
+    def holds(self, sides: tuple[float, float]) -> bool:
+        """Whether a rectangle with these sides (the shorter first) fits, either way round."""
+        short, long = sorted((self.x[1] - self.x[0], self.y[1] - self.y[0]))
+        return short >= sides[0] - 1e-9 and long >= sides[1] - 1e-9
+
 
 
 
