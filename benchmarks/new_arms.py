@@ -7,13 +7,15 @@ robot, end to end), against the AIRBOT template with the same recipe and demo co
     python benchmarks/new_arms.py --demos 2 --eval-episodes 1 --steps 20 --work /tmp/arms-quick --results /tmp/arms-quick.json
 
 An arm stops at the first stage that refuses it, and its row says which and why (the command's
-one-line error). Every stage's output is kept in `<work>/<arm>/`, and a rerun with the same
-settings reuses the finished stages. Seeds: demos 0..N-1, training 0, eval 100000.. (task.yaml).
+one-line error). Every stage's output is kept in `<work>/<arm>/`; a rerun makes the workspace
+again and reuses each finished stage whose workspace files (hashed) and settings are unchanged.
+Seeds: demos 0..N-1, training 0, eval 100000.. (task.yaml).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import subprocess
@@ -53,6 +55,19 @@ def resolved(arguments: list[str]) -> list[str]:
     return [str(resolve_urdf(a, ".")) if a.startswith("example-robot-data://") else a for a in arguments]
 
 
+def scaffold_in_process(arm: str, folder: Path) -> Path:
+    """new-robot for one of ARMS, called in this process (for benchmarks that patch the toolkit)."""
+    from uniact_adapt.scaffold import UrdfArm, new_robot
+
+    args = resolved(ARMS[arm])
+    options = dict(zip(args[1::2], args[2::2]))
+    if "--urdf" not in options:
+        return new_robot(args[0], interface=options.get("--interface"), out=folder)
+    urdf = UrdfArm(Path(options["--urdf"]), options["--tcp-frame"], options["--arm-joints"].split(","),
+                   options["--gripper-joints"].split(","))
+    return new_robot(args[0], interface=options["--interface"], urdf=urdf, out=folder)
+
+
 def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int, extractor: str) -> dict:
     """Every stage for one arm; stops at the first that fails, saying why."""
     from benchmark_setup import reuse_or_run
@@ -61,7 +76,7 @@ def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int,
     workspace = folder / "workspace"
     row: dict = {"arm": name, "commands": []}
 
-    def stage(key: str, args: list[str], settings: dict) -> dict | None:
+    def stage(key: str, args: list[str], settings: dict, output: Path | None = None, fresh: bool = False) -> dict | None:
         row["commands"].append("uniact-adapt " + " ".join(args))
 
         def run() -> dict:
@@ -70,29 +85,40 @@ def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int,
             return {"returncode": done.returncode, "json": json.loads(last) if last.startswith("{") else None,
                     "error": done.stderr.strip().splitlines()[-1] if done.returncode and done.stderr.strip() else None}
 
-        result = reuse_or_run(folder / f"{key}.json", settings, run)
+        result = run() if fresh else reuse_or_run(folder / f"{key}.json", settings, run, output)
         row[key] = result
         if result["returncode"] != 0:
             row["stopped_at"] = key
             return None
         return result
 
-    if stage("new_robot", ["new-robot", *resolved(ARMS[name]), "--out", str(workspace), "--force"], {"args": ARMS[name]}) is None:
+    # new-robot always runs (seconds): every later stage is keyed on what it wrote, so a change to
+    # the toolkit that changes the workspace reruns them, and one that does not reuses them.
+    if stage("new_robot", ["new-robot", *resolved(ARMS[name]), "--out", str(workspace), "--force"], {}, fresh=True) is None:
         return row
+    made = {"workspace_sha256": _workspace_digest(workspace)}
     # check exits 1 unless the task runs and its expert succeeds on 90% of the seeds: the issue's bar.
-    if stage("check", ["check", str(workspace), "--seeds", "10", "--json"], {"args": ARMS[name], "seeds": 10}) is None:
+    if stage("check", ["check", str(workspace), "--seeds", "10", "--json"], {**made, "seeds": 10}) is None:
         return row
     dataset = folder / "demos"
     if stage("collect", ["collect", str(workspace), "--episodes", str(demos), "--out", str(dataset), "--resume", "--json"],
-             {"args": ARMS[name], "demos": demos}) is None:
+             {**made, "demos": demos}, dataset) is None:
         return row
     heads = folder / "heads"
     if stage("train", ["train", str(workspace), "--dataset", str(dataset), "--out", str(heads), "--extractor", extractor,
-                       "--steps", str(steps), "--seed", "0", "--json"], {"args": ARMS[name], "demos": demos, "steps": steps}) is None:
+                       "--steps", str(steps), "--seed", "0", "--json"], {**made, "demos": demos, "steps": steps}, heads) is None:
         return row
     stage("eval", ["eval", str(workspace), "--head", str(heads), "--episodes", str(eval_episodes), "--json"],
-          {"args": ARMS[name], "demos": demos, "steps": steps, "eval_episodes": eval_episodes})
+          {**made, "demos": demos, "steps": steps, "eval_episodes": eval_episodes})
     return row
+
+
+def _workspace_digest(workspace: Path) -> str:
+    """SHA-256 over a workspace's files (its YAML files and its URDF copy with meshes)."""
+    digest = hashlib.sha256()
+    for file in sorted(f for f in workspace.rglob("*") if f.is_file() and "check" not in f.relative_to(workspace).parts):
+        digest.update(file.relative_to(workspace).as_posix().encode() + b"\0" + file.read_bytes())
+    return digest.hexdigest()
 
 
 def main() -> None:

@@ -9,12 +9,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
 from uniact_adapt.errors import UniactError
+from uniact_adapt.robot.spec import CameraSpec
+from uniact_adapt.robot.templates import load_template
 from uniact_adapt.robot.urdf import resolve_urdf
-from uniact_adapt.scaffold import new_robot
+from uniact_adapt.scaffold import cameras_for_region, new_robot
+from uniact_adapt.sim.task_config import RegionConfig
 from uniact_adapt.workspace import load_workspace
 
 CLI = [sys.executable, "-m", "uniact_adapt_cli.main"]
@@ -149,3 +153,19 @@ def test_robots_and_interfaces_listings(tmp_path):
     assert by_name["bimanual_abs_joint"]["action_dim"] == 14
     text = run_cli("interfaces", cwd=tmp_path).stdout
     assert "COMMANDED target" in text and "abs_joint (7 dims on airbot)" in text
+
+
+def test_urdf_arm_cameras_frame_its_region_as_the_templates_do():
+    """The cameras new-robot --urdf writes: for the AIRBOT's own region they land where its template
+    puts them by hand, and for a base turned to face -y the view turns with it; the wrist camera
+    rides in the TCP frame."""
+    spec, task = load_template("airbot")
+    primary, wrist = (CameraSpec(**c) for c in cameras_for_region(spec, task.object_region))
+    template = {c.name: c for c in spec.cameras}
+    assert np.allclose(primary.position, template["primary"].position, atol=0.015)
+    assert np.allclose(primary.look_at, template["primary"].look_at, atol=0.015)
+    assert (wrist.frame, wrist.position, wrist.look_at) == (spec.arms[0].tcp_frame, template["wrist"].position, template["wrist"].look_at)
+
+    turned = CameraSpec(**cameras_for_region(spec, RegionConfig(x=[-0.12, 0.12], y=[-0.36, -0.2]))[0])
+    offset = np.subtract(turned.position, turned.look_at)
+    assert offset[1] < -0.3 and offset[0] > 0.2  # from the region's far side (-y), to its left (+x) as seen from the base

@@ -16,6 +16,8 @@ import pytest
 import yaml
 
 from uniact_adapt.robot.collision_parts import PARTS_SUFFIX
+from uniact_adapt.robot.mesh_files import read_triangles
+from uniact_adapt.robot.render_meshes import MAX_TRIANGLES
 from uniact_adapt.robot.tcp_convention import (
     FIXED_JAW_TO_TCP,
     ONE_JAW_CLEARANCE,
@@ -56,7 +58,9 @@ def test_new_robot_brings_the_arm_to_the_table(so101):
     new-robot puts the TCP, in a frame added to the workspace's URDF copy, FIXED_JAW_TO_TCP from
     the fixed jaw's face toward the moving jaw and ONE_JAW_CLEARANCE short of the fingertips; finds
     a home pointing it straight down at the transfer height, on a pedestal if it must; splits the
-    gripper's collision meshes into convex parts; and writes a region that holds stack_cube."""
+    gripper's collision meshes into convex parts and draws light copies of its heavy visual meshes;
+    writes a region that holds stack_cube, a primary camera looking at that region and a wrist
+    camera in the TCP frame."""
     workspace = load_workspace(so101)
     spec = workspace.robot
     arm = spec.arms[0]
@@ -68,14 +72,20 @@ def test_new_robot_brings_the_arm_to_the_table(so101):
     assert rotation[:, 2] @ np.array([0.0, 0.0, -1.0]) > 0.999
     assert position[2] + spec.base_pose.xyz[2] == pytest.approx(0.12, abs=1e-3)  # the transfer height above the table
     urdf = workspace.urdf_path.read_text()
-    # The wrist with the fixed jaw, its servo and the moving jaw collide as convex parts; visuals stay meshes.
-    assert urdf.count(PARTS_SUFFIX) == 3 and "meshes/wrist_roll_follower_so101_v1.stl" in urdf
+    # The wrist with the fixed jaw, its servo and the moving jaw collide as convex parts, and the
+    # CAD meshes (up to 56k triangles each) are drawn from light copies.
+    assert urdf.count(PARTS_SUFFIX) == 3 and "meshes/wrist_roll_follower_so101_v1_render.obj" in urdf
+    light = read_triangles(workspace.urdf_path.parent / "meshes" / "wrist_roll_follower_so101_v1_render.obj")
+    assert 100 < len(light) <= MAX_TRIANGLES
     parts = (workspace.urdf_path.parent / "meshes" / f"wrist_roll_follower_so101_v1{PARTS_SUFFIX}").read_text()
     assert parts.count("\no ") + parts.startswith("o ") > 1
     region = workspace.task.object_region
     short, long = sorted((region.x[1] - region.x[0], region.y[1] - region.y[0]))
     assert short >= 0.06 and long >= 0.2, region
     get_task("stack_cube", robot_geometry(spec, workspace.kinematics(), workspace.task))
+    primary, wrist = spec.cameras
+    assert primary.look_at[:2] == pytest.approx([sum(region.x) / 2, sum(region.y) / 2], abs=1e-3)
+    assert (wrist.name, wrist.frame) == ("wrist", arm.tcp_frame) and workspace.head.backbone_cameras == ["primary", "wrist"]
 
 
 def test_check_collect_train_eval(so101, tmp_path):

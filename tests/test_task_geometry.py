@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import textwrap
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pinocchio as pin
@@ -178,11 +179,15 @@ def test_continuous_joints_are_bounded_and_unaligned_hinges_are_revolute(tmp_pat
             <limit effort="5" velocity="2"/></joint>
           <joint name="jaw" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 0 0.1"/><axis xyz="0 0 -1"/>
             <limit lower="0" upper="1" effort="5" velocity="2"/></joint>
+          {link.format("c")}<joint name="spin" type="continuous"><parent link="b"/><child link="c"/><axis xyz="0 0 1"/></joint>
         </robot>"""))
     before = read_urdf(urdf).joints
     assert before["roll"].kind == "continuous" and before["jaw"].kind == "revolute"
-    assert bound_continuous_joints(urdf, ["roll", "jaw"]) == ["roll"]
+    assert bound_continuous_joints(urdf, ["roll", "jaw", "spin"]) == ["roll", "spin"]
     after = read_urdf(urdf).joints["roll"]
     assert after.kind == "revolute" and (after.lower, after.upper) == (pytest.approx(-2 * math.pi), pytest.approx(2 * math.pi))
     assert after.velocity == pytest.approx(2.0)  # the URDF's own limits kept
+    # No <limit> at all: no effort is made up (SimRobot refuses a joint with effort 0 by name).
+    spin = next(j for j in ET.parse(urdf).getroot().iter("joint") if j.get("name") == "spin").find("limit")
+    assert (spin.get("effort"), spin.get("velocity")) == ("0", "0")
 

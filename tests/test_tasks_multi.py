@@ -255,7 +255,8 @@ def test_tasks_refuse_robots_that_cannot_do_them_and_unknown_names():
 
 def test_a_renamed_arm_without_a_region_gets_one_from_its_geometry():
     """No task knows robots by name: the Z1 under another name and without task.yaml's region
-    still runs lift, in the region its reach gives, which overlaps the hand-tuned one."""
+    still runs lift, in the region its reach gives (at most the AIRBOT main job's size), most of
+    which lies in the hand-tuned one."""
     spec, task_config = load_template("z1")
     renamed = spec.model_copy(update={"name": "my_arm"})
     geometry = robot_geometry(renamed, template_kinematics("z1"), task_config.model_copy(update={"object_region": None}))
@@ -263,7 +264,8 @@ def test_a_renamed_arm_without_a_region_gets_one_from_its_geometry():
     tuned = task_config.object_region
     overlap_x = min(region.x[1], tuned.x[1]) - max(region.x[0], tuned.x[0])
     overlap_y = min(region.y[1], tuned.y[1]) - max(region.y[0], tuned.y[0])
-    assert overlap_x > 0.1 and overlap_y > 0.25, region
+    area = (region.x[1] - region.x[0]) * (region.y[1] - region.y[0])
+    assert overlap_x * overlap_y > 0.8 * area and overlap_x > 0.1 and overlap_y > 0.2, region
 
 
 # Sweeps (-m slow) ------------------------------------------------------------------------

@@ -23,6 +23,7 @@ from uniact_adapt.interfaces import interface_names
 from uniact_adapt.robot.collision_parts import split_gripper_collisions
 from uniact_adapt.robot.gripper import gripper_kind
 from uniact_adapt.robot.kinematics import RobotKinematics
+from uniact_adapt.robot.render_meshes import MAX_TRIANGLES, RENDER_SUFFIX, simplify_visual_meshes
 from uniact_adapt.robot.spec import CameraSpec, Intrinsics, RobotSpec
 from uniact_adapt.robot.tcp_convention import (
     CLEARANCE_TOLERANCE,
@@ -48,6 +49,14 @@ DEFAULT_TASK = "stack_cube"
 # Where a workspace made with --urdf keeps its copy of the URDF and the meshes it references.
 URDF_FOLDER = "urdf"
 DEFAULT_SPEED = math.pi  # rad/s, for URDF joints that declare no velocity limit
+# Cameras of a URDF arm, as the templates place theirs: the primary looks at the object region's
+# centre from its far side, up and to the left, as the AIRBOT's does (offset in m along the
+# base-to-region direction, to its left, up; computed regions are at most the AIRBOT's size,
+# reach.MAX_REGION); the wrist camera sits 12 cm behind the TCP as on every template.
+PRIMARY_OFFSET = (0.35, 0.24, 0.38)
+PRIMARY_FOV_DEG = 60.0
+WRIST_CAMERA = {"name": "wrist", "position": [0.0, 0.05, -0.12], "look_at": [0.0, 0.0, 0.08], "up": [0.0, 1.0, 0.0], "fov_deg": 90.0}
+CAMERA_PIXELS = 128
 # The sizes `--act-size` writes into head.yaml's `act:` block: UniAct's decoder (ACTHeadConfig's
 # defaults, about 21M parameters) for a GPU, and a CPU size that trains within about 25 minutes
 # on 2 CPU cores (benchmarks/act_speed.py measures both).
@@ -81,28 +90,37 @@ class _ToolFrame:
     rotation: np.ndarray
 
 
-def _imported(arm: UrdfArm, name: str, scratch: Path) -> tuple[UrdfArm, _ToolFrame | None, list[str]]:
+@dataclass(frozen=True)
+class _ImportNotes:
+    """What the import changed in the URDF copy, for robot.yaml's header."""
+
+    bounded_joints: list[str]
+    light_meshes: list[str]
+
+
+def _imported(arm: UrdfArm, name: str, scratch: Path) -> tuple[UrdfArm, _ToolFrame | None, _ImportNotes]:
     """The arm with its URDF copied (meshes included) into `scratch`, checked on the user's file
-    first so errors name it, its named continuous joints bounded to a turn either way, and the TCP frame
-    turned to the toolkit's convention where it is not; also the names of the bounded joints."""
+    first so errors name it, its named continuous joints bounded to a turn either way, the gripper's
+    collision meshes split into convex parts, light copies of heavy visual meshes, and the TCP frame
+    turned to the toolkit's convention where it is not."""
     read_urdf(arm.urdf)
     copy = scratch / f"{name}.urdf"
     copy_urdf_with_files(arm.urdf, copy)
-    bounded = bound_continuous_joints(copy, arm.arm_joints + arm.gripper_joints)
+    notes = _ImportNotes(bound_continuous_joints(copy, arm.arm_joints + arm.gripper_joints), simplify_visual_meshes(copy))
     split_gripper_collisions(copy, arm.gripper_joints)
     urdf = read_urdf(copy)
     tcp_link = _link_of(copy, arm.tcp_frame)
     joints = urdf.joints
     if tcp_link is None or any(j not in joints for j in arm.arm_joints + arm.gripper_joints):
-        return replace(arm, urdf=copy), None, bounded  # _spec_from_urdf names what is missing
+        return replace(arm, urdf=copy), None, notes  # _spec_from_urdf names what is missing
     gripper = [joints[j] for j in arm.gripper_joints]
     closed, opened = _gripper_limits(gripper)
     rotation = convention_rotation(copy, tcp_link, arm.arm_joints, arm.gripper_joints, opened, closed)
     tool = _ToolFrame(tcp_link, f"{tcp_link}_uniact_tcp", rotation)
     if not needs_new_frame(rotation):
-        return replace(arm, urdf=copy), tool, bounded
+        return replace(arm, urdf=copy), tool, notes
     set_fixed_frame(copy, tool.parent, tool.name, rotation)
-    return replace(arm, urdf=copy, tcp_frame=tool.name), tool, bounded
+    return replace(arm, urdf=copy, tcp_frame=tool.name), tool, notes
 
 
 def _gripper_limits(joints) -> tuple[list[float], list[float]]:
@@ -190,7 +208,8 @@ def _spec_with_home(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
     if placement is not None:  # else the zero posture stays, and the task says why it cannot run yet
         data["arms"][0]["home"] = [round(float(v), 6) for v in placement.home]
         data["base_pose"] = placement.base_pose.model_dump()
-    return parse_model(RobotSpec, {**data, "cameras": [_camera_looking_at(_reach_estimate(draft, arm.urdf))]}, source)
+    cameras = [_camera_looking_at(_reach_estimate(draft, arm.urdf)), _wrist_camera(arm.tcp_frame)]
+    return parse_model(RobotSpec, {**data, "cameras": cameras}, source)
 
 
 def _task_for_geometry(task: TaskConfig, spec: RobotSpec, urdf_path: Path) -> tuple[TaskConfig, str | None]:
@@ -214,16 +233,37 @@ def _reach_estimate(spec: RobotSpec, urdf_path: Path) -> float:
     return float(max(np.linalg.norm(kinematics.fk(q)[0]) for q in samples)) or 1.0
 
 
+def cameras_for_region(spec: RobotSpec, region: RegionConfig) -> list[dict]:
+    """The primary camera framing the object region and the wrist camera (see PRIMARY_OFFSET)."""
+    centre = np.array([sum(region.x) / 2, sum(region.y) / 2])
+    forward = centre - np.asarray(spec.base_pose.xyz[:2])
+    forward = forward / np.linalg.norm(forward) if np.linalg.norm(forward) > 1e-6 else np.array([1.0, 0.0])
+    left = np.array([-forward[1], forward[0]])
+    offset = PRIMARY_OFFSET
+    look_at = [*centre, 0.02]
+    position = [*(centre + offset[0] * forward + offset[1] * left), look_at[2] + offset[2]]
+    primary = CameraSpec(name="primary", position=[round(float(v), 3) for v in position], look_at=[round(float(v), 3) for v in look_at],
+                         width=CAMERA_PIXELS, height=CAMERA_PIXELS,
+                         intrinsics=Intrinsics.from_vertical_fov(PRIMARY_FOV_DEG, CAMERA_PIXELS, CAMERA_PIXELS))
+    return [primary.model_dump(), _wrist_camera(spec.arms[0].tcp_frame)]
+
+
+def _wrist_camera(tcp_frame: str) -> dict:
+    mount = {k: v for k, v in WRIST_CAMERA.items() if k != "fov_deg"}
+    return CameraSpec(**mount, frame=tcp_frame, width=CAMERA_PIXELS, height=CAMERA_PIXELS,
+                      intrinsics=Intrinsics.from_vertical_fov(WRIST_CAMERA["fov_deg"], CAMERA_PIXELS, CAMERA_PIXELS)).model_dump()
+
+
 def _camera_looking_at(reach: float) -> dict:
-    """A third-person camera in front of and beside the arm, looking at its table workspace."""
-    size = 128
+    """A third-person camera in front of and beside the arm, looking at its table workspace (until
+    the object region is known)."""
     return CameraSpec(
         name="primary",
         position=[round(1.4 * reach, 3), round(0.6 * reach, 3), round(0.8 * reach, 3)],
         look_at=[round(0.5 * reach, 3), 0.0, 0.05],
-        width=size,
-        height=size,
-        intrinsics=Intrinsics.from_vertical_fov(60.0, size, size),
+        width=CAMERA_PIXELS,
+        height=CAMERA_PIXELS,
+        intrinsics=Intrinsics.from_vertical_fov(PRIMARY_FOV_DEG, CAMERA_PIXELS, CAMERA_PIXELS),
     ).model_dump()
 
 
@@ -305,7 +345,7 @@ def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: 
         local_urdf = "://" not in spec.urdf and not Path(spec.urdf).is_absolute()
         spec = parse_model(RobotSpec, spec.model_dump(), f"new-robot {name}")
     else:
-        imported, tool, bounded = _imported(urdf, name, scratch)
+        imported, tool, notes = _imported(urdf, name, scratch)
         spec = _spec_from_urdf(name, imported, interface or "abs_joint", tool)
         task = TaskConfig(task=DEFAULT_TASK)
         base_dir, local_urdf = scratch, False
@@ -314,6 +354,8 @@ def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: 
     task_problem = None
     if urdf is not None:
         task, task_problem = _task_for_geometry(task, spec, urdf_info.path)
+        if task.object_region is not None:
+            spec = parse_model(RobotSpec, {**spec.model_dump(), "cameras": cameras_for_region(spec, task.object_region)}, source)
 
     try:
         head_config = HeadConfig.default_for(head, spec.camera_names, primary=spec.cameras[0].name, mlp_recipe=mlp_recipe)
@@ -342,8 +384,12 @@ def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: 
             copy_urdf_with_files(urdf_info.path, staging / workspace_urdf)
             spec = spec.model_copy(update={"urdf": workspace_urdf})
             robot_header += f"\n{workspace_urdf} and its meshes are copied from {urdf.urdf.resolve()}."
-            if bounded:
-                robot_header += f"\nContinuous joints {', '.join(bounded)} are revolute in that copy, limited to a turn either way (-2pi..2pi)."
+            if notes.bounded_joints:
+                robot_header += (f"\nContinuous joints {', '.join(notes.bounded_joints)} are revolute in that copy, limited to a turn "
+                                 f"either way (-2pi..2pi).")
+            if notes.light_meshes:
+                robot_header += (f"\nVisual meshes of more than {MAX_TRIANGLES} triangles are drawn from light copies "
+                                 f"(*{RENDER_SUFFIX}, vertices merged on a grid) in that copy, for render speed.")
             if spec.arms[0].tcp_frame != urdf.tcp_frame:
                 robot_header += (f"\nTCP frame {spec.arms[0].tcp_frame}: {urdf.tcp_frame} turned to the toolkit's convention "
                                  f"(z = approach, x = finger opening, {FINGERTIP_CLEARANCE * 100:.0f} cm short of the fingertips), "

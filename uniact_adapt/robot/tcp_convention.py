@@ -25,8 +25,8 @@ import numpy as np
 import pinocchio as pin
 
 from uniact_adapt.config import write_text_atomic
-from uniact_adapt.robot.collision_parts import read_triangles
 from uniact_adapt.robot.kinematics import frame_id
+from uniact_adapt.robot.mesh_files import read_triangles
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.robot.urdf import parse_urdf_xml, quiet_c_output
 
@@ -44,9 +44,8 @@ CLEARANCE_TOLERANCE = 0.003
 # within `JAW_FACE_BAND` of its tip) toward the moving jaw, so that a 3 cm cube's side is beside
 # the fixed jaw and the moving jaw does not shove the cube across; and it sits this far short of
 # the fingertips, so that the tapered tips of such jaws hold the cube with their broad part (3 mm
-# above the table at the grasp height). Measured on the SO-101 with its collision meshes split
-# (collision_parts), stack_cube's expert on 20 seeds: 18-20/20 from 11 to 14 mm from the face
-# (13 mm: 20/20) and 16-22 mm short of the tips; 2/10 at 1 cm short; 2/10 at 24 mm from the face.
+# above the table at the grasp height). Chosen on the SO-101 by benchmarks/one_jaw_offset.py
+# (results in docs/your-own-robot.md).
 FIXED_JAW_TO_TCP = 0.013
 ONE_JAW_CLEARANCE = 0.019
 JAW_FACE_BAND = 0.02

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import pinocchio as pin
 
+from uniact_adapt.config import write_text_atomic
 from uniact_adapt.errors import ConfigError
 from uniact_adapt.robot.spec import RobotSpec
 
@@ -58,6 +59,11 @@ def resolve_urdf(reference: str, base_dir: Path) -> Path:
 
 # URDF joint types (urdfdom's); anything else is refused before a parser sees it.
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+
+
+def write_urdf_xml(path: Path, root: ET.Element) -> None:
+    """Write a URDF's <robot> element to `path` atomically, with the XML declaration."""
+    write_text_atomic(Path(path), '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n")
 
 
 def parse_urdf_xml(path: Path) -> ET.Element:

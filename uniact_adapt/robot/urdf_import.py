@@ -13,11 +13,11 @@ import os
 import re
 import shutil
 import xml.etree.ElementTree as ET
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from urllib.parse import unquote
 
-from uniact_adapt.config import write_text_atomic
-from uniact_adapt.robot.urdf import parse_urdf_xml, urdf_file_references
+from uniact_adapt.robot.urdf import parse_urdf_xml, urdf_file_references, write_urdf_xml
 
 MESH_FOLDER = "meshes"
 # .mtl statements whose last word is a texture file.
@@ -40,7 +40,7 @@ def copy_urdf_with_files(source: Path, destination: Path) -> None:
             shutil.copy2(file, target)
         for reference in references:
             reference.element.set("filename", copied[reference.path].as_posix())
-    write_text_atomic(destination, '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n")
+    write_urdf_xml(destination, root)
 
 
 def _with_companions(meshes: list[Path]) -> list[Path]:
@@ -78,7 +78,8 @@ def bound_continuous_joints(urdf_path: Path, names: list[str]) -> list[str]:
     [-2 pi, 2 pi], in the URDF file (rewritten in place), and return their names. The toolkit
     commands joint angles within limits (home margins, IK clamping); a turn either way keeps every
     orientation away from them (one turn, [-pi, pi], would put the Bravo 7's home, which faces
-    its base's -x, on a limit). The URDF's effort and velocity limits are kept."""
+    its base's -x, on a limit). The URDF's effort and velocity limits are kept; a joint without
+    them gets 0 for both (new-robot then uses a default speed, and the simulator asks for an effort)."""
     robot = parse_urdf_xml(Path(urdf_path))
     bounded = []
     for joint in robot.findall("joint"):
@@ -86,12 +87,32 @@ def bound_continuous_joints(urdf_path: Path, names: list[str]) -> list[str]:
             continue
         joint.set("type", "revolute")
         limit = joint.find("limit")
-        if limit is None:
-            limit = ET.SubElement(joint, "limit", effort="100", velocity="1")
+        if limit is None:  # no effort is known: 0, which the simulator refuses by name, rather than a guess
+            limit = ET.SubElement(joint, "limit", effort="0", velocity="0")
         limit.set("lower", f"{-2 * math.pi:.9f}")
         limit.set("upper", f"{2 * math.pi:.9f}")
         bounded.append(joint.get("name"))
     if bounded:
-        write_text_atomic(Path(urdf_path), '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n")
+        write_urdf_xml(urdf_path, robot)
     return bounded
 
+
+def point_meshes_at_derived(urdf_path: Path, meshes_of: Callable[[ET.Element], Iterable[ET.Element]],
+                            derive: Callable[[Path], Path | None], suffix: str) -> list[str]:
+    """Point the `<mesh>` elements `meshes_of` picks in the URDF at `urdf_path` (a copy, rewritten
+    in place) at files `derive` writes beside theirs (named `<mesh><suffix>`; None: keep the mesh);
+    returns the meshes replaced, as the URDF names them. A mesh several elements share is derived once."""
+    robot = parse_urdf_xml(Path(urdf_path))
+    derived: dict[str, Path | None] = {}
+    for mesh in meshes_of(robot):
+        name = mesh.get("filename", "")
+        if "://" in name or Path(name).is_absolute() or name.endswith(suffix):
+            continue  # a copy's meshes are relative to it (copy_urdf_with_files)
+        if name not in derived:
+            derived[name] = derive(Path(urdf_path).parent / name)
+        if derived[name] is not None:
+            mesh.set("filename", Path(name).with_name(derived[name].name).as_posix())
+    done = [name for name, file in derived.items() if file is not None]
+    if done:
+        write_urdf_xml(urdf_path, robot)
+    return done

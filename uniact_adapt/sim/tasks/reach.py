@@ -40,9 +40,10 @@ MAX_TILT = math.radians(20)
 # descent, so the descent is followed in steps rather than judged end to end.
 BRANCH_JUMP = 0.6
 DESCENT_STEPS = 4
-# The largest template region: objects spread wider than this get few pixels in the default
-# cameras, and a bigger region does not make a task more useful.
-MAX_REGION = (0.30, 0.40)
+# The largest computed region (along the arm's forward axis, across it): the AIRBOT main job's,
+# which 100 demonstrations cover; over the templates' largest, three times the area, a head
+# memorized its demonstrations instead (docs/your-own-robot.md).
+MAX_REGION = (0.16, 0.24)
 # Object centres nearer the base than this (m, along the arm's forward axis) are not used: the
 # arm's own links stand there (the nearest template region starts at 0.13 m).
 MIN_FORWARD = 0.12
