@@ -19,8 +19,8 @@ from uniact_adapt.robot.mesh_files import obj_text, read_triangles
 from uniact_adapt.robot.urdf_import import point_meshes_at_derived
 
 RENDER_SUFFIX = "_render.obj"
-# Meshes with more triangles than this are simplified to at most this many; a link then spans a
-# grid of about 1/64 of its size or finer, under a pixel of the default cameras.
+# Meshes with more triangles than this are simplified on the finest of these grids (cells along
+# the bounding box's diagonal) that leaves at most this many, or else on the coarsest.
 MAX_TRIANGLES = 1500
 GRID_DIVISIONS = (256, 192, 128, 96, 64, 48, 32, 24, 16)
 
