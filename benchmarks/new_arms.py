@@ -68,7 +68,7 @@ def scaffold_in_process(arm: str, folder: Path) -> Path:
     return new_robot(args[0], interface=options["--interface"], urdf=urdf, out=folder)
 
 
-def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int, extractor: str) -> dict:
+def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int, extractor: str, workers: int, dart_noise: float) -> dict:
     """Every stage for one arm; stops at the first that fails, saying why."""
     from benchmark_setup import reuse_or_run
 
@@ -101,15 +101,18 @@ def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int,
     if stage("check", ["check", str(workspace), "--seeds", "10", "--json"], {**made, "seeds": 10}) is None:
         return row
     dataset = folder / "demos"
-    if stage("collect", ["collect", str(workspace), "--episodes", str(demos), "--out", str(dataset), "--resume", "--json"],
-             {**made, "demos": demos}, dataset) is None:
+    # Workers change how fast, not what: collect and eval give the results of one process.
+    dart = ["--dart-noise", str(dart_noise)] if dart_noise else []
+    if stage("collect", ["collect", str(workspace), "--episodes", str(demos), "--out", str(dataset), "--resume", "--workers", str(workers),
+                         *dart, "--json"], {**made, "demos": demos, **({"dart_noise": dart_noise} if dart_noise else {})}, dataset) is None:
         return row
     heads = folder / "heads"
     if stage("train", ["train", str(workspace), "--dataset", str(dataset), "--out", str(heads), "--extractor", extractor,
-                       "--steps", str(steps), "--seed", "0", "--json"], {**made, "demos": demos, "steps": steps}, heads) is None:
+                       "--steps", str(steps), "--seed", "0", "--json"],
+             {**made, "demos": demos, "steps": steps, **({"dart_noise": dart_noise} if dart_noise else {})}, heads) is None:
         return row
-    stage("eval", ["eval", str(workspace), "--head", str(heads), "--episodes", str(eval_episodes), "--json"],
-          {**made, "demos": demos, "steps": steps, "eval_episodes": eval_episodes})
+    stage("eval", ["eval", str(workspace), "--head", str(heads), "--episodes", str(eval_episodes), "--workers", str(workers), "--json"],
+          {**made, "demos": demos, "steps": steps, "eval_episodes": eval_episodes, **({"dart_noise": dart_noise} if dart_noise else {})})
     return row
 
 
@@ -129,6 +132,8 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
+    parser.add_argument("--workers", type=int, default=2, help="collect and eval processes")
+    parser.add_argument("--dart-noise", type=float, default=0.0, help="collect --dart-noise of every arm (0: plain demos)")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "new_arms.json")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -140,7 +145,8 @@ def main() -> None:
     from uniact_adapt.config import write_text_atomic
 
     extractor = default_extractor_name(args.extractor)
-    rows = [run_arm(name, args.work / name, args.demos, args.eval_episodes, args.steps, extractor) for name in args.arms]
+    rows = [run_arm(name, args.work / name, args.demos, args.eval_episodes, args.steps, extractor, args.workers, args.dart_noise)
+            for name in args.arms]
     for row in rows:
         row["success_rate"] = row["eval"]["json"]["success_rate"] if "eval" in row and not row.get("stopped_at") else None
     success = {row["arm"]: row["success_rate"] for row in rows}
@@ -149,6 +155,7 @@ def main() -> None:
         if row["arm"] != "airbot" and airbot is not None:
             row["within_target"] = row["success_rate"] is not None and row["success_rate"] >= airbot - TARGET_GAP
     results = repo_relative({"extractor": extractor, "demos": args.demos, "eval_episodes": args.eval_episodes, "steps": args.steps,
+                             "dart_noise": args.dart_noise,
                              "target": f"each arm within {TARGET_GAP * 100:.0f} points of the AIRBOT's success", "rows": rows}, ROOT)
     write_text_atomic(args.results, json.dumps(results, indent=2) + "\n")
     if args.json:

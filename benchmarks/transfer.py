@@ -7,7 +7,7 @@
         --backbone-steps 4000   # the shipped weights' run of 2026-12-18; the random-weight rows carried over
     python benchmarks/transfer.py --settings pretrained backbone_only finetuned --demos 100 20 --backbone-demos 100 \\
         --backbone-steps 4000 --pretrain-run runs/pretrain/uniact-mini-object-positions \\
-        --results benchmarks/results/transfer_object_positions.json   # an experiment, shipped for the run (README)
+        --results benchmarks/results/transfer_object_positions.json   # an experiment, shipped for the run (research/uniact-mini-experiments.md)
     python benchmarks/transfer.py --demos 4 --eval-episodes 1 --steps 20 --backbone-steps 3 --language-episodes 1 \\
         --work /tmp/transfer-quick --results /tmp/transfer-quick.json             # a quick check
 
@@ -44,6 +44,14 @@ Language: a two-cube task where only the instruction names the cube (`lift` easy
 pretraining domain), run with the pretrained model and its own pretraining head (shipped in the
 package beside the weights, or in the shipped run's folder for weights shipped without); an episode
 counts as following the instruction when the named cube is lifted and the other stays down.
+
+Universal action (`universal_action`): the same question on the held-out AIRBOT, with a new head.
+On `stack_cube` a head can read the phase from proprio, so u* is redundant there; on `lift` easy
+(two cubes of different colours at random places) only the instruction says which cube to lift.
+100 demos (seeds 0-99), the workspace's default head trained with u* and with
+`--no-universal-action` at the `pretrained` budget, 50 episodes each, scored as following the
+instruction (the named cube lifted, the other left down). `--universal-action-only` runs just this
+test, the other rows carried over; `--universal-action-episodes 0` leaves it out (carried over).
 
 Codebook usage is the model card's (held-out pretraining frames), plus the codes the AIRBOT demos
 use. Everything resumes when rerun: finished heads and evaluations are reused.
@@ -95,7 +103,10 @@ def main() -> None:
     parser.add_argument("--pretrain-run", type=Path, default=ROOT / "runs" / "pretrain" / "uniact-mini",
                         help="the finished pretraining run that was shipped: its heads run the language test where the "
                              "package ships none (weights shipped before 2026-12-20)")
-    parser.add_argument("--workers", type=int, default=2, help="collection processes")
+    parser.add_argument("--universal-action-episodes", type=int, default=50, help="episodes per head of the universal-action test (0: leave it out)")
+    parser.add_argument("--universal-action-demos", type=int, default=100)
+    parser.add_argument("--universal-action-only", action="store_true", help="run only the universal-action test")
+    parser.add_argument("--workers", type=int, default=2, help="collection and evaluation processes")
     parser.add_argument("--collect-only", action="store_true", help="only collect the demos (they need no extractor)")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "transfer.json")
     parser.add_argument("--json", action="store_true")
@@ -139,7 +150,7 @@ def main() -> None:
         return (f"uniact-adapt collect {airbot.root} --episodes {count} --variant {VARIANT} --cameras {','.join(airbot.head.cameras)} "
                 f"--out {args.work / f'demos_{count}'}  # seeds 0..{count - 1}")
 
-    for count in args.demos:  # demos first: they need no extractor
+    for count in [] if args.universal_action_only else args.demos:  # demos first: they need no extractor
         demos = args.work / f"demos_{count}"
         collect(airbot, demos, CollectConfig(episodes=count, variant=VARIANT, workers=args.workers, cameras=airbot.head.cameras),
                 resume=demos.exists(), progress=not quiet)
@@ -195,6 +206,32 @@ def main() -> None:
                                           f"uniact-adapt eval {target.root} --head {heads} --episodes {args.eval_episodes} "
                                           f"--variant {VARIANT} --seed {target.task.seed}"]}
 
+    def universal_action_test() -> dict:
+        """A new AIRBOT head with and without u* on a task where only the instruction names the cube."""
+        target = workspace("universal_action_airbot", "airbot", INTERFACE, LANGUAGE_TASK)
+        demos = args.work / f"universal_action_demos_{args.universal_action_demos}"
+        collect(target, demos, CollectConfig(episodes=args.universal_action_demos, variant=VARIANT, workers=args.workers, cameras=target.head.cameras),
+                resume=demos.exists(), progress=not quiet)
+        rows, commands = {}, [f"uniact-adapt collect {target.root} --episodes {args.universal_action_demos} --variant {VARIANT} "
+                              f"--cameras {','.join(target.head.cameras)} --out {demos}  # seeds 0..{args.universal_action_demos - 1}"]
+        for key, setting in (("with_u", "pretrained"), ("without_u", "backbone_only")):
+            spec, heads = SETTINGS[setting], args.work / "universal_action_heads" / key
+            config = TrainConfig(steps=args.steps, **spec["train"])
+            settings = {"demos": args.universal_action_demos, "task": LANGUAGE_TASK, "extractor_sha256": weights_sha["uniact-mini"],
+                        "train": config.model_dump(mode="json")}
+            reuse_or_run(heads / "benchmark-train.json", settings, lambda: train_head(
+                target, demos, heads, mini, config, resume=heads.exists(), progress=not quiet).to_json(), folder=heads)
+            report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.universal_action_episodes}, lambda: evaluate(
+                Policy.load(target, heads), episodes=args.universal_action_episodes, variant=VARIANT, seed=target.task.seed, out=heads,
+                progress=not quiet, workers=args.workers).summary())
+            rows[key] = instruction_result(report)
+            commands += [f"uniact-adapt train {target.root} --dataset {demos} --extractor uniact-mini --steps {config.steps} --seed 0 "
+                         f"--out {heads}{spec['flags']}",
+                         f"uniact-adapt eval {target.root} --head {heads} --episodes {args.universal_action_episodes} --variant {VARIANT} "
+                         f"--seed {target.task.seed} --workers {args.workers}"]
+        return {**rows, "task": f"airbot {LANGUAGE_TASK}/{VARIANT}, {INTERFACE} (two cubes; only the instruction names the one to lift)",
+                "episodes": args.universal_action_episodes, "demos": args.universal_action_demos, "chance": 0.5, "commands": commands}
+
     def language_test() -> dict:
         """The pretraining head of one domain on a task where only the instruction names the cube."""
         domain = next((d for d in card["data_mix"]["domains"] if d["name"] == args.language_domain), None)
@@ -216,13 +253,14 @@ def main() -> None:
                 "commands": [f"uniact-adapt eval {target.root} --head {heads} --head-name {args.language_domain} "
                              f"--episodes {args.language_episodes} --variant {VARIANT} --seed {target.task.seed} --video 2"]}
 
-    airbot_demos = open_demos(args.work / f"demos_{max(args.demos)}", airbot, airbot.interface())
     codes_found: dict = {}
 
     def airbot_codes() -> dict | None:
         """Codes the pretrained extractor picks on the AIRBOT demos (a robot it never saw), from the
         feature cache once a pretrained run has built it."""
-        if not codes_found:
+        demos_folder = args.work / f"demos_{max(args.demos)}"
+        if not codes_found and demos_folder.exists():
+            airbot_demos = open_demos(demos_folder, airbot, airbot.interface())
             key, description = feature_cache.cache_key(feature_cache.extractor_inputs(mini, weights_sha["uniact-mini"]), airbot_demos, airbot.head,
                                                        feature_cache.vision_mode(airbot.head, False))
             cached = feature_cache.load_cached(key, description, feature_cache.cache_dir())
@@ -275,13 +313,14 @@ def main() -> None:
             "perplexity": card["codebook"]["perplexity"],
             "codebook_airbot_demos": codes_on_most_frames(),
             "language": language,
+            "universal_action": universal_action,
             "extractor_sha256": weights_sha["uniact-mini"],
             "task": task_label, "head": head_now,
             "steps": args.steps, "eval_episodes": args.eval_episodes,
             "seeds": {"demos": "0..N-1", "eval": f"{airbot.task.seed}..", "training": 0},
             # Every row's commands (collect, train, eval), a carried row's with it.
             "commands": list(dict.fromkeys([command for row in all_runs.values() for command in row["commands"]]
-                                           + (language or {}).get("commands", []))),
+                                           + (language or {}).get("commands", []) + (universal_action or {}).get("commands", []))),
         }, ROOT)
         write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
         if not quiet:
@@ -300,6 +339,25 @@ def main() -> None:
                   file=sys.stderr)
         return None
 
+    def universal_action_result() -> dict | None:
+        """The universal-action test, or where it is left out the results file's measurement on the same weights."""
+        if args.universal_action_episodes:
+            return universal_action_test()
+        if earlier.get("universal_action") and same_weights:
+            return {**earlier["universal_action"], "carried_over": earlier["universal_action"].get("carried_over", carried_label)}
+        return None
+
+    universal_action = None
+    if args.universal_action_only:
+        language = language_result() if not args.language_episodes else (
+            {**earlier["language"], "carried_over": earlier["language"].get("carried_over", carried_label)}
+            if earlier.get("language") and same_weights else None)
+        universal_action = universal_action_result()
+        write_results()
+        print(args.results.read_text() if quiet else json.dumps(universal_action, indent=2))
+        return
+    if not args.universal_action_episodes:
+        universal_action = universal_action_result()
     if not args.language_episodes:  # carried over from the start, so that every write of the results keeps it
         language = language_result()
     # Cheapest first: frozen-extractor heads train in seconds; a trained backbone takes the whole budget.
@@ -312,6 +370,8 @@ def main() -> None:
             write_results()
     if language is None:
         language = language_result()
+    if universal_action is None:
+        universal_action = universal_action_result()
     write_results()
     if quiet:
         print(args.results.read_text())

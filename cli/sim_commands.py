@@ -32,6 +32,11 @@ def collect_command(
     resume: bool = typer.Option(False, "--resume", help="Continue the dataset at --out after its last saved episode."),
     keep_failures: bool = typer.Option(False, "--keep-failures", help="Also keep episodes the expert failed."),
     randomize: bool = typer.Option(False, "--randomize", help="Randomize table colour, light direction and camera poses."),
+    dart_noise: Optional[float] = typer.Option(
+        None, "--dart-noise", min=0.0, metavar="STD",
+        help="DART: execute the expert's joint commands plus a smooth random offset of this standard deviation "
+             "(rad, m for prismatic joints) and record the expert's own actions, so the demos show how to recover; default 0.",
+    ),
     video: Optional[Path] = typer.Option(None, help="Also write the recorded episodes to this .mp4 or .gif."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
@@ -43,7 +48,7 @@ def collect_command(
     config = CollectConfig(
         episodes=episodes, task=task, variant=variant, seed=seed, cameras=_names(cameras), workers=workers,
         # Flags not given stay None: a resumed dataset keeps its own settings.
-        keep_failures=keep_failures or None, scene=SceneConfig.randomized() if randomize else None,
+        keep_failures=keep_failures or None, scene=SceneConfig.randomized() if randomize else None, dart_noise=dart_noise,
     )
     report = collect(load_workspace(workspace), out, config, resume=resume, video=video, progress=True)
     if as_json:

@@ -82,6 +82,7 @@ def eval_command(
     checkpoint: Optional[Path] = typer.Option(None, help="basemodel.pt for uniact-0.5b, or a `pretrain` run folder for uniact-mini."),
     processor: Optional[Path] = typer.Option(None, help="LLaVA-OneVision processor folder for uniact-0.5b."),
     out: Optional[Path] = typer.Option(None, help="Folder for results and videos (default: the head folder)."),
+    workers: int = typer.Option(1, min=1, help="Episodes run in parallel processes (same results as one)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Closed-loop rollouts of the workspace's task in PyBullet; success rate with a 95% interval."""
@@ -92,7 +93,8 @@ def eval_command(
                          processor=processor, execution=execution, open_loop_steps=open_loop_steps,
                          ensemble_decay=ensemble_decay)
     folder = out or (head if head.is_dir() else head.parent)
-    report = evaluate(policy, episodes=episodes, variant=variant, seed=seed, videos=video, out=folder, progress=not as_json)
+    report = evaluate(policy, episodes=episodes, variant=variant, seed=seed, videos=video, out=folder, progress=not as_json,
+                      workers=workers)
     if as_json:
         typer.echo(json.dumps({key: report.summary()[key] for key in ("success_rate", "ci95", "episodes", "latency_ms", "refused_steps", "results_file", "videos")}))
         return

@@ -132,6 +132,39 @@ def test_parallel_and_resumed_collection_reproduce_a_serial_run(dataset, workspa
     assert again.new_episodes == 0
 
 
+def test_dart_executes_perturbed_commands_and_records_the_experts_actions(dataset, workspaces, tmp_path):
+    """With --dart-noise the arm follows the expert's commands plus a smooth offset of about the
+    asked size (the gripper untouched), the actions are still the expert's, and the dataset says
+    it cannot be replayed or relabelled."""
+    workspace = workspaces["abs_joint"]
+    out = tmp_path / "dart"
+    report = collect(workspace, out, CollectConfig(episodes=2, cameras=[], dart_noise=0.03), progress=False)
+    assert report.episodes == 2 and read_info(out).dart_noise == 0.03
+    plain = columns(dataset, ["action", "commanded.joints", "commanded.gripper", "observation.state"])
+    noisy = columns(out, ["action", "commanded.joints", "commanded.gripper", "observation.state"])
+    seeds = [e.seed for e in read_info(out).episodes]
+    assert seeds == [e.seed for e in read_info(dataset).episodes][:2]
+    for clean, perturbed in zip(plain, noisy):
+        assert np.array_equal(perturbed["action"], clean["action"])  # the same expert, seed for seed
+        offsets = perturbed["commanded.joints"] - perturbed["action"][:, :6]
+        assert 0.01 < offsets.std() < 0.05
+        # Smooth, so the arm follows them off the expert's path: per tick an offset changes by well
+        # under its size (white noise would change by sqrt(2) times its size).
+        assert np.abs(np.diff(offsets, axis=0)).mean() < 0.6 * np.abs(offsets).mean()
+        assert np.abs(perturbed["observation.state"][:, :6] - clean["observation.state"][:, :6]).max() > 0.02
+        assert np.array_equal(perturbed["commanded.gripper"], clean["commanded.gripper"])
+    again = tmp_path / "dart-again"
+    collect(workspace, again, CollectConfig(episodes=1, cameras=[], dart_noise=0.03), progress=False)
+    assert np.array_equal(columns(again)[0]["commanded.joints"], noisy[0]["commanded.joints"])  # a pure function of the seed
+    with pytest.raises(UniactError, match="recorded with dart_noise 0.03, this run asks for 0.05"):
+        collect(workspace, out, CollectConfig(episodes=3, dart_noise=0.05), resume=True, progress=False)
+    with pytest.raises(UniactError, match=r"collected with --dart-noise 0.03: its actions are the expert's.*`uniact-adapt replay`"):
+        replay(out, workspace, progress=False)
+    with pytest.raises(UniactError, match=r"collected with --dart-noise 0.03.*`uniact-adapt relabel`"):
+        relabel(out, "rel_joint", tmp_path / "relabelled", progress=False)
+    assert not (tmp_path / "relabelled").exists()
+
+
 INTERRUPTED_RUN = """
 import sys
 from uniact_adapt.sim.collect import CollectConfig, collect

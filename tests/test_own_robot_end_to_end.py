@@ -98,13 +98,16 @@ def test_check_collect_train_eval(so101, tmp_path):
     assert collected["episodes"] == 2 and collected["attempts"] == 2  # the expert succeeded both times
 
     heads = tmp_path / "heads"
-    trained = last_json(uniact("train", str(so101), "--dataset", str(demos), "--out", str(heads),
-                               "--extractor", "uniact-mini-random", "--steps", "3", "--json"))
+    training = uniact("train", str(so101), "--dataset", str(demos), "--out", str(heads), "--extractor", "uniact-mini-random", "--steps", "3", "--json")
+    assert "Warning" not in training.stderr, training.stderr  # third-party warnings the user cannot act on are silenced
+    trained = last_json(training)
     assert trained["steps_run"] == 3 and trained["episodes"] == 2 and np.isfinite(trained["train_loss"])
 
     task = yaml.safe_load((so101 / TASK_FILE).read_text())
     (so101 / TASK_FILE).write_text(yaml.safe_dump({**task, "max_steps": 5}))
-    evaluated = last_json(uniact("eval", str(so101), "--head", str(heads), "--episodes", "2", "--json"))
+    evaluation = uniact("eval", str(so101), "--head", str(heads), "--episodes", "2", "--json")
+    assert "Warning" not in evaluation.stderr, evaluation.stderr
+    evaluated = last_json(evaluation)
     assert evaluated["episodes"] == 2 and evaluated["refused_steps"] == 0
     episodes = json.loads(Path(evaluated["results_file"]).read_text())["per_episode"]
     assert len(episodes) == 2 and all(1 <= e["steps"] <= 5 for e in episodes)

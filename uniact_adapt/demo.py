@@ -31,7 +31,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=100, help="demonstrations to collect")
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--steps", type=int, default=10_000, help="head training steps")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, default=2, help="processes for collection and evaluation")
     parser.add_argument("--extractor", default=None, help="default: uniact-mini (embedded), or its untrained stand-in when the weights are missing")
     args = parser.parse_args()
 
@@ -57,7 +57,7 @@ def main() -> None:
           f"(features {'from cache' if trained.cache_hit else f'cached in {trained.cache_seconds:.0f} s'})")
 
     policy = Policy.load(workspace, heads)
-    result = evaluate(policy, episodes=args.eval_episodes, variant="easy", videos=1, out=folder / "eval")
+    result = evaluate(policy, episodes=args.eval_episodes, variant="easy", videos=1, out=folder / "eval", workers=args.workers)
     low, high = result.ci95
     print(f"[4/4] stack_cube easy: success {result.success_rate:.0%} over {result.episodes} episodes "
           f"(95% CI {low:.0%}-{high:.0%}), policy latency {result.latency_ms:.1f} ms/step")

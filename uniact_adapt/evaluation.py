@@ -9,6 +9,9 @@ Results are named and labelled by head (`eval-HEAD-TASK-VARIANT-seedSEED.json`, 
 heads sharing a folder keep their own; the file records the head's name and folder and the
 extractor (name, weights hash). Steps whose action the safety envelope refused as non-finite
 (the last safe command held) are counted per episode and in total.
+
+With `workers` > 1 episodes run in that many forked processes, each with its own simulator and a
+copy of the policy; an episode depends only on its seed, so the results are those of one process.
 """
 
 from __future__ import annotations
@@ -16,6 +19,9 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import multiprocessing
+import signal
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -124,8 +130,66 @@ def run_episode(env: SimEnv, policy: Policy, seed: int, max_steps: int, video: V
     return result_of(False, max_steps)
 
 
+@dataclass(frozen=True)
+class _EpisodeJob:
+    """What one evaluation process runs: the policy (inherited by fork, not pickled) in its env."""
+
+    policy: Policy
+    variant: str
+    max_steps: int
+    rate_hz: float
+
+    def env(self) -> SimEnv:
+        return SimEnv.from_workspace(self.policy.workspace, variant=self.variant, cameras=self.policy.metadata.head.cameras)
+
+    def run(self, env: SimEnv, seed: int, video_path: str | None) -> tuple[EpisodeResult, list[float]]:
+        """One episode and the policy's latencies in it (ms per step)."""
+        before = len(self.policy.latencies_ms)
+        video = VideoWriter(Path(video_path), self.rate_hz) if video_path else None
+        with video if video is not None else contextlib.nullcontext():
+            result = run_episode(env, self.policy, seed, self.max_steps, video)
+        return result, self.policy.latencies_ms[before:]
+
+
+# The job and env of an evaluation worker process: set before the pool forks, env built there.
+_worker_job: _EpisodeJob | None = None
+_worker_env: SimEnv | None = None
+
+
+def _start_worker() -> None:
+    # Ctrl-C is the parent's to handle; one thread per process, as in the serial loop.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    torch.set_num_threads(1)
+    global _worker_env
+    _worker_env = _worker_job.env()
+
+
+def _run_in_worker(seed: int, video_path: str | None) -> tuple[EpisodeResult, list[float]]:
+    return _worker_job.run(_worker_env, seed, video_path)
+
+
+def _episode_results(job: _EpisodeJob, seeds: list[int], video_paths: list[str | None], workers: int):
+    """(result, latencies) per episode, in seed order, from one process or `workers` forked ones."""
+    if workers == 1:
+        env = job.env()
+        try:
+            for seed, path in zip(seeds, video_paths):
+                yield job.run(env, seed, path)
+        finally:
+            env.close()
+        return
+    global _worker_job
+    _worker_job = job
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"), initializer=_start_worker)
+    try:
+        yield from pool.map(_run_in_worker, seeds, video_paths)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        _worker_job = None
+
+
 def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None = None, seed: int | None = None,
-             videos: int = 0, out: Path, max_steps: int | None = None, progress: bool = True) -> EvalReport:
+             videos: int = 0, out: Path, max_steps: int | None = None, progress: bool = True, workers: int = 1) -> EvalReport:
     from tqdm.auto import tqdm
 
     workspace = policy.workspace
@@ -135,39 +199,37 @@ def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None
     seed = task.seed if seed is None else seed
     max_steps = task.max_steps if max_steps is None else max_steps
     check_counts(episodes, videos, max_steps, seed)
+    if workers < 1:
+        raise UniactError(f"evaluation: workers must be at least 1, got {workers}")
     identity = policy_identity(policy)
-    head = policy.metadata.head
-    env = SimEnv.from_workspace(workspace, variant=variant, cameras=head.cameras)
     out = Path(out)
     named = [identity["head_name"]] if identity["head_name"] else []
     stem = "-".join(["eval", *named, task.task, variant, f"seed{seed}"])
-    results, video_paths = [], []
-    successes = 0
+    video_paths = [str(out / "videos" / f"{stem}-episode{index:03d}.mp4") if index < videos else None for index in range(episodes)]
+    job = _EpisodeJob(policy, variant, max_steps, workspace.robot.control_rate_hz)
+    results, latencies = [], []
     threads = torch.get_num_threads()
     if policy_device(policy) == "cpu":
         # Batch-1 inference of small CNNs is per-op overhead: extra threads only contend with the
         # physics, the renderer and other processes (with torch's 2 threads a 2-core machine went
         # from 4.7 to 118 s per episode once other jobs loaded it).
         torch.set_num_threads(1)
-    bar = tqdm(range(episodes), desc=f"eval {task.task} ({variant})", unit="episode", disable=not progress)
+    bar = tqdm(total=episodes, desc=f"eval {task.task} ({variant})", unit="episode", disable=not progress)
     try:
-        for index in bar:
-            video = None
-            if index < videos:
-                video_paths.append(str(out / "videos" / f"{stem}-episode{index:03d}.mp4"))
-                video = VideoWriter(Path(video_paths[-1]), workspace.robot.control_rate_hz)
-            with video if video is not None else contextlib.nullcontext():
-                results.append(run_episode(env, policy, seed + index, max_steps, video))
-            successes += results[-1].success
-            bar.set_postfix(success=f"{successes}/{index + 1}")
+        for result, episode_latencies in _episode_results(job, [seed + i for i in range(episodes)], video_paths, min(workers, episodes)):
+            results.append(result)
+            latencies += episode_latencies
+            bar.update(1)
+            bar.set_postfix(success=f"{sum(r.success for r in results)}/{len(results)}")
     finally:
-        env.close()
+        bar.close()
         torch.set_num_threads(threads)
+    successes = sum(r.success for r in results)
     report = EvalReport(
         task=task.task, variant=variant, episodes=episodes, success_rate=successes / episodes,
         ci95=tuple(round(x, 4) for x in wilson_interval(successes, episodes)),
-        latency_ms=round(float(np.mean(policy.latencies_ms)), 3) if policy.latencies_ms else 0.0,
-        results_file=str(out / f"{stem}.json"), videos=video_paths, per_episode=results,
+        latency_ms=round(float(np.mean(latencies)), 3) if latencies else 0.0,
+        results_file=str(out / f"{stem}.json"), videos=[p for p in video_paths if p], per_episode=results,
         refused_steps=sum(r.refused_steps for r in results), **identity,
     )
     write_text_atomic(out / f"{stem}.json", json.dumps({**report.summary(), **policy.execution_settings,

@@ -32,6 +32,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -57,6 +58,9 @@ FORMAT_VERSION = 1
 # Decoding backend for reading: torchcodec breaks in DataLoader workers forked after the parent
 # decoded a frame; PyAV does not.
 VIDEO_BACKEND = "pyav"
+# LeRobot decodes "pyav" videos through torchvision, which warns on every dataset opened that its
+# video API is deprecated: noise the user cannot act on, burying the progress bars and results.
+warnings.filterwarnings("ignore", message="The video decoding and encoding capabilities of torchvision are deprecated", category=UserWarning)
 TCP_POSE_NAMES = ["x", "y", "z", "qx", "qy", "qz", "qw"]
 # Paths that LeRobot writes once and never rewrites after finalize() (resuming opens new files):
 # a staging copy hard-links them and copies everything else.
@@ -85,7 +89,19 @@ class DatasetInfo(StrictModel):
     scene: SceneConfig = SceneConfig()
     # Whether failed expert episodes are kept too (by default only successes are).
     keep_failures: bool = False
+    # DART noise of the collection (see `uniact_adapt.sim.collect`): when > 0 the actions are the
+    # expert's, not the commands that were executed (the commanded_* columns).
+    dart_noise: float = 0.0
     episodes: list[EpisodeMeta] = []
+
+    def require_executed_actions(self, root: Path, command: str) -> None:
+        """Refuse a DART dataset where `command` needs the actions to be what was executed."""
+        if self.dart_noise > 0:
+            raise UniactError(
+                f"{root} was collected with --dart-noise {self.dart_noise:g}: its actions are the expert's, not the "
+                f"commands that were executed, so `uniact-adapt {command}` cannot use it; collect without --dart-noise "
+                f"(and in the interface you need) for that"
+            )
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,7 @@ class RelabelReport:
 def relabel(source: Path, interface_name: str, out: Path, *, progress: bool = True) -> RelabelReport:
     source, out = Path(source), Path(out)
     info = read_info(source)
+    info.require_executed_actions(source, "relabel")
     interface = _interface(info, interface_name)
     recover(out)
     if out.exists():

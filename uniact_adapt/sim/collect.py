@@ -9,6 +9,11 @@ loads (see `uniact_adapt.data.recording`); `resume` continues after the last com
 and, since an attempt depends only on its seed, produces what an uninterrupted run would have.
 One run at a time writes a dataset: it holds the lock `.<name>.lock` beside the folder (a second
 run is refused, naming the first's pid), since each would delete the other's staging copy.
+
+With `dart_noise` (DART, Laskey et al. 2017) the executed joint commands are the expert's plus a
+smooth random offset, while the recorded actions stay the expert's own: the dataset then shows
+states off the expert's path labelled with the way back to it, which a policy needs once its own
+errors take it there. The noise is a pure function of the seed, like the rest of an attempt.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from uniact_adapt.locking import exclusive
 from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.scene import SceneConfig
 from uniact_adapt.sim.video import VideoWriter, tile
+from uniact_adapt.sim.waypoints import ExpertCommand
 from uniact_adapt.workspace import Workspace, load_workspace
 
 
@@ -55,6 +61,9 @@ class CollectConfig(StrictModel):
     cameras: list[str] | None = None
     scene: SceneConfig | None = None
     keep_failures: bool | None = None
+    # DART: standard deviation (rad, or m for prismatic joints) of the offset added to the executed
+    # arm joint commands; 0 executes the expert as it is.
+    dart_noise: pydantic.NonNegativeFloat | None = None
     workers: pydantic.PositiveInt = 1
     # Kept episodes per commit: what an interruption can lose at most.
     commit_every: pydantic.PositiveInt = 10
@@ -83,23 +92,48 @@ class CollectReport:
         }
 
 
-def rollout_expert(env: SimEnv, seed: int) -> EpisodeRecord:
+# How long a DART offset persists (s): long enough for the arm to follow it off the expert's
+# path, where white noise at the control rate would be filtered out by the joint controllers.
+DART_CORRELATION_SECONDS = 0.5
+# The noise stream's key beside the seed (scene and task draw from SeedSequence(seed) itself).
+_DART_STREAM = 7
+
+
+def dart_offsets(seed: int, dof: int, std: float, rate_hz: float) -> Iterator[np.ndarray]:
+    """Joint offsets, one (dof,) array per tick: a stationary Ornstein-Uhlenbeck process of
+    standard deviation `std` per joint and correlation time DART_CORRELATION_SECONDS, a pure
+    function of the seed."""
+    rng = np.random.default_rng([seed, _DART_STREAM])
+    keep = float(np.exp(-1.0 / (DART_CORRELATION_SECONDS * rate_hz)))
+    offset = rng.normal(0.0, std, dof)
+    while True:
+        yield offset
+        offset = keep * offset + np.sqrt(1.0 - keep**2) * rng.normal(0.0, std, dof)
+
+
+def rollout_expert(env: SimEnv, seed: int, dart_noise: float = 0.0) -> EpisodeRecord:
     """One expert episode: each tick the expert's joint command is turned into an action of the
-    env's interface (relative to the command in force) and executed through the interface."""
+    env's interface (relative to the command in force) and executed through the interface. With
+    `dart_noise` the executed command is the expert's plus `dart_offsets` (the gripper's is not
+    perturbed) and the recorded action is still the expert's, from the command in force."""
     observation = env.reset(seed)
     start = env.q_commanded
     images = {name: [] for name in observation.images}
     pixels = {name: [] for name in observation.pixels}
     state, tcp, q_commanded, gripper, actions = [], [], [], [], []
     success = False
-    for action in env.expert_actions():
+    offsets = dart_offsets(seed, len(start), dart_noise, env.spec.control_rate_hz) if dart_noise else None
+    # The expert is drawn lazily: a task's expert may look at the scene as the episode goes.
+    for command in env.expert():
         for name, image in observation.images.items():
             images[name].append(image)
         for name, slots in observation.pixels.items():
             pixels[name].append(slots.reshape(-1))
         state.append(observation.state)
         tcp.append(observation.tcp_pose)
-        result = env.step(action)
+        action = env.action_for(command)
+        executed = action if offsets is None else env.action_for(ExpertCommand(q=command.q + next(offsets), gripper=command.gripper))
+        result = env.step(executed)
         actions.append(action)
         q_commanded.append(result.command.q)
         gripper.append(result.command.gripper)
@@ -122,6 +156,7 @@ class _EnvRecipe:
     variant: str
     cameras: list[str]
     scene: SceneConfig
+    dart_noise: float
 
     def build(self) -> SimEnv:
         return SimEnv.from_workspace(load_workspace(self.workspace), self.task, self.variant, cameras=self.cameras, scene_config=self.scene)
@@ -138,8 +173,8 @@ def _start_worker(recipe: _EnvRecipe) -> None:
     _worker_env = recipe.build()
 
 
-def _simulate(seed: int) -> EpisodeRecord:
-    return rollout_expert(_worker_env, seed)
+def _simulate(seed: int, dart_noise: float) -> EpisodeRecord:
+    return rollout_expert(_worker_env, seed, dart_noise)
 
 
 def expert_episodes(recipe: _EnvRecipe, seeds: Iterator[int], workers: int) -> Iterator[EpisodeRecord]:
@@ -149,7 +184,7 @@ def expert_episodes(recipe: _EnvRecipe, seeds: Iterator[int], workers: int) -> I
         env = recipe.build()
         try:
             for seed in seeds:
-                yield rollout_expert(env, seed)
+                yield rollout_expert(env, seed, recipe.dart_noise)
         finally:
             env.close()
         return
@@ -159,7 +194,7 @@ def expert_episodes(recipe: _EnvRecipe, seeds: Iterator[int], workers: int) -> I
     try:
         in_flight = deque()
         for seed in seeds:
-            in_flight.append(pool.submit(_simulate, seed))
+            in_flight.append(pool.submit(_simulate, seed, recipe.dart_noise))
             if len(in_flight) >= 2 * workers:
                 yield in_flight.popleft().result()
     finally:
@@ -194,11 +229,12 @@ def _recording(workspace: Workspace, out: Path, config: CollectConfig, existing:
         seed=pick(config.seed, "seed", DEFAULT_SEED),
         scene=pick(config.scene, "scene", SceneConfig()),
         keep_failures=pick(config.keep_failures, "keep_failures", False),
+        dart_noise=pick(config.dart_noise, "dart_noise", 0.0),
     )
 
 
 def _check_same_recording(existing: DatasetInfo, requested: DatasetInfo, root: Path) -> None:
-    for field in ("interface", "task", "variant", "cameras", "seed", "scene", "keep_failures"):
+    for field in ("interface", "task", "variant", "cameras", "seed", "scene", "keep_failures", "dart_noise"):
         old, new = getattr(existing, field), getattr(requested, field)
         if old != new:
             raise UniactError(f"cannot resume {root}: it was recorded with {field} {_show(old)}, this run asks for {_show(new)}")
@@ -232,7 +268,7 @@ def _collect(workspace: Workspace, out: Path, config: CollectConfig, resume: boo
     requested = _recording(workspace, out, config, existing)
     if existing:
         _check_same_recording(existing, requested, out)
-    recipe = _EnvRecipe(workspace.root, requested.task, requested.variant, requested.cameras, requested.scene)
+    recipe = _EnvRecipe(workspace.root, requested.task, requested.variant, requested.cameras, requested.scene, requested.dart_noise)
     # Building one environment checks task, robot, variant and cameras before anything is written.
     recipe.build().close()
     features = dataset_features(workspace.robot, workspace.interface(), requested.cameras)

@@ -147,7 +147,11 @@ class SimEnv:
         """The expert's commands as actions of this env's interface, each relative to the command in
         force when it is drawn (so draw one per step)."""
         for command in self.expert():
-            yield self.interface.relabel(self.kinematics, command.q[None], command.gripper[None], self.q_commanded)[0]
+            yield self.action_for(command)
+
+    def action_for(self, command: ExpertCommand) -> np.ndarray:
+        """The action of this env's interface that takes the command in force to `command`."""
+        return self.interface.relabel(self.kinematics, command.q[None], command.gripper[None], self.q_commanded)[0]
 
     def step(self, action: np.ndarray) -> StepResult:
         command = self.executor.step(action)

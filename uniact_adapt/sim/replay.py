@@ -73,6 +73,7 @@ def replay(
     root = Path(dataset_root)
     info = read_info(root)
     check_dataset_matches(root, info, workspace)
+    info.require_executed_actions(root, "replay")
     with quiet_c_output():  # LeRobot and its video stack print banners
         dataset = open_dataset(root)
     check_episode_layout(info, dataset.meta.total_episodes, root)

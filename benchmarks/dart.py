@@ -1,0 +1,82 @@
+"""What DART demonstrations buy: `collect --dart-noise STD` against plain demos, same head recipe.
+
+    python benchmarks/dart.py --json                       # writes benchmarks/results/dart.json
+    python benchmarks/dart.py --noise 0 0.03 0.06 --demos 100 --eval-episodes 50 --steps 10000   # the defaults
+    python benchmarks/dart.py --noise 0 0.05 --demos 4 --eval-episodes 1 --steps 20 \\
+        --work /tmp/dart-quick --results /tmp/dart-quick.json                    # a quick check
+
+The README main job's setting: AIRBOT `stack_cube` easy, `abs_joint`, the workspace's default head
+(`new-robot airbot`) on the frozen embedded uniact-mini, demos from seed 0 and evaluation from
+task.yaml's seed (100000). Per noise level: the expert's success in collection (noisy attempts
+can fail; only successes are kept), the head's success and its 95% interval. Every stage is reused
+by a rerun with the same settings (a collection resumes, a finished head or evaluation is kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+VARIANT = "easy"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--noise", type=float, nargs="+", default=[0.0, 0.03, 0.06], help="DART noise levels (rad)")
+    parser.add_argument("--demos", type=int, default=100)
+    parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--steps", type=int, default=10_000, help="head training steps")
+    parser.add_argument("--workers", type=int, default=2, help="collection processes")
+    parser.add_argument("--extractor", default=None, help="default: the shipped uniact-mini")
+    parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-dart")
+    parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "dart.json")
+    parser.add_argument("--json", action="store_true", help="write --results")
+    args = parser.parse_args()
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from benchmark_setup import default_extractor_name, repo_relative, reuse_or_run, workspace_at
+
+    from uniact_adapt.config import write_text_atomic
+    from uniact_adapt.evaluation import evaluate
+    from uniact_adapt.extractors.registry import load_extractor
+    from uniact_adapt.policy import Policy
+    from uniact_adapt.sim.collect import CollectConfig, collect
+    from uniact_adapt.training.trainer import TrainConfig, train_head
+
+    extractor_name = default_extractor_name(args.extractor)
+    extractor = load_extractor(extractor_name)
+    workspace = workspace_at(args.work / "airbot", "airbot", interface="abs_joint")
+    rows = []
+    for noise in args.noise:
+        folder = args.work / f"noise_{noise:g}"
+        demos, heads = folder / "demos", folder / "heads"
+        settings = {"noise": noise, "demos": args.demos, "variant": VARIANT, "extractor": extractor_name}
+        collected = reuse_or_run(folder / "benchmark-collect.json", settings, lambda: collect(
+            workspace, demos, CollectConfig(episodes=args.demos, variant=VARIANT, workers=args.workers, cameras=workspace.head.cameras,
+                                            dart_noise=noise), resume=demos.exists()).to_json())
+        settings["steps"] = args.steps
+        trained = reuse_or_run(folder / "benchmark-train.json", settings, lambda: train_head(
+            workspace, demos, heads, extractor, TrainConfig(steps=args.steps), resume=heads.exists()).to_json(), folder=heads)
+        settings["eval_episodes"] = args.eval_episodes
+        report = reuse_or_run(folder / "benchmark-eval.json", settings, lambda: evaluate(
+            Policy.load(workspace, heads), episodes=args.eval_episodes, variant=VARIANT, seed=workspace.task.seed, out=heads).summary())
+        row = {"dart_noise": noise, "expert_success_in_collect": collected["success_rate"], "attempts": collected["attempts"],
+               "success_rate": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
+               "train_seconds": trained.get("train_seconds"), "results_file": report["results_file"]}
+        rows.append(row)
+        print(json.dumps(repo_relative(row, ROOT)), flush=True)
+    if args.json:
+        result = {
+            "command": "python " + " ".join([str(Path(sys.argv[0]).relative_to(ROOT)) if Path(sys.argv[0]).is_absolute() else sys.argv[0], *sys.argv[1:]]),
+            "robot": "airbot", "interface": "abs_joint", "task": "stack_cube", "variant": VARIANT, "extractor": extractor_name,
+            "demos": args.demos, "demo_seeds_from": 0, "eval_seed_from": workspace.task.seed, "training_seed": 0, "steps": args.steps,
+            "rows": rows,
+        }
+        write_text_atomic(args.results, json.dumps(repo_relative(result, ROOT), indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
