@@ -9,7 +9,7 @@
 # before, experiments/uniact-mini-refined.yaml, whose 600 `lift` episodes differ only in camera
 # jitter; tests beside it for 45 of them), the shipped weights' training 41.7 min at two threads
 # and their head refinement 9 min; `benchmarks/pretrain_speed.py` projects the training.
-# How it grew (docs/uniact-mini-experiments.md; each step an experiment in experiments/): the recipe shipped
+# How it grew (research/uniact-mini-experiments.md; each step an experiment in experiments/): the recipe shipped
 # on 2026-12-18 (experiments/uniact-mini-shipped-2026-12-18.yaml), counterfactual instructions
 # for the goal term, a goal warm-up, closed-loop heads, more `lift` data (the recipe shipped on
 # 2026-12-20: experiments/uniact-mini-shipped-2026-12-20.yaml), 300 `lift` episodes more and the
@@ -83,13 +83,13 @@ chunk_length: 16
 use_proprio: true
 proprio_noise: 0.05
 execution: ensemble
-# The object-position term (README, uniact-mini): a small MLP on the backbone's pooled token learns
+# The object-position term (docs/pretraining.md): a small MLP on the backbone's pooled token learns
 # where the arm's TCP and the task's objects are in the image, so that a frozen backbone says where
 # things are; it is a training aid and is not shipped. With it, the codebook usage term needs 0.05
 # (0.02 before the term) to keep the held-out codebook use above 64 codes (61 at 0.02).
 object_loss_weight: 1.0
 codebook_usage_weight: 0.05
-# The goal-position term (README, uniact-mini): a small MLP on u* learns where the instruction's
+# The goal-position term (docs/pretraining.md): a small MLP on u* learns where the instruction's
 # object is in the image, so that u*, the one input of a head that depends on the instruction,
 # says which object it names; a training aid, not shipped. Half its frames name another object
 # than the episode's (counterfactual instructions), so that only the colour word tells the goal;
@@ -98,7 +98,7 @@ codebook_usage_weight: 0.05
 goal_loss_weight: 1.0
 goal_counterfactual_share: 0.5
 goal_warmup_steps: 6000
-# The head refinement (pretraining/refinement.py; README, uniact-mini): after training, every head
+# The head refinement (pretraining/refinement.py; docs/pretraining.md): after training, every head
 # trains 5000 more steps on frozen features of its frames, hard u* and plain views, what a policy
 # feeds it. The language test's head: 56% before, 68% after (experiments/uniact-mini-refined.yaml,
 # the first 50 episodes).

@@ -1,4 +1,4 @@
-# An experiment, not shipped (docs/uniact-mini-experiments.md): the recipe shipped on 2026-12-18, its goal-position term also
+# An experiment, not shipped (research/uniact-mini-experiments.md): the recipe shipped on 2026-12-18, its goal-position term also
 # trained on counterfactual instructions (pretraining/counterfactuals.py): the same frame with
 # another cube named, whose place is then the goal, so that u* must read the colour word.
 # Measured on 2026-12-18 (59.6 min at two threads): 134 codes on held-out frames (perplexity 75.6),

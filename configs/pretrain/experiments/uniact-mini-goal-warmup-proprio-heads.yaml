@@ -1,4 +1,4 @@
-# An experiment (docs/uniact-mini-experiments.md, Goal warm-up): the goal warm-up recipe with closed-loop
+# An experiment (research/uniact-mini-experiments.md, Goal warm-up): the goal warm-up recipe with closed-loop
 # pretraining heads like the ones new robots get (those of uniact-mini-proprio-heads.yaml: 512-512
 # with proprio, noise 0.05, 16-step chunks, ensembled; crops of 80-100%). On the goal warm-up
 # run's frozen extractor such a head, trained on 200 `lift` demos, lifted the named cube in 22/50

@@ -1,4 +1,4 @@
-# An experiment, not shipped (docs/uniact-mini-experiments.md, Goal warm-up): the counterfactual recipe
+# An experiment, not shipped (research/uniact-mini-experiments.md, Goal warm-up): the counterfactual recipe
 # (uniact-mini-counterfactuals.yaml) with a goal warm-up first: 6000 steps of the goal term alone
 # on the first 8 frames of every training episode, half of them with a counterfactual
 # instruction, as benchmarks/grounding_probe.py trains; then the base recipe's 11000 steps.

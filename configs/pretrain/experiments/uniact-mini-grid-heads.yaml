@@ -1,4 +1,4 @@
-# An experiment, not shipped (docs/uniact-mini-experiments.md, Goal warm-up): the shipped recipe with
+# An experiment, not shipped (research/uniact-mini-experiments.md, Goal warm-up): the shipped recipe with
 # pretraining heads that read each view's 3x3 grid of backbone tokens instead of their mean. On
 # the shipped weights the language test's head goes for the named cube in 45/50 but lifts it in
 # 16/50, its closest approach 3.6 cm (median), and the object MLP on the pooled token places the

@@ -1,4 +1,4 @@
-# The run that made the weights shipped since 2026-12-21 (docs/uniact-mini-experiments.md, Camera
+# The run that made the weights shipped since 2026-12-21 (research/uniact-mini-experiments.md, Camera
 # jitter of the `lift` episodes): the shipped recipe, in its own run folder. It changed one thing
 # in the recipe before it (uniact-mini-refined.yaml): the 600 extra `lift` episodes for panda
 # abs_joint, the language test's domain, recorded with 1 cm of camera jitter (what `collect

@@ -1,4 +1,4 @@
-# An experiment, not shipped (docs/uniact-mini-experiments.md): the recipe shipped before 2026-12-18 (
+# An experiment, not shipped (research/uniact-mini-experiments.md): the recipe shipped before 2026-12-18 (
 # uniact-mini-shipped-2026-12-18.yaml without the object- and goal-position terms, codebook usage weight 0.02) with
 # closed-loop pretraining heads (512-512, proprio with noise 0.05, 16-step chunks, ensembled) and
 # crops of 80-100%. Measured on 2026-12-17: 62 codes on held-out frames (perplexity 38.1); a frozen

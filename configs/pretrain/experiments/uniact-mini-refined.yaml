@@ -1,5 +1,5 @@
 # The recipe shipped on 2026-12-21 before uniact-mini-lift-demos.yaml replaced it the same day
-# (README, uniact-mini), and the run that made those weights (docs/uniact-mini-experiments.md,
+# (docs/pretraining.md), and the run that made those weights (research/uniact-mini-experiments.md,
 # Head refinement): the recipe shipped on 2026-12-20 (uniact-mini-shipped-2026-12-20.yaml) with
 # a second fixed `lift` dataset for panda abs_joint (`lift_extra`, so 600 episodes at seeds
 # 80000-80599 with `lift_more`, at the data tool's 3 cm of camera jitter) and the head refinement

@@ -1,4 +1,4 @@
-# The recipe shipped from 2026-12-18 to 2026-12-20 (README, uniact-mini), kept as the base of the
+# The recipe shipped from 2026-12-18 to 2026-12-20 (docs/pretraining.md), kept as the base of the
 # experiments that started from it; today's ../uniact-mini.yaml grew out of it (goal warm-up,
 # counterfactual instructions, closed-loop heads, more `lift` data).
 #
@@ -63,13 +63,13 @@ held_out_fraction: 0.05
 checkpoint_every: 500
 validate_every: 1000
 seed: 0
-# The object-position term (README, uniact-mini): a small MLP on the backbone's pooled token learns
+# The object-position term (docs/pretraining.md): a small MLP on the backbone's pooled token learns
 # where the arm's TCP and the task's objects are in the image, so that a frozen backbone says where
 # things are; it is a training aid and is not shipped. With it, the codebook usage term needs 0.05
 # (0.02 before the term) to keep the held-out codebook use above 64 codes (61 at 0.02).
 object_loss_weight: 1.0
 codebook_usage_weight: 0.05
-# The goal-position term (README, uniact-mini): a small MLP on u* learns where the instruction's
+# The goal-position term (docs/pretraining.md): a small MLP on u* learns where the instruction's
 # object is in the image, so that u*, the one input of a head that depends on the instruction,
 # says which object it names; a training aid, not shipped. With it the held-out codebook use rose
 # from 76 codes (perplexity 43.5) to 141 (76.1).

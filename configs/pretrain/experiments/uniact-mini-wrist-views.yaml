@@ -1,4 +1,4 @@
-# An experiment, not shipped (docs/uniact-mini-experiments.md, Goal warm-up): the shipped recipe with the vision
+# An experiment, not shipped (research/uniact-mini-experiments.md, Goal warm-up): the shipped recipe with the vision
 # backbone pretrained on each arm's wrist camera too. The heads a new robot gets read its primary
 # and wrist views (`new-robot`'s closed-loop recipe), but the backbone never saw a wrist view in
 # pretraining; on AIRBOT the failed episodes are failed grasps, which only the wrist view shows

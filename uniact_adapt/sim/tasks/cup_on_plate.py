@@ -37,7 +37,7 @@ class PlateShape:
 # Per variant; the open fingers (7.2 cm apart) grasp the plate across its diameter. `easy`: 6.4 cm
 # across and 1.4 cm thick, the fingertips 8 mm above the table, so that a grasp 8 mm too high
 # slips off. `thick`: 5.6 cm across and 2.4 cm thick, the fingertips 12 mm down its rim, so that
-# one 8 mm too high still holds (learned grasps close up to 1 cm high: README, bimanual results).
+# one 8 mm too high still holds (learned grasps close up to 1 cm high: research/log.md, bimanual ACT).
 PLATES = {
     "easy": PlateShape(Primitive("cylinder", (0.032, 0.014), COLOURS["yellow"], mass=0.08), grasp_height=0.018),
     "thick": PlateShape(Primitive("cylinder", (0.028, 0.024), COLOURS["yellow"], mass=0.08), grasp_height=0.022),
