@@ -41,8 +41,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 # Per bimanual task, task[:variant] (variant default easy), its demos and training steps (None: the
-# head's default), within the 100-250 demos: `cup_on_plate` needs the most (README,
-# bimanual results). `cup_on_plate:thick` is `cup_on_plate` with a plate whose grasp has the margin
+# head's default), within the 100-250 demos: `cup_on_plate` needs the most (docs/results.md,
+# bimanual). `cup_on_plate:thick` is `cup_on_plate` with a plate whose grasp has the margin
 # the learned grasps need (uniact_adapt/sim/tasks/cup_on_plate.py).
 RECIPES = {"transport_pen": (100, None), "cup_on_plate": (250, 10_000), "cup_on_plate:thick": (100, None)}
 BIMANUAL_TASKS = tuple(RECIPES)

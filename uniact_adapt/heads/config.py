@@ -50,7 +50,7 @@ ExecutionMode = Literal["replan", "open_loop", "ensemble"]
 EXECUTION_FIELDS = ("execution", "ensemble_decay")
 # `new-robot --mlp-recipe`: which MLP head head.yaml starts from.
 # - closed_loop (default): what measured best in closed loop on AIRBOT stack_cube
-#   (README, "Training a head"): every camera and proprio in, a 512-512 MLP, 16-step chunks
+#   (docs/training.md, head recipes): every camera and proprio in, a 512-512 MLP, 16-step chunks
 #   executed with temporal ensembling.
 # - paper: the official UniAct MLP head (primary camera only, no proprio, one hidden layer of 112,
 #   4-step chunks, re-plan every step), the layout of the released heads.
@@ -108,8 +108,8 @@ class HeadConfig(StrictModel):
         """ACT as the official recipe (every camera and proprio), with the closed-loop MLP's 16-step
         chunks (with the official 4, ensembled, the CPU-size ACT stalled on bimanual `transport_pen`
         and scored 0/50 on AIRBOT `stack_cube` hard), each executed whole: open loop, the bimanual
-        `transport_pen` head scored 40% (20/50) against 6% with ACT's temporal ensembling (README,
-        Bimanual). MLP per `mlp_recipe` (MLP_RECIPES)."""
+        `transport_pen` head scored 40% (20/50) against 6% with ACT's temporal ensembling (research/log.md,
+        bimanual ACT). MLP per `mlp_recipe` (MLP_RECIPES)."""
         if head_type == "act":
             return cls(type="act", chunk_length=16, extractor_camera=primary, backbone_cameras=list(cameras), use_proprio=True,
                        execution="open_loop")

@@ -25,7 +25,7 @@ from uniact_adapt.robot.spec import ArmSpec
 class ArmInterface(ABC):
     name: ClassVar[str]
     summary: ClassVar[str]
-    # Frame and rotation representation, stated in `uniact-adapt interfaces` and the README.
+    # Frame and rotation representation, stated in `uniact-adapt interfaces` and docs/interfaces.md.
     frame: ClassVar[str]
     rotation: ClassVar[str]
     relative: ClassVar[bool]

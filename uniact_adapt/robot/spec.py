@@ -4,7 +4,7 @@ A spec is immutable once loaded (the Pinocchio idea: a frozen model, per-use sta
 Parsing checks types and internal consistency; `uniact_adapt.robot.urdf_check` checks the spec
 against its URDF (joints, frames, limits) before anything is written or simulated.
 
-Conventions (also in the README):
+Conventions (also in docs/interfaces.md):
 - Lengths in metres, angles in radians, speeds in rad/s (m/s for prismatic joints).
 - The gripper command is an *opening* in [0, 1]: 0 = closed, 1 = open, mapped linearly onto each
   finger joint between its `closed` and `open` position (here, and nowhere else).

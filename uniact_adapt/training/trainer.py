@@ -73,7 +73,7 @@ class TrainConfig(OptimizerSettings, CropSettings):
     # Std (rad or m, per proprio dimension) of Gaussian noise added to the proprio of every training
     # batch (heads that read proprio). Without it a head learns to trust proprio exactly, and in
     # closed loop its own small errors feed back through proprio and run away: on AIRBOT
-    # stack_cube 0.05 measured best of 0 / 0.02 / 0.05 / 0.1 (README, "Training a head").
+    # stack_cube 0.05 measured best of 0 / 0.02 / 0.05 / 0.1 (research/log.md, head recipe screens).
     proprio_noise: float = pydantic.Field(0.05, ge=0.0)
     # `--feature-crops K`: with the backbone and extractor frozen, the feature cache holds each frame
     # and K crops of it (the crops above, colour jitter), and every training sample reads one of the
