@@ -1,8 +1,8 @@
-"""What DART demonstrations buy: `collect --dart-noise STD` against plain demos, same head recipe.
+"""What DART demonstrations buy: `collect --dart-noise METRES` against plain demos, same head recipe.
 
     python benchmarks/dart.py --json                       # writes benchmarks/results/dart.json
-    python benchmarks/dart.py --noise 0 0.03 0.06 --demos 100 --eval-episodes 50 --steps 10000   # the defaults
-    python benchmarks/dart.py --noise 0 0.05 --demos 4 --eval-episodes 1 --steps 20 \\
+    python benchmarks/dart.py --noise 0 0.01 0.02 --demos 100 --eval-episodes 50 --steps 10000   # the defaults
+    python benchmarks/dart.py --noise 0 0.01 --demos 4 --eval-episodes 1 --steps 20 \\
         --work /tmp/dart-quick --results /tmp/dart-quick.json                    # a quick check
 
 The README main job's setting: AIRBOT `stack_cube` easy, `abs_joint`, the workspace's default head
@@ -25,11 +25,11 @@ VARIANT = "easy"
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--noise", type=float, nargs="+", default=[0.0, 0.03, 0.06], help="DART noise levels (rad)")
+    parser.add_argument("--noise", type=float, nargs="+", default=[0.0, 0.01, 0.02], help="DART noise levels (m at the TCP)")
     parser.add_argument("--demos", type=int, default=100)
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--steps", type=int, default=10_000, help="head training steps")
-    parser.add_argument("--workers", type=int, default=2, help="collection processes")
+    parser.add_argument("--workers", type=int, default=2, help="collection and evaluation processes")
     parser.add_argument("--extractor", default=None, help="default: the shipped uniact-mini")
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-dart")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "dart.json")
@@ -62,7 +62,8 @@ def main() -> None:
             workspace, demos, heads, extractor, TrainConfig(steps=args.steps), resume=heads.exists()).to_json(), folder=heads)
         settings["eval_episodes"] = args.eval_episodes
         report = reuse_or_run(folder / "benchmark-eval.json", settings, lambda: evaluate(
-            Policy.load(workspace, heads), episodes=args.eval_episodes, variant=VARIANT, seed=workspace.task.seed, out=heads).summary())
+            Policy.load(workspace, heads), episodes=args.eval_episodes, variant=VARIANT, seed=workspace.task.seed, out=heads,
+            workers=args.workers).summary())
         row = {"dart_noise": noise, "expert_success_in_collect": collected["success_rate"], "attempts": collected["attempts"],
                "success_rate": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
                "train_seconds": trained.get("train_seconds"), "results_file": report["results_file"]}

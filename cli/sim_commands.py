@@ -33,9 +33,10 @@ def collect_command(
     keep_failures: bool = typer.Option(False, "--keep-failures", help="Also keep episodes the expert failed."),
     randomize: bool = typer.Option(False, "--randomize", help="Randomize table colour, light direction and camera poses."),
     dart_noise: Optional[float] = typer.Option(
-        None, "--dart-noise", min=0.0, metavar="STD",
-        help="DART: execute the expert's joint commands plus a smooth random offset of this standard deviation "
-             "(rad, m for prismatic joints) and record the expert's own actions, so the demos show how to recover; default 0.",
+        None, "--dart-noise", min=0.0, metavar="METRES",
+        help="DART: execute the expert's commands plus a smooth random offset that moves the TCP this far (m, root mean "
+             "square; faded out while the gripper moves) and record the expert's own actions, so the demos show how to "
+             "recover; default 0.",
     ),
     video: Optional[Path] = typer.Option(None, help="Also write the recorded episodes to this .mp4 or .gif."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),

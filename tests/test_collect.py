@@ -22,7 +22,7 @@ from uniact_adapt.data.relabel import relabel
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface
 from uniact_adapt.scaffold import new_robot
-from uniact_adapt.sim.collect import CollectConfig, collect
+from uniact_adapt.sim.collect import CollectConfig, collect, dart_joint_stds
 from uniact_adapt.sim.replay import replay
 from uniact_adapt.workspace import load_workspace
 from uniact_adapt_cli.app import app
@@ -132,14 +132,28 @@ def test_parallel_and_resumed_collection_reproduce_a_serial_run(dataset, workspa
     assert again.new_episodes == 0
 
 
+def test_dart_noise_level_is_metres_at_the_tcp(tmp_path):
+    """The per-joint standard deviation moves the TCP by the asked level (root mean square), on a
+    small arm and a large one alike."""
+    rng = np.random.default_rng(0)
+    for robot in ("airbot", "kuka_iiwa"):
+        workspace = load_workspace(new_robot(robot, out=tmp_path / robot))
+        kinematics, home = workspace.kinematics(), workspace.robot.arms[0].home
+        stds = dart_joint_stds(kinematics, np.asarray(home), 0.01)
+        arm = kinematics.arms[0]
+        origin = arm.fk(home)[0]
+        moves = [np.linalg.norm(arm.fk(home + rng.normal(0.0, 1.0, len(home)) * stds)[0] - origin) for _ in range(400)]
+        assert np.sqrt(np.mean(np.square(moves))) == pytest.approx(0.01, rel=0.15), robot
+
+
 def test_dart_executes_perturbed_commands_and_records_the_experts_actions(dataset, workspaces, tmp_path):
     """With --dart-noise the arm follows the expert's commands plus a smooth offset of about the
-    asked size (the gripper untouched), the actions are still the expert's, and the dataset says
-    it cannot be replayed or relabelled."""
+    asked size, none while the gripper command moves (the gripper itself untouched), the actions
+    are still the expert's, and the dataset says it cannot be replayed or relabelled."""
     workspace = workspaces["abs_joint"]
     out = tmp_path / "dart"
-    report = collect(workspace, out, CollectConfig(episodes=2, cameras=[], dart_noise=0.03), progress=False)
-    assert report.episodes == 2 and read_info(out).dart_noise == 0.03
+    report = collect(workspace, out, CollectConfig(episodes=2, cameras=[], dart_noise=0.02), progress=False)
+    assert report.episodes == 2 and read_info(out).dart_noise == 0.02
     plain = columns(dataset, ["action", "commanded.joints", "commanded.gripper", "observation.state"])
     noisy = columns(out, ["action", "commanded.joints", "commanded.gripper", "observation.state"])
     seeds = [e.seed for e in read_info(out).episodes]
@@ -147,20 +161,22 @@ def test_dart_executes_perturbed_commands_and_records_the_experts_actions(datase
     for clean, perturbed in zip(plain, noisy):
         assert np.array_equal(perturbed["action"], clean["action"])  # the same expert, seed for seed
         offsets = perturbed["commanded.joints"] - perturbed["action"][:, :6]
-        assert 0.01 < offsets.std() < 0.05
+        assert 0.01 < offsets.std() < 0.05  # 2 cm at the AIRBOT's TCP is about 0.03 rad per joint
+        gripper_moves = np.flatnonzero(np.diff(perturbed["action"][:, 6]) != 0) + 1
+        assert len(gripper_moves) > 5 and np.abs(offsets[gripper_moves]).max() < 1e-6
         # Smooth, so the arm follows them off the expert's path: per tick an offset changes by well
         # under its size (white noise would change by sqrt(2) times its size).
         assert np.abs(np.diff(offsets, axis=0)).mean() < 0.6 * np.abs(offsets).mean()
         assert np.abs(perturbed["observation.state"][:, :6] - clean["observation.state"][:, :6]).max() > 0.02
         assert np.array_equal(perturbed["commanded.gripper"], clean["commanded.gripper"])
     again = tmp_path / "dart-again"
-    collect(workspace, again, CollectConfig(episodes=1, cameras=[], dart_noise=0.03), progress=False)
+    collect(workspace, again, CollectConfig(episodes=1, cameras=[], dart_noise=0.02), progress=False)
     assert np.array_equal(columns(again)[0]["commanded.joints"], noisy[0]["commanded.joints"])  # a pure function of the seed
-    with pytest.raises(UniactError, match="recorded with dart_noise 0.03, this run asks for 0.05"):
+    with pytest.raises(UniactError, match="recorded with dart_noise 0.02, this run asks for 0.05"):
         collect(workspace, out, CollectConfig(episodes=3, dart_noise=0.05), resume=True, progress=False)
-    with pytest.raises(UniactError, match=r"collected with --dart-noise 0.03: its actions are the expert's.*`uniact-adapt replay`"):
+    with pytest.raises(UniactError, match=r"collected with --dart-noise 0.02: its actions are the expert's.*`uniact-adapt replay`"):
         replay(out, workspace, progress=False)
-    with pytest.raises(UniactError, match=r"collected with --dart-noise 0.03.*`uniact-adapt relabel`"):
+    with pytest.raises(UniactError, match=r"collected with --dart-noise 0.02.*`uniact-adapt relabel`"):
         relabel(out, "rel_joint", tmp_path / "relabelled", progress=False)
     assert not (tmp_path / "relabelled").exists()
 

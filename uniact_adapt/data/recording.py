@@ -99,7 +99,7 @@ class DatasetInfo(StrictModel):
         if self.dart_noise > 0:
             raise UniactError(
                 f"{root} was collected with --dart-noise {self.dart_noise:g}: its actions are the expert's, not the "
-                f"commands that were executed, so `uniact-adapt {command}` cannot use it; collect without --dart-noise "
+                f"commands that were executed, so `uniact-adapt {command}` cannot use it; collect with --dart-noise 0 "
                 f"(and in the interface you need) for that"
             )
 

@@ -83,6 +83,15 @@ class ArmKinematics:
         base = self.data.oMf[self._base_id]
         return base.translation.copy(), base.rotation.copy()
 
+    def tcp_lever(self, q: np.ndarray) -> float:
+        """How far the TCP moves (m, root mean square) when every arm joint moves by one unit
+        (rad, or m for a prismatic joint) in independent random directions, at posture q:
+        sqrt of the summed squared columns of the position Jacobian, by finite differences."""
+        q = np.asarray(q, dtype=float)
+        origin, step = self.fk(q)[0], 1e-6
+        columns = [(self.fk(q + step * np.eye(len(q))[j])[0] - origin) / step for j in range(len(q))]
+        return float(np.sqrt(sum(float(c @ c) for c in columns)))
+
     def fk_many(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """FK of a (T, dof) trajectory: positions (T, 3), rotations (T, 3, 3)."""
         poses = [self.fk(row) for row in np.asarray(q, dtype=float)]

@@ -13,7 +13,9 @@ run is refused, naming the first's pid), since each would delete the other's sta
 With `dart_noise` (DART, Laskey et al. 2017) the executed joint commands are the expert's plus a
 smooth random offset, while the recorded actions stay the expert's own: the dataset then shows
 states off the expert's path labelled with the way back to it, which a policy needs once its own
-errors take it there. The noise is a pure function of the seed, like the rest of an attempt.
+errors take it there. The level is in metres at the TCP, so one value suits arms of any size;
+the offset fades out while the gripper closes or opens, where the expert needs its own precision.
+The noise is a pure function of the seed, like the rest of an attempt.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from uniact_adapt.config import StrictModel
 from uniact_adapt.data.recording import DatasetInfo, DatasetWriter, EpisodeRecord, dataset_features, read_info, recover
 from uniact_adapt.errors import UniactError
 from uniact_adapt.locking import exclusive
+from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.scene import SceneConfig
 from uniact_adapt.sim.video import VideoWriter, tile
@@ -61,8 +64,8 @@ class CollectConfig(StrictModel):
     cameras: list[str] | None = None
     scene: SceneConfig | None = None
     keep_failures: bool | None = None
-    # DART: standard deviation (rad, or m for prismatic joints) of the offset added to the executed
-    # arm joint commands; 0 executes the expert as it is.
+    # DART: how far (m, root mean square at the TCP) the executed arm commands stray from the
+    # expert's; 0 executes the expert as it is.
     dart_noise: pydantic.NonNegativeFloat | None = None
     workers: pydantic.PositiveInt = 1
     # Kept episodes per commit: what an interruption can lose at most.
@@ -95,34 +98,66 @@ class CollectReport:
 # How long a DART offset persists (s): long enough for the arm to follow it off the expert's
 # path, where white noise at the control rate would be filtered out by the joint controllers.
 DART_CORRELATION_SECONDS = 0.5
+# After the gripper command stops changing, the offset comes back linearly over this long (s).
+DART_REGAIN_SECONDS = 0.5
 # The noise stream's key beside the seed (scene and task draw from SeedSequence(seed) itself).
 _DART_STREAM = 7
 
 
-def dart_offsets(seed: int, dof: int, std: float, rate_hz: float) -> Iterator[np.ndarray]:
-    """Joint offsets, one (dof,) array per tick: a stationary Ornstein-Uhlenbeck process of
-    standard deviation `std` per joint and correlation time DART_CORRELATION_SECONDS, a pure
-    function of the seed."""
+def dart_joint_stds(kinematics: RobotKinematics, home: np.ndarray, tcp_noise: float) -> np.ndarray:
+    """Per arm joint (arms concatenated), the offset's standard deviation that moves each arm's TCP
+    by `tcp_noise` (m, root mean square) at home: the same level in metres on arms of any size."""
+    stds, start = [], 0
+    for arm in kinematics.arms:
+        q = home[start:start + arm.arm.dof]
+        stds.append(np.full(arm.arm.dof, tcp_noise / arm.tcp_lever(q)))
+        start += arm.arm.dof
+    return np.concatenate(stds)
+
+
+def dart_offsets(seed: int, stds: np.ndarray, rate_hz: float) -> Iterator[np.ndarray]:
+    """Joint offsets, one array per tick: a stationary Ornstein-Uhlenbeck process with these
+    per-joint standard deviations and correlation time DART_CORRELATION_SECONDS, a pure function
+    of the seed."""
     rng = np.random.default_rng([seed, _DART_STREAM])
     keep = float(np.exp(-1.0 / (DART_CORRELATION_SECONDS * rate_hz)))
-    offset = rng.normal(0.0, std, dof)
+    offset = rng.normal(0.0, 1.0, len(stds)) * stds
     while True:
         yield offset
-        offset = keep * offset + np.sqrt(1.0 - keep**2) * rng.normal(0.0, std, dof)
+        offset = keep * offset + np.sqrt(1.0 - keep**2) * rng.normal(0.0, 1.0, len(stds)) * stds
+
+
+class GripperGate:
+    """The share of the DART offset to apply: 0 on a tick whose gripper command differs from the
+    last one's, back to 1 linearly over DART_REGAIN_SECONDS once the command holds still."""
+
+    def __init__(self, rate_hz: float):
+        self.regain_ticks = max(1.0, DART_REGAIN_SECONDS * rate_hz)
+        self.last: np.ndarray | None = None
+        self.still_ticks = self.regain_ticks
+
+    def share(self, gripper: np.ndarray) -> float:
+        moving = self.last is not None and not np.array_equal(gripper, self.last)
+        self.still_ticks = 0.0 if moving else self.still_ticks + 1.0
+        self.last = np.array(gripper, dtype=float)
+        return min(1.0, self.still_ticks / self.regain_ticks)
 
 
 def rollout_expert(env: SimEnv, seed: int, dart_noise: float = 0.0) -> EpisodeRecord:
     """One expert episode: each tick the expert's joint command is turned into an action of the
     env's interface (relative to the command in force) and executed through the interface. With
-    `dart_noise` the executed command is the expert's plus `dart_offsets` (the gripper's is not
-    perturbed) and the recorded action is still the expert's, from the command in force."""
+    `dart_noise` the executed command is the expert's plus `dart_offsets`, gated by `GripperGate`
+    (the gripper's own command is not perturbed), and the recorded action is still the expert's,
+    from the command in force."""
     observation = env.reset(seed)
     start = env.q_commanded
     images = {name: [] for name in observation.images}
     pixels = {name: [] for name in observation.pixels}
     state, tcp, q_commanded, gripper, actions = [], [], [], [], []
     success = False
-    offsets = dart_offsets(seed, len(start), dart_noise, env.spec.control_rate_hz) if dart_noise else None
+    rate = env.spec.control_rate_hz
+    offsets = dart_offsets(seed, dart_joint_stds(env.kinematics, env.home, dart_noise), rate) if dart_noise else None
+    gate = GripperGate(rate)
     # The expert is drawn lazily: a task's expert may look at the scene as the episode goes.
     for command in env.expert():
         for name, image in observation.images.items():
@@ -132,7 +167,11 @@ def rollout_expert(env: SimEnv, seed: int, dart_noise: float = 0.0) -> EpisodeRe
         state.append(observation.state)
         tcp.append(observation.tcp_pose)
         action = env.action_for(command)
-        executed = action if offsets is None else env.action_for(ExpertCommand(q=command.q + next(offsets), gripper=command.gripper))
+        if offsets is None:
+            executed = action
+        else:
+            offset = next(offsets) * gate.share(command.gripper)
+            executed = env.action_for(ExpertCommand(q=command.q + offset, gripper=command.gripper))
         result = env.step(executed)
         actions.append(action)
         q_commanded.append(result.command.q)
@@ -275,8 +314,9 @@ def _collect(workspace: Workspace, out: Path, config: CollectConfig, resume: boo
     writer = DatasetWriter.open(out, requested, features, workspace.urdf_path, resume=resume)
     attempts, failures = _attempts_done(writer.info)
     already = writer.episodes
-    # A broken expert should stop the run, not loop: more failures than wanted episodes.
-    max_failures = max(10, config.episodes)
+    # A broken expert should stop the run, not loop: more failures than wanted episodes, or with
+    # DART noise, which makes an expert that succeeds half the time a useful one, three times that.
+    max_failures = max(10, config.episodes) * (3 if requested.dart_noise else 1)
     video_writer = VideoWriter(video, workspace.robot.control_rate_hz) if video else None
     bar = tqdm(total=config.episodes, initial=already, desc="collect", unit="episode", disable=not progress)
     try:
