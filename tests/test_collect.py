@@ -148,8 +148,9 @@ def test_dart_noise_level_is_metres_at_the_tcp(tmp_path):
 
 def test_dart_executes_perturbed_commands_and_records_the_experts_actions(dataset, workspaces, tmp_path):
     """With --dart-noise the arm follows the expert's commands plus a smooth offset of about the
-    asked size, none while the gripper command moves (the gripper itself untouched), the actions
-    are still the expert's, and the dataset says it cannot be replayed or relabelled."""
+    asked size, none while the gripper command moves (the gripper itself untouched), and the
+    actions are still the expert's. Replay re-executes what was executed; relabel keeps the
+    expert's corrections: in rel_joint each action goes from the command in force to the expert's."""
     workspace = workspaces["abs_joint"]
     out = tmp_path / "dart"
     report = collect(workspace, out, CollectConfig(episodes=2, cameras=[], dart_noise=0.02), progress=False)
@@ -174,11 +175,14 @@ def test_dart_executes_perturbed_commands_and_records_the_experts_actions(datase
     assert np.array_equal(columns(again)[0]["commanded.joints"], noisy[0]["commanded.joints"])  # a pure function of the seed
     with pytest.raises(UniactError, match="recorded with dart_noise 0.02, this run asks for 0.05"):
         collect(workspace, out, CollectConfig(episodes=3, dart_noise=0.05), resume=True, progress=False)
-    with pytest.raises(UniactError, match=r"collected with --dart-noise 0.02: its actions are the expert's.*`uniact-adapt replay`"):
-        replay(out, workspace, progress=False)
-    with pytest.raises(UniactError, match=r"collected with --dart-noise 0.02.*`uniact-adapt relabel`"):
-        relabel(out, "rel_joint", tmp_path / "relabelled", progress=False)
-    assert not (tmp_path / "relabelled").exists()
+    assert (replay(out, workspace, progress=False).successes, replay(out, workspace, progress=False).episodes) == (2, 2)
+    relabel(out, "rel_joint", tmp_path / "relabelled", progress=False)
+    starts = [np.array(e.start_joints) for e in read_info(out).episodes]
+    for episode, source, start in zip(columns(tmp_path / "relabelled", ["action", "commanded.joints", "expert.joints"]), noisy, starts):
+        in_force = np.vstack([start[None], source["commanded.joints"][:-1]])
+        assert in_force + episode["action"][:, :6] == pytest.approx(episode["expert.joints"], abs=1e-5)
+        assert not np.allclose(episode["action"][:, :6], np.diff(np.vstack([start[None], source["commanded.joints"]]), axis=0), atol=1e-3)
+    assert replay(tmp_path / "relabelled", workspaces["rel_joint"], progress=False).successes == 2
 
 
 INTERRUPTED_RUN = """

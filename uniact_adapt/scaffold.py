@@ -46,6 +46,9 @@ from uniact_adapt.sim.tasks.reach import RobotGeometry
 from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, TASK_FILE, check_cameras, make_interface, validate_robot
 
 DEFAULT_TASK = "stack_cube"
+# task.yaml's dart_noise for one-arm robots (m at the TCP): `collect`'s default, the level measured
+# best for the default head (docs/results.md, DART). Two-arm robots get none: not measured there.
+DEFAULT_DART_NOISE = 0.01
 # Where a workspace made with --urdf keeps its copy of the URDF and the meshes it references.
 URDF_FOLDER = "urdf"
 DEFAULT_SPEED = math.pi  # rad/s, for URDF joints that declare no velocity limit
@@ -349,6 +352,8 @@ def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: 
         spec = _spec_from_urdf(name, imported, interface or "abs_joint", tool)
         task = TaskConfig(task=DEFAULT_TASK)
         base_dir, local_urdf = scratch, False
+    if len(spec.arms) == 1 and "dart_noise" not in task.model_fields_set:
+        task = task.model_copy(update={"dart_noise": DEFAULT_DART_NOISE})
     source = f"{template_dir(template) / ROBOT_FILE}" if template else "--urdf"
     urdf_info: UrdfInfo = validate_robot(spec, base_dir, source)
     task_problem = None

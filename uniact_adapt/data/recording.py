@@ -10,6 +10,8 @@ Features (one row per control tick; frame t is the observation before action t):
                                  empty one; `sim.env.Observation.pixels`), every recorded camera
     commanded.joints             the joint target in force after action t (after the safety envelope)
     commanded.gripper            the gripper opening commanded by action t, one per arm
+    expert.joints, expert.gripper  only in datasets collected with DART noise: the expert's own
+                                 command at tick t, which action t takes the command in force to
     action                       action t in the dataset's interface, names = interface.action_names
 
 `meta/uniact.json` (`DatasetInfo`) records what LeRobot does not: the robot spec, interface, task,
@@ -90,18 +92,10 @@ class DatasetInfo(StrictModel):
     # Whether failed expert episodes are kept too (by default only successes are).
     keep_failures: bool = False
     # DART noise of the collection (see `uniact_adapt.sim.collect`): when > 0 the actions are the
-    # expert's, not the commands that were executed (the commanded_* columns).
+    # expert's (the expert.* columns), not the commands that were executed (commanded.*).
     dart_noise: float = 0.0
     episodes: list[EpisodeMeta] = []
 
-    def require_executed_actions(self, root: Path, command: str) -> None:
-        """Refuse a DART dataset where `command` needs the actions to be what was executed."""
-        if self.dart_noise > 0:
-            raise UniactError(
-                f"{root} was collected with --dart-noise {self.dart_noise:g}: its actions are the expert's, not the "
-                f"commands that were executed, so `uniact-adapt {command}` cannot use it; collect with --dart-noise 0 "
-                f"(and in the interface you need) for that"
-            )
 
 
 @dataclass(frozen=True)
@@ -119,6 +113,9 @@ class EpisodeRecord:
     commanded_joints: np.ndarray  # (T, dof)
     commanded_gripper: np.ndarray  # (T, arms)
     action: np.ndarray  # (T, action_dim)
+    # With DART noise: the expert's own commands, (T, dof) and (T, arms); None otherwise.
+    expert_joints: np.ndarray | None = None
+    expert_gripper: np.ndarray | None = None
 
     @property
     def length(self) -> int:
@@ -146,8 +143,8 @@ def pixel_names(tcp_slots: list[str]) -> list[str]:
     return [f"{slot}.{field}" for slot in slots for field in ("x", "y", "present")]
 
 
-def dataset_features(spec: RobotSpec, interface: RobotInterface, cameras: list[str]) -> dict:
-    """The LeRobot feature dictionary of a recording."""
+def dataset_features(spec: RobotSpec, interface: RobotInterface, cameras: list[str], expert: bool = False) -> dict:
+    """The LeRobot feature dictionary of a recording; `expert`: with the expert.* columns (DART)."""
     joints = [j for arm in spec.arms for j in arm.joints]
 
     def vector(names: list[str]) -> dict:
@@ -167,6 +164,9 @@ def dataset_features(spec: RobotSpec, interface: RobotInterface, cameras: list[s
     features["observation.tcp_pose"] = vector(_per_arm(spec, TCP_POSE_NAMES))
     features["commanded.joints"] = vector(joints)
     features["commanded.gripper"] = vector(_gripper_names(spec))
+    if expert:
+        features["expert.joints"] = vector(joints)
+        features["expert.gripper"] = vector(_gripper_names(spec))
     features["action"] = vector(interface.action_names)
     return features
 
@@ -181,6 +181,9 @@ def lerobot_frames(record: EpisodeRecord) -> list[dict]:
         row["observation.tcp_pose"] = record.tcp_pose[t].astype(np.float32)
         row["commanded.joints"] = record.commanded_joints[t].astype(np.float32)
         row["commanded.gripper"] = record.commanded_gripper[t].astype(np.float32)
+        if record.expert_joints is not None:
+            row["expert.joints"] = record.expert_joints[t].astype(np.float32)
+            row["expert.gripper"] = record.expert_gripper[t].astype(np.float32)
         row["action"] = record.action[t].astype(np.float32)
         row["task"] = record.instruction
         rows.append(row)

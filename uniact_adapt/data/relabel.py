@@ -2,7 +2,8 @@
 
 The new actions are computed from the recorded commanded joints and gripper openings and each
 episode's start joints (`RobotInterface.relabel`), with the kinematics the dataset carries, so
-they are exact. Only the action column, its feature entry and its statistics change; videos and
+they are exact. In a dataset collected with DART noise each action takes the command that was
+in force to the expert's own command (the expert.* columns), as `collect` recorded it. Only the action column, its feature entry and its statistics change; videos and
 every other column are copied byte for byte (re-encoding would change the images).
 """
 
@@ -39,6 +40,7 @@ from uniact_adapt.interfaces import RobotInterface, interface_names
 from uniact_adapt.robot.urdf import quiet_c_output
 
 ACTION = "action"
+EXPERT_COLUMNS = ["expert.joints", "expert.gripper"]
 
 
 @dataclass(frozen=True)
@@ -59,7 +61,6 @@ class RelabelReport:
 def relabel(source: Path, interface_name: str, out: Path, *, progress: bool = True) -> RelabelReport:
     source, out = Path(source), Path(out)
     info = read_info(source)
-    info.require_executed_actions(source, "relabel")
     interface = _interface(info, interface_name)
     recover(out)
     if out.exists():
@@ -67,11 +68,16 @@ def relabel(source: Path, interface_name: str, out: Path, *, progress: bool = Tr
     dataset = open_dataset(source)
     check_episode_layout(info, dataset.meta.total_episodes, source)
     kinematics = dataset_kinematics(source, info)
-    episodes = episode_columns(dataset, ["index", "commanded.joints", "commanded.gripper"])
+    dart = info.dart_noise > 0
+    episodes = episode_columns(dataset, ["index", "commanded.joints", "commanded.gripper", *(EXPERT_COLUMNS if dart else [])])
     actions = np.zeros((dataset.meta.total_frames, interface.action_dim), dtype=np.float32)
     for columns, meta in tqdm(list(zip(episodes, info.episodes)), desc="relabel", unit="episode", disable=not progress):
         rows = columns["index"][:, 0]
-        actions[rows] = interface.relabel(kinematics, columns["commanded.joints"], columns["commanded.gripper"], np.array(meta.start_joints))
+        start = np.array(meta.start_joints)
+        if dart:
+            actions[rows] = expert_actions(interface, kinematics, columns, start)
+        else:
+            actions[rows] = interface.relabel(kinematics, columns["commanded.joints"], columns["commanded.gripper"], start)
     feature = {"dtype": "float32", "shape": (interface.action_dim,), "names": interface.action_names}
 
     staging = out.with_name(f".{out.name}.staging")
@@ -91,6 +97,14 @@ def relabel(source: Path, interface_name: str, out: Path, *, progress: bool = Tr
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return RelabelReport(out, interface.name, info.interface, len(episodes), len(actions))
+
+
+def expert_actions(interface: RobotInterface, kinematics, columns: dict[str, np.ndarray], start: np.ndarray) -> np.ndarray:
+    """A DART episode's actions in `interface`: each from the command that was in force (the start
+    joints, then the last tick's commanded joints) to the expert's own command."""
+    in_force = np.vstack([start[None], columns["commanded.joints"][:-1]])
+    targets, grippers = columns["expert.joints"], columns["expert.gripper"]
+    return np.stack([interface.relabel(kinematics, targets[t:t + 1], grippers[t:t + 1], in_force[t])[0] for t in range(len(targets))])
 
 
 def _interface(info: DatasetInfo, name: str) -> RobotInterface:

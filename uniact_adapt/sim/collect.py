@@ -53,8 +53,8 @@ DEFAULT_SEED = 0
 
 class CollectConfig(StrictModel):
     """What to collect. An option left None takes the resumed dataset's value, else the default:
-    task and variant from the workspace's task.yaml, seed DEFAULT_SEED, every camera, no
-    randomization, only successful episodes kept."""
+    task, variant and DART noise from the workspace's task.yaml, seed DEFAULT_SEED, every camera,
+    no randomization, only successful episodes kept."""
 
     episodes: pydantic.PositiveInt
     task: str | None = None
@@ -153,7 +153,7 @@ def rollout_expert(env: SimEnv, seed: int, dart_noise: float = 0.0) -> EpisodeRe
     start = env.q_commanded
     images = {name: [] for name in observation.images}
     pixels = {name: [] for name in observation.pixels}
-    state, tcp, q_commanded, gripper, actions = [], [], [], [], []
+    state, tcp, q_commanded, gripper, actions, expert_q, expert_gripper = [], [], [], [], [], [], []
     success = False
     rate = env.spec.control_rate_hz
     offsets = dart_offsets(seed, dart_joint_stds(env.kinematics, env.home, dart_noise), rate) if dart_noise else None
@@ -172,6 +172,8 @@ def rollout_expert(env: SimEnv, seed: int, dart_noise: float = 0.0) -> EpisodeRe
         else:
             offset = next(offsets) * gate.share(command.gripper)
             executed = env.action_for(ExpertCommand(q=command.q + offset, gripper=command.gripper))
+            expert_q.append(command.q)
+            expert_gripper.append(command.gripper)
         result = env.step(executed)
         actions.append(action)
         q_commanded.append(result.command.q)
@@ -183,6 +185,7 @@ def rollout_expert(env: SimEnv, seed: int, dart_noise: float = 0.0) -> EpisodeRe
         pixels={name: np.stack(rows) for name, rows in pixels.items()},
         state=np.stack(state), tcp_pose=np.stack(tcp), commanded_joints=np.stack(q_commanded),
         commanded_gripper=np.stack(gripper), action=np.stack(actions),
+        expert_joints=np.stack(expert_q) if expert_q else None, expert_gripper=np.stack(expert_gripper) if expert_gripper else None,
     )
 
 
@@ -268,7 +271,7 @@ def _recording(workspace: Workspace, out: Path, config: CollectConfig, existing:
         seed=pick(config.seed, "seed", DEFAULT_SEED),
         scene=pick(config.scene, "scene", SceneConfig()),
         keep_failures=pick(config.keep_failures, "keep_failures", False),
-        dart_noise=pick(config.dart_noise, "dart_noise", 0.0),
+        dart_noise=pick(config.dart_noise, "dart_noise", workspace.task.dart_noise),
     )
 
 
@@ -310,7 +313,7 @@ def _collect(workspace: Workspace, out: Path, config: CollectConfig, resume: boo
     recipe = _EnvRecipe(workspace.root, requested.task, requested.variant, requested.cameras, requested.scene, requested.dart_noise)
     # Building one environment checks task, robot, variant and cameras before anything is written.
     recipe.build().close()
-    features = dataset_features(workspace.robot, workspace.interface(), requested.cameras)
+    features = dataset_features(workspace.robot, workspace.interface(), requested.cameras, expert=requested.dart_noise > 0)
     writer = DatasetWriter.open(out, requested, features, workspace.urdf_path, resume=resume)
     attempts, failures = _attempts_done(writer.info)
     already = writer.episodes

@@ -4,7 +4,9 @@ Each episode's scene is rebuilt from its recorded seed (task, variant and scene 
 the dataset) with the robot at the recorded start joints; the actions then go through the
 workspace's interface, exactly as a policy's would. So a high replay success rate says the
 actions, the interface and the simulator agree, which is what a head trained on the dataset
-relies on. The dataset's interface must be the workspace's: relabel it first otherwise.
+relies on. The dataset's interface must be the workspace's: relabel it first otherwise. A
+dataset collected with DART noise replays the commands that were executed (its actions are the
+expert's corrections, which differ from them by the noise).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from uniact_adapt.data.recording import DatasetInfo, check_episode_layout, episode_columns, open_dataset, read_info
+from uniact_adapt.data.recording import DatasetInfo, check_episode_layout, dataset_kinematics, episode_columns, open_dataset, read_info
 from uniact_adapt.errors import UniactError
 from uniact_adapt.robot.urdf import quiet_c_output
 from uniact_adapt.sim.env import SimEnv
@@ -73,11 +75,17 @@ def replay(
     root = Path(dataset_root)
     info = read_info(root)
     check_dataset_matches(root, info, workspace)
-    info.require_executed_actions(root, "replay")
     with quiet_c_output():  # LeRobot and its video stack print banners
         dataset = open_dataset(root)
     check_episode_layout(info, dataset.meta.total_episodes, root)
-    selected = list(zip(episode_columns(dataset, ["action"]), info.episodes))[:episodes]
+    selected = list(zip(episode_columns(dataset, ["action", "commanded.joints", "commanded.gripper"]), info.episodes))[:episodes]
+    interface, kinematics = workspace.interface(), dataset_kinematics(root, info)
+
+    def executed(columns: dict, meta) -> np.ndarray:
+        if info.dart_noise == 0:
+            return columns["action"]
+        return interface.relabel(kinematics, columns["commanded.joints"], columns["commanded.gripper"], np.array(meta.start_joints))
+
     env = SimEnv.from_workspace(workspace, info.task, info.variant, cameras=info.cameras if video else [], scene_config=info.scene)
     video_writer = VideoWriter(video, workspace.robot.control_rate_hz) if video else None
     failed = []
@@ -85,7 +93,7 @@ def replay(
         for index, (columns, meta) in enumerate(tqdm(selected, desc="replay", unit="episode", disable=not progress)):
             observation = env.reset(meta.seed, np.array(meta.start_joints))
             success = False
-            for action in columns["action"]:
+            for action in executed(columns, meta):
                 if video_writer:
                     video_writer.append(tile([observation.images[name] for name in info.cameras]))
                 result = env.step(action)

@@ -41,3 +41,6 @@ class TaskConfig(StrictModel):
     # `uniact-adapt check` shows what the arm reaches. The templates keep the regions their
     # benchmarks were measured with.
     object_region: RegionConfig | None = None
+    # `collect`'s --dart-noise when it is not given (m at the TCP; see uniact_adapt.sim.collect):
+    # new-robot writes the toolkit's default for one-arm robots, left out it is 0 (plain demos).
+    dart_noise: pydantic.NonNegativeFloat = 0.0
