@@ -30,14 +30,14 @@ from pathlib import Path
 
 import numpy as np
 
+from uniact_adapt.collect import rollout_expert
 from uniact_adapt.config import write_text_atomic
 from uniact_adapt.data.relabel import relabel
-from uniact_adapt.robot.templates import template_names
+from uniact_adapt.replay import replay
 from uniact_adapt.scaffold import new_robot
-from uniact_adapt.sim.collect import rollout_expert
-from uniact_adapt.sim.env import SimEnv, robot_geometry
-from uniact_adapt.sim.replay import replay
+from uniact_adapt.sim.env import robot_geometry
 from uniact_adapt.sim.tasks import get_task, task_names
+from uniact_adapt.templates import template_names
 from uniact_adapt.workspace import load_workspace
 
 RESULTS = Path(__file__).resolve().parent / "results" / "collection.json"
@@ -46,7 +46,7 @@ INTERFACES = ["abs_joint", "rel_joint", "abs_eef", "rel_eef"]
 # Runs in a fresh interpreter, like `uniact-adapt collect`; reports its own and its workers' peaks.
 MEASURED_COLLECTION = """
 import json, resource, sys
-from uniact_adapt.sim.collect import CollectConfig, collect
+from uniact_adapt.collect import CollectConfig, collect
 from uniact_adapt.workspace import load_workspace
 workspace, out, episodes, workers = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 report = collect(load_workspace(workspace), out, CollectConfig(episodes=episodes, cameras=["primary"], workers=workers), progress=False)
@@ -67,7 +67,7 @@ def expert_success(workspace_dir: Path, seeds: int) -> list[dict]:
             if task.refusal(robot_geometry(workspace.robot, workspace.kinematics(), workspace.task)) is not None:
                 continue
             for variant in task.variants:
-                env = SimEnv.from_workspace(workspace, task=name, variant=variant, cameras=[])
+                env = workspace.sim_env(task=name, variant=variant, cameras=[])
                 started = time.monotonic()
                 records = [rollout_expert(env, seed) for seed in range(seeds)]
                 env.close()

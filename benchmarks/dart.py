@@ -39,11 +39,11 @@ def main() -> None:
     sys.path.insert(0, str(Path(__file__).parent))
     from benchmark_setup import default_extractor_name, repo_relative, reuse_or_run, workspace_at
 
+    from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.evaluation import evaluate
     from uniact_adapt.extractors.registry import load_extractor
     from uniact_adapt.policy import Policy
-    from uniact_adapt.sim.collect import CollectConfig, collect
     from uniact_adapt.training.trainer import TrainConfig, train_head
 
     extractor_name = default_extractor_name(args.extractor)

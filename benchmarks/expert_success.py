@@ -27,11 +27,11 @@ from pathlib import Path
 
 from uniact_adapt.config import write_text_atomic
 from uniact_adapt.robot.kinematics import RobotKinematics
-from uniact_adapt.robot.templates import load_template, template_dir, template_names
 from uniact_adapt.robot.urdf import resolve_urdf
 from uniact_adapt.scaffold import new_robot
-from uniact_adapt.sim.env import SimEnv, robot_geometry
+from uniact_adapt.sim.env import robot_geometry
 from uniact_adapt.sim.tasks import get_task, task_names
+from uniact_adapt.templates import load_template, template_dir, template_names
 from uniact_adapt.workspace import load_workspace
 
 RESULTS = Path(__file__).resolve().parent / "results" / "expert_success.json"
@@ -54,7 +54,7 @@ def rows_to_run(tasks: list[str], robots: list[str]) -> list[tuple[str, str, str
 def run_row(task: str, variant: str, robot: str, seeds: int, interface: str | None) -> dict:
     with tempfile.TemporaryDirectory() as scratch:
         workspace = load_workspace(new_robot(robot, interface=interface, out=Path(scratch) / robot))
-        env = SimEnv.from_workspace(workspace, task=task, variant=variant, cameras=[])
+        env = workspace.sim_env(task=task, variant=variant, cameras=[])
         started = time.monotonic()
         successes, clamped, steps, failed = 0, 0, 0, []
         try:

@@ -88,10 +88,10 @@ def main() -> None:
 
     from benchmark_setup import workspace_at
 
+    from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.data.recording import episode_columns, open_dataset, read_info
     from uniact_adapt.extractors.registry import load_extractor
     from uniact_adapt.robot.urdf import quiet_c_output
-    from uniact_adapt.sim.collect import CollectConfig, collect
 
     torch.manual_seed(0)
     commands = []

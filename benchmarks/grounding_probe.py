@@ -64,7 +64,8 @@ def main() -> None:
     from uniact_adapt.extractors.mini import MiniExtractor
     from uniact_adapt.pretraining.config import load_pretrain_config
     from uniact_adapt.pretraining.trainer import (_masked_position_loss, counterfactuals_in_place, goal_targets, nearer_the_named_object,
-                                                  prepare_domain, split_episodes)
+                                                  prepare_domain)
+    from uniact_adapt.training.demos import split_episodes
 
     config = load_pretrain_config(args.recipe)
     # The goal term and its counterfactuals on: the domains then read the pixels and the cubes' colours.

@@ -84,10 +84,10 @@ def main() -> None:
 
     from benchmark_setup import repo_relative
 
+    from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.extractors.registry import EMBEDDED_WEIGHTS
     from uniact_adapt.scaffold import new_robot
-    from uniact_adapt.sim.collect import CollectConfig, collect
     from uniact_adapt.workspace import ROBOT_FILE, load_workspace
 
     extractor = args.extractor or ("uniact-mini" if EMBEDDED_WEIGHTS.is_file() else "uniact-mini-random")

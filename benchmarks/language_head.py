@@ -53,11 +53,11 @@ def main() -> None:
 
     from benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
 
+    from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import dump_model, write_text_atomic
     from uniact_adapt.evaluation import evaluate
     from uniact_adapt.extractors.registry import load_extractor
     from uniact_adapt.policy import Policy
-    from uniact_adapt.sim.collect import CollectConfig, collect
     from uniact_adapt.sim.scene import SceneConfig
     from uniact_adapt.training.trainer import TrainConfig, train_head
     from uniact_adapt.workspace import HEAD_FILE, load_workspace

@@ -46,7 +46,6 @@ def main() -> None:
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.errors import UniactError
     from uniact_adapt.policy import Policy
-    from uniact_adapt.sim.env import SimEnv
     from uniact_adapt.workspace import load_workspace
 
     torch.set_num_threads(1)
@@ -56,7 +55,7 @@ def main() -> None:
     except UniactError as error:
         raise SystemExit(f"error: {error}")
     task = workspace.task
-    env = SimEnv.from_workspace(workspace, cameras=[] if policy is None else policy.metadata.head.cameras)
+    env = workspace.sim_env(cameras=[] if policy is None else policy.metadata.head.cameras)
 
     def actor():
         """A function from each new observation to the next action (None once the expert is done)."""

@@ -54,8 +54,8 @@ from uniact_adapt.pretraining.config import DomainConfig, PretrainConfig, load_p
 from uniact_adapt.pretraining.frames import DomainFrames, FrameStore
 from uniact_adapt.pretraining.trainer import (Domain, RecordedTask, build_domain, build_model, goal_warmup_step, gripper_dimensions,
                                               training_step, validates_after, validation_loss)
-from uniact_adapt.robot.templates import load_template
 from uniact_adapt.sim.tasks import get_task
+from uniact_adapt.templates import load_template
 
 ROOT = Path(__file__).resolve().parents[1]
 RECIPE = ROOT / "configs" / "pretrain" / "uniact-mini.yaml"

@@ -132,11 +132,10 @@ def main() -> None:
 
     from benchmark_setup import workspace_at
 
+    from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.data.recording import open_dataset, read_info
     from uniact_adapt.robot.urdf import quiet_c_output
-    from uniact_adapt.sim.collect import CollectConfig, collect
-    from uniact_adapt.sim.env import SimEnv
 
     torch.set_num_threads(1)
     workspace = workspace_at(args.workspace, "airbot", interface="abs_joint")
@@ -145,7 +144,7 @@ def main() -> None:
     info = read_info(args.dataset)
     with quiet_c_output():
         dataset = open_dataset(args.dataset)
-    env = SimEnv.from_workspace(workspace, info.task, info.variant, cameras=[])
+    env = workspace.sim_env(info.task, info.variant, cameras=[])
     try:
         inputs, chunks = replayed_inputs(env, dataset, info)
         proprio_dims = dataset.meta.features["observation.state"]["shape"][0]

@@ -23,10 +23,10 @@ REPEATS = 20
 
 
 def milliseconds_per_image(workspace_folder: Path) -> dict[str, float]:
-    from uniact_adapt.sim.env import WORLD_POSE, SimEnv
+    from uniact_adapt.sim.env import WORLD_POSE
     from uniact_adapt.workspace import load_workspace
 
-    env = SimEnv.from_workspace(load_workspace(workspace_folder))
+    env = load_workspace(workspace_folder).sim_env()
     try:
         env.reset(0)
         timings = {}

@@ -41,7 +41,6 @@ def main() -> None:
     from uniact_adapt.data.recording import read_info
     from uniact_adapt.errors import UniactError
     from uniact_adapt.policy import Policy
-    from uniact_adapt.sim.env import SimEnv
     from uniact_adapt.training.demos import open_demos
     from uniact_adapt.workspace import load_workspace
 
@@ -54,7 +53,7 @@ def main() -> None:
     except UniactError as error:
         raise SystemExit(f"error: {error}")
     head = policy.metadata.head
-    env = SimEnv.from_workspace(workspace, info.task, info.variant, cameras=head.cameras, scene_config=info.scene)
+    env = workspace.sim_env(info.task, info.variant, cameras=head.cameras, scene_config=info.scene)
     errors = {"decoded": [], "rendered": []}
     pixel_error = {camera: [] for camera in head.cameras}
     try:

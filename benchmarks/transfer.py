@@ -115,13 +115,13 @@ def main() -> None:
 
     from benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
 
+    from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import dump_model, write_text_atomic
     from uniact_adapt.errors import UniactError
     from uniact_adapt.evaluation import evaluate
     from uniact_adapt.extractors.registry import EMBEDDED_HEADS, EMBEDDED_WEIGHTS, load_extractor
     from uniact_adapt.pretraining.card import codebook_usage
     from uniact_adapt.policy import Policy
-    from uniact_adapt.sim.collect import CollectConfig, collect
     from uniact_adapt.training import feature_cache
     from uniact_adapt.training.demos import open_demos
     from uniact_adapt.training.trainer import TrainConfig, train_head

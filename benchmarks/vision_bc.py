@@ -121,12 +121,11 @@ def main() -> None:
     from benchmark_setup import reuse_or_run, workspace_at
     from privileged_bc import CHUNK, EVAL_SEED, TRAIN_STEPS, clamped_chunks, closed_loop_success, train_mlp
 
+    from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.data.recording import read_info
     from uniact_adapt.extractors.registry import load_extractor
     from uniact_adapt.robot.urdf import quiet_c_output
-    from uniact_adapt.sim.collect import CollectConfig, collect
-    from uniact_adapt.sim.env import SimEnv
     from uniact_adapt.training.demos import open_demos
 
     for setting in args.settings:
@@ -162,7 +161,7 @@ def main() -> None:
             images = [torch.as_tensor(np.ascontiguousarray(observation.images[c])).permute(2, 0, 1)[None] for c in views]
             return np.concatenate([*(view_features(backbone, view, kind, object_head)[0].numpy() for view in images), observation.state])
 
-        env = SimEnv.from_workspace(workspace, info.task, info.variant, cameras=list(CAMERAS))
+        env = workspace.sim_env(info.task, info.variant, cameras=list(CAMERAS))
         try:
             solved = closed_loop_success(env, predict, inputs_of, args.eval_episodes, workspace.task.max_steps)
         finally:

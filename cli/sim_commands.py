@@ -41,7 +41,7 @@ def collect_command(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Record scripted-expert demonstrations of the workspace's task as a LeRobot dataset."""
-    from uniact_adapt.sim.collect import CollectConfig, collect
+    from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.sim.scene import SceneConfig
     from uniact_adapt.workspace import load_workspace
 
@@ -71,7 +71,7 @@ def replay_command(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Execute a dataset's recorded actions in simulation and report the success rate."""
-    from uniact_adapt.sim.replay import replay
+    from uniact_adapt.replay import replay
     from uniact_adapt.workspace import load_workspace
 
     report = replay(dataset, load_workspace(workspace), episodes=episodes, video=video, progress=True)

@@ -14,8 +14,8 @@ import pytest
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 from uniact_adapt.robot.kinematics import RobotKinematics  # noqa: E402
-from uniact_adapt.robot.templates import load_template, template_dir  # noqa: E402
 from uniact_adapt.robot.urdf import resolve_urdf  # noqa: E402
+from uniact_adapt.templates import load_template, template_dir  # noqa: E402
 
 
 def load_script(path: Path, monkeypatch: pytest.MonkeyPatch) -> ModuleType:

@@ -14,8 +14,8 @@ import yaml
 from PIL import Image
 
 from uniact_adapt.check import REGION_COLOURS, check_workspace
-from uniact_adapt.robot.templates import load_template
 from uniact_adapt.scaffold import new_robot
+from uniact_adapt.templates import load_template
 from uniact_adapt.workspace import load_workspace
 
 CLI = [sys.executable, "-m", "uniact_adapt_cli.main"]

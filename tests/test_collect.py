@@ -17,13 +17,13 @@ import yaml
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from typer.testing import CliRunner
 
+from uniact_adapt.collect import CollectConfig, collect
 from uniact_adapt.data.recording import episode_columns, open_dataset, read_info, recover
 from uniact_adapt.data.relabel import relabel
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface
+from uniact_adapt.replay import replay
 from uniact_adapt.scaffold import new_robot
-from uniact_adapt.sim.collect import CollectConfig, collect
-from uniact_adapt.sim.replay import replay
 from uniact_adapt.workspace import load_workspace
 from uniact_adapt_cli.app import app
 from uniact_adapt_cli import sim_commands  # noqa: F401  (registers the commands on `app`)
@@ -167,7 +167,7 @@ def test_dart_executes_perturbed_commands_and_records_the_experts_actions(datase
 
 INTERRUPTED_RUN = """
 import sys
-from uniact_adapt.sim.collect import CollectConfig, collect
+from uniact_adapt.collect import CollectConfig, collect
 from uniact_adapt.workspace import load_workspace
 collect(load_workspace(sys.argv[1]), sys.argv[2], CollectConfig(episodes=6, commit_every=1, cameras=["primary"]), progress=False)
 """

@@ -288,7 +288,7 @@ def test_a_lock_file_naming_a_dead_pid_is_taken_over(tmp_path):
 
 
 def test_collect_into_a_dataset_being_written_is_refused(airbot_workspace, tmp_path):
-    from uniact_adapt.sim.collect import CollectConfig, collect
+    from uniact_adapt.collect import CollectConfig, collect
 
     demos, staging = tmp_path / "demos", tmp_path / ".demos.staging"
     for folder in (demos, staging):  # the writer's dataset and the staging copy it is adding episodes to

@@ -17,10 +17,10 @@ import torch
 from safetensors.torch import load_file
 
 from uniact_adapt.errors import UniactError
+from uniact_adapt.extractors.lora import ExtractorLora, lora_spec
 from uniact_adapt.extractors.mini import MiniExtractor
 from uniact_adapt.heads.checkpoint import EXTRACTOR_LORA_PREFIX, build_head, load_head
 from uniact_adapt.policy import Policy
-from uniact_adapt.training.lora import ExtractorLora, lora_spec
 from uniact_adapt.training.trainer import TrainConfig, TrainedModel, train_head
 
 HEAD = "airbot_abs_joint"

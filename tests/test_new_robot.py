@@ -15,10 +15,10 @@ import yaml
 
 from uniact_adapt.errors import UniactError
 from uniact_adapt.robot.spec import CameraSpec
-from uniact_adapt.robot.templates import load_template
 from uniact_adapt.robot.urdf import resolve_urdf
 from uniact_adapt.scaffold import cameras_for_region, new_robot
 from uniact_adapt.sim.task_config import RegionConfig
+from uniact_adapt.templates import load_template
 from uniact_adapt.workspace import load_workspace
 
 CLI = [sys.executable, "-m", "uniact_adapt_cli.main"]

@@ -24,13 +24,12 @@ from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.uniact_05b import (
     UniAct05B,
     check_processor,
-    describe_extractor_checkpoint,
     last_real_token,
-    load_official_mlp_head,
     load_processor,
     load_uniact_05b,
     official_vlm_config,
 )
+from uniact_adapt.heads.official import describe_extractor_checkpoint, load_official_mlp_head
 
 IMAGE_SIZE = 28  # 2×2 SigLIP patches of 14 px → pooled to 1×1 → 1 video token + 1 newline token
 SPECIAL_TOKENS = ["<|im_start|>", "<|im_end|>", "<image>", "<video>", "<pad>", "<unk>"]

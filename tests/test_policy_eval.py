@@ -130,10 +130,9 @@ def test_wilson_interval():
 def test_evaluate_counts_successes_of_a_replayed_expert(airbot_workspace, tmp_path):
     """evaluate() run on a stand-in policy that replays the scripted expert's actions: every episode
     must succeed, and the results file and video must be written."""
-    from uniact_adapt.sim.collect import rollout_expert
-    from uniact_adapt.sim.env import SimEnv
+    from uniact_adapt.collect import rollout_expert
 
-    env = SimEnv.from_workspace(airbot_workspace, cameras=["primary"])
+    env = airbot_workspace.sim_env(cameras=["primary"])
     seed = airbot_workspace.task.seed
     recorded = [rollout_expert(env, seed + i).action for i in range(2)]
     env.close()

@@ -18,6 +18,7 @@ import yaml
 from safetensors.torch import load_file
 from typer.testing import CliRunner
 
+from uniact_adapt.collect import CollectReport
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.mini import MiniConfig, resize_to_input
 from uniact_adapt.extractors.registry import EMBEDDED_CARD, load_embedded, load_extractor
@@ -27,9 +28,7 @@ from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, shi
 from uniact_adapt.pretraining.config import PretrainConfig, load_pretrain_config
 from uniact_adapt.pretraining.frames import open_frame_store, read_dataset, read_frame_vectors
 from uniact_adapt.pretraining.trainer import choose_domain, pretrain
-from uniact_adapt.sim.collect import CollectReport
-from uniact_adapt.training.demos import Demos, fingerprint_dataset
-from uniact_adapt.training.trainer import split_episodes
+from uniact_adapt.training.demos import Demos, fingerprint_dataset, split_episodes
 
 from conftest import load_script, write_demo_dataset
 

@@ -31,7 +31,7 @@ def workspace(tmp_path_factory):
 @pytest.fixture(scope="module")
 def env(workspace):
     """An AIRBOT stack_cube environment that renders no camera (fast)."""
-    env = SimEnv.from_workspace(workspace, cameras=[])
+    env = workspace.sim_env(cameras=[])
     yield env
     env.close()
 
@@ -72,7 +72,7 @@ def test_projection_follows_the_pinhole_intrinsics():
 def test_observations_say_where_the_tcp_and_the_task_objects_are_in_the_image(workspace):
     from uniact_adapt.sim.env import MAX_OBJECTS
 
-    env = SimEnv.from_workspace(workspace, cameras=["primary"])
+    env = workspace.sim_env(cameras=["primary"])
     try:
         observation = env.reset(3)
         image, slots = observation.images["primary"], observation.pixels["primary"]
@@ -94,7 +94,7 @@ def test_observations_say_where_the_tcp_and_the_task_objects_are_in_the_image(wo
 
 
 def test_wrist_camera_sees_from_its_link_and_world_camera_stays(workspace):
-    env = SimEnv.from_workspace(workspace)
+    env = workspace.sim_env()
     try:
         first = env.reset(0)
         q = env.home.copy()
@@ -188,7 +188,7 @@ def object_poses(env: SimEnv) -> list[np.ndarray]:
 
 
 def test_an_episode_is_a_function_of_its_seed(workspace):
-    env = SimEnv.from_workspace(workspace, variant="hard", cameras=["primary"])
+    env = workspace.sim_env(variant="hard", cameras=["primary"])
     try:
         a = env.reset(5)
         poses_a = object_poses(env)
@@ -202,8 +202,8 @@ def test_an_episode_is_a_function_of_its_seed(workspace):
 
 
 def test_randomization_changes_the_look_not_the_layout(workspace):
-    plain = SimEnv.from_workspace(workspace, cameras=["primary"])
-    randomized = SimEnv.from_workspace(workspace, cameras=["primary"], scene_config=SceneConfig.randomized())
+    plain = workspace.sim_env(cameras=["primary"])
+    randomized = workspace.sim_env(cameras=["primary"], scene_config=SceneConfig.randomized())
     try:
         image_plain = plain.reset(3).images["primary"]
         image_random = randomized.reset(3).images["primary"]
@@ -229,7 +229,7 @@ def test_stack_cube_layouts_stay_in_the_workspace_and_apart(workspace):
     clutter_x, clutter_y = (region.x[0] - near, region.x[1] + far), (region.y[0] - side, region.y[1] + side)
     assert clutter_x + clutter_y == pytest.approx((0.14, 0.44, -0.2, 0.2))
     for variant, seeds in (("easy", range(10)), ("hard", range(10))):
-        env = SimEnv.from_workspace(workspace, variant=variant, cameras=[])
+        env = workspace.sim_env(variant=variant, cameras=[])
         try:
             for seed in seeds:
                 env.reset(seed)
@@ -276,7 +276,7 @@ def test_expert_succeeds_on_easy_and_hard(workspace, env):
         success, steps = run_expert(env, seed)
         assert success, f"easy seed {seed}"
         lengths.append(steps)
-    hard = SimEnv.from_workspace(workspace, variant="hard", cameras=[])
+    hard = workspace.sim_env(variant="hard", cameras=[])
     try:
         assert run_expert(hard, 0)[0]
     finally:
@@ -287,7 +287,7 @@ def test_expert_succeeds_on_easy_and_hard(workspace, env):
 @pytest.mark.slow
 @pytest.mark.parametrize("variant", ["easy", "hard"])
 def test_expert_succeeds_on_95_percent_of_50_seeds(workspace, variant):
-    env = SimEnv.from_workspace(workspace, variant=variant, cameras=[])
+    env = workspace.sim_env(variant=variant, cameras=[])
     try:
         successes = sum(run_expert(env, seed)[0] for seed in range(50))
     finally:
@@ -306,7 +306,7 @@ def test_task_lookup_names_the_alternatives(workspace, tmp_path):
         get_task("stack_cube", variant="medium")
     bimanual = load_workspace(new_robot("airbot_bimanual", out=tmp_path / "bimanual"))
     with pytest.raises(UniactError, match=r"task 'stack_cube' cannot run on robot 'airbot_bimanual': it needs 1 arm\(s\), the robot has 2"):
-        SimEnv.from_workspace(bimanual, task="stack_cube")
+        bimanual.sim_env(task="stack_cube")
     with pytest.raises(ValueError, match="registered twice"):
         register_task(StackCube)
 
@@ -320,11 +320,11 @@ def test_importing_the_package_registers_every_task_module():
 
 def test_unknown_camera_is_refused(workspace):
     with pytest.raises(UniactError, match="unknown camera 'top'"):
-        SimEnv.from_workspace(workspace, cameras=["top"])
+        workspace.sim_env(cameras=["top"])
 
 
 def test_actions_go_through_the_interface_and_its_safety_envelope(workspace):
-    env = SimEnv.from_workspace(workspace, interface="rel_joint", cameras=[])
+    env = workspace.sim_env(interface="rel_joint", cameras=[])
     try:
         env.reset(0)
         result = env.step(np.zeros(7))  # no motion, gripper closed

@@ -11,8 +11,8 @@ from uniact_adapt.config import load_model, parse_model
 from uniact_adapt.errors import ConfigError
 from uniact_adapt.heads.config import HeadConfig
 from uniact_adapt.robot.spec import GripperSpec, Intrinsics, RobotSpec
-from uniact_adapt.robot.templates import template_dir, template_names
 from uniact_adapt.robot.urdf import check_spec_against_urdf, read_urdf, resolve_urdf
+from uniact_adapt.templates import template_dir, template_names
 
 
 @pytest.fixture()

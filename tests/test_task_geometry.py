@@ -17,7 +17,6 @@ from uniact_adapt.robot.gripper import gripper_opening
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.robot.tcp_convention import FINGERTIP_CLEARANCE, convention_rotation, fingertip_depth, needs_new_frame
-from uniact_adapt.robot.templates import load_template, template_dir
 from uniact_adapt.robot.urdf import read_urdf, resolve_urdf
 from uniact_adapt.robot.urdf_import import bound_continuous_joints
 from uniact_adapt.scaffold import UrdfArm, new_robot
@@ -26,6 +25,7 @@ from uniact_adapt.sim.task_config import RegionConfig
 from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.sim.tasks.placement import _base_turns, down_pointing_side
 from uniact_adapt.sim.tasks.reach import largest_rectangle
+from uniact_adapt.templates import load_template, template_dir
 from uniact_adapt.workspace import load_workspace
 
 from conftest import template_kinematics

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from uniact_adapt.errors import UniactError
-from uniact_adapt.robot.templates import load_template, template_names
 from uniact_adapt.scaffold import new_robot
 from uniact_adapt.sim.env import SimEnv, robot_geometry
 from uniact_adapt.sim.scene import p
@@ -22,6 +21,7 @@ from uniact_adapt.sim.tasks import cup_on_plate, get_task
 from uniact_adapt.sim.tasks.tabletop import COLOURS
 from uniact_adapt.sim.tasks.top_down import GRASP_HEIGHT, TRANSFER_HEIGHT, Grip, TopDownArm
 from uniact_adapt.sim.waypoints import ExpertCommand, follow_waypoints
+from uniact_adapt.templates import load_template, template_names
 from uniact_adapt.workspace import load_workspace
 
 from conftest import load_script, template_kinematics
@@ -53,7 +53,7 @@ def workspaces(tmp_path_factory):
 
 
 def make_env(workspaces, task: str, robot: str, variant: str = "easy") -> SimEnv:
-    return SimEnv.from_workspace(workspaces(robot), task=task, variant=variant, cameras=[])
+    return workspaces(robot).sim_env(task=task, variant=variant, cameras=[])
 
 
 def drive(env: SimEnv, commands, within_speed_caps: bool = True) -> tuple[bool, int]:
@@ -102,7 +102,7 @@ def test_each_arm_reaches_the_corners_of_its_region_top_down(arm, workspaces):
     """From home, the expert's straight TCP paths reach every corner of the arm's object region
     at the transfer and the grasp height, with the fingers turned 45 degrees either way."""
     workspace = workspaces(arm)
-    env = SimEnv.from_workspace(workspace, task="lift", cameras=[])
+    env = workspace.sim_env(task="lift", cameras=[])
     try:
         env.reset(0)
         start = ExpertCommand(q=env.q_commanded, gripper=np.ones(1))

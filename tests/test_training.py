@@ -19,8 +19,8 @@ from safetensors.torch import load_file
 
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.checkpoint import load_head
-from uniact_adapt.training.demos import action_chunks
-from uniact_adapt.training.trainer import TrainConfig, split_episodes, train_head
+from uniact_adapt.training.demos import action_chunks, split_episodes
+from uniact_adapt.training.trainer import TrainConfig, train_head
 
 from conftest import write_demo_dataset
 
@@ -394,7 +394,7 @@ def test_crop_ranges_are_checked():
 
 def test_proprio_noise_is_given_in_raw_units():
     from uniact_adapt.data.normalization import fit_normalization
-    from uniact_adapt.training.trainer import normalized_proprio_noise
+    from uniact_adapt.data.normalization import normalized_proprio_noise
 
     rng = np.random.default_rng(0)
     proprio = np.stack([rng.normal(0, 0.5, 1000), rng.normal(0, 0.02, 1000)], axis=1)  # a wide and a narrow joint

@@ -50,10 +50,9 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from uniact_adapt.collect import CollectConfig, collect, rollout_expert
 from uniact_adapt.pretraining.config import load_pretrain_config
 from uniact_adapt.scaffold import new_robot
-from uniact_adapt.sim.collect import CollectConfig, collect, rollout_expert
-from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.scene import SceneConfig
 from uniact_adapt.workspace import load_workspace
 
@@ -102,7 +101,7 @@ def expert_steps(arm: str, task: str, variant: str, workspace: Path) -> float:
         for row in json.loads(EXPERT_RESULTS.read_text())["rows"]:
             if (row["robot"], row["task"], row["variant"]) == (arm, task, variant):
                 return float(row["mean_steps"])
-    env = SimEnv.from_workspace(load_workspace(workspace), task=task, variant=variant, cameras=[])
+    env = load_workspace(workspace).sim_env(task=task, variant=variant, cameras=[])
     try:
         return sum(rollout_expert(env, seed).length for seed in (0, 1)) / 2
     finally:
@@ -112,7 +111,7 @@ def expert_steps(arm: str, task: str, variant: str, workspace: Path) -> float:
 def rendered_seconds_per_step(workspace: Path, task: str, variant: str, cameras: tuple[str, ...]) -> float:
     """Simulation, IK and rendering of the cameras per control step, in one expert episode
     (CPU time: what it costs on a core of its own, whatever else the machine is running)."""
-    env = SimEnv.from_workspace(load_workspace(workspace), task=task, variant=variant, cameras=list(cameras), scene_config=SCENE)
+    env = load_workspace(workspace).sim_env(task=task, variant=variant, cameras=list(cameras), scene_config=SCENE)
     try:
         started = time.process_time()
         length = rollout_expert(env, 0).length
@@ -166,7 +165,7 @@ def plan(
         if domain.name not in workspaces:
             workspaces[domain.name] = new_robot(domain.arm, interface=domain.interface, out=workspace_root / domain.name, force=True)
         workspace = workspaces[domain.name]
-        SimEnv.from_workspace(load_workspace(workspace), task=task, variant=variant, cameras=[]).close()  # the arm must be able to do the task
+        load_workspace(workspace).sim_env(task=task, variant=variant, cameras=[]).close()  # the arm must be able to do the task
         if domain.name not in step_cost:
             step_cost[domain.name] = rendered_seconds_per_step(workspace, task, variant, tuple(domain.backbone_cameras)) + WRITE_SECONDS_PER_FRAME
         measured.append((task, expert_steps(domain.arm, task, variant, workspace), step_cost[domain.name]))

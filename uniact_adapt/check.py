@@ -21,10 +21,10 @@ import numpy as np
 from PIL import Image, ImageDraw
 from tqdm import tqdm
 
+from uniact_adapt.collect import rollout_expert
 from uniact_adapt.config import write_file_atomic
 from uniact_adapt.robot.gripper import gripper_kind
 from uniact_adapt.robot.urdf import read_urdf
-from uniact_adapt.sim.collect import rollout_expert
 from uniact_adapt.sim.env import WORLD_POSE, SimEnv, robot_geometry
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Camera, Scene, SceneConfig

@@ -16,11 +16,11 @@ import json
 import time
 from pathlib import Path
 
+from uniact_adapt.collect import CollectConfig, collect
 from uniact_adapt.evaluation import evaluate
 from uniact_adapt.extractors.registry import EMBEDDED_WEIGHTS, load_extractor
 from uniact_adapt.policy import Policy
 from uniact_adapt.scaffold import new_robot
-from uniact_adapt.sim.collect import CollectConfig, collect
 from uniact_adapt.training.trainer import TrainConfig, train_head
 from uniact_adapt.workspace import ROBOT_FILE, load_workspace
 

@@ -8,7 +8,7 @@ from uniact_adapt.config import load_model
 from uniact_adapt.errors import ConfigError
 from uniact_adapt.interfaces import RobotInterface, interface_names, split_interface_name
 from uniact_adapt.robot.spec import RobotSpec
-from uniact_adapt.robot.templates import load_template, template_names
+from uniact_adapt.templates import load_template, template_names
 from uniact_adapt.workspace import ROBOT_FILE
 
 CONVENTIONS = """Conventions (all interfaces):

@@ -140,7 +140,7 @@ class _EpisodeJob:
     rate_hz: float
 
     def env(self) -> SimEnv:
-        return SimEnv.from_workspace(self.policy.workspace, variant=self.variant, cameras=self.policy.metadata.head.cameras)
+        return self.policy.workspace.sim_env(variant=self.variant, cameras=self.policy.metadata.head.cameras)
 
     def run(self, env: SimEnv, seed: int, video_path: str | None) -> tuple[EpisodeResult, list[float]]:
         """One episode and the policy's latencies in it (ms per step)."""

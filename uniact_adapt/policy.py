@@ -41,11 +41,11 @@ import torch
 
 from uniact_adapt.data.normalization import Normalizer
 from uniact_adapt.errors import NonFiniteObservationError, UniactError
+from uniact_adapt.extractors.lora import ExtractorLora
 from uniact_adapt.extractors.registry import load_extractor
 from uniact_adapt.extractors.weights import load_strict
 from uniact_adapt.heads.checkpoint import list_heads, load_extractor_lora_state, load_head
 from uniact_adapt.heads.config import ExecutionMode
-from uniact_adapt.training.lora import ExtractorLora
 from uniact_adapt.workspace import Workspace, load_workspace
 
 EXECUTION_MODES = get_args(ExecutionMode)

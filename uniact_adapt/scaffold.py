@@ -36,13 +36,13 @@ from uniact_adapt.robot.tcp_convention import (
     needs_new_frame,
     set_fixed_frame,
 )
-from uniact_adapt.robot.templates import load_template, template_dir, template_names
 from uniact_adapt.robot.urdf import UrdfInfo, parse_urdf_xml, read_urdf
 from uniact_adapt.robot.urdf_import import bound_continuous_joints, copy_urdf_with_files
 from uniact_adapt.sim.task_config import RegionConfig, TaskConfig
 from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.sim.tasks.placement import place_arm
 from uniact_adapt.sim.tasks.reach import RobotGeometry
+from uniact_adapt.templates import load_template, template_dir, template_names
 from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, TASK_FILE, check_cameras, make_interface, validate_robot
 
 DEFAULT_TASK = "stack_cube"

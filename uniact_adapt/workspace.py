@@ -9,7 +9,8 @@
       *.urdf         the robot's URDF when it came from a template
 
 Loading validates every file and the references between them (URDF joints and frames, interface
-vs arm count, cameras named by the head and the feature mapping).
+vs arm count, cameras named by the head and the feature mapping). A workspace builds what its
+files configure: `interface()`, `kinematics()` and `sim_env()`.
 """
 
 from __future__ import annotations
@@ -26,7 +27,10 @@ from uniact_adapt.robot.gripper import check_gripper_kinds
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.robot.urdf import UrdfInfo, check_spec_against_urdf, read_urdf, resolve_urdf
+from uniact_adapt.sim.env import SimEnv, robot_geometry
+from uniact_adapt.sim.scene import SceneConfig
 from uniact_adapt.sim.task_config import TaskConfig
+from uniact_adapt.sim.tasks import get_task
 
 ROBOT_FILE = "robot.yaml"
 HEAD_FILE = "head.yaml"
@@ -48,6 +52,24 @@ class Workspace:
 
     def kinematics(self) -> RobotKinematics:
         return RobotKinematics(self.robot, self.urdf_path)
+
+    def sim_env(
+        self,
+        task: str | None = None,
+        variant: str | None = None,
+        interface: str | None = None,
+        cameras: list[str] | None = None,
+        scene_config: SceneConfig = SceneConfig(),
+    ) -> SimEnv:
+        """A simulated environment of this robot: the workspace's task (task.yaml) and interface
+        unless named; checks that the task exists, supports the robot and has the variant."""
+        task_name, variant = task or self.task.task, variant or self.task.variant
+        kinematics = self.kinematics()
+        return SimEnv(
+            self.robot, self.urdf_path, kinematics,
+            get_task(task_name, robot_geometry(self.robot, kinematics, self.task), variant), variant, self.interface(interface), cameras,
+            scene_config,
+        )
 
 
 def make_interface(spec: RobotSpec, name: str, source: str) -> RobotInterface:

@@ -15,7 +15,6 @@ import numpy as np
 import torch
 
 from uniact_adapt.policy import Policy
-from uniact_adapt.sim.env import SimEnv
 
 
 def main() -> None:
@@ -28,7 +27,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     policy = Policy.load(args.workspace, args.heads)
-    env = SimEnv.from_workspace(policy.workspace, cameras=policy.metadata.head.cameras)
+    env = policy.workspace.sim_env(cameras=policy.metadata.head.cameras)
     tcp_frame = env.spec.arms[0].tcp_frame
     for seed in args.seeds:
         observation = env.reset(seed)

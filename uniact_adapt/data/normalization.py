@@ -128,3 +128,10 @@ class Normalizer:
         if self._proprio is None:
             raise UniactError("this head was trained without proprio normalization statistics")
         return self._apply(proprio, *self._proprio, inverse=False)
+
+
+def normalized_proprio_noise(std: float, normalization: Normalization) -> torch.Tensor | None:
+    """`--proprio-noise` (rad or m) as a per-dimension std of normalized proprio; None for no noise."""
+    if std <= 0 or not normalization.proprio:
+        return None
+    return std / torch.as_tensor(normalization.proprio["scale"], dtype=torch.float32)

@@ -17,7 +17,7 @@ variant, cameras, scene options, and per episode its seed and start joints; `met
 a copy of the robot's URDF, so the dataset carries its own kinematics. The start joints are the
 command in force before the first tick (the robot starts there, at rest); with the commanded
 joints they rebuild the actions of any interface exactly (see `uniact_adapt.data.relabel`), and
-with the seed they rebuild the scene (see `uniact_adapt.sim.replay`).
+with the seed they rebuild the scene (see `uniact_adapt.replay`).
 
 Crash safety: LeRobot keeps parquet writers open and rewrites `info.json` while it records, so
 a dataset folder is only loadable after `finalize()`. `DatasetWriter` therefore writes episodes
@@ -89,7 +89,7 @@ class DatasetInfo(StrictModel):
     scene: SceneConfig = SceneConfig()
     # Whether failed expert episodes are kept too (by default only successes are).
     keep_failures: bool = False
-    # DART noise of the collection (see `uniact_adapt.sim.collect`): when > 0 the actions are the
+    # DART noise of the collection (see `uniact_adapt.collect`): when > 0 the actions are the
     # expert's, not the commands that were executed (the commanded_* columns).
     dart_noise: float = 0.0
     episodes: list[EpisodeMeta] = []

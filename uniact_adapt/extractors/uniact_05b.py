@@ -6,14 +6,15 @@ hub); the weights come from the released `basemodel.pt`, loaded strictly (offici
 its transformers-4.47 names). The prompt is the official one: the processor's chat template over
 one user turn holding a one-frame video and the instruction, with the generation prompt; the
 processor files (tokenizer, chat template, video preprocessing at 384²) come from a local folder
-the user downloaded (`llava-hf/llava-onevision-qwen2-0.5b-ov-hf`).
+the user downloaded (`llava-hf/llava-onevision-qwen2-0.5b-ov-hf`). The released MLP heads load
+into this toolkit's MLPHead in heads/official.py.
 """
 
 from __future__ import annotations
 
 import copy
 from pathlib import Path
-from typing import Literal, NamedTuple
+from typing import Literal
 
 import torch
 from transformers import AutoProcessor, LlavaOnevisionConfig, LlavaOnevisionForConditionalGeneration
@@ -21,27 +22,9 @@ from transformers.modeling_utils import no_init_weights
 
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.base import Extractor
-from uniact_adapt.extractors.official_keys import (
-    component_of,
-    is_head_file,
-    local_to_official,
-    official_to_local,
-    parse_head_key,
-)
+from uniact_adapt.extractors.official_keys import component_of, local_to_official, official_to_local
 from uniact_adapt.extractors.vision_backbone import to_unit_float
-from uniact_adapt.extractors.weights import (
-    compare_state_dict,
-    describe_safetensors,
-    first_line,
-    load_strict,
-    read_torch_state_dict,
-    shapes_of,
-)
-from uniact_adapt.heads.config import HeadConfig, MLPHeadConfig
-from uniact_adapt.heads.mlp import MLPHead
-
-# The released MLP heads predict the current action and 3 future ones: 28 outputs = 4 × 7.
-OFFICIAL_CHUNK_LENGTH = 4
+from uniact_adapt.extractors.weights import compare_state_dict, first_line, read_torch_state_dict, shapes_of
 
 AttentionImplementation = Literal["sdpa", "eager"]
 
@@ -216,57 +199,9 @@ def load_official_weights(model: UniAct05B, state: dict[str, torch.Tensor], sour
     model.load_state_dict({official_to_local(key): tensor for key, tensor in state.items()}, strict=True)
 
 
-class OfficialHead(NamedTuple):
-    domain: str  # e.g. "libero-1-rgb"
-    head: MLPHead
-
-
-def read_official_heads(path: Path) -> list[OfficialHead]:
-    """Every MLP head of a released head file (`libero_mlp.pt`, `bridge_mlp.pt`), weights loaded."""
-    state = read_torch_state_dict(path)
-    by_domain: dict[str, dict[str, torch.Tensor]] = {}
-    for key, tensor in state.items():
-        parsed = parse_head_key(key)
-        if parsed is None:
-            raise UniactError(f"{path}: key {key!r} is not an official MLP head key (interpreter.<domain>.head.fcN.*)")
-        domain, local_key = parsed
-        by_domain.setdefault(domain, {})[local_key] = tensor
-    if not by_domain:
-        raise UniactError(f"{path}: holds no heads")
-    return [OfficialHead(domain, _mlp_head_from(weights, f"{path} ({domain})")) for domain, weights in by_domain.items()]
-
-
-def load_official_mlp_head(path: Path, domain: str | None = None) -> OfficialHead:
-    """One released MLP head; `domain` may be left out when the file holds a single one."""
-    heads = {official.domain: official for official in read_official_heads(path)}
-    if domain is None and len(heads) == 1:
-        return next(iter(heads.values()))
-    if domain not in heads:
-        raise UniactError(f"{path}: choose a head domain from {', '.join(sorted(heads))}")
-    return heads[domain]
-
-
-def _mlp_head_from(weights: dict[str, torch.Tensor], source: str) -> MLPHead:
-    """An MLPHead sized by the weights themselves (hidden sizes, 4-step chunk, action size)."""
-    # len(weights) bounds the layer count; a gap in the numbering is left for load_strict to name.
-    layer_outputs = [weights[f"layers.{i}.weight"].shape[0] for i in range(len(weights)) if f"layers.{i}.weight" in weights]
-    if not layer_outputs or layer_outputs[-1] % OFFICIAL_CHUNK_LENGTH:
-        raise UniactError(f"{source}: output size {layer_outputs[-1:] or '?'} is not {OFFICIAL_CHUNK_LENGTH} steps × action size")
-    config = HeadConfig(type="mlp", chunk_length=OFFICIAL_CHUNK_LENGTH, mlp=MLPHeadConfig(hidden_sizes=layer_outputs[:-1]))
-    head = MLPHead(config, action_dim=layer_outputs[-1] // OFFICIAL_CHUNK_LENGTH)
-    load_strict(head, weights, source)
-    return head.eval()
-
-
-def describe_extractor_checkpoint(path: Path, vlm_config: LlavaOnevisionConfig | None = None) -> dict:
-    """What `uniact-adapt info` reports for an extractor weight file: a released `.pt` (base model or
-    head file) or a safetensors file."""
-    path = Path(path)
-    if path.suffix == ".safetensors":
-        return describe_safetensors(path)
-    state = read_torch_state_dict(path)
-    if is_head_file(list(state)):
-        return _describe_official_heads(path)
+def describe_basemodel(path: Path, state: dict[str, torch.Tensor], vlm_config: LlavaOnevisionConfig | None = None) -> dict:
+    """What `uniact-adapt info` reports for a released `basemodel.pt`, read into `state`: tensors,
+    parameters per component and the key check against UniAct05B."""
     with torch.device("meta"):  # shapes and names only: no memory, no initialization
         model = UniAct05B(vlm_config)
     expected = {local_to_official(key): shape for key, shape in shapes_of(model.state_dict()).items()}
@@ -287,16 +222,3 @@ def describe_extractor_checkpoint(path: Path, vlm_config: LlavaOnevisionConfig |
         "dtypes": dtypes,
         "key_check": mismatch.summary(),
     }
-
-
-def _describe_official_heads(path: Path) -> dict:
-    heads = []
-    for domain, head in read_official_heads(path):
-        heads.append({
-            "domain": domain,
-            "hidden_sizes": head.config.mlp.hidden_sizes,
-            "chunk_length": head.config.chunk_length,
-            "action_dim": head.action_dim,
-            "parameters": sum(parameter.numel() for parameter in head.parameters()),
-        })
-    return {"kind": "official UniAct MLP heads", "path": str(path), "heads": heads}

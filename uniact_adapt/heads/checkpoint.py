@@ -28,6 +28,7 @@ from uniact_adapt.config import StrictModel, parse_model, write_safetensors_atom
 from uniact_adapt.data.normalization import Normalization
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.base import ExtractorIdentity
+from uniact_adapt.extractors.lora import ExtractorLoraSpec
 from uniact_adapt.extractors.registry import file_sha256
 from uniact_adapt.extractors.weights import first_line, load_strict
 from uniact_adapt.heads.act import ACTHead
@@ -51,14 +52,6 @@ def build_head(config: HeadConfig, action_dim: int, proprio_dim: int = 0) -> Hea
 class HeadInputs(StrictModel):
     num_views: pydantic.PositiveInt  # backbone views, in head.backbone_cameras order
     proprio_dim: pydantic.NonNegativeInt  # 0 when the head does not read proprio
-
-
-class ExtractorLoraSpec(StrictModel):
-    """The extractor's LoRA adapters (`train --extractor-lora R`), stored in the head's weights file."""
-
-    rank: pydantic.PositiveInt
-    alpha: pydantic.PositiveFloat
-    target_modules: str = pydantic.Field(min_length=1)  # regex over module paths, as peft matches it
 
 
 class HeadMetadata(StrictModel):

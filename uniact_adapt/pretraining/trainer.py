@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from uniact_adapt.config import write_safetensors_atomic
-from uniact_adapt.data.normalization import Normalization, Normalizer, fit_normalization
+from uniact_adapt.data.normalization import Normalization, Normalizer, fit_normalization, normalized_proprio_noise
 from uniact_adapt.data.recording import TCP_SLOT
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.base import Extractor
@@ -52,9 +52,9 @@ from uniact_adapt.pretraining.counterfactuals import counterfactual_goals, episo
 from uniact_adapt.pretraining.frames import DomainFrames, check_is_dataset, open_frame_store, read_frame_vectors
 from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.training.augment import augment_views_and_crops, positions_after_crop
-from uniact_adapt.training.demos import action_chunks
+from uniact_adapt.training.curves import write_curves
+from uniact_adapt.training.demos import action_chunks, split_episodes
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
-from uniact_adapt.training.trainer import normalized_proprio_noise, split_episodes, write_curves
 
 STATE_DIR = ".state"
 RECORDING_INFO = "meta/uniact.json"  # written by `uniact-adapt collect`: robot, interface, task

@@ -1,6 +1,6 @@
 """A simulated environment of a robot workspace: one task, actions in one control interface.
 
-    env = SimEnv.from_workspace(workspace)
+    env = workspace.sim_env()        # uniact_adapt.workspace.Workspace.sim_env
     observation = env.reset(seed=3)
     result = env.step(action)        # an action of the interface, e.g. from a policy
 
@@ -26,11 +26,10 @@ from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.sim.robot import SimRobot
 from uniact_adapt.sim.scene import Camera, Scene, SceneConfig
 from uniact_adapt.sim.task_config import TaskConfig
-from uniact_adapt.sim.tasks import Task, TaskEpisode, get_task
+from uniact_adapt.sim.tasks import Task, TaskEpisode
 from uniact_adapt.sim.tasks.reach import RobotGeometry
 from uniact_adapt.sim.tasks.tabletop import Region
 from uniact_adapt.sim.waypoints import ExpertCommand
-from uniact_adapt.workspace import Workspace
 
 WORLD_POSE = (np.zeros(3), np.eye(3))
 # Object slots of `Observation.pixels`: the most task objects a task has (stack_cube's cube and
@@ -87,26 +86,6 @@ class SimEnv:
         self.episode: TaskEpisode | None = None
         self.executor: InterfaceExecutor | None = None
         self._cameras: list[Camera] = []
-
-    @classmethod
-    def from_workspace(
-        cls,
-        workspace: Workspace,
-        task: str | None = None,
-        variant: str | None = None,
-        interface: str | None = None,
-        cameras: list[str] | None = None,
-        scene_config: SceneConfig = SceneConfig(),
-    ) -> "SimEnv":
-        """The workspace's task (task.yaml) and interface unless named; checks that the task
-        exists, supports the robot and has the variant."""
-        task_name, variant = task or workspace.task.task, variant or workspace.task.variant
-        kinematics = workspace.kinematics()
-        return cls(
-            workspace.robot, workspace.urdf_path, kinematics,
-            get_task(task_name, robot_geometry(workspace.robot, kinematics, workspace.task), variant), variant, workspace.interface(interface), cameras,
-            scene_config,
-        )
 
     def close(self) -> None:
         self.scene.close()

@@ -65,6 +65,14 @@ def split_episodes_of(episode_index: np.ndarray) -> list[np.ndarray]:
     return np.split(np.arange(len(episode_index)), boundaries)
 
 
+def split_episodes(num_episodes: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Validation episodes are whole episodes, so no frame of one leaks into training."""
+    order = np.random.default_rng(seed).permutation(num_episodes)
+    count = min(int(round(num_episodes * fraction)), num_episodes - 1) if num_episodes > 1 else 0
+    count = max(count, 1) if fraction > 0 and num_episodes >= 2 else count
+    return np.sort(order[count:]), np.sort(order[:count])
+
+
 def image_bytes(images: torch.Tensor) -> torch.Tensor:
     """[0, 1] float images as the uint8 images the augmentation takes."""
     return (images * 255).round().to(torch.uint8)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import csv
 import json
 import math
 import time
@@ -26,16 +25,17 @@ import pydantic
 import torch
 from torch import nn
 
-from uniact_adapt.config import parse_model, write_file_atomic, write_text_atomic
-from uniact_adapt.data.normalization import ModeField, Normalization, Normalizer, fit_normalization
+from uniact_adapt.config import parse_model, write_text_atomic
+from uniact_adapt.data.normalization import ModeField, Normalizer, fit_normalization, normalized_proprio_noise
 from uniact_adapt.errors import UniactError
+from uniact_adapt.extractors.lora import ExtractorLora, lora_spec
 from uniact_adapt.heads.checkpoint import METADATA_SUFFIX, WEIGHTS_SUFFIX, HeadMetadata, build_head, save_head
 from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.locking import exclusive
 from uniact_adapt.training import feature_cache
 from uniact_adapt.training.augment import CROP_AREA, CROP_ASPECT, CropSettings, augment_views
-from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos
-from uniact_adapt.training.lora import ExtractorLora, lora_spec
+from uniact_adapt.training.curves import read_curves, write_curves
+from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos, split_episodes
 from uniact_adapt.training.optimizer import OptimizerSettings
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
 from uniact_adapt.workspace import HEAD_FILE, Workspace
@@ -169,14 +169,6 @@ class TrainedModel(nn.Module):
         return self.head(vision.float(), u, proprio, targets, past_end)
 
 
-def split_episodes(num_episodes: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Validation episodes are whole episodes, so no frame of one leaks into training."""
-    order = np.random.default_rng(seed).permutation(num_episodes)
-    count = min(int(round(num_episodes * fraction)), num_episodes - 1) if num_episodes > 1 else 0
-    count = max(count, 1) if fraction > 0 and num_episodes >= 2 else count
-    return np.sort(order[count:]), np.sort(order[:count])
-
-
 def _frames_of(demos: Demos, episodes: np.ndarray) -> np.ndarray:
     return np.concatenate([demos.episodes[e] for e in episodes]) if len(episodes) else np.zeros(0, dtype=np.int64)
 
@@ -223,13 +215,6 @@ class Augmentation:
     crop_aspect: tuple[float, float] = CROP_ASPECT
 
 
-def normalized_proprio_noise(std: float, normalization: Normalization) -> torch.Tensor | None:
-    """`--proprio-noise` (rad or m) as a per-dimension std of normalized proprio; None for no noise."""
-    if std <= 0 or not normalization.proprio:
-        return None
-    return std / torch.as_tensor(normalization.proprio["scale"], dtype=torch.float32)
-
-
 def _loss_of(model, tensors: TrainingTensors, index: torch.Tensor, config, augment: Augmentation | None = None) -> torch.Tensor:
     """Loss on the frames `index`, on inputs perturbed as `augment` says (training batches only)."""
     proprio = tensors.proprio[index] if tensors.proprio is not None else None
@@ -263,41 +248,6 @@ def validation_loss(model, tensors: TrainingTensors, frames: np.ndarray, config,
         weights.append(len(index))
     model.train()
     return float(np.average(losses, weights=weights))
-
-
-def write_curves(folder: Path, rows: list[dict], stem: str = "curves") -> None:
-    """<stem>.csv and <stem>.png: train loss (smoothed per logging interval) and validation loss."""
-    if not rows:
-        return
-    lines = [",".join(rows[0].keys())] + [",".join("" if v is None else f"{v}" for v in row.values()) for row in rows]
-    write_text_atomic(folder / f"{stem}.csv", "\n".join(lines) + "\n")
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figure, axis = plt.subplots(figsize=(6, 4))
-    steps = [r["step"] for r in rows]
-    axis.plot(steps, [r["train_loss"] for r in rows], label="train")
-    validation = [(r["step"], r["validation_loss"]) for r in rows if r["validation_loss"] is not None]
-    if validation:
-        axis.plot(*zip(*validation), "o-", label="validation")
-    axis.set_xlabel("step")
-    axis.set_ylabel("masked Huber loss (normalized actions)")
-    axis.set_yscale("log")
-    axis.legend()
-    figure.tight_layout()
-    try:
-        write_file_atomic(folder / f"{stem}.png", lambda tmp: figure.savefig(tmp, format="png", dpi=100))
-    finally:
-        plt.close(figure)
-
-
-def _read_curves(path: Path) -> list[dict]:
-    if not path.is_file():
-        return []
-    with open(path) as handle:
-        return [{k: (None if v == "" else (int(v) if k == "step" else float(v))) for k, v in row.items()} for row in csv.DictReader(handle)]
 
 
 def train_head(
@@ -422,7 +372,7 @@ def _train_head(workspace: Workspace, dataset: Path, out: Path, extractor, confi
         if recorded is not None and recorded.steps == saved["step"]:
             return recorded  # finished before: nothing to train, and its record keeps the times it took
         step = restore_state(state_folder, model, optimizer, generator)["step"]
-        rows = [r for r in _read_curves(out / f"{head_name}{CURVES_SUFFIX}.csv") if r["step"] <= step]
+        rows = [r for r in read_curves(out / f"{head_name}{CURVES_SUFFIX}.csv") if r["step"] <= step]
     start_step = step
     last_saved = step if saved is not None else None
     model, optimizer = accelerator.prepare(model, optimizer)

@@ -4,22 +4,33 @@ network train with the head, so u* itself adapts to the new robot.
 The codebook and the base weights stay frozen (they are fixed by the extractor's weights hash,
 which the head checkpoint records); only the adapters and the head train, and the adapters are
 stored with the head. u* changes as the adapters train, so it is recomputed every step from the
-raw primary-camera images instead of being read from the feature cache.
+raw primary-camera images instead of being read from the feature cache. `Policy.load` adapts a
+fresh extractor alike from the spec the head checkpoint records, so the adapters live here, with
+the extractor, for training and the policy both.
 """
 
 from __future__ import annotations
 
 import warnings
 
+import pydantic
 import torch
 from torch import nn
 
+from uniact_adapt.config import StrictModel
 from uniact_adapt.errors import UniactError
-from uniact_adapt.heads.checkpoint import ExtractorLoraSpec
 
 ADAPTER_NAME = "default"  # peft's name for a model's only adapter
 # The temperature official pretraining ends at: the softmax whose gradient stands in for the argmax's.
 STRAIGHT_THROUGH_TEMPERATURE = 0.5
+
+
+class ExtractorLoraSpec(StrictModel):
+    """The extractor's LoRA adapters (`train --extractor-lora R`), stored in the head's weights file."""
+
+    rank: pydantic.PositiveInt
+    alpha: pydantic.PositiveFloat
+    target_modules: str = pydantic.Field(min_length=1)  # regex over module paths, as peft matches it
 
 
 def lora_spec(extractor, rank: int) -> ExtractorLoraSpec:

@@ -19,7 +19,6 @@ from tqdm import tqdm
 from uniact_adapt.data.recording import DatasetInfo, check_episode_layout, episode_columns, open_dataset, read_info
 from uniact_adapt.errors import UniactError
 from uniact_adapt.robot.urdf import quiet_c_output
-from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.video import VideoWriter, tile
 from uniact_adapt.workspace import Workspace
 
@@ -78,7 +77,7 @@ def replay(
         dataset = open_dataset(root)
     check_episode_layout(info, dataset.meta.total_episodes, root)
     selected = list(zip(episode_columns(dataset, ["action"]), info.episodes))[:episodes]
-    env = SimEnv.from_workspace(workspace, info.task, info.variant, cameras=info.cameras if video else [], scene_config=info.scene)
+    env = workspace.sim_env(info.task, info.variant, cameras=info.cameras if video else [], scene_config=info.scene)
     video_writer = VideoWriter(video, workspace.robot.control_rate_hz) if video else None
     failed = []
     try:

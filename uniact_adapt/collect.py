@@ -159,7 +159,7 @@ class _EnvRecipe:
     dart_noise: float
 
     def build(self) -> SimEnv:
-        return SimEnv.from_workspace(load_workspace(self.workspace), self.task, self.variant, cameras=self.cameras, scene_config=self.scene)
+        return load_workspace(self.workspace).sim_env(self.task, self.variant, cameras=self.cameras, scene_config=self.scene)
 
 
 # One environment per worker process, built once by the pool initializer.
