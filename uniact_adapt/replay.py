@@ -21,7 +21,6 @@ from tqdm import tqdm
 from uniact_adapt.data.recording import DatasetInfo, check_episode_layout, dataset_kinematics, episode_columns, open_dataset, read_info
 from uniact_adapt.errors import UniactError
 from uniact_adapt.robot.urdf import quiet_c_output
-from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.video import VideoWriter, tile
 from uniact_adapt.workspace import Workspace
 
@@ -86,7 +85,7 @@ def replay(
             return columns["action"]
         return interface.relabel(kinematics, columns["commanded.joints"], columns["commanded.gripper"], np.array(meta.start_joints))
 
-    env = SimEnv.from_workspace(workspace, info.task, info.variant, cameras=info.cameras if video else [], scene_config=info.scene)
+    env = workspace.sim_env(info.task, info.variant, cameras=info.cameras if video else [], scene_config=info.scene)
     video_writer = VideoWriter(video, workspace.robot.control_rate_hz) if video else None
     failed = []
     try:
