@@ -23,7 +23,7 @@ CLI = [sys.executable, "-m", "uniact_adapt_cli.main"]
 
 def run_check(workspace: Path, *args: str, seeds: int = 2) -> subprocess.CompletedProcess:
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    return subprocess.run([*CLI, "check", str(workspace), "--seeds", str(seeds), *args], capture_output=True, text=True, env=env, timeout=120)
+    return subprocess.run([*CLI, "check", str(workspace), "--seeds", str(seeds), *args], capture_output=True, text=True, env=env, timeout=600)
 
 
 def test_check_reports_a_ready_workspace(tmp_path):
@@ -37,6 +37,8 @@ def test_check_reports_a_ready_workspace(tmp_path):
     assert "needs 2 arm(s)" in report["tasks"]["transport_pen"]
     assert set(report["tasks"]) >= {"stack_cube", "transport_pen", "lift", "pick_place"}
     assert report["expert"]["successes"] == 2 and report["expert"]["seeds"] == 2
+    # Under the DART noise new-robot writes, the expert still succeeds: collect will keep its attempts.
+    assert report["expert"]["dart_noise"] == 0.01 and report["expert"]["dart_successes"] == 2
 
     (arm,) = report["arms"]
     assert arm["region_source"] == "task.yaml" and arm["region"] == {"x": [0.2, 0.36], "y": [-0.12, 0.12]}
@@ -73,6 +75,16 @@ def test_check_advises_on_a_region_out_of_reach(tmp_path):
     assert any("object_region" in line and "computed one" in line for line in advice), result.stdout
     assert any("expert succeeds on 0/1" in line for line in advice), result.stdout
     assert (tmp_path / "views" / "check-primary.png").is_file()
+
+
+def test_check_advises_a_lower_dart_noise_when_the_expert_fails_under_it(tmp_path):
+    workspace = new_robot("airbot", out=tmp_path / "airbot")
+    task_file = workspace / "task.yaml"
+    task_file.write_text(yaml.safe_dump({**yaml.safe_load(task_file.read_text()), "dart_noise": 0.15}))
+    result = run_check(workspace, seeds=1)
+    assert result.returncode == 0, result.stdout + result.stderr  # the plain expert still succeeds
+    assert "with task.yaml's DART noise (0.15 m): 0/1" in result.stdout
+    assert any(line.startswith("advice:") and "dart_noise" in line for line in result.stdout.splitlines()), result.stdout
 
 
 def test_check_of_a_refused_task_still_renders_the_views_and_names_the_tasks_that_run(tmp_path):

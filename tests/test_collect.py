@@ -61,9 +61,10 @@ def workspaces(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def dataset(workspaces, tmp_path_factory):
-    """Three easy episodes with both cameras, committed in two batches."""
+    """Three easy episodes with both cameras, committed in two batches; plain demos (no DART noise),
+    whose actions are the commands that were executed."""
     out = tmp_path_factory.mktemp("datasets") / "stack"
-    report = collect(workspaces["abs_joint"], out, CollectConfig(episodes=3, commit_every=2), progress=False)
+    report = collect(workspaces["abs_joint"], out, CollectConfig(episodes=3, commit_every=2, dart_noise=0.0), progress=False)
     assert (report.episodes, report.new_episodes, report.failures, report.attempts) == (3, 3, 0, 3)
     return out
 
@@ -124,7 +125,7 @@ def test_relabel_then_replay_succeeds_through_every_interface(dataset, workspace
 
 def test_parallel_and_resumed_collection_reproduce_a_serial_run(dataset, workspaces, tmp_path):
     out = tmp_path / "parallel"
-    collect(workspaces["abs_joint"], out, CollectConfig(episodes=2, workers=2), progress=False)
+    collect(workspaces["abs_joint"], out, CollectConfig(episodes=2, workers=2, dart_noise=0.0), progress=False)
     report = collect(workspaces["abs_joint"], out, CollectConfig(episodes=3), resume=True, progress=False)
     assert (report.episodes, report.new_episodes) == (3, 1)
     for ours, reference in zip(columns(out), columns(dataset)):
@@ -174,6 +175,10 @@ def test_dart_executes_perturbed_commands_and_records_the_experts_actions(datase
     again = tmp_path / "dart-again"
     collect(workspace, again, CollectConfig(episodes=1, cameras=[], dart_noise=0.02), progress=False)
     assert np.array_equal(columns(again)[0]["commanded.joints"], noisy[0]["commanded.joints"])  # a pure function of the seed
+    # Without the option, task.yaml's level (new-robot writes 0.01 m for a one-arm robot).
+    assert workspace.task.dart_noise == 0.01
+    collect(workspace, tmp_path / "default", CollectConfig(episodes=1, cameras=[]), progress=False)
+    assert read_info(tmp_path / "default").dart_noise == 0.01
     with pytest.raises(UniactError, match="recorded with dart_noise 0.02, this run asks for 0.05"):
         collect(workspace, out, CollectConfig(episodes=3, dart_noise=0.05), resume=True, progress=False)
     assert (replay(out, workspace, progress=False).successes, replay(out, workspace, progress=False).episodes) == (2, 2)

@@ -95,7 +95,11 @@ def test_check_collect_train_eval(so101, tmp_path):
 
     demos = tmp_path / "demos"
     collected = last_json(uniact("collect", str(so101), "--episodes", "2", "--out", str(demos), "--json"))
-    assert collected["episodes"] == 2 and collected["attempts"] == 2  # the expert succeeded both times
+    # collect applies task.yaml's DART noise, as check did: the seeds check saw fail under it are the ones it skipped.
+    kept = [episode["seed"] for episode in json.loads((demos / "meta" / "uniact.json").read_text())["episodes"]]
+    assert collected["episodes"] == 2 and collected["attempts"] == kept[-1] + 1
+    assert report["expert"]["dart_noise"] == 0.01 and not set(kept) & set(report["expert"]["dart_failed_seeds"])
+    assert set(range(2)) - set(report["expert"]["dart_failed_seeds"]) <= set(kept)
 
     heads = tmp_path / "heads"
     training = uniact("train", str(so101), "--dataset", str(demos), "--out", str(heads), "--extractor", "uniact-mini-random", "--steps", "3", "--json")

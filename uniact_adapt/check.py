@@ -8,7 +8,8 @@ The first command after `new-robot`. It measures, without training anything:
 - per camera, the first episode's reset scene as `check-<camera>.png` with the region in use
   drawn on the table, so the user sees whether the objects will be in view;
 - per task, `ok` or the reason it refuses the robot, in numbers;
-- for the workspace's own task, the scripted expert's success over seeds 0..N-1 (not rendered);
+- for the workspace's own task, the scripted expert's success over seeds 0..N-1 (not rendered),
+  as it is and under task.yaml's DART noise (what `collect` will keep);
 - advice: which field of robot.yaml or task.yaml to change for each shortfall.
 """
 
@@ -37,6 +38,8 @@ OK = "ok"
 # The expert must succeed this often for its demonstrations to be worth training on (the exit
 # status of `uniact-adapt check` says whether it does).
 EXPERT_TARGET = 0.9
+# Under DART noise, the share of expert attempts below which `check` advises a lower noise level.
+DART_TARGET = 0.5
 # Outline colours of the arms' regions in the PNGs (pure colours the renderer's shaded scene lacks).
 REGION_COLOURS = ((255, 0, 255), (0, 255, 255))
 REGION_LINE_WIDTH = 2
@@ -85,6 +88,9 @@ class ExpertCheck:
     variant: str
     seeds: int
     failed_seeds: list[int]
+    # task.yaml's DART noise (m), and the seeds whose expert fails under it (measured when > 0).
+    dart_noise: float = 0.0
+    dart_failed_seeds: list[int] = field(default_factory=list)
 
     @property
     def successes(self) -> int:
@@ -94,9 +100,15 @@ class ExpertCheck:
     def success_rate(self) -> float:
         return self.successes / self.seeds
 
+    @property
+    def dart_successes(self) -> int:
+        return self.seeds - len(self.dart_failed_seeds)
+
     def to_json(self) -> dict:
         return {"task": self.task, "variant": self.variant, "seeds": self.seeds, "successes": self.successes,
-                "success_rate": round(self.success_rate, 4), "failed_seeds": self.failed_seeds}
+                "success_rate": round(self.success_rate, 4), "failed_seeds": self.failed_seeds,
+                "dart_noise": self.dart_noise, "dart_successes": self.dart_successes if self.dart_noise else None,
+                "dart_failed_seeds": self.dart_failed_seeds}
 
 
 @dataclass(frozen=True)
@@ -142,6 +154,9 @@ class CheckReport:
         if self.expert is not None:
             lines.append(f"expert on {self.expert.task} ({self.expert.variant}): {self.expert.successes}/{self.expert.seeds} seeds succeed"
                          + (f" (failed: {', '.join(map(str, self.expert.failed_seeds))})" if self.expert.failed_seeds else ""))
+            if self.expert.dart_noise:
+                lines.append(f"  with task.yaml's DART noise ({self.expert.dart_noise:g} m): {self.expert.dart_successes}/{self.expert.seeds} "
+                             f"(collect keeps only the successes)")
         else:
             lines.append(f"expert on {self.task}: not run ({self.task_verdict})")
         lines += [f"camera {name}: {path}" for name, path in self.images.items()]
@@ -248,10 +263,16 @@ def _render_without_task(workspace: Workspace, regions: list[Region | None], out
         scene.close()
 
 
-def _run_expert(env: SimEnv, seeds: int, progress: bool) -> ExpertCheck:
-    failed = [seed for seed in tqdm(range(seeds), desc=f"expert on {env.task.name}", unit="seed", disable=not progress)
-              if not rollout_expert(env, seed).success]
-    return ExpertCheck(env.task.name, env.variant, seeds, failed)
+def _run_expert(env: SimEnv, seeds: int, dart_noise: float, progress: bool) -> ExpertCheck:
+    """The expert as it is, and under the DART noise `collect` will apply (the share of attempts it keeps)."""
+
+    def failures(noise: float, label: str) -> list[int]:
+        return [seed for seed in tqdm(range(seeds), desc=label, unit="seed", disable=not progress)
+                if not rollout_expert(env, seed, noise).success]
+
+    failed = failures(0.0, f"expert on {env.task.name}")
+    dart_failed = failures(dart_noise, "expert with DART noise") if dart_noise else []
+    return ExpertCheck(env.task.name, env.variant, seeds, failed, dart_noise, dart_failed)
 
 
 def _advice(workspace: Workspace, arms: list[ArmCheck], verdict: str, verdicts: dict[str, str], expert: ExpertCheck | None) -> list[str]:
@@ -287,6 +308,10 @@ def _advice(workspace: Workspace, arms: list[ArmCheck], verdict: str, verdicts: 
                       f"`uniact-adapt collect {workspace.root} --episodes 1 --seed {expert.failed_seeds[0]} --keep-failures --video fail.mp4 --out fail`; "
                       f"if the objects sit where the IK above misses, narrow {task_file} object_region; if the grasp slips, "
                       f"check {robot_file} gripper open/closed and the arms' max_speed")
+    if expert is not None and expert.dart_noise and expert.dart_successes < DART_TARGET * expert.seeds:
+        advice.append(f"under task.yaml's DART noise of {expert.dart_noise:g} m the expert succeeds on {expert.dart_successes}/{expert.seeds} "
+                      f"seeds: collect will need about {expert.seeds / max(expert.dart_successes, 1):.0f} attempts per demo and keeps "
+                      f"the calmer ones; lower {task_file} dart_noise (0 collects plain demos)")
     return advice
 
 
@@ -308,7 +333,7 @@ def check_workspace(workspace: Workspace, *, seeds: int = 10, out: Path, progres
         try:
             env.reset(0)
             images = _render_views(env.scene, env.robot, workspace, regions, out)
-            expert = _run_expert(env, seeds, progress)
+            expert = _run_expert(env, seeds, workspace.task.dart_noise, progress)
         finally:
             env.close()
     else:
