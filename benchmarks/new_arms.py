@@ -68,7 +68,8 @@ def scaffold_in_process(arm: str, folder: Path) -> Path:
     return new_robot(args[0], interface=options["--interface"], urdf=urdf, out=folder)
 
 
-def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int, extractor: str, workers: int, dart_noise: float) -> dict:
+def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int, extractor: str, workers: int,
+            dart_noise: float | None) -> dict:
     """Every stage for one arm; stops at the first that fails, saying why."""
     from benchmark_setup import reuse_or_run
 
@@ -102,17 +103,17 @@ def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int,
         return row
     dataset = folder / "demos"
     # Workers change how fast, not what: collect and eval give the results of one process.
-    dart = ["--dart-noise", str(dart_noise)] if dart_noise else []
+    dart = ["--dart-noise", str(dart_noise)] if dart_noise is not None else []  # else task.yaml's
     if stage("collect", ["collect", str(workspace), "--episodes", str(demos), "--out", str(dataset), "--resume", "--workers", str(workers),
-                         *dart, "--json"], {**made, "demos": demos, **({"dart_noise": dart_noise} if dart_noise else {})}, dataset) is None:
+                         *dart, "--json"], {**made, "demos": demos, **({"dart_noise": dart_noise} if dart_noise is not None else {})}, dataset) is None:
         return row
     heads = folder / "heads"
     if stage("train", ["train", str(workspace), "--dataset", str(dataset), "--out", str(heads), "--extractor", extractor,
                        "--steps", str(steps), "--seed", "0", "--json"],
-             {**made, "demos": demos, "steps": steps, **({"dart_noise": dart_noise} if dart_noise else {})}, heads) is None:
+             {**made, "demos": demos, "steps": steps, **({"dart_noise": dart_noise} if dart_noise is not None else {})}, heads) is None:
         return row
     stage("eval", ["eval", str(workspace), "--head", str(heads), "--episodes", str(eval_episodes), "--workers", str(workers), "--json"],
-          {**made, "demos": demos, "steps": steps, "eval_episodes": eval_episodes, **({"dart_noise": dart_noise} if dart_noise else {})})
+          {**made, "demos": demos, "steps": steps, "eval_episodes": eval_episodes, **({"dart_noise": dart_noise} if dart_noise is not None else {})})
     return row
 
 
@@ -133,7 +134,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
     parser.add_argument("--workers", type=int, default=2, help="collect and eval processes")
-    parser.add_argument("--dart-noise", type=float, default=0.0, help="collect --dart-noise of every arm (0: plain demos)")
+    parser.add_argument("--dart-noise", type=float, default=None, help="collect --dart-noise of every arm (default: each workspace's task.yaml; 0: plain demos)")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "new_arms.json")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
