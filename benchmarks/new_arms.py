@@ -104,16 +104,17 @@ def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int,
     dataset = folder / "demos"
     # Workers change how fast, not what: collect and eval give the results of one process.
     dart = ["--dart-noise", str(dart_noise)] if dart_noise is not None else []  # else task.yaml's
+    noise = {"dart_noise": dart_noise} if dart_noise is not None else {}
     if stage("collect", ["collect", str(workspace), "--episodes", str(demos), "--out", str(dataset), "--resume", "--workers", str(workers),
-                         *dart, "--json"], {**made, "demos": demos, **({"dart_noise": dart_noise} if dart_noise is not None else {})}, dataset) is None:
+                         *dart, "--json"], {**made, "demos": demos, **noise}, dataset) is None:
         return row
     heads = folder / "heads"
     if stage("train", ["train", str(workspace), "--dataset", str(dataset), "--out", str(heads), "--extractor", extractor,
                        "--steps", str(steps), "--seed", "0", "--json"],
-             {**made, "demos": demos, "steps": steps, **({"dart_noise": dart_noise} if dart_noise is not None else {})}, heads) is None:
+             {**made, "demos": demos, "steps": steps, **noise}, heads) is None:
         return row
     stage("eval", ["eval", str(workspace), "--head", str(heads), "--episodes", str(eval_episodes), "--workers", str(workers), "--json"],
-          {**made, "demos": demos, "steps": steps, "eval_episodes": eval_episodes, **({"dart_noise": dart_noise} if dart_noise is not None else {})})
+          {**made, "demos": demos, "steps": steps, "eval_episodes": eval_episodes, **noise})
     return row
 
 

@@ -326,32 +326,31 @@ def main() -> None:
         if not quiet:
             print(f"{args.results}: {json.dumps(result['success'])}")
 
+    def carried(key: str) -> dict | None:
+        """The results file's `key` measured on the same weights, marked as carried over; None without one."""
+        if earlier.get(key) and same_weights:
+            return {**earlier[key], "carried_over": earlier[key].get("carried_over", carried_label)}
+        return None
+
     def language_result() -> dict | None:
         """The language test; where it is left out (`--language-episodes 0`) or its pretraining head is
         neither shipped nor on this machine, the results file's earlier measurement of the same
         weights, marked as carried over."""
         if args.language_episodes and language_heads() is not None:
             return language_test()
-        if earlier.get("language") and same_weights:
-            return {**earlier["language"], "carried_over": earlier["language"].get("carried_over", carried_label)}
-        if args.language_episodes:
+        kept = carried("language")
+        if kept is None and args.language_episodes:
             print(f"language test skipped: no {args.language_domain} head in {EMBEDDED_HEADS} or {args.pretrain_run / 'heads'}",
                   file=sys.stderr)
-        return None
+        return kept
 
     def universal_action_result() -> dict | None:
         """The universal-action test, or where it is left out the results file's measurement on the same weights."""
-        if args.universal_action_episodes:
-            return universal_action_test()
-        if earlier.get("universal_action") and same_weights:
-            return {**earlier["universal_action"], "carried_over": earlier["universal_action"].get("carried_over", carried_label)}
-        return None
+        return universal_action_test() if args.universal_action_episodes else carried("universal_action")
 
     universal_action = None
     if args.universal_action_only:
-        language = language_result() if not args.language_episodes else (
-            {**earlier["language"], "carried_over": earlier["language"].get("carried_over", carried_label)}
-            if earlier.get("language") and same_weights else None)
+        language = carried("language")
         universal_action = universal_action_result()
         write_results()
         print(args.results.read_text() if quiet else json.dumps(universal_action, indent=2))

@@ -14,8 +14,9 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "uniact_adapt"
 
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    # Errors, YAML configs, name registries and file locks: the building blocks of every layer.
-    ("foundation", ("uniact_adapt.errors", "uniact_adapt.config", "uniact_adapt.registry", "uniact_adapt.locking")),
+    # Errors, YAML configs, name registries, file locks and worker pools: the building blocks of every layer.
+    ("foundation", ("uniact_adapt.errors", "uniact_adapt.config", "uniact_adapt.registry", "uniact_adapt.locking",
+                    "uniact_adapt.processes")),
     ("robot", ("uniact_adapt.robot",)),  # robot spec, URDF, kinematics, grippers
     ("interfaces", ("uniact_adapt.interfaces",)),  # control interfaces and the safety envelope
     ("sim", ("uniact_adapt.sim",)),  # PyBullet scene, tasks and their experts, the sim env

@@ -21,12 +21,9 @@ The noise is a pure function of the seed, like the rest of an attempt.
 from __future__ import annotations
 
 import itertools
-import multiprocessing
-import signal
 import time
 from collections import deque
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,6 +35,7 @@ from uniact_adapt.config import StrictModel
 from uniact_adapt.data.recording import DatasetInfo, DatasetWriter, EpisodeRecord, dataset_features, read_info, recover
 from uniact_adapt.errors import UniactError
 from uniact_adapt.locking import exclusive
+from uniact_adapt.processes import forked_pool
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.scene import SceneConfig
@@ -209,8 +207,6 @@ _worker_env: SimEnv | None = None
 
 
 def _start_worker(recipe: _EnvRecipe) -> None:
-    # Ctrl-C is the parent's to handle: it stops submitting and shuts the pool down.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     global _worker_env
     _worker_env = recipe.build()
 
@@ -230,9 +226,7 @@ def expert_episodes(recipe: _EnvRecipe, seeds: Iterator[int], workers: int) -> I
         finally:
             env.close()
         return
-    # fork: workers start in milliseconds and need none of the parent's heavy imports again.
-    context = multiprocessing.get_context("fork")
-    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker, initargs=(recipe,))
+    pool = forked_pool(workers, _start_worker, (recipe,))
     try:
         in_flight = deque()
         for seed in seeds:

@@ -19,9 +19,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import multiprocessing
-import signal
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -31,6 +28,7 @@ import torch
 from uniact_adapt.config import write_text_atomic
 from uniact_adapt.errors import UniactError
 from uniact_adapt.policy import Policy
+from uniact_adapt.processes import forked_pool
 from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.sim.video import VideoWriter, tile
 
@@ -137,7 +135,6 @@ class _EpisodeJob:
     policy: Policy
     variant: str
     max_steps: int
-    rate_hz: float
 
     def env(self) -> SimEnv:
         return self.policy.workspace.sim_env(variant=self.variant, cameras=self.policy.metadata.head.cameras)
@@ -145,7 +142,7 @@ class _EpisodeJob:
     def run(self, env: SimEnv, seed: int, video_path: str | None) -> tuple[EpisodeResult, list[float]]:
         """One episode and the policy's latencies in it (ms per step)."""
         before = len(self.policy.latencies_ms)
-        video = VideoWriter(Path(video_path), self.rate_hz) if video_path else None
+        video = VideoWriter(Path(video_path), self.policy.workspace.robot.control_rate_hz) if video_path else None
         with video if video is not None else contextlib.nullcontext():
             result = run_episode(env, self.policy, seed, self.max_steps, video)
         return result, self.policy.latencies_ms[before:]
@@ -157,9 +154,7 @@ _worker_env: SimEnv | None = None
 
 
 def _start_worker() -> None:
-    # Ctrl-C is the parent's to handle; one thread per process, as in the serial loop.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    torch.set_num_threads(1)
+    torch.set_num_threads(1)  # as in the serial loop
     global _worker_env
     _worker_env = _worker_job.env()
 
@@ -180,7 +175,7 @@ def _episode_results(job: _EpisodeJob, seeds: list[int], video_paths: list[str |
         return
     global _worker_job
     _worker_job = job
-    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"), initializer=_start_worker)
+    pool = forked_pool(workers, _start_worker)
     try:
         yield from pool.map(_run_in_worker, seeds, video_paths)
     finally:
@@ -206,8 +201,8 @@ def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None
     named = [identity["head_name"]] if identity["head_name"] else []
     stem = "-".join(["eval", *named, task.task, variant, f"seed{seed}"])
     video_paths = [str(out / "videos" / f"{stem}-episode{index:03d}.mp4") if index < videos else None for index in range(episodes)]
-    job = _EpisodeJob(policy, variant, max_steps, workspace.robot.control_rate_hz)
-    results, latencies = [], []
+    job = _EpisodeJob(policy, variant, max_steps)
+    results, latencies, successes = [], [], 0
     threads = torch.get_num_threads()
     if policy_device(policy) == "cpu":
         # Batch-1 inference of small CNNs is per-op overhead: extra threads only contend with the
@@ -219,12 +214,12 @@ def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None
         for result, episode_latencies in _episode_results(job, [seed + i for i in range(episodes)], video_paths, min(workers, episodes)):
             results.append(result)
             latencies += episode_latencies
+            successes += result.success
             bar.update(1)
-            bar.set_postfix(success=f"{sum(r.success for r in results)}/{len(results)}")
+            bar.set_postfix(success=f"{successes}/{len(results)}")
     finally:
         bar.close()
         torch.set_num_threads(threads)
-    successes = sum(r.success for r in results)
     report = EvalReport(
         task=task.task, variant=variant, episodes=episodes, success_rate=successes / episodes,
         ci95=tuple(round(x, 4) for x in wilson_interval(successes, episodes)),

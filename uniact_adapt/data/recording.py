@@ -97,7 +97,6 @@ class DatasetInfo(StrictModel):
     episodes: list[EpisodeMeta] = []
 
 
-
 @dataclass(frozen=True)
 class EpisodeRecord:
     """One simulated episode as arrays (what a worker process sends back), T ticks."""

@@ -3,8 +3,9 @@
 The new actions are computed from the recorded commanded joints and gripper openings and each
 episode's start joints (`RobotInterface.relabel`), with the kinematics the dataset carries, so
 they are exact. In a dataset collected with DART noise each action takes the command that was
-in force to the expert's own command (the expert.* columns), as `collect` recorded it. Only the action column, its feature entry and its statistics change; videos and
-every other column are copied byte for byte (re-encoding would change the images).
+in force to the expert's own command (the expert.* columns), as `collect` recorded it. Only the
+action column, its feature entry and its statistics change; videos and every other column are
+copied byte for byte (re-encoding would change the images).
 """
 
 from __future__ import annotations
