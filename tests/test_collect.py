@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -17,7 +18,6 @@ import yaml
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from typer.testing import CliRunner
 
-from uniact_adapt.collect import CollectConfig, collect
 from uniact_adapt.data.recording import episode_columns, open_dataset, read_info, recover
 from uniact_adapt.data.relabel import relabel
 from uniact_adapt.errors import UniactError
@@ -175,6 +175,15 @@ def test_dart_executes_perturbed_commands_and_records_the_experts_actions(datase
     again = tmp_path / "dart-again"
     collect(workspace, again, CollectConfig(episodes=1, cameras=[], dart_noise=0.02), progress=False)
     assert np.array_equal(columns(again)[0]["commanded.joints"], noisy[0]["commanded.joints"])  # a pure function of the seed
+    # A DART dataset from a version that did not record the expert.* columns is not appended to.
+    older = shutil.copytree(again, tmp_path / "dart-older-version")
+    info_json = json.loads((older / "meta" / "info.json").read_text())
+    info_json["features"] = {key: value for key, value in info_json["features"].items() if not key.startswith("expert.")}
+    (older / "meta" / "info.json").write_text(json.dumps(info_json))
+    with pytest.raises(UniactError, match=r"cannot resume .*dart-older-version: its columns differ \(this run records "
+                                          r"expert.gripper, expert.joints, which it lacks\)"):
+        collect(workspace, older, CollectConfig(episodes=2, cameras=[], dart_noise=0.02), resume=True, progress=False)
+    assert len(read_info(older).episodes) == 1
     # Without the option, task.yaml's level (new-robot writes 0.01 m for a one-arm robot).
     assert workspace.task.dart_noise == 0.01
     collect(workspace, tmp_path / "default", CollectConfig(episodes=1, cameras=[]), progress=False)

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.datasets.utils import DEFAULT_FEATURES
 from lerobot.utils.utils import SuppressProgressBars
 
 from uniact_adapt.config import StrictModel, parse_model, write_text_atomic
@@ -256,6 +257,18 @@ def dataset_kinematics(root: Path, info: DatasetInfo) -> RobotKinematics:
     return RobotKinematics(info.robot, Path(root) / URDF_FILE)
 
 
+def _check_same_columns(root: Path, features: dict) -> None:
+    """Refuse to append episodes whose columns differ from the dataset's (one recorded by another
+    version of the toolkit, or with other options), before anything is simulated."""
+    recorded = set(read_info_json(root)["features"]) - set(DEFAULT_FEATURES)
+    missing, extra = sorted(set(features) - recorded), sorted(recorded - set(features))
+    if missing or extra:
+        differences = "; ".join(part for part in (
+            f"this run records {', '.join(missing)}, which it lacks" if missing else "",
+            f"it has {', '.join(extra)}, which this run does not record" if extra else "") if part)
+        raise UniactError(f"cannot resume {root}: its columns differ ({differences}); collect into a new folder")
+
+
 def _staging(root: Path) -> Path:
     return root.with_name(f".{root.name}.staging")
 
@@ -328,6 +341,7 @@ class DatasetWriter:
             return cls(root, info, features, urdf_path)
         if not resume:
             raise UniactError(f"{root} already exists; pass --resume to continue it, or choose another output folder")
+        _check_same_columns(root, features)
         return cls(root, read_info(root))
 
     @property
