@@ -48,8 +48,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULT = ROOT / "benchmarks" / "results" / "act_speed.json"
 ROBOT, INTERFACE = "airbot_bimanual", "bimanual_abs_joint"
 # d_model, heads, encoder + decoder layers, feedforward: the paper's size first, then smaller ones.
-DEFAULT_SIZES = ("d512-h8-L4+2-ff2048", "d256-h8-L4+2-ff1024", "d256-h8-L2+1-ff1024",
-                 "d128-h4-L4+2-ff512", "d128-h4-L2+1-ff512")
+DEFAULT_SIZES = ("d512-h8-L4+2-ff2048", "d256-h8-L4+2-ff1024", "d256-h8-L2+1-ff1024", "d128-h4-L4+2-ff512", "d128-h4-L2+1-ff512")
 SIZE_PATTERN = re.compile(r"d(\d+)-h(\d+)-L(\d+)\+(\d+)-ff(\d+)")
 REFERENCE_SIZE = 512
 
@@ -82,8 +81,9 @@ def reference_ms(repeats: int) -> float:
     return statistics.median(seconds) * 1000
 
 
-def time_steps(head_config: HeadConfig, action_dim: int, proprio_dim: int, batch: int, tokens_per_view: int,
-               seconds_budget: float, min_steps: int) -> dict:
+def time_steps(
+    head_config: HeadConfig, action_dim: int, proprio_dim: int, batch: int, tokens_per_view: int, seconds_budget: float, min_steps: int
+) -> dict:
     torch.manual_seed(0)
     head = build_head(head_config, action_dim, proprio_dim).train()
     train = TrainConfig.defaults_for("act")
@@ -117,19 +117,28 @@ def time_steps(head_config: HeadConfig, action_dim: int, proprio_dim: int, batch
         cpu_seconds.append(time.process_time() - started)
     torch.set_num_threads(threads)
     cpu_ms = min(cpu_seconds) * 1000
-    return {"batch_size": batch, "step_ms": round(statistics.median(steps_ms), 1), "steps_timed": len(steps_ms),
-            "reference_ms": round(statistics.median(references_ms), 2),
-            "step_in_reference_matmuls": round(statistics.median(s / r for s, r in zip(steps_ms, references_ms)), 1),
-            "cpu_ms_one_thread": round(cpu_ms, 1),
-            # An idle machine runs a step on one thread in about its CPU time, and a second thread only
-            # helps: an upper bound of the idle wall time of training.
-            "minutes_per_1000_steps_one_thread": round(cpu_ms / 60, 1)}
+    return {
+        "batch_size": batch,
+        "step_ms": round(statistics.median(steps_ms), 1),
+        "steps_timed": len(steps_ms),
+        "reference_ms": round(statistics.median(references_ms), 2),
+        "step_in_reference_matmuls": round(statistics.median(s / r for s, r in zip(steps_ms, references_ms)), 1),
+        "cpu_ms_one_thread": round(cpu_ms, 1),
+        # An idle machine runs a step on one thread in about its CPU time, and a second thread only
+        # helps: an upper bound of the idle wall time of training.
+        "minutes_per_1000_steps_one_thread": round(cpu_ms / 60, 1),
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--size", action="append", dest="sizes", metavar="dD-hH-LE+D-ffF",
-                        help=f"an ACT size to time; repeat for several (default: {', '.join(DEFAULT_SIZES)})")
+    parser.add_argument(
+        "--size",
+        action="append",
+        dest="sizes",
+        metavar="dD-hH-LE+D-ffF",
+        help=f"an ACT size to time; repeat for several (default: {', '.join(DEFAULT_SIZES)})",
+    )
     parser.add_argument("--batch-sizes", default="64,32", help="comma-separated")
     parser.add_argument("--tokens-per-view", type=int, default=9, help="vision tokens per view (uniact-mini at 96²: 9)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads for the timed steps")
@@ -152,23 +161,41 @@ def main() -> None:
             numbers = time_steps(config, action_dim, proprio_dim, batch, args.tokens_per_view, args.seconds, args.min_steps)
             measured.append({"size": size, "parameters": parameters, **numbers})
             if not args.json:
-                print(f"{size:<22} {parameters / 1e6:5.2f}M  batch {batch:>3}: {numbers['step_ms']:8.1f} ms/step "
-                      f"= {numbers['step_in_reference_matmuls']:6.1f} reference matmuls; one thread {numbers['cpu_ms_one_thread']:8.1f} ms CPU",
-                      flush=True)
+                print(
+                    f"{size:<22} {parameters / 1e6:5.2f}M  batch {batch:>3}: {numbers['step_ms']:8.1f} ms/step "
+                    f"= {numbers['step_in_reference_matmuls']:6.1f} reference matmuls; one thread {numbers['cpu_ms_one_thread']:8.1f} ms CPU",
+                    flush=True,
+                )
     load_after = os.getloadavg()
     cpus = os.cpu_count()
     result = {
         "workspace": f"new-robot {ROBOT} --interface {INTERFACE} --head act",
-        "inputs": {"views": len(head.backbone_cameras), "tokens_per_view": args.tokens_per_view, "token_width": BACKBONE_DIM,
-                   "u_dim": CODE_DIM, "proprio_dim": proprio_dim, "action_dim": action_dim, "chunk_length": head.chunk_length},
+        "inputs": {
+            "views": len(head.backbone_cameras),
+            "tokens_per_view": args.tokens_per_view,
+            "token_width": BACKBONE_DIM,
+            "u_dim": CODE_DIM,
+            "proprio_dim": proprio_dim,
+            "action_dim": action_dim,
+            "chunk_length": head.chunk_length,
+        },
         "measurements": measured,
-        "machine": {"cpus": cpus, "torch_threads": args.threads, "nice": os.nice(0), "platform": platform.platform(),
-                    "python": sys.version.split()[0], "torch": torch.__version__,
-                    "load_average_before": [round(x, 2) for x in load_before],
-                    "load_average_after": [round(x, 2) for x in load_after]},
-        "caveat": ("other load was running (load average above half the CPUs): wall times and their reference ratios "
-                   "are inflated and noisy; cpu_ms_one_thread is the steadiest number")
-                  if max(load_before[0], load_after[0]) > cpus / 2 else "the machine was close to idle",
+        "machine": {
+            "cpus": cpus,
+            "torch_threads": args.threads,
+            "nice": os.nice(0),
+            "platform": platform.platform(),
+            "python": sys.version.split()[0],
+            "torch": torch.__version__,
+            "load_average_before": [round(x, 2) for x in load_before],
+            "load_average_after": [round(x, 2) for x in load_after],
+        },
+        "caveat": (
+            "other load was running (load average above half the CPUs): wall times and their reference ratios "
+            "are inflated and noisy; cpu_ms_one_thread is the steadiest number"
+        )
+        if max(load_before[0], load_after[0]) > cpus / 2
+        else "the machine was close to idle",
         "command": "python benchmarks/act_speed.py " + " ".join(sys.argv[1:]),
     }
     write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")

@@ -36,8 +36,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
     parser.add_argument("--skip-lerobot", action="store_true", help="leave out the LeRobot ACT baseline")
-    parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "adaptation.json",
-                        help="where to write the JSON (point quick checks elsewhere)")
+    parser.add_argument(
+        "--results",
+        type=Path,
+        default=ROOT / "benchmarks" / "results" / "adaptation.json",
+        help="where to write the JSON (point quick checks elsewhere)",
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -65,10 +69,17 @@ def main() -> None:
     for variant in VARIANTS:
         base = workspace_for("abs_joint", variant)
         demos = args.work / f"demos_{variant}"
-        collect(base, demos, CollectConfig(episodes=args.demos, variant=variant, workers=2, cameras=base.head.cameras),
-                resume=demos.exists(), progress=not quiet)
-        commands.append(f"uniact-adapt collect {base.root} --episodes {args.demos} --variant {variant} --workers 2 "
-                        f"--cameras {','.join(base.head.cameras)} --out {demos}")
+        collect(
+            base,
+            demos,
+            CollectConfig(episodes=args.demos, variant=variant, workers=2, cameras=base.head.cameras),
+            resume=demos.exists(),
+            progress=not quiet,
+        )
+        commands.append(
+            f"uniact-adapt collect {base.root} --episodes {args.demos} --variant {variant} --workers 2 "
+            f"--cameras {','.join(base.head.cameras)} --out {demos}"
+        )
         for interface in INTERFACES:
             workspace = workspace_for(interface, variant)
             dataset = demos if interface == "abs_joint" else args.work / f"demos_{variant}_{interface}"
@@ -82,8 +93,9 @@ def main() -> None:
                 return train_head(workspace, dataset, heads, extractor, config, resume=heads.exists(), progress=not quiet).to_json()
 
             def run_eval() -> dict:
-                return evaluate(Policy.load(workspace, heads), episodes=args.eval_episodes, variant=variant, out=heads,
-                                progress=not quiet).summary()
+                return evaluate(
+                    Policy.load(workspace, heads), episodes=args.eval_episodes, variant=variant, out=heads, progress=not quiet
+                ).summary()
 
             trained = reuse_or_run(heads / "benchmark-train.json", settings, train, folder=heads)
             # Our adaptation run's wall time: feature caching + head training, as first measured.
@@ -91,7 +103,9 @@ def main() -> None:
             report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
             success[f"{interface}/{variant}"] = report["success_rate"]
             ci95[f"{interface}/{variant}"] = report["ci95"]
-            commands.append(f"uniact-adapt train {workspace.root} --dataset {dataset} --extractor {extractor_name} --steps {args.steps} --out {heads}")
+            commands.append(
+                f"uniact-adapt train {workspace.root} --dataset {dataset} --extractor {extractor_name} --steps {args.steps} --out {heads}"
+            )
             commands.append(f"uniact-adapt eval {workspace.root} --head {heads} --episodes {args.eval_episodes} --variant {variant}")
 
     if not args.skip_lerobot:
@@ -100,25 +114,40 @@ def main() -> None:
 
         def train_and_eval_act() -> dict:
             policy, pre, post, steps = train_act(args.work / "demos_easy", budget)
-            report = evaluate(ACTAdapter(workspace, policy, pre, post), episodes=args.eval_episodes, variant="easy",
-                              out=args.work / "lerobot_act", progress=not quiet)
+            report = evaluate(
+                ACTAdapter(workspace, policy, pre, post),
+                episodes=args.eval_episodes,
+                variant="easy",
+                out=args.work / "lerobot_act",
+                progress=not quiet,
+            )
             return {"success_rate": report.success_rate, "steps": steps}
 
-        act = reuse_or_run(args.work / "lerobot_act" / "benchmark.json",
-                           {"budget_seconds": round(budget, 1), "eval_episodes": args.eval_episodes}, train_and_eval_act)
+        act = reuse_or_run(
+            args.work / "lerobot_act" / "benchmark.json",
+            {"budget_seconds": round(budget, 1), "eval_episodes": args.eval_episodes},
+            train_and_eval_act,
+        )
         success["lerobot_act/abs_joint/easy"] = act["success_rate"]
         budgets["lerobot_act/abs_joint/easy"] = budget
-        commands.append(f"lerobot ACTPolicy (defaults, pretrained_backbone_weights=None), {act['steps']} steps in {budget:.0f} s wall clock")
+        commands.append(
+            f"lerobot ACTPolicy (defaults, pretrained_backbone_weights=None), {act['steps']} steps in {budget:.0f} s wall clock"
+        )
 
-    result = repo_relative({
-        "success": success,
-        "ci95": ci95,
-        "budget_seconds": {k: round(v, 1) for k, v in budgets.items()},
-        "extractor": extractor_name,
-        "demos": args.demos, "eval_episodes": args.eval_episodes, "steps": args.steps,
-        "seeds": {"demos": "0..", "eval": "100000.."},
-        "commands": commands,
-    }, ROOT)
+    result = repo_relative(
+        {
+            "success": success,
+            "ci95": ci95,
+            "budget_seconds": {k: round(v, 1) for k, v in budgets.items()},
+            "extractor": extractor_name,
+            "demos": args.demos,
+            "eval_episodes": args.eval_episodes,
+            "steps": args.steps,
+            "seeds": {"demos": "0..", "eval": "100000.."},
+            "commands": commands,
+        },
+        ROOT,
+    )
     write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
 

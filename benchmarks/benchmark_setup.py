@@ -75,8 +75,13 @@ REACHED = 0.03
 def instruction_result(report: dict) -> dict:
     """A language-test evaluation's row: an `eval` summary scored as following the instruction, and
     which cube its episodes went for (instruction_scores)."""
-    return {"follows_instruction": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
-            **instruction_scores(report["results_file"]), "results_file": report["results_file"]}
+    return {
+        "follows_instruction": report["success_rate"],
+        "ci95": report["ci95"],
+        "episodes": report["episodes"],
+        **instruction_scores(report["results_file"]),
+        "results_file": report["results_file"],
+    }
 
 
 def instruction_scores(results_file: Path) -> dict:
@@ -93,9 +98,14 @@ def instruction_scores(results_file: Path) -> dict:
     approaches = [e["closest_approach"] for e in json.loads(Path(results_file).read_text())["per_episode"]]
     reached = sum(a[0] <= REACHED and a[0] < min(a[1:]) for a in approaches)
     nearer = sum(a[0] < min(a[1:]) for a in approaches)
-    return {"reached_named_cube": reached / len(approaches), "reached_named_cube_ci95": list(wilson_interval(reached, len(approaches))),
-            "reached_means": f"the TCP came within {REACHED * 100:.0f} cm of the named cube's centre and nearer than to the other cube",
-            # Which cube the head went for, however far it got, and how far it got.
-            "named_cube_nearer": nearer / len(approaches),
-            "median_closest_approach_m": {"named_cube": float(np.median([a[0] for a in approaches])),
-                                          "other_cube": float(np.median([min(a[1:]) for a in approaches]))}}
+    return {
+        "reached_named_cube": reached / len(approaches),
+        "reached_named_cube_ci95": list(wilson_interval(reached, len(approaches))),
+        "reached_means": f"the TCP came within {REACHED * 100:.0f} cm of the named cube's centre and nearer than to the other cube",
+        # Which cube the head went for, however far it got, and how far it got.
+        "named_cube_nearer": nearer / len(approaches),
+        "median_closest_approach_m": {
+            "named_cube": float(np.median([a[0] for a in approaches])),
+            "other_cube": float(np.median([min(a[1:]) for a in approaches])),
+        },
+    }

@@ -64,16 +64,26 @@ def main() -> None:
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-bimanual")
     parser.add_argument("--demos", type=int, default=None, help="demos of every run (default: RECIPES, the comparison 100)")
     parser.add_argument("--eval-episodes", type=int, default=50)
-    parser.add_argument("--steps", type=int, default=None,
-                        help="training steps of every head (default: RECIPES, else the head's: ACT 5000, MLP 10000)")
+    parser.add_argument(
+        "--steps", type=int, default=None, help="training steps of every head (default: RECIPES, else the head's: ACT 5000, MLP 10000)"
+    )
     parser.add_argument("--act-size", choices=("cpu", "paper"), default="cpu", help="new-robot --act-size of the ACT workspaces")
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
-    parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "bimanual.json",
-                        help="where to write the JSON (point quick checks elsewhere)")
+    parser.add_argument(
+        "--results",
+        type=Path,
+        default=ROOT / "benchmarks" / "results" / "bimanual.json",
+        help="where to write the JSON (point quick checks elsewhere)",
+    )
     parser.add_argument("--tasks", nargs="+", choices=BIMANUAL_TASKS, default=list(BIMANUAL_TASKS), help="bimanual tasks to run")
     parser.add_argument("--workers", type=int, default=2, help="collection processes")
-    parser.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS),
-                        help="run only these halves; the JSON needs both (a run of both reuses what a partial run finished)")
+    parser.add_argument(
+        "--parts",
+        nargs="+",
+        choices=PARTS,
+        default=list(PARTS),
+        help="run only these halves; the JSON needs both (a run of both reuses what a partial run finished)",
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -97,19 +107,28 @@ def main() -> None:
     def workspace(name: str, robot: str, interface: str, head: str, task: str, variant: str):
         """A scaffolded workspace whose task.yaml runs this task and variant for --eval-episodes."""
         folder = args.work / name
-        scaffolded = workspace_for_task(folder, robot, interface=interface, head=head, act_size=args.act_size, task=task,
-                                        variant=variant, episodes=args.eval_episodes)
+        scaffolded = workspace_for_task(
+            folder, robot, interface=interface, head=head, act_size=args.act_size, task=task, variant=variant, episodes=args.eval_episodes
+        )
         # A workspace from an earlier run is reused as it is: it must hold the ACT size asked for.
         if head == "act" and scaffolded.head.act != ACT_SIZES[args.act_size]:
-            raise UniactError(f"{folder}/head.yaml holds another act: size than --act-size {args.act_size}; remove {folder} or choose another --work")
-        commands.append(f"uniact-adapt new-robot {robot} --interface {interface} --head {head}"
-                        + (f" --act-size {args.act_size}" if head == "act" else "")
-                        + f" --out {folder}  # then task.yaml: task {task}, variant {variant}, episodes {args.eval_episodes}")
+            raise UniactError(
+                f"{folder}/head.yaml holds another act: size than --act-size {args.act_size}; remove {folder} or choose another --work"
+            )
+        commands.append(
+            f"uniact-adapt new-robot {robot} --interface {interface} --head {head}"
+            + (f" --act-size {args.act_size}" if head == "act" else "")
+            + f" --out {folder}  # then task.yaml: task {task}, variant {variant}, episodes {args.eval_episodes}"
+        )
         return scaffolded
 
     def collect_demos(workspace, cameras: list[str], out: Path, episodes: int) -> None:
-        collect(workspace, out, CollectConfig(episodes=episodes, workers=args.workers, cameras=cameras), resume=out.exists(), progress=not quiet)
-        commands.append(f"uniact-adapt collect {workspace.root} --episodes {episodes} --workers {args.workers} --cameras {','.join(cameras)} --out {out}")
+        collect(
+            workspace, out, CollectConfig(episodes=episodes, workers=args.workers, cameras=cameras), resume=out.exists(), progress=not quiet
+        )
+        commands.append(
+            f"uniact-adapt collect {workspace.root} --episodes {episodes} --workers {args.workers} --cameras {','.join(cameras)} --out {out}"
+        )
 
     def adapt(workspace, demos: Path, episodes: int, steps: int | None = None, videos: int = 0) -> dict:
         """Train the workspace's head on the demos, then evaluate it with head.yaml's execution (or its default)."""
@@ -118,12 +137,19 @@ def main() -> None:
         config = TrainConfig.defaults_for(workspace.head.type, steps=steps)
         # Execution is evaluation's: changing it (or its default) re-runs only the evaluation.
         execution = workspace.head.default_execution
-        settings = {"demos": str(demos), "episodes": episodes, "extractor": extractor_name, "steps": config.steps,
-                    "head": workspace.head.trained_fields()}
+        settings = {
+            "demos": str(demos),
+            "episodes": episodes,
+            "extractor": extractor_name,
+            "steps": config.steps,
+            "head": workspace.head.trained_fields(),
+        }
 
         def train() -> dict:
             # A finished training (by `uniact-adapt train` too) returns its own record, with its times.
-            return train_head(workspace, demos, heads, extractor, config, head_name=head_name, resume=heads.exists(), progress=not quiet).to_json()
+            return train_head(
+                workspace, demos, heads, extractor, config, head_name=head_name, resume=heads.exists(), progress=not quiet
+            ).to_json()
 
         def run_eval() -> dict:
             policy = Policy.load(workspace, heads, head_name=head_name, execution=execution)
@@ -131,11 +157,16 @@ def main() -> None:
             return {**report.summary(), "execution": policy.execution}
 
         trained = reuse_or_run(heads / "benchmark-train.json", settings, train, folder=heads)
-        evaluated = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes, "videos": videos,
-                                                                "execution": execution}, run_eval)
+        evaluated = reuse_or_run(
+            heads / "benchmark-eval.json",
+            {**settings, "eval_episodes": args.eval_episodes, "videos": videos, "execution": execution},
+            run_eval,
+        )
         commands.append(f"uniact-adapt train {workspace.root} --dataset {demos} --extractor {extractor_name} --steps {config.steps}")
-        commands.append(f"uniact-adapt eval {workspace.root} --head {heads} --episodes {args.eval_episodes} "
-                        f"--execution {evaluated['execution']}" + (f" --video {videos}" if videos else ""))
+        commands.append(
+            f"uniact-adapt eval {workspace.root} --head {heads} --episodes {args.eval_episodes} "
+            f"--execution {evaluated['execution']}" + (f" --video {videos}" if videos else "")
+        )
         return {**{k: trained[k] for k in RUN_KEYS["train"]}, **{k: evaluated[k] for k in RUN_KEYS["eval"]}}
 
     recipes = {task: (args.demos or demos, args.steps or steps) for task, (demos, steps) in RECIPES.items()}
@@ -153,8 +184,10 @@ def main() -> None:
 
     comparison = f"{COMPARISON_TASK}_{COMPARISON_VARIANT}"
     if "comparison" in args.parts:
-        compared = {head: workspace(f"airbot_{head}_{comparison}", "airbot", "abs_joint", head, COMPARISON_TASK, COMPARISON_VARIANT)
-                    for head in COMPARED_HEADS}
+        compared = {
+            head: workspace(f"airbot_{head}_{comparison}", "airbot", "abs_joint", head, COMPARISON_TASK, COMPARISON_VARIANT)
+            for head in COMPARED_HEADS
+        }
         demos = args.work / f"demos_{comparison}"
         collect_demos(compared["act"], list(dict.fromkeys(c for w in compared.values() for c in w.head.cameras)), demos, comparison_demos)
         for head, head_workspace in compared.items():
@@ -170,12 +203,19 @@ def main() -> None:
         "tasks": {task: runs[task]["success_rate"] for task in BIMANUAL_TASKS},
         "act_step_ms": round(1000 * sum(run["train_seconds"] for run in bimanual_runs) / steps_run, 2) if steps_run else None,
         # One uninterrupted run's caching + training; None where the cache already existed or the training resumed.
-        "adaptation_seconds": {task: round(runs[task]["cache_seconds"] + runs[task]["train_seconds"], 1)
-                               if runs[task]["steps_run"] == runs[task]["steps"] and not runs[task]["cache_hit"] else None
-                               for task in BIMANUAL_TASKS},
+        "adaptation_seconds": {
+            task: round(runs[task]["cache_seconds"] + runs[task]["train_seconds"], 1)
+            if runs[task]["steps_run"] == runs[task]["steps"] and not runs[task]["cache_hit"]
+            else None
+            for task in BIMANUAL_TASKS
+        },
         f"act_vs_mlp_{comparison}": {head: runs[f"{head}/{comparison}"]["success_rate"] for head in COMPARED_HEADS},
-        "act_config": {"act_size": args.act_size, **ACT_SIZES[args.act_size].model_dump(mode="json"), "chunk_length": sorted(chunk_lengths),
-                       **TrainConfig.defaults_for("act").model_dump(mode="json", include={"batch_size", "lr"})},
+        "act_config": {
+            "act_size": args.act_size,
+            **ACT_SIZES[args.act_size].model_dump(mode="json"),
+            "chunk_length": sorted(chunk_lengths),
+            **TrainConfig.defaults_for("act").model_dump(mode="json", include={"batch_size", "lr"}),
+        },
         "extractor": extractor_name,
         "demos": {**{task: recipes[task][0] for task in BIMANUAL_TASKS}, comparison: comparison_demos},
         "eval_episodes": args.eval_episodes,

@@ -72,8 +72,13 @@ def main() -> None:
     parser.add_argument("--label", required=True, help="name of this screen's run")
     parser.add_argument("--set", dest="head_set", nargs="*", default=[], metavar="FIELD=VALUE", help="head.yaml changes")
     parser.add_argument("--train-set", nargs="*", default=[], metavar="FIELD=VALUE", help="training option changes")
-    parser.add_argument("--executions", nargs="+", default=["ensemble"], metavar="MODE[:VALUE]",
-                        help="ensemble[:DECAY], open_loop[:STEPS] (default: whole chunks) or replan")
+    parser.add_argument(
+        "--executions",
+        nargs="+",
+        default=["ensemble"],
+        metavar="MODE[:VALUE]",
+        help="ensemble[:DECAY], open_loop[:STEPS] (default: whole chunks) or replan",
+    )
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--bench", type=Path, default=ROOT / "runs" / "bench-bimanual", help="benchmarks/bimanual.py's --work")
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bimanual-screen")
@@ -96,50 +101,66 @@ def main() -> None:
     base = args.bench / f"airbot_bimanual_{run_name(args.task)}"
     demos = args.bench / f"demos_{run_name(args.task)}"
     if not (base / HEAD_FILE).is_file() or not demos.is_dir():
-        raise SystemExit(f"error: no bimanual benchmark workspace and demos in {args.bench}; "
-                         f"run `python benchmarks/bimanual.py --parts bimanual --tasks {args.task}` first")
+        raise SystemExit(
+            f"error: no bimanual benchmark workspace and demos in {args.bench}; "
+            f"run `python benchmarks/bimanual.py --parts bimanual --tasks {args.task}` first"
+        )
     changed = bool(args.head_set or args.train_set)
     # No change: evaluate the benchmark's own head, trained by bimanual.py.
     folder = args.work / f"{run_name(args.task)}-{args.label}" if changed else base
     try:
         executions = [execution_of(spec) for spec in args.executions]
         base_workspace = load_workspace(base)
-        head = parse_model(HeadConfig, merged(base_workspace.head.model_dump(mode="json"), assignments(args.head_set, "--set")),
-                           f"--set of {args.label}")
+        head = parse_model(
+            HeadConfig, merged(base_workspace.head.model_dump(mode="json"), assignments(args.head_set, "--set")), f"--set of {args.label}"
+        )
         if not folder.is_dir():
             staging = folder.with_name(f".{folder.name}.tmp")
             shutil.rmtree(staging, ignore_errors=True)
             shutil.copytree(base, staging, ignore=shutil.ignore_patterns("heads"))
-            write_text_atomic(staging / HEAD_FILE, dump_model(head, f"Screen {args.label}: head.yaml of {base} with {' '.join(args.head_set)}."))
+            write_text_atomic(
+                staging / HEAD_FILE, dump_model(head, f"Screen {args.label}: head.yaml of {base} with {' '.join(args.head_set)}.")
+            )
             staging.rename(folder)
         workspace = load_workspace(folder)
         if workspace.head.trained_fields() != head.trained_fields():
             raise UniactError(f"{folder}/{HEAD_FILE} differs from the --set asked for; remove {folder} or choose another --label")
         config = TrainConfig.defaults_for("act", **assignments(args.train_set, "--train-set"))
     except UniactError as error:
-        raise SystemExit(f"error: {error}")
+        raise SystemExit(f"error: {error}") from None
 
     extractor_name = default_extractor_name(None)
     heads = folder / "heads"
     head_name = f"{workspace.robot.name}_{workspace.robot.interface}"
     # A finished training (by bimanual.py or `uniact-adapt train`) returns its own record, with its times.
-    trained = train_head(workspace, demos, heads, load_extractor(extractor_name), config, head_name=head_name,
-                         resume=heads.exists(), progress=not args.json).to_json()
+    trained = train_head(
+        workspace, demos, heads, load_extractor(extractor_name), config, head_name=head_name, resume=heads.exists(), progress=not args.json
+    ).to_json()
     evaluations = {}
     for name, execution, value in executions:
+
         def run_eval() -> dict:
             option = {"open_loop": "open_loop_steps", "ensemble": "ensemble_decay"}.get(execution)
             policy = Policy.load(workspace, heads, head_name=head_name, execution=execution, **({option: value} if option else {}))
             report = evaluate(policy, episodes=args.episodes, out=heads / f"screen-{name}", progress=not args.json)
             return {**report.summary(), **policy.execution_settings}
 
-        settings = {"demos": str(demos), "head": head.trained_fields(), "train": config.model_dump(mode="json"),
-                    "execution": name, "episodes": args.episodes}
+        settings = {
+            "demos": str(demos),
+            "head": head.trained_fields(),
+            "train": config.model_dump(mode="json"),
+            "execution": name,
+            "episodes": args.episodes,
+        }
         evaluations[name] = reuse_or_run(heads / f"screen-eval-{name}.json", settings, run_eval)
-    entry = {"set": args.head_set, "train_set": args.train_set, "validation_loss": trained["validation_loss"],
-             "train_seconds": trained["train_seconds"],
-             "success": {e: {k: r[k] for k in ("success_rate", "ci95", "episodes")} for e, r in evaluations.items()},
-             "commands": ["python benchmarks/bimanual_screen.py " + " ".join(sys.argv[1:])]}
+    entry = {
+        "set": args.head_set,
+        "train_set": args.train_set,
+        "validation_loss": trained["validation_loss"],
+        "train_seconds": trained["train_seconds"],
+        "success": {e: {k: r[k] for k in ("success_rate", "ci95", "episodes")} for e, r in evaluations.items()},
+        "commands": ["python benchmarks/bimanual_screen.py " + " ".join(sys.argv[1:])],
+    }
     entry = repo_relative(entry, ROOT)
     results = json.loads(args.results.read_text()) if args.results.is_file() else {}
     earlier = results.setdefault(args.task, {}).get(args.label, {})

@@ -72,11 +72,18 @@ def expert_success(workspace_dir: Path, seeds: int) -> list[dict]:
                 records = [rollout_expert(env, seed) for seed in range(seeds)]
                 env.close()
                 successes = sum(r.success for r in records)
-                rows.append({
-                    "task": name, "robot": robot, "variant": variant, "seeds": seeds, "successes": successes,
-                    "success_rate": round(successes / seeds, 4), "mean_steps": round(float(np.mean([r.length for r in records])), 1),
-                    "seconds_per_episode": round((time.monotonic() - started) / seeds, 3),
-                })
+                rows.append(
+                    {
+                        "task": name,
+                        "robot": robot,
+                        "variant": variant,
+                        "seeds": seeds,
+                        "successes": successes,
+                        "success_rate": round(successes / seeds, 4),
+                        "mean_steps": round(float(np.mean([r.length for r in records])), 1),
+                        "seconds_per_episode": round((time.monotonic() - started) / seeds, 3),
+                    }
+                )
                 print(f"expert {name}/{variant} on {robot}: {successes}/{seeds}", file=sys.stderr)
     return rows
 
@@ -88,18 +95,30 @@ def measured_collection(workspace: Path, out: Path, demos: int, workers: int) ->
     started = time.monotonic()
     result = subprocess.run(
         [sys.executable, "-c", MEASURED_COLLECTION, str(workspace), str(out), str(demos), str(workers)],
-        capture_output=True, text=True, check=True, env={**os.environ, "HF_HUB_OFFLINE": "1"},
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, "HF_HUB_OFFLINE": "1"},
     )
     measured = json.loads(result.stdout.strip().splitlines()[-1])
     wall = time.monotonic() - started
     cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (cpu_after.ru_utime + cpu_after.ru_stime) - (cpu_before.ru_utime + cpu_before.ru_stime)
     return {
-        "task": "stack_cube", "variant": "easy", "robot": "airbot", "demos": measured["episodes"], "workers": workers,
-        "camera": "primary", "resolution": None, "failures": measured["failures"],
-        "wall_seconds": round(wall, 1), "collect_seconds": round(measured["collect_seconds"], 1), "cpu_seconds": round(cpu, 1),
+        "task": "stack_cube",
+        "variant": "easy",
+        "robot": "airbot",
+        "demos": measured["episodes"],
+        "workers": workers,
+        "camera": "primary",
+        "resolution": None,
+        "failures": measured["failures"],
+        "wall_seconds": round(wall, 1),
+        "collect_seconds": round(measured["collect_seconds"], 1),
+        "cpu_seconds": round(cpu, 1),
         "load_average_before": round(load_before, 2),
-        "parent_peak_mb": round(measured["parent_peak_mb"]), "worker_peak_mb": round(measured["worker_peak_mb"]),
+        "parent_peak_mb": round(measured["parent_peak_mb"]),
+        "worker_peak_mb": round(measured["worker_peak_mb"]),
     }
 
 
@@ -132,15 +151,19 @@ def main() -> None:
         replayed = replay_success(scratch / "demos", scratch)
     results = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
-        "expert_success": expert, "collection": collection, "replay_success": replayed,
+        "expert_success": expert,
+        "collection": collection,
+        "replay_success": replayed,
     }
     write_text_atomic(RESULTS, json.dumps(results, indent=2) + "\n")
     if args.json:
         print(json.dumps(results))
     else:
         c = collection
-        print(f"{c['demos']} demos in {c['wall_seconds']} s with {c['workers']} workers; peak memory parent "
-              f"{c['parent_peak_mb']} MB, worker {c['worker_peak_mb']} MB (results: {RESULTS})")
+        print(
+            f"{c['demos']} demos in {c['wall_seconds']} s with {c['workers']} workers; peak memory parent "
+            f"{c['parent_peak_mb']} MB, worker {c['worker_peak_mb']} MB (results: {RESULTS})"
+        )
 
 
 if __name__ == "__main__":

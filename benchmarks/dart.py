@@ -62,27 +62,63 @@ def main() -> None:
             if not demos.exists() and smaller is not None:
                 shutil.copytree(smaller, demos)  # the same seeds, then the ones after them
             settings = {"noise": noise, "demos": count, "variant": VARIANT, "extractor": extractor_name}
-            collected = reuse_or_run(folder / "benchmark-collect.json", settings, lambda: collect(
-                workspace, demos, CollectConfig(episodes=count, variant=VARIANT, workers=args.workers, cameras=workspace.head.cameras,
-                                                dart_noise=noise), resume=demos.exists()).to_json())
+            collected = reuse_or_run(
+                folder / "benchmark-collect.json",
+                settings,
+                lambda: collect(
+                    workspace,
+                    demos,
+                    CollectConfig(episodes=count, variant=VARIANT, workers=args.workers, cameras=workspace.head.cameras, dart_noise=noise),
+                    resume=demos.exists(),
+                ).to_json(),
+            )
             settings["steps"] = args.steps
-            trained = reuse_or_run(folder / "benchmark-train.json", settings, lambda: train_head(
-                workspace, demos, heads, extractor, TrainConfig(steps=args.steps), resume=heads.exists()).to_json(), folder=heads)
+            trained = reuse_or_run(
+                folder / "benchmark-train.json",
+                settings,
+                lambda: train_head(workspace, demos, heads, extractor, TrainConfig(steps=args.steps), resume=heads.exists()).to_json(),
+                folder=heads,
+            )
             settings["eval_episodes"] = args.eval_episodes
-            report = reuse_or_run(folder / "benchmark-eval.json", settings, lambda: evaluate(
-                Policy.load(workspace, heads), episodes=args.eval_episodes, variant=VARIANT, seed=workspace.task.seed, out=heads,
-                workers=args.workers).summary())
-            row = {"dart_noise": noise, "demos": count, "expert_success_in_collect": collected["success_rate"],
-                   "attempts": collected["attempts"], "collect_seconds": collected["seconds"],
-                   "success_rate": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
-                   "train_seconds": trained.get("train_seconds"), "results_file": report["results_file"]}
+            report = reuse_or_run(
+                folder / "benchmark-eval.json",
+                settings,
+                lambda: evaluate(
+                    Policy.load(workspace, heads),
+                    episodes=args.eval_episodes,
+                    variant=VARIANT,
+                    seed=workspace.task.seed,
+                    out=heads,
+                    workers=args.workers,
+                ).summary(),
+            )
+            row = {
+                "dart_noise": noise,
+                "demos": count,
+                "expert_success_in_collect": collected["success_rate"],
+                "attempts": collected["attempts"],
+                "collect_seconds": collected["seconds"],
+                "success_rate": report["success_rate"],
+                "ci95": report["ci95"],
+                "episodes": report["episodes"],
+                "train_seconds": trained.get("train_seconds"),
+                "results_file": report["results_file"],
+            }
             rows.append(row)
             print(json.dumps(repo_relative(row, ROOT)), flush=True)
     if args.json:
         result = {
-            "command": "python " + " ".join([str(Path(sys.argv[0]).relative_to(ROOT)) if Path(sys.argv[0]).is_absolute() else sys.argv[0], *sys.argv[1:]]),
-            "robot": "airbot", "interface": "abs_joint", "task": "stack_cube", "variant": VARIANT, "extractor": extractor_name,
-            "demo_seeds_from": 0, "eval_seed_from": workspace.task.seed, "training_seed": 0, "steps": args.steps,
+            "command": "python "
+            + " ".join([str(Path(sys.argv[0]).relative_to(ROOT)) if Path(sys.argv[0]).is_absolute() else sys.argv[0], *sys.argv[1:]]),
+            "robot": "airbot",
+            "interface": "abs_joint",
+            "task": "stack_cube",
+            "variant": VARIANT,
+            "extractor": extractor_name,
+            "demo_seeds_from": 0,
+            "eval_seed_from": workspace.task.seed,
+            "training_seed": 0,
+            "steps": args.steps,
             "rows": rows,
         }
         write_text_atomic(args.results, json.dumps(repo_relative(result, ROOT), indent=2) + "\n")
@@ -90,8 +126,9 @@ def main() -> None:
 
 def _largest_smaller_collection(noise_folder: Path, count: int) -> Path | None:
     """The finished collection of this noise level with the most demos below `count`, if any."""
-    finished = [(int(path.parent.name.split("_")[0]), path.parent / "demos")
-                for path in noise_folder.glob("*_demos/benchmark-collect.json")]
+    finished = [
+        (int(path.parent.name.split("_")[0]), path.parent / "demos") for path in noise_folder.glob("*_demos/benchmark-collect.json")
+    ]
     smaller = [(n, demos) for n, demos in finished if n < count]
     return max(smaller)[1] if smaller else None
 

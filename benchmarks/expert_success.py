@@ -70,9 +70,16 @@ def run_row(task: str, variant: str, robot: str, seeds: int, interface: str | No
         finally:
             env.close()
     row = {
-        "task": task, "variant": variant, "robot": robot, "interface": workspace.robot.interface, "seeds": seeds,
-        "successes": successes, "success_rate": round(successes / seeds, 4), "failed_seeds": failed,
-        "clamped_steps": clamped, "mean_steps": round(steps / seeds, 1),
+        "task": task,
+        "variant": variant,
+        "robot": robot,
+        "interface": workspace.robot.interface,
+        "seeds": seeds,
+        "successes": successes,
+        "success_rate": round(successes / seeds, 4),
+        "failed_seeds": failed,
+        "clamped_steps": clamped,
+        "mean_steps": round(steps / seeds, 1),
         "seconds_per_episode": round((time.monotonic() - started) / seeds, 3),
     }
     print(f"{task}/{variant} on {robot}: {successes}/{seeds}", file=sys.stderr, flush=True)
@@ -104,8 +111,10 @@ def main() -> None:
     summary = {
         "commands": previous["commands"] + [command],
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
-        "target": TARGET, "rows": sorted(merged, key=row_key),
-        "min_success_rate": min(r["success_rate"] for r in merged), "below_target": below,
+        "target": TARGET,
+        "rows": sorted(merged, key=row_key),
+        "min_success_rate": min(r["success_rate"] for r in merged),
+        "below_target": below,
         "wall_seconds_last_command": round(time.monotonic() - started, 1),
     }
     if args.seeds >= 50:  # the committed numbers are 50-seed numbers; a quicker check only prints

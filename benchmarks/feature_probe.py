@@ -79,8 +79,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", type=Path, default=ROOT / "runs" / "bench-transfer" / "demos_100")
     parser.add_argument("--workspace", type=Path, default=ROOT / "runs" / "bench-transfer" / "airbot")
-    parser.add_argument("--extractors", nargs="+", default=["uniact-mini", "uniact-mini-random"],
-                        help="extractor names; uniact-mini@RUN is a pretraining run's extractor (`--checkpoint RUN`)")
+    parser.add_argument(
+        "--extractors",
+        nargs="+",
+        default=["uniact-mini", "uniact-mini-random"],
+        help="extractor names; uniact-mini@RUN is a pretraining run's extractor (`--checkpoint RUN`)",
+    )
     parser.add_argument("--camera", default="primary")
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "feature_probe.json")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
@@ -121,14 +125,19 @@ def main() -> None:
             values = values.astype(np.float64)
             scores = max((cross_validated_r2(values, targets[:, moving], ridge) for ridge in RIDGE_GRID), key=np.mean)
             r2[f"{name}/{feature}"] = {
-                "dim": values.shape[1], "mean": round(float(scores.mean()), 3),
+                "dim": values.shape[1],
+                "mean": round(float(scores.mean()), 3),
                 "per_joint": {action_names[j]: round(float(s), 3) for j, s in zip(moving, scores)},
             }
     results = {
         "question": "R² of the grasp pose (arm command when the gripper starts closing) from the first frame's feature",
-        "dataset": display_path(args.dataset), "episodes": len(starts), "camera": args.camera,
-        "camera_pose": info.robot.camera(args.camera).model_dump(mode="json", include={"frame", "position", "look_at"}), "folds": FOLDS,
-        "ridge_grid": list(RIDGE_GRID), "r2": r2,
+        "dataset": display_path(args.dataset),
+        "episodes": len(starts),
+        "camera": args.camera,
+        "camera_pose": info.robot.camera(args.camera).model_dump(mode="json", include={"frame", "position", "look_at"}),
+        "folds": FOLDS,
+        "ridge_grid": list(RIDGE_GRID),
+        "r2": r2,
         "commands": [*commands, " ".join(["python benchmarks/feature_probe.py", *sys.argv[1:]])],
     }
     args.results.parent.mkdir(parents=True, exist_ok=True)

@@ -36,16 +36,33 @@ RECIPE = ROOT / "configs" / "pretrain" / "uniact-mini.yaml"
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--recipe", type=Path, default=RECIPE)
-    parser.add_argument("--counterfactual", type=float, nargs="+", default=[0.0, 0.5],
-                        help="share of training rows given a counterfactual instruction (pretraining/counterfactuals.py)")
-    parser.add_argument("--readout", choices=["features", "codes"], default="features",
-                        help="what the MLP reads: the trunk's features, or u* through the codebook (soft codes while "
-                             "training, at the recipe's temperature schedule; hard codes when scored), as pretraining's goal term")
+    parser.add_argument(
+        "--counterfactual",
+        type=float,
+        nargs="+",
+        default=[0.0, 0.5],
+        help="share of training rows given a counterfactual instruction (pretraining/counterfactuals.py)",
+    )
+    parser.add_argument(
+        "--readout",
+        choices=["features", "codes"],
+        default="features",
+        help="what the MLP reads: the trunk's features, or u* through the codebook (soft codes while "
+        "training, at the recipe's temperature schedule; hard codes when scored), as pretraining's goal term",
+    )
     parser.add_argument("--usage-weight", type=float, default=0.0, help="codes readout: the recipe's codebook usage term, this weight")
-    parser.add_argument("--straight-through", action="store_true",
-                        help="codes readout: train on the hard code (straight-through Gumbel) instead of the soft mixture")
-    parser.add_argument("--temperature", type=float, nargs=2, metavar=("START", "END"),
-                        help="codes readout: the Gumbel-softmax temperature schedule (default: the recipe's)")
+    parser.add_argument(
+        "--straight-through",
+        action="store_true",
+        help="codes readout: train on the hard code (straight-through Gumbel) instead of the soft mixture",
+    )
+    parser.add_argument(
+        "--temperature",
+        type=float,
+        nargs=2,
+        metavar=("START", "END"),
+        help="codes readout: the Gumbel-softmax temperature schedule (default: the recipe's)",
+    )
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--early-frames", type=int, default=8)
@@ -63,8 +80,13 @@ def main() -> None:
     from uniact_adapt.extractors.codebook import CODE_DIM, TemperatureSchedule, codebook_usage_penalty
     from uniact_adapt.extractors.mini import MiniExtractor
     from uniact_adapt.pretraining.config import load_pretrain_config
-    from uniact_adapt.pretraining.trainer import (_masked_position_loss, counterfactuals_in_place, goal_targets, nearer_the_named_object,
-                                                  prepare_domain)
+    from uniact_adapt.pretraining.trainer import (
+        _masked_position_loss,
+        counterfactuals_in_place,
+        goal_targets,
+        nearer_the_named_object,
+        prepare_domain,
+    )
     from uniact_adapt.training.demos import split_episodes
 
     config = load_pretrain_config(args.recipe)
@@ -73,8 +95,10 @@ def main() -> None:
     domains = [prepare_domain(config, i, args.recipe, progress=False) for i in range(len(config.domains))]
     splits = [split_episodes(len(d.frames.episodes), config.held_out_fraction, config.seed) for d in domains]
     train_rows = [d.frames.first_frames(train, args.early_frames) for d, (train, _) in zip(domains, splits)]
-    evaluated = {"held_out": [d.frames.first_frames(held_out) for d, (_, held_out) in zip(domains, splits)],
-                 "train": [d.frames.first_frames(train) for d, (train, _) in zip(domains, splits)]}
+    evaluated = {
+        "held_out": [d.frames.first_frames(held_out) for d, (_, held_out) in zip(domains, splits)],
+        "train": [d.frames.first_frames(train) for d, (train, _) in zip(domains, splits)],
+    }
 
     rows = []
     for share in args.counterfactual:
@@ -111,9 +135,15 @@ def main() -> None:
             loss.backward()
             optimizer.step()
             schedule.step()
-        row = {"readout": args.readout, "usage_weight": args.usage_weight, "straight_through": args.straight_through,
-               "temperature": [schedule.start, schedule.end],
-               "counterfactual": share, "steps": args.steps, "seconds": round(time.perf_counter() - started, 1)}
+        row = {
+            "readout": args.readout,
+            "usage_weight": args.usage_weight,
+            "straight_through": args.straight_through,
+            "temperature": [schedule.start, schedule.end],
+            "counterfactual": share,
+            "steps": args.steps,
+            "seconds": round(time.perf_counter() - started, 1),
+        }
         with torch.no_grad():
             for split, indices in evaluated.items():
                 errors, nearer = [], []
@@ -123,13 +153,21 @@ def main() -> None:
                     wanted, mask = goal_targets(pixels, domain.tcp_slots, None)
                     errors.append(((guess - wanted).norm(dim=-1) * config.model.image_size / 2)[mask].numpy())
                     nearer.append(nearer_the_named_object(guess, pixels, domain.tcp_slots).numpy())
-                row[split] = {"first_frames": int(sum(len(i) for i in indices)), "error_px": round(float(np.concatenate(errors).mean()), 2),
-                              "nearer_named": round(float(np.concatenate(nearer).mean()), 3)}
+                row[split] = {
+                    "first_frames": int(sum(len(i) for i in indices)),
+                    "error_px": round(float(np.concatenate(errors).mean()), 2),
+                    "nearer_named": round(float(np.concatenate(nearer).mean()), 3),
+                }
         print(json.dumps(row))
         rows.append(row)
     if args.json:
-        write_text_atomic(args.results, json.dumps({"recipe": str(args.recipe.relative_to(ROOT)), "early_frames": args.early_frames,
-                                                    "seed": args.seed, "rows": rows}, indent=2) + "\n")
+        write_text_atomic(
+            args.results,
+            json.dumps(
+                {"recipe": str(args.recipe.relative_to(ROOT)), "early_frames": args.early_frames, "seed": args.seed, "rows": rows}, indent=2
+            )
+            + "\n",
+        )
 
 
 if __name__ == "__main__":

@@ -69,15 +69,23 @@ def main() -> None:
     try:
         unrefined = load_head(unrefined_dir, args.domain)
     except UniactError as error:
-        raise SystemExit(f"{args.pretrain_run}: no unrefined {args.domain} head ({error}); is it a finished run of {args.recipe}?")
+        raise SystemExit(
+            f"{args.pretrain_run}: no unrefined {args.domain} head ({error}); is it a finished run of {args.recipe}?"
+        ) from None
     extractor = load_extractor("uniact-mini", checkpoint=args.pretrain_run).eval()
     identity = extractor.identity()  # hashes the weights
     if identity != unrefined.metadata.extractor:
         raise SystemExit(f"{args.pretrain_run}: its extractor is not the one its heads were trained on")
     weights_sha = identity.weights_sha256
     domain_config = config.domains[position]
-    target = workspace_for_task(args.work / f"language_{args.domain}", domain_config.arm, interface=domain_config.interface,
-                                task=TASK, variant=VARIANT, episodes=args.eval_episodes)
+    target = workspace_for_task(
+        args.work / f"language_{args.domain}",
+        domain_config.arm,
+        interface=domain_config.interface,
+        task=TASK,
+        variant=VARIANT,
+        episodes=args.eval_episodes,
+    )
 
     domain, inputs = None, None
     rows = {}
@@ -97,26 +105,46 @@ def main() -> None:
             return {split: mean_loss(head, domain, inputs[split]) for split in inputs}
 
         loss = reuse_or_run(heads / "benchmark-refine.json", key, refine)
-        report = reuse_or_run(heads / f"benchmark-eval-seed{args.eval_seed}.json", {**key, "eval_episodes": args.eval_episodes, "eval_seed": args.eval_seed},
-                              lambda: evaluate(Policy.load(target, heads, head_name=args.domain, checkpoint=args.pretrain_run),
-                                               episodes=args.eval_episodes, variant=VARIANT, seed=args.eval_seed, out=heads,
-                                               progress=not quiet).summary())
+        report = reuse_or_run(
+            heads / f"benchmark-eval-seed{args.eval_seed}.json",
+            {**key, "eval_episodes": args.eval_episodes, "eval_seed": args.eval_seed},
+            lambda: evaluate(
+                Policy.load(target, heads, head_name=args.domain, checkpoint=args.pretrain_run),
+                episodes=args.eval_episodes,
+                variant=VARIANT,
+                seed=args.eval_seed,
+                out=heads,
+                progress=not quiet,
+            ).summary(),
+        )
         rows[str(steps)] = {
-            **instruction_result(report), "train_loss": loss["train"], "held_out_loss": loss["validation"],
+            **instruction_result(report),
+            "train_loss": loss["train"],
+            "held_out_loss": loss["validation"],
             "command": f"uniact-adapt eval {target.root} --head {heads} --head-name {args.domain} --checkpoint {args.pretrain_run} "
-                       f"--episodes {args.eval_episodes} --variant {VARIANT} --seed {args.eval_seed}"}
+            f"--episodes {args.eval_episodes} --variant {VARIANT} --seed {args.eval_seed}",
+        }
 
-    result = {"task": f"{TASK}/{VARIANT} on the {args.domain} domain's arm and interface (two cubes; only the instruction names the one to lift)",
-              "pretrain_run": str(args.pretrain_run), "recipe": str(args.recipe), "extractor_sha256": weights_sha,
-              "domain": args.domain, "refinement": config.head_refinement.model_dump(mode="json") | {"steps": "varied"},
-              "eval_seed": args.eval_seed, "chance": 0.5, "by_steps": rows}
+    result = {
+        "task": f"{TASK}/{VARIANT} on the {args.domain} domain's arm and interface (two cubes; only the instruction names the one to lift)",
+        "pretrain_run": str(args.pretrain_run),
+        "recipe": str(args.recipe),
+        "extractor_sha256": weights_sha,
+        "domain": args.domain,
+        "refinement": config.head_refinement.model_dump(mode="json") | {"steps": "varied"},
+        "eval_seed": args.eval_seed,
+        "chance": 0.5,
+        "by_steps": rows,
+    }
     write_text_atomic(args.results, json.dumps(repo_relative(result, ROOT), indent=2) + "\n")
     if args.json:
         print(json.dumps(result))
     else:
         for steps, row in rows.items():
-            print(f"{steps} steps: follows the instruction in {row['follows_instruction']:.0%} "
-                  f"(CI {row['ci95'][0]:.0%}-{row['ci95'][1]:.0%}), held-out loss {row['held_out_loss']:.4f}")
+            print(
+                f"{steps} steps: follows the instruction in {row['follows_instruction']:.0%} "
+                f"(CI {row['ci95'][0]:.0%}-{row['ci95'][1]:.0%}), held-out loss {row['held_out_loss']:.4f}"
+            )
 
 
 if __name__ == "__main__":

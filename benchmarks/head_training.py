@@ -34,7 +34,9 @@ def run_measured(args: list[str], env: dict) -> tuple[dict, float, float]:
     """Run a CLI command with --json under /usr/bin/time; returns its JSON, wall seconds and its peak RSS in GB."""
     with tempfile.NamedTemporaryFile(suffix=".rss") as rss:
         started = time.perf_counter()
-        result = subprocess.run(["/usr/bin/time", "-f", "%M", "-o", rss.name, *CLI, *args, "--json"], env=env, capture_output=True, text=True)
+        result = subprocess.run(
+            ["/usr/bin/time", "-f", "%M", "-o", rss.name, *CLI, *args, "--json"], env=env, capture_output=True, text=True
+        )
         seconds = time.perf_counter() - started
         if result.returncode != 0:
             raise SystemExit(f"{' '.join(args[:2])} failed: {result.stderr.strip().splitlines()[-1]}")
@@ -96,35 +98,46 @@ def main() -> None:
         new_robot("airbot", mlp_recipe="paper", out=folder)
     workspace = load_workspace(folder)
     dataset = folder / "demos"
-    collect(workspace, dataset, CollectConfig(episodes=args.episodes, workers=2, cameras=["primary"]), resume=dataset.exists(), progress=not args.json)
+    collect(
+        workspace,
+        dataset,
+        CollectConfig(episodes=args.episodes, workers=2, cameras=["primary"]),
+        resume=dataset.exists(),
+        progress=not args.json,
+    )
 
     cache = Path(tempfile.mkdtemp(prefix="feature-cache-", dir=args.work))
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "UNIACT_ADAPT_CACHE": str(cache)}
     common = [str(folder), "--dataset", str(dataset), "--extractor", extractor]
     first, _, _ = run_measured(["train", *common, "--steps", "1", "--out", str(args.work / "heads-cache")], env)
-    trained, _, train_peak_gb = run_measured(["train", *common, "--steps", "10000", "--out", str(args.work / f"heads-{time.time_ns()}")], env)
+    trained, _, train_peak_gb = run_measured(
+        ["train", *common, "--steps", "10000", "--out", str(args.work / f"heads-{time.time_ns()}")], env
+    )
     head_folder = trained["head_folder"]
     evaluated, _, eval_peak_gb = run_measured(["eval", str(folder), "--head", head_folder, "--episodes", "5"], env)
     uncached = uncached_step_seconds(workspace, dataset, extractor)
-    result = repo_relative({
-        "machine": f"{os.cpu_count()} CPU cores, torch {torch.__version__}",
-        "extractor": extractor,
-        "frames": trained["frames"],
-        "train_seconds_10k": trained["train_seconds"],
-        "uncached_seconds_per_step": round(uncached, 4),
-        "uncached_seconds_10k_extrapolated": round(uncached * 10_000, 1),
-        "speedup_vs_uncached": round(uncached * 10_000 / trained["train_seconds"], 1),
-        "cache_seconds": first["cache_seconds"],
-        "cache_frames_per_second": round(first["frames"] / first["cache_seconds"], 1),
-        "cache_megabytes": round(sum(p.stat().st_size for p in cache.iterdir()) / 1e6, 2),
-        "latency_ms": evaluated["latency_ms"],
-        "train_peak_rss_gb": round(train_peak_gb, 2),
-        "eval_peak_rss_gb": round(eval_peak_gb, 2),
-        "commands": [
-            f"uniact-adapt train {folder} --dataset {dataset} --extractor {extractor} --steps 10000",
-            f"uniact-adapt eval {folder} --head {head_folder} --episodes 5",
-        ],
-    }, ROOT)
+    result = repo_relative(
+        {
+            "machine": f"{os.cpu_count()} CPU cores, torch {torch.__version__}",
+            "extractor": extractor,
+            "frames": trained["frames"],
+            "train_seconds_10k": trained["train_seconds"],
+            "uncached_seconds_per_step": round(uncached, 4),
+            "uncached_seconds_10k_extrapolated": round(uncached * 10_000, 1),
+            "speedup_vs_uncached": round(uncached * 10_000 / trained["train_seconds"], 1),
+            "cache_seconds": first["cache_seconds"],
+            "cache_frames_per_second": round(first["frames"] / first["cache_seconds"], 1),
+            "cache_megabytes": round(sum(p.stat().st_size for p in cache.iterdir()) / 1e6, 2),
+            "latency_ms": evaluated["latency_ms"],
+            "train_peak_rss_gb": round(train_peak_gb, 2),
+            "eval_peak_rss_gb": round(eval_peak_gb, 2),
+            "commands": [
+                f"uniact-adapt train {folder} --dataset {dataset} --extractor {extractor} --steps 10000",
+                f"uniact-adapt eval {folder} --head {head_folder} --episodes 5",
+            ],
+        },
+        ROOT,
+    )
     write_text_atomic(ROOT / "benchmarks" / "results" / "head_training.json", json.dumps(result, indent=2) + "\n")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
 

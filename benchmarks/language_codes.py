@@ -88,8 +88,9 @@ def main() -> None:
         lift = [d for d in domain.datasets if json.loads((d / "meta" / "uniact.json").read_text()).get("task") == "lift"]
         if not lift:
             continue
-        store = open_frame_store(lift[0], recipe.frame_dir, extractor.config.image_size, domain.camera_key, domain.action_key,
-                                 progress=not args.json)
+        store = open_frame_store(
+            lift[0], recipe.frame_dir, extractor.config.image_size, domain.camera_key, domain.action_key, progress=not args.json
+        )
         index = np.sort(rng.choice(store.num_frames, min(args.frames, store.num_frames), replace=False))
         images = torch.from_numpy(np.ascontiguousarray(store.frames[index]))
         recorded = [store.instructions[i] for i in store.instruction_index[index]]
@@ -97,16 +98,25 @@ def main() -> None:
             universal = extractor(images, recorded)
             codes = universal.code_index
             other = extractor(images, [swapped(text) for text in recorded]).code_index
-            row = {"dataset": display_path(lift[0]), "frames": len(index),
-                   "codes_used": len(set(codes.tolist())), "changed_by_colour_swap": round(float((codes != other).float().mean()), 4)}
+            row = {
+                "dataset": display_path(lift[0]),
+                "frames": len(index),
+                "codes_used": len(set(codes.tolist())),
+                "changed_by_colour_swap": round(float((codes != other).float().mean()), 4),
+            }
             if goal is not None:
                 pixels, names = read_frame_vectors(lift[0], domain.pixels_key)
                 tcp_slots = sum(name.endswith(f"{TCP_SLOT}.x") for name in names)
                 first = np.unique(store.episode_index, return_index=True)[1]
-                firsts = extractor(torch.from_numpy(np.ascontiguousarray(store.frames[first])),
-                                   [store.instructions[i] for i in store.instruction_index[first]])
-                row["goal_nearer_named_cube"] = {"sampled_frames": named_cube_nearer(universal.u, pixels[index], tcp_slots),
-                                                 "first_frames": named_cube_nearer(firsts.u, pixels[first], tcp_slots), "episodes": len(first)}
+                firsts = extractor(
+                    torch.from_numpy(np.ascontiguousarray(store.frames[first])),
+                    [store.instructions[i] for i in store.instruction_index[first]],
+                )
+                row["goal_nearer_named_cube"] = {
+                    "sampled_frames": named_cube_nearer(universal.u, pixels[index], tcp_slots),
+                    "first_frames": named_cube_nearer(firsts.u, pixels[first], tcp_slots),
+                    "episodes": len(first),
+                }
         domains[domain.name] = row
     changed = [d["changed_by_colour_swap"] for d in domains.values()]
     nearer = [d["goal_nearer_named_cube"]["first_frames"] for d in domains.values() if "goal_nearer_named_cube" in d]
@@ -125,8 +135,14 @@ def main() -> None:
     else:
         for name, row in domains.items():
             near = row.get("goal_nearer_named_cube")
-            print(f"{name}: {row['codes_used']} codes, colour swap changes {row['changed_by_colour_swap']:.0%} of codes"
-                  + (f"; goal nearer the named cube on {near['sampled_frames']:.0%} of frames, {near['first_frames']:.0%} of first frames" if near else ""))
+            print(
+                f"{name}: {row['codes_used']} codes, colour swap changes {row['changed_by_colour_swap']:.0%} of codes"
+                + (
+                    f"; goal nearer the named cube on {near['sampled_frames']:.0%} of frames, {near['first_frames']:.0%} of first frames"
+                    if near
+                    else ""
+                )
+            )
         print(f"results: {args.results}")
 
 

@@ -79,40 +79,78 @@ def main() -> None:
         demos = args.work / f"demos_{count}"
         if not demos.exists() and previous is not None:
             shutil.copytree(previous, demos)  # the same seeds: resume from the smaller collection
-        collect(workspace, demos, CollectConfig(episodes=count, task=TASK, variant=VARIANT, seed=DEMO_SEED, workers=args.workers,
-                                                cameras=CAMERAS, scene=SceneConfig.randomized()),
-                resume=demos.exists(), progress=not quiet)
+        collect(
+            workspace,
+            demos,
+            CollectConfig(
+                episodes=count,
+                task=TASK,
+                variant=VARIANT,
+                seed=DEMO_SEED,
+                workers=args.workers,
+                cameras=CAMERAS,
+                scene=SceneConfig.randomized(),
+            ),
+            resume=demos.exists(),
+            progress=not quiet,
+        )
         previous = demos
         heads = args.work / "heads" / f"demos_{count}"
         config = TrainConfig(steps=args.steps)
         settings = {"demos": count, "extractor_sha256": weights_sha, "train": config.model_dump(mode="json")}
-        trained = reuse_or_run(heads / "benchmark-train.json", settings, lambda: train_head(
-            workspace, demos, heads, extractor, config, resume=heads.exists(), progress=not quiet).to_json(), folder=heads)
-        report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes, "eval_seed": eval_seed},
-                              lambda: evaluate(Policy.load(workspace, heads, checkpoint=args.checkpoint), episodes=args.eval_episodes,
-                                               variant=VARIANT, seed=eval_seed, out=heads, progress=not quiet).summary())
+        trained = reuse_or_run(
+            heads / "benchmark-train.json",
+            settings,
+            lambda: train_head(workspace, demos, heads, extractor, config, resume=heads.exists(), progress=not quiet).to_json(),
+            folder=heads,
+        )
+        report = reuse_or_run(
+            heads / "benchmark-eval.json",
+            {**settings, "eval_episodes": args.eval_episodes, "eval_seed": eval_seed},
+            lambda: evaluate(
+                Policy.load(workspace, heads, checkpoint=args.checkpoint),
+                episodes=args.eval_episodes,
+                variant=VARIANT,
+                seed=eval_seed,
+                out=heads,
+                progress=not quiet,
+            ).summary(),
+        )
         rows[str(count)] = {
-            **instruction_result(report), "train_seconds": trained["train_seconds"], "validation_loss": trained["validation_loss"],
+            **instruction_result(report),
+            "train_seconds": trained["train_seconds"],
+            "validation_loss": trained["validation_loss"],
             "commands": [
                 f"uniact-adapt collect {folder} --episodes {count} --task {TASK} --variant {VARIANT} --seed {DEMO_SEED} "
                 f"--cameras {','.join(CAMERAS)} --randomize --out {demos}",
                 f"uniact-adapt train {folder} --dataset {demos} --extractor uniact-mini{checkpoint_flag} --steps {config.steps} "
                 f"--seed 0 --out {heads}",
                 f"uniact-adapt eval {folder} --head {heads}{checkpoint_flag} --episodes {args.eval_episodes} --variant {VARIANT} "
-                f"--seed {eval_seed}"]}
+                f"--seed {eval_seed}",
+            ],
+        }
 
-    result = {"task": f"{TASK}/{VARIANT} on {ROBOT} {INTERFACE} (two cubes; only the instruction names the one to lift)",
-              "extractor": {"name": "uniact-mini", "checkpoint": str(args.checkpoint) if args.checkpoint else "shipped",
-                            "weights_sha256": weights_sha},
-              "head": "the workspace's default closed-loop MLP (512-512, proprio, 16-step chunks, ensembled), primary view",
-              "steps": args.steps, "chance": 0.5, "by_demos": repo_relative(rows, ROOT)}
+    result = {
+        "task": f"{TASK}/{VARIANT} on {ROBOT} {INTERFACE} (two cubes; only the instruction names the one to lift)",
+        "extractor": {
+            "name": "uniact-mini",
+            "checkpoint": str(args.checkpoint) if args.checkpoint else "shipped",
+            "weights_sha256": weights_sha,
+        },
+        "head": "the workspace's default closed-loop MLP (512-512, proprio, 16-step chunks, ensembled), primary view",
+        "steps": args.steps,
+        "chance": 0.5,
+        "by_demos": repo_relative(rows, ROOT),
+    }
     write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
     if args.json:
         print(json.dumps(result))
     else:
         for count, row in rows.items():
-            print(f"{count} demos: follows the instruction in {row['follows_instruction']:.0%} (CI {row['ci95'][0]:.0%}-{row['ci95'][1]:.0%}), "
-                  f"nearer the named cube in {row['named_cube_nearer']:.0%}")
+            print(
+                f"{count} demos: follows the instruction in {row['follows_instruction']:.0%} (CI {row['ci95'][0]:.0%}-{row['ci95'][1]:.0%}), "
+                f"nearer the named cube in {row['named_cube_nearer']:.0%}"
+            )
 
 
 if __name__ == "__main__":

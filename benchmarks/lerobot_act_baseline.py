@@ -34,8 +34,9 @@ def train_act(dataset: Path, seconds: float, seed: int = 0, batch_size: int = 8)
     inputs = {k: f for k, f in features.items() if k in ("observation.images.primary", "observation.state")}
     outputs = {k: f for k, f in features.items() if f.type is FeatureType.ACTION and k == "action"}
     config = ACTConfig(input_features=inputs, output_features=outputs, pretrained_backbone_weights=None, device="cpu")
-    data = LeRobotDataset(repo_id, root=dataset, video_backend="pyav",
-                          delta_timestamps={"action": [i / meta.fps for i in range(config.chunk_size)]})
+    data = LeRobotDataset(
+        repo_id, root=dataset, video_backend="pyav", delta_timestamps={"action": [i / meta.fps for i in range(config.chunk_size)]}
+    )
     policy = ACTPolicy(config).train()
     pre, post = make_act_pre_post_processors(config, meta.stats)
     preset = config.get_optimizer_preset()  # what lerobot-train would use
@@ -73,8 +74,11 @@ class ACTAdapter:
     def act(self, observation: dict) -> np.ndarray:
         started = time.perf_counter()
         image = torch.as_tensor(observation["images"]["primary"]).permute(2, 0, 1).float() / 255.0
-        batch = {"observation.images.primary": image, "observation.state": torch.as_tensor(observation["proprio"], dtype=torch.float32),
-                 "task": observation["instruction"]}
+        batch = {
+            "observation.images.primary": image,
+            "observation.state": torch.as_tensor(observation["proprio"], dtype=torch.float32),
+            "task": observation["instruction"],
+        }
         action = self.post(self.policy.select_action(self.pre(batch)))
         self.latencies_ms.append((time.perf_counter() - started) * 1000)
         return action[0].double().numpy()

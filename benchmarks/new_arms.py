@@ -31,15 +31,45 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 # and the head left as they are), the Talos left arm six joints and a revolute jaw.
 ARMS = {
     "airbot": ["airbot", "--interface", "abs_joint"],
-    "so101": ["so101", "--interface", "abs_joint", "--urdf", "example-robot-data://so_arm_description/urdf/so101.urdf",
-              "--tcp-frame", "gripper_frame_link", "--arm-joints", "shoulder_pan,shoulder_lift,elbow_flex,wrist_flex,wrist_roll",
-              "--gripper-joints", "gripper"],
-    "baxter_left_arm": ["baxter_left_arm", "--interface", "abs_joint", "--urdf", "example-robot-data://baxter_description/urdf/baxter.urdf",
-                        "--tcp-frame", "left_gripper", "--arm-joints", "left_s0,left_s1,left_e0,left_e1,left_w0,left_w1,left_w2",
-                        "--gripper-joints", "l_gripper_l_finger_joint,l_gripper_r_finger_joint"],
-    "talos_left_arm": ["talos_left_arm", "--interface", "abs_joint", "--urdf", "example-robot-data://talos_data/robots/talos_left_arm.urdf",
-                       "--tcp-frame", "gripper_left_fingertip_3_link", "--arm-joints", ",".join(f"arm_left_{i}_joint" for i in range(2, 8)),
-                       "--gripper-joints", "gripper_left_joint"],
+    "so101": [
+        "so101",
+        "--interface",
+        "abs_joint",
+        "--urdf",
+        "example-robot-data://so_arm_description/urdf/so101.urdf",
+        "--tcp-frame",
+        "gripper_frame_link",
+        "--arm-joints",
+        "shoulder_pan,shoulder_lift,elbow_flex,wrist_flex,wrist_roll",
+        "--gripper-joints",
+        "gripper",
+    ],
+    "baxter_left_arm": [
+        "baxter_left_arm",
+        "--interface",
+        "abs_joint",
+        "--urdf",
+        "example-robot-data://baxter_description/urdf/baxter.urdf",
+        "--tcp-frame",
+        "left_gripper",
+        "--arm-joints",
+        "left_s0,left_s1,left_e0,left_e1,left_w0,left_w1,left_w2",
+        "--gripper-joints",
+        "l_gripper_l_finger_joint,l_gripper_r_finger_joint",
+    ],
+    "talos_left_arm": [
+        "talos_left_arm",
+        "--interface",
+        "abs_joint",
+        "--urdf",
+        "example-robot-data://talos_data/robots/talos_left_arm.urdf",
+        "--tcp-frame",
+        "gripper_left_fingertip_3_link",
+        "--arm-joints",
+        ",".join(f"arm_left_{i}_joint" for i in range(2, 8)),
+        "--gripper-joints",
+        "gripper_left_joint",
+    ],
 }
 TARGET_GAP = 0.15  # each new arm within 15 points of the AIRBOT's success
 
@@ -63,13 +93,15 @@ def scaffold_in_process(arm: str, folder: Path) -> Path:
     options = dict(zip(args[1::2], args[2::2]))
     if "--urdf" not in options:
         return new_robot(args[0], interface=options.get("--interface"), out=folder)
-    urdf = UrdfArm(Path(options["--urdf"]), options["--tcp-frame"], options["--arm-joints"].split(","),
-                   options["--gripper-joints"].split(","))
+    urdf = UrdfArm(
+        Path(options["--urdf"]), options["--tcp-frame"], options["--arm-joints"].split(","), options["--gripper-joints"].split(",")
+    )
     return new_robot(args[0], interface=options["--interface"], urdf=urdf, out=folder)
 
 
-def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int, extractor: str, workers: int,
-            dart_noise: float | None) -> dict:
+def run_arm(
+    name: str, folder: Path, demos: int, eval_episodes: int, steps: int, extractor: str, workers: int, dart_noise: float | None
+) -> dict:
     """Every stage for one arm; stops at the first that fails, saying why."""
     from benchmark_setup import reuse_or_run
 
@@ -83,8 +115,11 @@ def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int,
         def run() -> dict:
             done = uniact(*args)
             last = done.stdout.strip().splitlines()[-1] if done.stdout.strip() else ""
-            return {"returncode": done.returncode, "json": json.loads(last) if last.startswith("{") else None,
-                    "error": done.stderr.strip().splitlines()[-1] if done.returncode and done.stderr.strip() else None}
+            return {
+                "returncode": done.returncode,
+                "json": json.loads(last) if last.startswith("{") else None,
+                "error": done.stderr.strip().splitlines()[-1] if done.returncode and done.stderr.strip() else None,
+            }
 
         result = run() if fresh else reuse_or_run(folder / f"{key}.json", settings, run, output)
         row[key] = result
@@ -105,16 +140,58 @@ def run_arm(name: str, folder: Path, demos: int, eval_episodes: int, steps: int,
     # Workers change how fast, not what: collect and eval give the results of one process.
     dart = ["--dart-noise", str(dart_noise)] if dart_noise is not None else []  # else task.yaml's
     noise = {"dart_noise": dart_noise} if dart_noise is not None else {}
-    if stage("collect", ["collect", str(workspace), "--episodes", str(demos), "--out", str(dataset), "--resume", "--workers", str(workers),
-                         *dart, "--json"], {**made, "demos": demos, **noise}, dataset) is None:
+    if (
+        stage(
+            "collect",
+            [
+                "collect",
+                str(workspace),
+                "--episodes",
+                str(demos),
+                "--out",
+                str(dataset),
+                "--resume",
+                "--workers",
+                str(workers),
+                *dart,
+                "--json",
+            ],
+            {**made, "demos": demos, **noise},
+            dataset,
+        )
+        is None
+    ):
         return row
     heads = folder / "heads"
-    if stage("train", ["train", str(workspace), "--dataset", str(dataset), "--out", str(heads), "--extractor", extractor,
-                       "--steps", str(steps), "--seed", "0", "--json"],
-             {**made, "demos": demos, "steps": steps, **noise}, heads) is None:
+    if (
+        stage(
+            "train",
+            [
+                "train",
+                str(workspace),
+                "--dataset",
+                str(dataset),
+                "--out",
+                str(heads),
+                "--extractor",
+                extractor,
+                "--steps",
+                str(steps),
+                "--seed",
+                "0",
+                "--json",
+            ],
+            {**made, "demos": demos, "steps": steps, **noise},
+            heads,
+        )
+        is None
+    ):
         return row
-    stage("eval", ["eval", str(workspace), "--head", str(heads), "--episodes", str(eval_episodes), "--workers", str(workers), "--json"],
-          {**made, "demos": demos, "steps": steps, "eval_episodes": eval_episodes, **noise})
+    stage(
+        "eval",
+        ["eval", str(workspace), "--head", str(heads), "--episodes", str(eval_episodes), "--workers", str(workers), "--json"],
+        {**made, "demos": demos, "steps": steps, "eval_episodes": eval_episodes, **noise},
+    )
     return row
 
 
@@ -135,7 +212,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
     parser.add_argument("--workers", type=int, default=2, help="collect and eval processes")
-    parser.add_argument("--dart-noise", type=float, default=None, help="collect --dart-noise of every arm (default: each workspace's task.yaml; 0: plain demos)")
+    parser.add_argument(
+        "--dart-noise",
+        type=float,
+        default=None,
+        help="collect --dart-noise of every arm (default: each workspace's task.yaml; 0: plain demos)",
+    )
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "new_arms.json")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -147,8 +229,10 @@ def main() -> None:
     from uniact_adapt.config import write_text_atomic
 
     extractor = default_extractor_name(args.extractor)
-    rows = [run_arm(name, args.work / name, args.demos, args.eval_episodes, args.steps, extractor, args.workers, args.dart_noise)
-            for name in args.arms]
+    rows = [
+        run_arm(name, args.work / name, args.demos, args.eval_episodes, args.steps, extractor, args.workers, args.dart_noise)
+        for name in args.arms
+    ]
     for row in rows:
         row["success_rate"] = row["eval"]["json"]["success_rate"] if "eval" in row and not row.get("stopped_at") else None
     success = {row["arm"]: row["success_rate"] for row in rows}
@@ -156,9 +240,18 @@ def main() -> None:
     for row in rows:
         if row["arm"] != "airbot" and airbot is not None:
             row["within_target"] = row["success_rate"] is not None and row["success_rate"] >= airbot - TARGET_GAP
-    results = repo_relative({"extractor": extractor, "demos": args.demos, "eval_episodes": args.eval_episodes, "steps": args.steps,
-                             "dart_noise": args.dart_noise,
-                             "target": f"each arm within {TARGET_GAP * 100:.0f} points of the AIRBOT's success", "rows": rows}, ROOT)
+    results = repo_relative(
+        {
+            "extractor": extractor,
+            "demos": args.demos,
+            "eval_episodes": args.eval_episodes,
+            "steps": args.steps,
+            "dart_noise": args.dart_noise,
+            "target": f"each arm within {TARGET_GAP * 100:.0f} points of the AIRBOT's success",
+            "rows": rows,
+        },
+        ROOT,
+    )
     write_text_atomic(args.results, json.dumps(results, indent=2) + "\n")
     if args.json:
         print(json.dumps({"results": str(args.results), "success": success}))

@@ -53,7 +53,7 @@ def main() -> None:
         workspace = load_workspace(args.workspace)
         policy = None if args.expert else Policy.load(workspace, args.head, execution=args.execution)
     except UniactError as error:
-        raise SystemExit(f"error: {error}")
+        raise SystemExit(f"error: {error}") from None
     task = workspace.task
     env = workspace.sim_env(cameras=[] if policy is None else policy.metadata.head.cameras)
 
@@ -63,16 +63,18 @@ def main() -> None:
             actions = env.expert_actions()
             return lambda _observation: next(actions, None)
         policy.reset()
-        return lambda observation: policy.act({"images": observation.images, "proprio": observation.state,
-                                               "instruction": env.instruction})
+        return lambda observation: policy.act({"images": observation.images, "proprio": observation.state, "instruction": env.instruction})
 
     episodes = []
     try:
         for seed in range(task.seed, task.seed + args.episodes):
             observation = env.reset(seed)
             scene, robot, client = env.scene, env.robot, env.scene.client
-            objects = [b for b in (p.getBodyUniqueId(i, physicsClientId=client) for i in range(p.getNumBodies(physicsClientId=client)))
-                       if b not in (scene.table, robot.body)]
+            objects = [
+                b
+                for b in (p.getBodyUniqueId(i, physicsClientId=client) for i in range(p.getNumBodies(physicsClientId=client)))
+                if b not in (scene.table, robot.body)
+            ]
             # The task episode's fields name its bodies (`cup`, `plate`); distractors keep their ids.
             names = {value: name for name, value in vars(env.episode).items() if isinstance(value, int) and value in objects}
             start = {b: scene.pose(b)[0].copy() for b in objects}
@@ -95,15 +97,32 @@ def main() -> None:
                         grasps[arm] = closing_offset(scene, robot.frame_pose(spec.tcp_frame), objects, names)
                 if success:
                     break
-            episodes.append({"seed": seed, "success": success, "objects": [
-                {"object": names.get(b, f"body {b}"), "max_rise_m": round(rise[b], 4),
-                 "moved_m": round(float(np.linalg.norm(scene.pose(b)[0][:2] - start[b][:2])), 4)} for b in objects],
-                "grasps": [{"arm": robot.spec.arms[arm].name, **grasps[arm]} for arm in sorted(grasps)]})
+            episodes.append(
+                {
+                    "seed": seed,
+                    "success": success,
+                    "objects": [
+                        {
+                            "object": names.get(b, f"body {b}"),
+                            "max_rise_m": round(rise[b], 4),
+                            "moved_m": round(float(np.linalg.norm(scene.pose(b)[0][:2] - start[b][:2])), 4),
+                        }
+                        for b in objects
+                    ],
+                    "grasps": [{"arm": robot.spec.arms[arm].name, **grasps[arm]} for arm in sorted(grasps)],
+                }
+            )
     finally:
         env.close()
-    result = {"workspace": str(args.workspace), "head": None if policy is None else str(args.head), "task": task.task,
-              "variant": task.variant, "execution": "expert" if policy is None else policy.execution_settings,
-              "episodes": episodes, "command": "python benchmarks/object_lifts.py " + " ".join(sys.argv[1:])}
+    result = {
+        "workspace": str(args.workspace),
+        "head": None if policy is None else str(args.head),
+        "task": task.task,
+        "variant": task.variant,
+        "execution": "expert" if policy is None else policy.execution_settings,
+        "episodes": episodes,
+        "command": "python benchmarks/object_lifts.py " + " ".join(sys.argv[1:]),
+    }
     if args.results:
         write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
@@ -114,10 +133,14 @@ def closing_offset(scene, tcp_pose, objects: list[int], names: dict[int, str]) -
     tcp, rotation = tcp_pose
     nearest = min(objects, key=lambda b: float(np.linalg.norm(scene.pose(b)[0] - tcp)))
     offset = tcp - scene.pose(nearest)[0]
-    return {"object": names.get(nearest, f"body {nearest}"),
-            "tcp_offset_mm": {"finger_axis": round(float(rotation[:, 0] @ offset) * 1000, 1),
-                              "across": round(float(rotation[:, 1] @ offset) * 1000, 1),
-                              "up": round(float(offset[2]) * 1000, 1)}}
+    return {
+        "object": names.get(nearest, f"body {nearest}"),
+        "tcp_offset_mm": {
+            "finger_axis": round(float(rotation[:, 0] @ offset) * 1000, 1),
+            "across": round(float(rotation[:, 1] @ offset) * 1000, 1),
+            "up": round(float(offset[2]) * 1000, 1),
+        },
+    }
 
 
 if __name__ == "__main__":

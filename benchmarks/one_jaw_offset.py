@@ -34,8 +34,12 @@ def expert_success(face: float, clearance: float, seeds: int, folder: Path) -> d
         workspace = scaffold_in_process("so101", folder)
     report = check_workspace(load_workspace(workspace), seeds=seeds, out=folder / "check")
     expert = report.expert
-    return {"from_fixed_jaw_face_m": face, "short_of_tips_m": clearance, "seeds": seeds,
-            "successes": None if expert is None else expert.successes}
+    return {
+        "from_fixed_jaw_face_m": face,
+        "short_of_tips_m": clearance,
+        "seeds": seeds,
+        "successes": None if expert is None else expert.successes,
+    }
 
 
 def main() -> None:

@@ -52,8 +52,17 @@ from uniact_adapt.data.recording import TCP_SLOT, dataset_features
 from uniact_adapt.interfaces import RobotInterface
 from uniact_adapt.pretraining.config import DomainConfig, PretrainConfig, load_pretrain_config
 from uniact_adapt.pretraining.frames import DomainFrames, FrameStore
-from uniact_adapt.pretraining.trainer import (Domain, RecordedTask, build_domain, build_model, goal_warmup_step, gripper_dimensions,
-                                              training_step, validates_after, validation_loss)
+from uniact_adapt.pretraining.trainer import (
+    Domain,
+    RecordedTask,
+    build_domain,
+    build_model,
+    goal_warmup_step,
+    gripper_dimensions,
+    training_step,
+    validates_after,
+    validation_loss,
+)
 from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.templates import load_template
 
@@ -63,15 +72,20 @@ RESULT = ROOT / "benchmarks" / "results" / "pretrain_speed.json"
 RECIPE_FRAMES = 200_000  # the issue's target data size
 CAMERA_SIZE = 128  # the robot templates' camera resolution
 EPISODE_LENGTH = 150
-INSTRUCTIONS = ["lift the red cube", "push the blue cube to the green square", "put the yellow cube in the tray",
-                "stack the red cube on the blue cube"]
+INSTRUCTIONS = [
+    "lift the red cube",
+    "push the blue cube to the green square",
+    "put the yellow cube in the tray",
+    "stack the red cube on the blue cube",
+]
 # The task the synthetic recordings record: its cubes fill the object slots, and the counterfactual
 # instructions name them as they name a real `lift` dataset's.
 SCENE = RecordedTask("lift", "easy")
 
 
-def synthetic_frames(folder: Path, config: PretrainConfig, action_names: list[str], frames: int, seed: int,
-                     other_views: int = 0) -> DomainFrames:
+def synthetic_frames(
+    folder: Path, config: PretrainConfig, action_names: list[str], frames: int, seed: int, other_views: int = 0
+) -> DomainFrames:
     """A memory-mapped frame store of random frames and smooth actions, shaped like a real one;
     it also serves as each of `other_views` more cameras (the cost of a view is its gather and its pass)."""
     rng = np.random.default_rng(seed)
@@ -82,9 +96,16 @@ def synthetic_frames(folder: Path, config: PretrainConfig, action_names: list[st
     episode = np.arange(frames) // EPISODE_LENGTH
     actions = np.sin(np.arange(frames)[:, None] / 10.0 + np.arange(len(action_names)))
     actions[:, -1] = (np.arange(frames) % EPISODE_LENGTH) < EPISODE_LENGTH // 2
-    store = FrameStore(folder=folder, frames=np.load(folder / f"frames-{seed}.npy", mmap_mode="r"), actions=actions,
-                       episode_index=episode, instruction_index=episode % len(INSTRUCTIONS), instructions=INSTRUCTIONS,
-                       action_names=action_names, dataset_fingerprint="synthetic")
+    store = FrameStore(
+        folder=folder,
+        frames=np.load(folder / f"frames-{seed}.npy", mmap_mode="r"),
+        actions=actions,
+        episode_index=episode,
+        instruction_index=episode % len(INSTRUCTIONS),
+        instructions=INSTRUCTIONS,
+        action_names=action_names,
+        dataset_fingerprint="synthetic",
+    )
     return DomainFrames.join([store], tuple([store] for _ in range(other_views)))
 
 
@@ -95,8 +116,8 @@ def synthetic_pixels(names: list[str], episode_index: np.ndarray, rng: np.random
     cubes = get_task(SCENE.name).nameable_cubes(SCENE.variant)
     pixels = np.zeros((len(episode_index), len(names) // 3, 3))
     pixels[:, :tcp_slots, :2] = 0.5 * np.sin(np.arange(len(episode_index))[:, None, None] / 20.0 + np.arange(2))
-    pixels[:, tcp_slots:tcp_slots + cubes, :2] = rng.uniform(-0.7, 0.7, (episode_index.max() + 1, cubes, 2))[episode_index]
-    pixels[:, :tcp_slots + cubes, 2] = 1.0
+    pixels[:, tcp_slots : tcp_slots + cubes, :2] = rng.uniform(-0.7, 0.7, (episode_index.max() + 1, cubes, 2))[episode_index]
+    pixels[:, : tcp_slots + cubes, 2] = 1.0
     return pixels.reshape(len(episode_index), -1)
 
 
@@ -132,9 +153,12 @@ class StepTimes:
         return statistics.median(self.wall)
 
     def numbers(self, prefix: str) -> dict:
-        return {f"{prefix}_ms_median": round(self.median * 1000, 1), f"{prefix}_ms_best": round(min(self.wall) * 1000, 1),
-                f"{prefix}_ms_p90": round(float(np.quantile(self.wall, 0.9)) * 1000, 1),
-                f"{prefix}_cpu_ms_one_thread": round(min(self.cpu_one_thread) * 1000, 1)}
+        return {
+            f"{prefix}_ms_median": round(self.median * 1000, 1),
+            f"{prefix}_ms_best": round(min(self.wall) * 1000, 1),
+            f"{prefix}_ms_p90": round(float(np.quantile(self.wall, 0.9)) * 1000, 1),
+            f"{prefix}_cpu_ms_one_thread": round(min(self.cpu_one_thread) * 1000, 1),
+        }
 
 
 def time_steps(step: Callable[[], object], steps: int, untimed: int, cpu_steps: int) -> StepTimes:
@@ -173,8 +197,12 @@ def time_training(config: PretrainConfig, folder: Path, frames_per_domain: int, 
     generator = torch.Generator().manual_seed(0)
 
     def timed(step_function) -> StepTimes:
-        return time_steps(lambda: step_function(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature=1.0),
-                          steps, untimed, cpu_steps)
+        return time_steps(
+            lambda: step_function(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature=1.0),
+            steps,
+            untimed,
+            cpu_steps,
+        )
 
     # In the order a run takes them: the warm-up's steps first.
     warmup = timed(goal_warmup_step) if config.goal_warmup_steps else None
@@ -202,8 +230,10 @@ def time_training(config: PretrainConfig, folder: Path, frames_per_domain: int, 
         "projected_training_hours_at_best_step": round((recipe_seconds(lambda times: min(times.wall)) + validating) / 3600, 2),
         # What the recipe's steps cost in CPU-core hours: 2 cores give at most 2 of them per hour.
         "recipe_core_hours": round(recipe_seconds(lambda times: min(times.cpu_one_thread)) / 3600, 2),
-        "parameters": {"extractor": sum(p.numel() for p in model.extractor.parameters()),
-                       "heads": sum(p.numel() for p in model.heads.parameters())},
+        "parameters": {
+            "extractor": sum(p.numel() for p in model.extractor.parameters()),
+            "heads": sum(p.numel() for p in model.heads.parameters()),
+        },
     }
     return numbers, model, domains[0]
 
@@ -228,8 +258,12 @@ def time_policy_step(model, domain, calls: int) -> dict:
         if call >= 10:
             seconds.append(time.perf_counter() - started)
     torch.set_num_threads(threads)
-    return {"threads": 1, "policy_step_ms_median": round(statistics.median(seconds) * 1000, 2),
-            "policy_step_ms_best": round(min(seconds) * 1000, 2), "policy_step_ms_p90": round(float(np.quantile(seconds, 0.9)) * 1000, 2)}
+    return {
+        "threads": 1,
+        "policy_step_ms_median": round(statistics.median(seconds) * 1000, 2),
+        "policy_step_ms_best": round(min(seconds) * 1000, 2),
+        "policy_step_ms_p90": round(float(np.quantile(seconds, 0.9)) * 1000, 2),
+    }
 
 
 def main() -> None:
@@ -260,20 +294,29 @@ def main() -> None:
             # One store per camera the backbone reads.
             "frame_stores_gb_for_200k_frames": round(RECIPE_FRAMES * views * 3 * size * size / 2**30, 2),
         },
-        "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(), "platform": platform.platform(),
-                    "python": sys.version.split()[0], "torch": torch.__version__,
-                    "load_average_before": [round(x, 2) for x in load_before],
-                    "load_average_after": [round(x, 2) for x in os.getloadavg()]},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "torch_threads": torch.get_num_threads(),
+            "platform": platform.platform(),
+            "python": sys.version.split()[0],
+            "torch": torch.__version__,
+            "load_average_before": [round(x, 2) for x in load_before],
+            "load_average_after": [round(x, 2) for x in os.getloadavg()],
+        },
         "command": "python benchmarks/pretrain_speed.py " + " ".join(sys.argv[1:]),
     }
     write_text_atomic(args.out, json.dumps(result, indent=2) + "\n")
     if args.json:
         print(json.dumps(result))
     else:
-        warmup = f"{training['warmup_steps']} warm-up steps of {training['warmup_step_ms_median']:.0f} ms + " if training["warmup_steps"] else ""
-        print(f"{training['step_ms_median']:.0f} ms per step at batch {training['batch_size']} (best {training['step_ms_best']:.0f}); "
-              f"recipe: {warmup}{training['recipe_steps']} steps ≈ {training['projected_training_hours']:.2f} h; "
-              f"policy step {policy['policy_step_ms_median']:.1f} ms (one thread); peak RSS {result['memory']['peak_rss_gb']} GB")
+        warmup = (
+            f"{training['warmup_steps']} warm-up steps of {training['warmup_step_ms_median']:.0f} ms + " if training["warmup_steps"] else ""
+        )
+        print(
+            f"{training['step_ms_median']:.0f} ms per step at batch {training['batch_size']} (best {training['step_ms_best']:.0f}); "
+            f"recipe: {warmup}{training['recipe_steps']} steps ≈ {training['projected_training_hours']:.2f} h; "
+            f"policy step {policy['policy_step_ms_median']:.1f} ms (one thread); peak RSS {result['memory']['peak_rss_gb']} GB"
+        )
 
 
 if __name__ == "__main__":

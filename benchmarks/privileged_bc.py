@@ -150,13 +150,19 @@ def main() -> None:
         proprio_dims = dataset.meta.features["observation.state"]["shape"][0]
         success = {}
         for noise in args.proprio_noise:
-            solved = closed_loop_success(env, train_mlp(inputs, chunks, proprio_dims, noise), privileged_inputs,
-                                         args.eval_episodes, workspace.task.max_steps)
+            solved = closed_loop_success(
+                env, train_mlp(inputs, chunks, proprio_dims, noise), privileged_inputs, args.eval_episodes, workspace.task.max_steps
+            )
             success[f"proprio_noise={noise:g}"] = solved / args.eval_episodes
             results = {
-                "success": success, "eval_episodes": args.eval_episodes, "demos": len(info.episodes), "frames": len(inputs),
-                "chunk": CHUNK, "train": {"steps": TRAIN_STEPS, "batch": BATCH, "lr": LR, "seed": 0, "hidden": [512, 512]},
-                "seeds": {"demos": "0..99", "eval": f"{EVAL_SEED}.."}, "command": "python benchmarks/privileged_bc.py --json",
+                "success": success,
+                "eval_episodes": args.eval_episodes,
+                "demos": len(info.episodes),
+                "frames": len(inputs),
+                "chunk": CHUNK,
+                "train": {"steps": TRAIN_STEPS, "batch": BATCH, "lr": LR, "seed": 0, "hidden": [512, 512]},
+                "seeds": {"demos": "0..99", "eval": f"{EVAL_SEED}.."},
+                "command": "python benchmarks/privileged_bc.py --json",
             }
             write_text_atomic(args.results, json.dumps(results, indent=2) + "\n")
             if not args.json:

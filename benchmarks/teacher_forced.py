@@ -51,21 +51,25 @@ def main() -> None:
         info = read_info(args.demos)
         policy = Policy.load(workspace, args.head, head_name=args.head_name)
     except UniactError as error:
-        raise SystemExit(f"error: {error}")
+        raise SystemExit(f"error: {error}") from None
     head = policy.metadata.head
     env = workspace.sim_env(info.task, info.variant, cameras=head.cameras, scene_config=info.scene)
     errors = {"decoded": [], "rendered": []}
     pixel_error = {camera: [] for camera in head.cameras}
     try:
         for episode, meta in zip(demos.episodes[: args.episodes], info.episodes):
-            decoded = {camera: (demos.episode_images(episode, camera).numpy().transpose(0, 2, 3, 1) * 255).round().astype(np.uint8)
-                       for camera in head.cameras}
+            decoded = {
+                camera: (demos.episode_images(episode, camera).numpy().transpose(0, 2, 3, 1) * 255).round().astype(np.uint8)
+                for camera in head.cameras
+            }
             observation = env.reset(meta.seed, np.array(meta.start_joints))
             for t, frame in enumerate(episode):
                 recorded = demos.actions[frame]
                 inputs = {
-                    "decoded": {"images": {c: decoded[c][t] for c in head.cameras},
-                                "proprio": None if demos.proprio is None else demos.proprio[frame]},
+                    "decoded": {
+                        "images": {c: decoded[c][t] for c in head.cameras},
+                        "proprio": None if demos.proprio is None else demos.proprio[frame],
+                    },
                     "rendered": {"images": observation.images, "proprio": observation.state},
                 }
                 for source, observed in inputs.items():
@@ -78,8 +82,11 @@ def main() -> None:
         env.close()
     names = workspace.interface().action_names
     result = {
-        "workspace": str(args.workspace), "demos": str(args.demos), "head": str(args.head),
-        "episodes": min(args.episodes, len(demos.episodes)), "frames": len(errors["decoded"]),
+        "workspace": str(args.workspace),
+        "demos": str(args.demos),
+        "head": str(args.head),
+        "episodes": min(args.episodes, len(demos.episodes)),
+        "frames": len(errors["decoded"]),
         "mean_abs_error": {source: round(float(np.mean(e)), 5) for source, e in errors.items()},
         "mean_abs_error_per_action": {source: dict(zip(names, np.round(np.mean(e, axis=0), 4).tolist())) for source, e in errors.items()},
         "pixel_mae_0_255": {camera: round(float(np.mean(e)), 2) for camera, e in pixel_error.items()},

@@ -74,11 +74,21 @@ SETTINGS = {
     "backbone_only": {"extractor": "uniact-mini", "train": {"universal_action": False}, "flags": " --no-universal-action"},
     "random_frozen": {"extractor": "uniact-mini-random", "train": {}, "flags": ""},
     "finetuned": {"extractor": "uniact-mini", "train": {"train_vision_backbone": True}, "flags": " --train-vision-backbone"},
-    "scratch": {"extractor": "uniact-mini-random", "train": {"universal_action": False, "train_vision_backbone": True},
-                "flags": " --train-vision-backbone --no-universal-action"},
-    "pretrained_crops": {"extractor": "uniact-mini", "train": {"feature_crops": FEATURE_CROPS}, "flags": f" --feature-crops {FEATURE_CROPS}"},
-    "backbone_only_crops": {"extractor": "uniact-mini", "train": {"universal_action": False, "feature_crops": FEATURE_CROPS},
-                            "flags": f" --no-universal-action --feature-crops {FEATURE_CROPS}"},
+    "scratch": {
+        "extractor": "uniact-mini-random",
+        "train": {"universal_action": False, "train_vision_backbone": True},
+        "flags": " --train-vision-backbone --no-universal-action",
+    },
+    "pretrained_crops": {
+        "extractor": "uniact-mini",
+        "train": {"feature_crops": FEATURE_CROPS},
+        "flags": f" --feature-crops {FEATURE_CROPS}",
+    },
+    "backbone_only_crops": {
+        "extractor": "uniact-mini",
+        "train": {"universal_action": False, "feature_crops": FEATURE_CROPS},
+        "flags": f" --no-universal-action --feature-crops {FEATURE_CROPS}",
+    },
 }
 # head.yaml `mlp:` changes of a setting's "head", each trained in its own copy of the AIRBOT workspace.
 HEAD_VARIANTS = {"view_mean": {"vision_pooling": "view_mean"}}
@@ -94,16 +104,29 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--backbone-steps", type=int, default=5_000, help="steps of the settings that train a backbone")
     parser.add_argument("--backbone-batch-size", type=int, default=32)
-    parser.add_argument("--backbone-demos", type=int, nargs="+", help="demo counts of the settings that train a backbone (default: --demos)")
-    parser.add_argument("--crop-area", type=float, nargs=2, default=(0.8, 1.0),
-                        help="crops of the settings that train a backbone, and of the cached crops of the _crops settings")
+    parser.add_argument(
+        "--backbone-demos", type=int, nargs="+", help="demo counts of the settings that train a backbone (default: --demos)"
+    )
+    parser.add_argument(
+        "--crop-area",
+        type=float,
+        nargs=2,
+        default=(0.8, 1.0),
+        help="crops of the settings that train a backbone, and of the cached crops of the _crops settings",
+    )
     parser.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS))
     parser.add_argument("--language-domain", default="panda_abs_joint", help="pretraining domain whose head runs the language test")
     parser.add_argument("--language-episodes", type=int, default=50)
-    parser.add_argument("--pretrain-run", type=Path, default=ROOT / "runs" / "pretrain" / "uniact-mini",
-                        help="the finished pretraining run that was shipped: its heads run the language test where the "
-                             "package ships none (weights shipped before 2026-12-20)")
-    parser.add_argument("--universal-action-episodes", type=int, default=50, help="episodes per head of the universal-action test (0: leave it out)")
+    parser.add_argument(
+        "--pretrain-run",
+        type=Path,
+        default=ROOT / "runs" / "pretrain" / "uniact-mini",
+        help="the finished pretraining run that was shipped: its heads run the language test where the "
+        "package ships none (weights shipped before 2026-12-20)",
+    )
+    parser.add_argument(
+        "--universal-action-episodes", type=int, default=50, help="episodes per head of the universal-action test (0: leave it out)"
+    )
     parser.add_argument("--universal-action-demos", type=int, default=100)
     parser.add_argument("--universal-action-only", action="store_true", help="run only the universal-action test")
     parser.add_argument("--workers", type=int, default=2, help="collection and evaluation processes")
@@ -120,8 +143,8 @@ def main() -> None:
     from uniact_adapt.errors import UniactError
     from uniact_adapt.evaluation import evaluate
     from uniact_adapt.extractors.registry import EMBEDDED_HEADS, EMBEDDED_WEIGHTS, load_extractor
-    from uniact_adapt.pretraining.card import codebook_usage
     from uniact_adapt.policy import Policy
+    from uniact_adapt.pretraining.card import codebook_usage
     from uniact_adapt.training import feature_cache
     from uniact_adapt.training.demos import open_demos
     from uniact_adapt.training.trainer import TrainConfig, train_head
@@ -147,13 +170,20 @@ def main() -> None:
         return copy
 
     def collect_command(count: int) -> str:
-        return (f"uniact-adapt collect {airbot.root} --episodes {count} --variant {VARIANT} --cameras {','.join(airbot.head.cameras)} "
-                f"--out {args.work / f'demos_{count}'}  # seeds 0..{count - 1}")
+        return (
+            f"uniact-adapt collect {airbot.root} --episodes {count} --variant {VARIANT} --cameras {','.join(airbot.head.cameras)} "
+            f"--out {args.work / f'demos_{count}'}  # seeds 0..{count - 1}"
+        )
 
     for count in [] if args.universal_action_only else args.demos:  # demos first: they need no extractor
         demos = args.work / f"demos_{count}"
-        collect(airbot, demos, CollectConfig(episodes=count, variant=VARIANT, workers=args.workers, cameras=airbot.head.cameras),
-                resume=demos.exists(), progress=not quiet)
+        collect(
+            airbot,
+            demos,
+            CollectConfig(episodes=count, variant=VARIANT, workers=args.workers, cameras=airbot.head.cameras),
+            resume=demos.exists(),
+            progress=not quiet,
+        )
     if args.collect_only:
         return
     if not EMBEDDED_WEIGHTS.is_file():
@@ -167,8 +197,10 @@ def main() -> None:
 
     def language_heads() -> Path | None:
         """The folder holding the language test's pretraining head: the package's, else the shipped run's."""
-        return next((folder for folder in (EMBEDDED_HEADS, args.pretrain_run / "heads")
-                     if (folder / f"{args.language_domain}.json").is_file()), None)
+        return next(
+            (folder for folder in (EMBEDDED_HEADS, args.pretrain_run / "heads") if (folder / f"{args.language_domain}.json").is_file()),
+            None,
+        )
 
     def adapt(setting: str, count: int) -> None:
         spec, demos = SETTINGS[setting], args.work / f"demos_{count}"
@@ -180,57 +212,117 @@ def main() -> None:
         budget = {"steps": args.backbone_steps, "batch_size": args.backbone_batch_size} if trains_backbone else {"steps": args.steps}
         config = TrainConfig(**budget, **spec["train"], **({"crop_area": tuple(args.crop_area)} if crops else {}))
         # The weights' fingerprint too: a newly shipped uniact-mini must not reuse heads trained on the last one.
-        settings = {"demos": count, "extractor": spec["extractor"], "extractor_sha256": weights_sha[spec["extractor"]],
-                    "train": config.model_dump(mode="json"), **({"head": head_changes} if head_changes else {})}
-        flags = (spec["flags"] + (f" --batch-size {config.batch_size}" if trains_backbone else "")
-                 + (f" --crop-area {config.crop_area[0]} {config.crop_area[1]}" if crops else ""))
+        settings = {
+            "demos": count,
+            "extractor": spec["extractor"],
+            "extractor_sha256": weights_sha[spec["extractor"]],
+            "train": config.model_dump(mode="json"),
+            **({"head": head_changes} if head_changes else {}),
+        }
+        flags = (
+            spec["flags"]
+            + (f" --batch-size {config.batch_size}" if trains_backbone else "")
+            + (f" --crop-area {config.crop_area[0]} {config.crop_area[1]}" if crops else "")
+        )
 
         def train() -> dict:
-            return train_head(target, demos, heads, extractors[spec["extractor"]], config, resume=heads.exists(), progress=not quiet).to_json()
+            return train_head(
+                target, demos, heads, extractors[spec["extractor"]], config, resume=heads.exists(), progress=not quiet
+            ).to_json()
 
         def run_eval() -> dict:
-            return evaluate(Policy.load(target, heads), episodes=args.eval_episodes, variant=VARIANT, seed=target.task.seed, out=heads,
-                            progress=not quiet).summary()
+            return evaluate(
+                Policy.load(target, heads),
+                episodes=args.eval_episodes,
+                variant=VARIANT,
+                seed=target.task.seed,
+                out=heads,
+                progress=not quiet,
+            ).summary()
 
         trained = reuse_or_run(heads / "benchmark-train.json", settings, train, folder=heads)
         report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
-        runs[f"{setting}/{count}"] = {"success_rate": report["success_rate"], "ci95": report["ci95"], "episodes": report["episodes"],
-                                      "train_seconds": trained["train_seconds"], "cache_seconds": trained["cache_seconds"],
-                                      "validation_loss": trained["validation_loss"], "results_file": report["results_file"],
-                                      "steps": config.steps, "batch_size": config.batch_size,
-                                      "commands": [
-                                          collect_command(count),
-                                          *([f"cp -r {airbot.root} {target.root}  # then in head.yaml, mlp: {head_changes}"] if head_changes else []),
-                                          f"uniact-adapt train {target.root} --dataset {demos} --extractor {spec['extractor']} "
-                                          f"--steps {config.steps} --seed 0 --out {heads}{flags}",
-                                          f"uniact-adapt eval {target.root} --head {heads} --episodes {args.eval_episodes} "
-                                          f"--variant {VARIANT} --seed {target.task.seed}"]}
+        runs[f"{setting}/{count}"] = {
+            "success_rate": report["success_rate"],
+            "ci95": report["ci95"],
+            "episodes": report["episodes"],
+            "train_seconds": trained["train_seconds"],
+            "cache_seconds": trained["cache_seconds"],
+            "validation_loss": trained["validation_loss"],
+            "results_file": report["results_file"],
+            "steps": config.steps,
+            "batch_size": config.batch_size,
+            "commands": [
+                collect_command(count),
+                *([f"cp -r {airbot.root} {target.root}  # then in head.yaml, mlp: {head_changes}"] if head_changes else []),
+                f"uniact-adapt train {target.root} --dataset {demos} --extractor {spec['extractor']} "
+                f"--steps {config.steps} --seed 0 --out {heads}{flags}",
+                f"uniact-adapt eval {target.root} --head {heads} --episodes {args.eval_episodes} "
+                f"--variant {VARIANT} --seed {target.task.seed}",
+            ],
+        }
 
     def universal_action_test() -> dict:
         """A new AIRBOT head with and without u* on a task where only the instruction names the cube."""
         target = workspace("universal_action_airbot", "airbot", INTERFACE, LANGUAGE_TASK)
         demos = args.work / f"universal_action_demos_{args.universal_action_demos}"
-        collect(target, demos, CollectConfig(episodes=args.universal_action_demos, variant=VARIANT, workers=args.workers, cameras=target.head.cameras),
-                resume=demos.exists(), progress=not quiet)
-        rows, commands = {}, [f"uniact-adapt collect {target.root} --episodes {args.universal_action_demos} --variant {VARIANT} "
-                              f"--cameras {','.join(target.head.cameras)} --out {demos}  # seeds 0..{args.universal_action_demos - 1}"]
+        collect(
+            target,
+            demos,
+            CollectConfig(episodes=args.universal_action_demos, variant=VARIANT, workers=args.workers, cameras=target.head.cameras),
+            resume=demos.exists(),
+            progress=not quiet,
+        )
+        rows, commands = (
+            {},
+            [
+                f"uniact-adapt collect {target.root} --episodes {args.universal_action_demos} --variant {VARIANT} "
+                f"--cameras {','.join(target.head.cameras)} --out {demos}  # seeds 0..{args.universal_action_demos - 1}"
+            ],
+        )
         for key, setting in (("with_u", "pretrained"), ("without_u", "backbone_only")):
             spec, heads = SETTINGS[setting], args.work / "universal_action_heads" / key
             config = TrainConfig(steps=args.steps, **spec["train"])
-            settings = {"demos": args.universal_action_demos, "task": LANGUAGE_TASK, "extractor_sha256": weights_sha["uniact-mini"],
-                        "train": config.model_dump(mode="json")}
-            reuse_or_run(heads / "benchmark-train.json", settings, lambda: train_head(
-                target, demos, heads, mini, config, resume=heads.exists(), progress=not quiet).to_json(), folder=heads)
-            report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.universal_action_episodes}, lambda: evaluate(
-                Policy.load(target, heads), episodes=args.universal_action_episodes, variant=VARIANT, seed=target.task.seed, out=heads,
-                progress=not quiet, workers=args.workers).summary())
+            settings = {
+                "demos": args.universal_action_demos,
+                "task": LANGUAGE_TASK,
+                "extractor_sha256": weights_sha["uniact-mini"],
+                "train": config.model_dump(mode="json"),
+            }
+            reuse_or_run(
+                heads / "benchmark-train.json",
+                settings,
+                lambda: train_head(target, demos, heads, mini, config, resume=heads.exists(), progress=not quiet).to_json(),
+                folder=heads,
+            )
+            report = reuse_or_run(
+                heads / "benchmark-eval.json",
+                {**settings, "eval_episodes": args.universal_action_episodes},
+                lambda: evaluate(
+                    Policy.load(target, heads),
+                    episodes=args.universal_action_episodes,
+                    variant=VARIANT,
+                    seed=target.task.seed,
+                    out=heads,
+                    progress=not quiet,
+                    workers=args.workers,
+                ).summary(),
+            )
             rows[key] = instruction_result(report)
-            commands += [f"uniact-adapt train {target.root} --dataset {demos} --extractor uniact-mini --steps {config.steps} --seed 0 "
-                         f"--out {heads}{spec['flags']}",
-                         f"uniact-adapt eval {target.root} --head {heads} --episodes {args.universal_action_episodes} --variant {VARIANT} "
-                         f"--seed {target.task.seed} --workers {args.workers}"]
-        return {**rows, "task": f"airbot {LANGUAGE_TASK}/{VARIANT}, {INTERFACE} (two cubes; only the instruction names the one to lift)",
-                "episodes": args.universal_action_episodes, "demos": args.universal_action_demos, "chance": 0.5, "commands": commands}
+            commands += [
+                f"uniact-adapt train {target.root} --dataset {demos} --extractor uniact-mini --steps {config.steps} --seed 0 "
+                f"--out {heads}{spec['flags']}",
+                f"uniact-adapt eval {target.root} --head {heads} --episodes {args.universal_action_episodes} --variant {VARIANT} "
+                f"--seed {target.task.seed} --workers {args.workers}",
+            ]
+        return {
+            **rows,
+            "task": f"airbot {LANGUAGE_TASK}/{VARIANT}, {INTERFACE} (two cubes; only the instruction names the one to lift)",
+            "episodes": args.universal_action_episodes,
+            "demos": args.universal_action_demos,
+            "chance": 0.5,
+            "commands": commands,
+        }
 
     def language_test() -> dict:
         """The pretraining head of one domain on a task where only the instruction names the cube."""
@@ -243,15 +335,26 @@ def main() -> None:
 
         def run_language() -> dict:
             policy = Policy.load(target, heads, head_name=args.language_domain)
-            return evaluate(policy, episodes=args.language_episodes, variant=VARIANT, seed=target.task.seed, videos=2, out=out,
-                            progress=not quiet).summary()
+            return evaluate(
+                policy, episodes=args.language_episodes, variant=VARIANT, seed=target.task.seed, videos=2, out=out, progress=not quiet
+            ).summary()
 
-        report = reuse_or_run(out / "benchmark-eval.json", {"domain": args.language_domain, "extractor": weights_sha["uniact-mini"],
-                                                             "episodes": args.language_episodes}, run_language)
-        return {"task": f"{LANGUAGE_TASK}/{VARIANT} (two cubes; only the instruction names the one to lift)",
-                "domain": args.language_domain, **instruction_result(report), "chance": 0.5, "videos": report["videos"],
-                "commands": [f"uniact-adapt eval {target.root} --head {heads} --head-name {args.language_domain} "
-                             f"--episodes {args.language_episodes} --variant {VARIANT} --seed {target.task.seed} --video 2"]}
+        report = reuse_or_run(
+            out / "benchmark-eval.json",
+            {"domain": args.language_domain, "extractor": weights_sha["uniact-mini"], "episodes": args.language_episodes},
+            run_language,
+        )
+        return {
+            "task": f"{LANGUAGE_TASK}/{VARIANT} (two cubes; only the instruction names the one to lift)",
+            "domain": args.language_domain,
+            **instruction_result(report),
+            "chance": 0.5,
+            "videos": report["videos"],
+            "commands": [
+                f"uniact-adapt eval {target.root} --head {heads} --head-name {args.language_domain} "
+                f"--episodes {args.language_episodes} --variant {VARIANT} --seed {target.task.seed} --video 2"
+            ],
+        }
 
     codes_found: dict = {}
 
@@ -261,8 +364,12 @@ def main() -> None:
         demos_folder = args.work / f"demos_{max(args.demos)}"
         if not codes_found and demos_folder.exists():
             airbot_demos = open_demos(demos_folder, airbot, airbot.interface())
-            key, description = feature_cache.cache_key(feature_cache.extractor_inputs(mini, weights_sha["uniact-mini"]), airbot_demos, airbot.head,
-                                                       feature_cache.vision_mode(airbot.head, False))
+            key, description = feature_cache.cache_key(
+                feature_cache.extractor_inputs(mini, weights_sha["uniact-mini"]),
+                airbot_demos,
+                airbot.head,
+                feature_cache.vision_mode(airbot.head, False),
+            )
             cached = feature_cache.load_cached(key, description, feature_cache.cache_dir())
             if cached is not None:
                 codes_found.update(codebook_usage(cached.codes.numpy()).to_json())
@@ -275,8 +382,9 @@ def main() -> None:
     earlier = json.loads(args.results.read_text()) if args.results.is_file() else {}
     head_now = airbot.head.model_dump(mode="json", exclude={"act"})
     task_label = f"airbot {TASK} {VARIANT}, {INTERFACE}, MLP head"
-    same_task = (earlier.get("steps") == args.steps and earlier.get("task") == task_label
-                 and _fields_agree(earlier.get("head", {}), head_now))
+    same_task = (
+        earlier.get("steps") == args.steps and earlier.get("task") == task_label and _fields_agree(earlier.get("head", {}), head_now)
+    )
     same_weights = earlier.get("extractor_sha256") == weights_sha["uniact-mini"]
     carried_label = "measured by an earlier run of this benchmark on the same weights, task and head"
     carried_random_label = "measured by an earlier run of this benchmark on the same task and head; random weights, whatever is shipped"
@@ -306,22 +414,32 @@ def main() -> None:
     def write_results() -> None:
         """After every run, so that a long benchmark reports what it has so far."""
         all_runs = with_carried(runs)
-        result = repo_relative({
-            "success": {key: row["success_rate"] for key, row in all_runs.items()},
-            "runs": all_runs,
-            "codes_used": card["codebook"]["codes_used"],
-            "perplexity": card["codebook"]["perplexity"],
-            "codebook_airbot_demos": codes_on_most_frames(),
-            "language": language,
-            "universal_action": universal_action,
-            "extractor_sha256": weights_sha["uniact-mini"],
-            "task": task_label, "head": head_now,
-            "steps": args.steps, "eval_episodes": args.eval_episodes,
-            "seeds": {"demos": "0..N-1", "eval": f"{airbot.task.seed}..", "training": 0},
-            # Every row's commands (collect, train, eval), a carried row's with it.
-            "commands": list(dict.fromkeys([command for row in all_runs.values() for command in row["commands"]]
-                                           + (language or {}).get("commands", []) + (universal_action or {}).get("commands", []))),
-        }, ROOT)
+        result = repo_relative(
+            {
+                "success": {key: row["success_rate"] for key, row in all_runs.items()},
+                "runs": all_runs,
+                "codes_used": card["codebook"]["codes_used"],
+                "perplexity": card["codebook"]["perplexity"],
+                "codebook_airbot_demos": codes_on_most_frames(),
+                "language": language,
+                "universal_action": universal_action,
+                "extractor_sha256": weights_sha["uniact-mini"],
+                "task": task_label,
+                "head": head_now,
+                "steps": args.steps,
+                "eval_episodes": args.eval_episodes,
+                "seeds": {"demos": "0..N-1", "eval": f"{airbot.task.seed}..", "training": 0},
+                # Every row's commands (collect, train, eval), a carried row's with it.
+                "commands": list(
+                    dict.fromkeys(
+                        [command for row in all_runs.values() for command in row["commands"]]
+                        + (language or {}).get("commands", [])
+                        + (universal_action or {}).get("commands", [])
+                    )
+                ),
+            },
+            ROOT,
+        )
         write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
         if not quiet:
             print(f"{args.results}: {json.dumps(result['success'])}")
@@ -340,8 +458,10 @@ def main() -> None:
             return language_test()
         kept = carried("language")
         if kept is None and args.language_episodes:
-            print(f"language test skipped: no {args.language_domain} head in {EMBEDDED_HEADS} or {args.pretrain_run / 'heads'}",
-                  file=sys.stderr)
+            print(
+                f"language test skipped: no {args.language_domain} head in {EMBEDDED_HEADS} or {args.pretrain_run / 'heads'}",
+                file=sys.stderr,
+            )
         return kept
 
     def universal_action_result() -> dict | None:

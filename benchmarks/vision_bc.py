@@ -147,13 +147,17 @@ def main() -> None:
 
     def run(setting: str) -> dict:
         extractor_name, _, kind = setting.partition(":")
-        backbone, object_head = run_networks(args.pretrain_run) if extractor_name == "run" else (load_extractor(extractor_name).vision_backbone, None)
+        backbone, object_head = (
+            run_networks(args.pretrain_run) if extractor_name == "run" else (load_extractor(extractor_name).vision_backbone, None)
+        )
         backbone.eval()
         if kind == "objects" and object_head is None:
             raise SystemExit(f"{args.pretrain_run}: the run trained no object-position MLP (recipe field object_loss_weight)")
         views = CAMERAS[:1] if kind == "objects" else CAMERAS
-        per_view = [np.concatenate([view_features(backbone, demos.episode_images(e, camera), kind, object_head).numpy() for e in demos.episodes])
-                    for camera in views]
+        per_view = [
+            np.concatenate([view_features(backbone, demos.episode_images(e, camera), kind, object_head).numpy() for e in demos.episodes])
+            for camera in views
+        ]
         predict = train_mlp(np.concatenate([*per_view, states], axis=1), chunks, states.shape[1], PROPRIO_NOISE)
         placement = object_placement_errors(per_view[0], args.dataset, backbone.image_size) if kind == "objects" else None
 
@@ -166,9 +170,14 @@ def main() -> None:
             solved = closed_loop_success(env, predict, inputs_of, args.eval_episodes, workspace.task.max_steps)
         finally:
             env.close()
-        return {"success_rate": solved / args.eval_episodes, "solved": solved, "episodes": args.eval_episodes,
-                "views": list(views), "feature_width_per_view": int(per_view[0].shape[1]),
-                **({"object_mlp_error_px": placement} if placement else {})}
+        return {
+            "success_rate": solved / args.eval_episodes,
+            "solved": solved,
+            "episodes": args.eval_episodes,
+            "views": list(views),
+            "feature_width_per_view": int(per_view[0].shape[1]),
+            **({"object_mlp_error_px": placement} if placement else {}),
+        }
 
     for setting in args.settings:
         key = {"setting": setting, "eval_episodes": args.eval_episodes, "dataset": demos.fingerprint}
@@ -177,10 +186,17 @@ def main() -> None:
         runs[setting] = reuse_or_run(args.dataset.parent / "vision_bc" / f"{setting.replace(':', '_')}.json", key, lambda: run(setting))
         success[setting] = runs[setting]["success_rate"]
         results = {
-            "success": success, "runs": runs, "eval_episodes": args.eval_episodes, "demos": len(demos.episodes), "frames": demos.num_frames,
-            "cameras": list(CAMERAS), "chunk": CHUNK, "proprio_noise": PROPRIO_NOISE,
+            "success": success,
+            "runs": runs,
+            "eval_episodes": args.eval_episodes,
+            "demos": len(demos.episodes),
+            "frames": demos.num_frames,
+            "cameras": list(CAMERAS),
+            "chunk": CHUNK,
+            "proprio_noise": PROPRIO_NOISE,
             "train": {"steps": TRAIN_STEPS, "seed": 0, "hidden": [512, 512], "as": "benchmarks/privileged_bc.py"},
-            "seeds": {"demos": "0..99", "eval": f"{EVAL_SEED}.."}, "command": " ".join(["python", "benchmarks/vision_bc.py", *sys.argv[1:]]),
+            "seeds": {"demos": "0..99", "eval": f"{EVAL_SEED}.."},
+            "command": " ".join(["python", "benchmarks/vision_bc.py", *sys.argv[1:]]),
             "pretrain_run": None if args.pretrain_run is None else str(args.pretrain_run),
         }
         write_text_atomic(args.results, json.dumps(results, indent=2) + "\n")

@@ -13,7 +13,9 @@ from uniact_adapt_cli.app import app
 
 @app.command("info")
 def info(
-    path: Path = typer.Argument(..., help="basemodel.pt, an official head .pt, a weights .safetensors, or a head checkpoint folder / head file"),
+    path: Path = typer.Argument(
+        ..., help="basemodel.pt, an official head .pt, a weights .safetensors, or a head checkpoint folder / head file"
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of text."),
 ) -> None:
     """Show what a checkpoint holds: tensors, parameters and the key check of an extractor;

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -15,9 +14,13 @@ from uniact_adapt_cli.app import app
 @app.command("pretrain")
 def pretrain_command(
     config: Path = typer.Option(..., help="Pretraining recipe (YAML), e.g. configs/pretrain/uniact-mini.yaml."),
-    resume: bool = typer.Option(False, "--resume", help="Continue the run saved in the recipe's `out` exactly (or redo the end of a finished one)."),
-    ship: bool = typer.Option(False, "--ship", help="At the end, install the extractor as the embedded uniact-mini (weights, config, card, pretraining heads)."),
-    ship_dir: Optional[Path] = typer.Option(None, help="Folder to ship into (default: the package's extractors/embedded)."),
+    resume: bool = typer.Option(
+        False, "--resume", help="Continue the run saved in the recipe's `out` exactly (or redo the end of a finished one)."
+    ),
+    ship: bool = typer.Option(
+        False, "--ship", help="At the end, install the extractor as the embedded uniact-mini (weights, config, card, pretraining heads)."
+    ),
+    ship_dir: Path | None = typer.Option(None, help="Folder to ship into (default: the package's extractors/embedded)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Pretrain extractor, codebook and vision backbone on several domains (one head each), then write the model card."""
@@ -40,10 +43,14 @@ def pretrain_command(
     if as_json:
         typer.echo(json.dumps({**result.to_json(), "shipped": report.to_json() if report else None}))
         return
-    typer.echo(f"pretrained {result.steps} steps in {result.train_seconds / 60:.1f} min on {result.frames} frames; "
-               f"held-out codebook: {result.codes_used} codes used, perplexity {result.perplexity:.1f}; card in {result.out}")
+    typer.echo(
+        f"pretrained {result.steps} steps in {result.train_seconds / 60:.1f} min on {result.frames} frames; "
+        f"held-out codebook: {result.codes_used} codes used, perplexity {result.perplexity:.1f}; card in {result.out}"
+    )
     if report:
-        typer.echo(f"shipped {report.weights} with {len(report.heads)} pretraining heads "
-                   f"({report.megabytes} MB, sha256 {report.weights_file_sha256[:12]}…)")
+        typer.echo(
+            f"shipped {report.weights} with {len(report.heads)} pretraining heads "
+            f"({report.megabytes} MB, sha256 {report.weights_file_sha256[:12]}…)"
+        )
         if report.previous:
             typer.echo(f"the model it replaced is kept in {report.previous}; to restore it: {report.restore}")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -13,23 +12,28 @@ from uniact_adapt.scaffold import UrdfArm, new_robot
 from uniact_adapt_cli.app import app
 
 
-def _names(text: Optional[str]) -> list[str]:
+def _names(text: str | None) -> list[str]:
     return [n.strip() for n in text.split(",") if n.strip()] if text else []
 
 
 @app.command("new-robot")
 def new_robot_command(
     name: str = typer.Argument(..., help="Robot name; a template name (see `uniact-adapt robots`) uses that template."),
-    interface: Optional[str] = typer.Option(None, help="Control interface (see `uniact-adapt interfaces`); default: the template's."),
-    template: Optional[str] = typer.Option(None, help="Start from this template."),
-    urdf: Optional[Path] = typer.Option(None, help="Declare the robot from a URDF file instead of a template."),
-    tcp_frame: Optional[str] = typer.Option(None, help="With --urdf: the tool centre point link/frame."),
-    arm_joints: Optional[str] = typer.Option(None, help="With --urdf: arm joints, comma-separated, base to tip."),
-    gripper_joints: Optional[str] = typer.Option(None, help="With --urdf: finger joints, comma-separated."),
+    interface: str | None = typer.Option(None, help="Control interface (see `uniact-adapt interfaces`); default: the template's."),
+    template: str | None = typer.Option(None, help="Start from this template."),
+    urdf: Path | None = typer.Option(None, help="Declare the robot from a URDF file instead of a template."),
+    tcp_frame: str | None = typer.Option(None, help="With --urdf: the tool centre point link/frame."),
+    arm_joints: str | None = typer.Option(None, help="With --urdf: arm joints, comma-separated, base to tip."),
+    gripper_joints: str | None = typer.Option(None, help="With --urdf: finger joints, comma-separated."),
     head: str = typer.Option("mlp", help="Head type: mlp or act."),
-    act_size: str = typer.Option("cpu", help="Sizes of head.yaml's act: block: cpu (trains on a laptop CPU) or paper (UniAct's, for a GPU)."),
-    mlp_recipe: str = typer.Option("closed_loop", help="MLP head.yaml: closed_loop (every camera + proprio, 512-512, 16-step chunks, ensembling) or paper (the official UniAct MLP head)."),
-    out: Optional[Path] = typer.Option(None, help="Workspace folder (default: ./NAME)."),
+    act_size: str = typer.Option(
+        "cpu", help="Sizes of head.yaml's act: block: cpu (trains on a laptop CPU) or paper (UniAct's, for a GPU)."
+    ),
+    mlp_recipe: str = typer.Option(
+        "closed_loop",
+        help="MLP head.yaml: closed_loop (every camera + proprio, 512-512, 16-step chunks, ensembling) or paper (the official UniAct MLP head).",
+    ),
+    out: Path | None = typer.Option(None, help="Workspace folder (default: ./NAME)."),
     force: bool = typer.Option(False, "--force", help="Rewrite the workspace files of an existing folder."),
 ) -> None:
     """Write a validated robot workspace (robot spec, head, task and feature configs, README)."""
@@ -41,7 +45,17 @@ def new_robot_command(
         urdf_arm = UrdfArm(urdf=urdf, tcp_frame=tcp_frame, arm_joints=_names(arm_joints), gripper_joints=_names(gripper_joints))
     elif tcp_frame or arm_joints or gripper_joints:
         raise typer.BadParameter("--tcp-frame, --arm-joints and --gripper-joints go with --urdf")
-    folder = new_robot(name, interface=interface, template=template, urdf=urdf_arm, head=head, act_size=act_size, mlp_recipe=mlp_recipe, out=out, force=force)
+    folder = new_robot(
+        name,
+        interface=interface,
+        template=template,
+        urdf=urdf_arm,
+        head=head,
+        act_size=act_size,
+        mlp_recipe=mlp_recipe,
+        out=out,
+        force=force,
+    )
     typer.echo(f"wrote robot workspace {folder} (next steps: {folder / 'README.md'})")
 
 
@@ -53,7 +67,9 @@ def robots_command(as_json: bool = typer.Option(False, "--json", help="Print one
         typer.echo(json.dumps({"templates": templates}))
         return
     for item in templates:
-        typer.echo(f"{item['name']:<18} {item['arms']} arm(s), {item['dof']} joints, cameras: {', '.join(item['cameras'])}; default interface {item['interface']}")
+        typer.echo(
+            f"{item['name']:<18} {item['arms']} arm(s), {item['dof']} joints, cameras: {', '.join(item['cameras'])}; default interface {item['interface']}"
+        )
 
 
 @app.command("interfaces")
@@ -77,7 +93,7 @@ def interfaces_command(
 def check_command(
     workspace: Path = typer.Argument(..., help="Robot workspace folder (from `uniact-adapt new-robot`)."),
     seeds: int = typer.Option(10, min=1, help="Run the scripted expert on seeds 0..N-1."),
-    out: Optional[Path] = typer.Option(None, help="Folder for the camera views check-<camera>.png (default: WORKSPACE/check)."),
+    out: Path | None = typer.Option(None, help="Folder for the camera views check-<camera>.png (default: WORKSPACE/check)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Check a workspace before collecting: gripper opening, top-down region and IK success, camera

@@ -8,37 +8,43 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Optional
 
 import typer
 
 from uniact_adapt_cli.app import app
 
 
-def _names(text: Optional[str]) -> Optional[list[str]]:
+def _names(text: str | None) -> list[str] | None:
     return [n.strip() for n in text.split(",") if n.strip()] if text else None
 
 
 @app.command("collect")
 def collect_command(
     workspace: Path = typer.Argument(..., help="Robot workspace folder (from `uniact-adapt new-robot`)."),
-    episodes: int = typer.Option(..., "--episodes", min=1, help="Episodes the dataset should hold (kept episodes, counting earlier runs with --resume)."),
+    episodes: int = typer.Option(
+        ..., "--episodes", min=1, help="Episodes the dataset should hold (kept episodes, counting earlier runs with --resume)."
+    ),
     out: Path = typer.Option(..., "--out", help="Dataset folder to write (LeRobot v3)."),
-    task: Optional[str] = typer.Option(None, help="Task name; default: the workspace's task.yaml."),
-    variant: Optional[str] = typer.Option(None, help="Task variant, e.g. easy or hard; default: task.yaml's."),
-    seed: Optional[int] = typer.Option(None, min=0, help="Base seed (attempt k uses seed + k); default 0 (task.yaml's seed is for evaluation)."),
-    cameras: Optional[str] = typer.Option(None, help="Cameras to record, comma-separated; default: every camera of the robot."),
+    task: str | None = typer.Option(None, help="Task name; default: the workspace's task.yaml."),
+    variant: str | None = typer.Option(None, help="Task variant, e.g. easy or hard; default: task.yaml's."),
+    seed: int | None = typer.Option(
+        None, min=0, help="Base seed (attempt k uses seed + k); default 0 (task.yaml's seed is for evaluation)."
+    ),
+    cameras: str | None = typer.Option(None, help="Cameras to record, comma-separated; default: every camera of the robot."),
     workers: int = typer.Option(1, min=1, help="Parallel simulation processes."),
     resume: bool = typer.Option(False, "--resume", help="Continue the dataset at --out after its last saved episode."),
     keep_failures: bool = typer.Option(False, "--keep-failures", help="Also keep episodes the expert failed."),
     randomize: bool = typer.Option(False, "--randomize", help="Randomize table colour, light direction and camera poses."),
-    dart_noise: Optional[float] = typer.Option(
-        None, "--dart-noise", min=0.0, metavar="METRES",
+    dart_noise: float | None = typer.Option(
+        None,
+        "--dart-noise",
+        min=0.0,
+        metavar="METRES",
         help="DART: execute the expert's commands plus a smooth random offset that moves the TCP this far (m, root mean "
-             "square; faded out while the gripper moves) and record the expert's own actions, so the demos show how to "
-             "recover; default 0.",
+        "square; faded out while the gripper moves) and record the expert's own actions, so the demos show how to "
+        "recover; default 0.",
     ),
-    video: Optional[Path] = typer.Option(None, help="Also write the recorded episodes to this .mp4 or .gif."),
+    video: Path | None = typer.Option(None, help="Also write the recorded episodes to this .mp4 or .gif."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Record scripted-expert demonstrations of the workspace's task as a LeRobot dataset."""
@@ -47,9 +53,16 @@ def collect_command(
     from uniact_adapt.workspace import load_workspace
 
     config = CollectConfig(
-        episodes=episodes, task=task, variant=variant, seed=seed, cameras=_names(cameras), workers=workers,
+        episodes=episodes,
+        task=task,
+        variant=variant,
+        seed=seed,
+        cameras=_names(cameras),
+        workers=workers,
         # Flags not given stay None: a resumed dataset keeps its own settings.
-        keep_failures=keep_failures or None, scene=SceneConfig.randomized() if randomize else None, dart_noise=dart_noise,
+        keep_failures=keep_failures or None,
+        scene=SceneConfig.randomized() if randomize else None,
+        dart_noise=dart_noise,
     )
     report = collect(load_workspace(workspace), out, config, resume=resume, video=video, progress=True)
     if as_json:
@@ -67,8 +80,8 @@ def collect_command(
 def replay_command(
     dataset: Path = typer.Argument(..., help="Dataset folder written by `uniact-adapt collect` or `relabel`."),
     workspace: Path = typer.Argument(..., help="Robot workspace whose interface executes the actions."),
-    episodes: Optional[int] = typer.Option(None, min=1, help="Replay only the first N episodes."),
-    video: Optional[Path] = typer.Option(None, help="Also write the replayed episodes to this .mp4 or .gif."),
+    episodes: int | None = typer.Option(None, min=1, help="Replay only the first N episodes."),
+    video: Path | None = typer.Option(None, help="Also write the replayed episodes to this .mp4 or .gif."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Execute a dataset's recorded actions in simulation and report the success rate."""
@@ -100,4 +113,6 @@ def relabel_command(
     if as_json:
         typer.echo(json.dumps(report.to_json()))
         return
-    typer.echo(f"{report.dataset}: {report.episodes} episodes, {report.frames} frames, actions {report.source_interface} -> {report.interface}")
+    typer.echo(
+        f"{report.dataset}: {report.episodes} episodes, {report.frames} frames, actions {report.source_interface} -> {report.interface}"
+    )

@@ -87,19 +87,31 @@ def pick_and_place_trajectory(kinematics, arm_index: int = 0, shift=(0.0, 0.0), 
     return np.array(q_commanded), np.array(gripper), arm.home.copy()
 
 
-def write_demo_dataset(root, action_names, cameras=("primary", "wrist"), episodes=4, frames=20, size=32, state_dim=7, seed=0,
-                       action_fn=None, objects=0, instructions=("stack the small cube on the cuboid", "pick up the cube")):
+def write_demo_dataset(
+    root,
+    action_names,
+    cameras=("primary", "wrist"),
+    episodes=4,
+    frames=20,
+    size=32,
+    state_dim=7,
+    seed=0,
+    action_fn=None,
+    objects=0,
+    instructions=("stack the small cube on the cuboid", "pick up the cube"),
+):
     """A small LeRobot v3 dataset in the layout `collect` writes: random images, smooth actions,
     the `instructions` in turn, one per episode;
     with `objects`, the primary camera's `observation.pixels` too: a TCP slot and that many
     filled object slots at random positions, the rest of MAX_OBJECTS empty."""
-    from uniact_adapt.data.recording import TCP_SLOT, pixel_names
-
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from uniact_adapt.data.recording import TCP_SLOT, pixel_names
+
     rng = np.random.default_rng(seed)
-    features = {f"observation.images.{c}": {"dtype": "video", "shape": (size, size, 3), "names": ["height", "width", "channels"]}
-                for c in cameras}
+    features = {
+        f"observation.images.{c}": {"dtype": "video", "shape": (size, size, 3), "names": ["height", "width", "channels"]} for c in cameras
+    }
     features["observation.state"] = {"dtype": "float32", "shape": (state_dim,), "names": [f"s{i}" for i in range(state_dim)]}
     features["action"] = {"dtype": "float32", "shape": (len(action_names),), "names": list(action_names)}
     names = pixel_names([TCP_SLOT])
@@ -113,7 +125,7 @@ def write_demo_dataset(root, action_names, cameras=("primary", "wrist"), episode
         for t in range(frames):
             frame = {k: rng.integers(0, 255, (size, size, 3), dtype=np.uint8) for k in features if k.startswith("observation.images")}
             state = rng.normal(size=state_dim)
-            state[state_dim - len(grippers):] = 1 / (1 + np.exp(-state[state_dim - len(grippers):]))
+            state[state_dim - len(grippers) :] = 1 / (1 + np.exp(-state[state_dim - len(grippers) :]))
             frame["observation.state"] = state.astype(np.float32)
             if objects:
                 pixels = np.zeros((len(names) // 3, 3), dtype=np.float32)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import importlib.util
-import itertools
 import math
 import shutil
 import xml.etree.ElementTree as ET
@@ -13,7 +12,6 @@ import numpy as np
 import pinocchio as pin
 import pybullet as p
 import pytest
-
 from conftest import load_script
 
 REPO = Path(__file__).resolve().parents[1]
@@ -24,8 +22,7 @@ BIMANUAL = REPO / "robot_templates" / "airbot_bimanual" / "airbot_bimanual.urdf"
 
 LISTED_MASSES = [0.6735, 0.607, 0.918, 0.700, 0.359, 0.403, 0.110, 0.488, 0.054, 0.054]
 ARM_LINKS = ["base_link"] + [f"link{i}" for i in range(1, 7)] + ["gripper_base", "finger_left", "finger_right", "tcp"]
-ARM_JOINTS = [f"joint{i}" for i in range(1, 7)] + [
-    "gripper_mount", "finger_left_joint", "finger_right_joint", "tcp_joint"]
+ARM_JOINTS = [f"joint{i}" for i in range(1, 7)] + ["gripper_mount", "finger_left_joint", "finger_right_joint", "tcp_joint"]
 # Top-down TCP orientation: z = -z_base (approach down), x (finger opening) = +y_base, y = +x_base.
 TOP_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
@@ -92,10 +89,15 @@ def committed_urdfs(root: Path) -> set[Path]:
 def stale_urdfs(committed_root: Path, fresh_root: Path) -> list[str]:
     """Each template URDF under committed_root that differs from the fresh render, byte for byte."""
     committed, fresh = committed_urdfs(committed_root), committed_urdfs(fresh_root)
-    return ([f"{rel}: no generator writes it" for rel in sorted(committed - fresh)]
-            + [f"{rel}: generated but not committed" for rel in sorted(fresh - committed)]
-            + [f"{rel}: differs from a fresh render" for rel in sorted(committed & fresh)
-               if (committed_root / rel).read_bytes() != (fresh_root / rel).read_bytes()])
+    return (
+        [f"{rel}: no generator writes it" for rel in sorted(committed - fresh)]
+        + [f"{rel}: generated but not committed" for rel in sorted(fresh - committed)]
+        + [
+            f"{rel}: differs from a fresh render"
+            for rel in sorted(committed & fresh)
+            if (committed_root / rel).read_bytes() != (fresh_root / rel).read_bytes()
+        ]
+    )
 
 
 def test_repo_urdfs_match_generator(fresh_render):
@@ -127,7 +129,7 @@ def test_structure_names_and_inertials():
     for path, prefixes, root in ((SINGLE, [""], "base_link"), (BIMANUAL, ["left_", "right_"], "world")):
         robot = ET.parse(path).getroot()
         assert robot.get("name") == ("airbot" if path == SINGLE else "airbot_bimanual")
-        links = {l.get("name"): l for l in robot.findall("link")}
+        links = {link.get("name"): link for link in robot.findall("link")}
         joints = {j.get("name"): j for j in robot.findall("joint")}
         want_links = {pre + n for pre in prefixes for n in ARM_LINKS} | ({"world"} if root == "world" else set())
         assert set(links) == want_links
@@ -151,9 +153,10 @@ def test_structure_names_and_inertials():
             inertial = link.find("inertial")
             assert inertial is not None, f"{name} has no <inertial>"
             assert float(inertial.find("mass").get("value")) > 0
-            I = inertial.find("inertia")
-            M = np.array([[float(I.get(a)) for a in row] for row in
-                          (("ixx", "ixy", "ixz"), ("ixy", "iyy", "iyz"), ("ixz", "iyz", "izz"))])
+            inertia = inertial.find("inertia")
+            M = np.array(
+                [[float(inertia.get(a)) for a in row] for row in (("ixx", "ixy", "ixz"), ("ixy", "iyy", "iyz"), ("ixz", "iyz", "izz"))]
+            )
             ev = np.linalg.eigvalsh(M)
             assert ev.min() > 0, name
             assert ev.max() <= ev.sum() - ev.max() + 1e-12, f"{name}: inertia violates triangle inequality"
@@ -195,8 +198,7 @@ def _compare_fk(path: Path, n_configs: int, seed: int, cid) -> float:
     for _ in range(n_configs):
         q = lo + (hi - lo) * rng.random(model.nq)
         for name in movable:
-            p.resetJointState(body, name_to_index[name], float(q[model.joints[model.getJointId(name)].idx_q]),
-                              physicsClientId=cid)
+            p.resetJointState(body, name_to_index[name], float(q[model.joints[model.getJointId(name)].idx_q]), physicsClientId=cid)
         pin.framesForwardKinematics(model, data, q)
         poses = {}
         for i in range(n):
@@ -208,8 +210,7 @@ def _compare_fk(path: Path, n_configs: int, seed: int, cid) -> float:
         for name, (pos, orn) in poses.items():
             M = frame(model, data, name)
             R = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
-            worst = max(worst, float(np.abs(np.array(pos) - M.translation).max()),
-                        float(np.abs(R - M.rotation).max()))
+            worst = max(worst, float(np.abs(np.array(pos) - M.translation).max()), float(np.abs(R - M.rotation).max()))
     return worst
 
 

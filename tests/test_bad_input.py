@@ -125,10 +125,17 @@ def test_lerobot_hub_fallback_is_refused_for_a_local_folder(dataset, network_att
 
 def test_new_robot_out_under_a_file_is_one_line_and_writes_nothing(tmp_path):
     (tmp_path / "file").write_text("not a folder")
-    result = subprocess.run([sys.executable, "-m", "uniact_adapt_cli.main", "new-robot", "airbot", "--out", str(tmp_path / "file" / "ws")],
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "uniact_adapt_cli.main", "new-robot", "airbot", "--out", str(tmp_path / "file" / "ws")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 1
-    assert result.stderr.strip() == f"error: {tmp_path / 'file' / 'ws'}: cannot write the workspace ({tmp_path / 'file'} is a file, not a folder); choose another --out"
+    assert (
+        result.stderr.strip()
+        == f"error: {tmp_path / 'file' / 'ws'}: cannot write the workspace ({tmp_path / 'file'} is a file, not a folder); choose another --out"
+    )
     assert [p.name for p in tmp_path.iterdir()] == ["file"]
 
 
@@ -163,15 +170,20 @@ def test_state_gripper_on_another_scale_is_refused(dataset, airbot_workspace):
     column = table.schema.get_field_index("observation.state")
     table = table.set_column(column, table.schema.field(column), pa.array(state.tolist(), type=table.schema.field(column).type))
     pq.write_table(table, path)
-    with pytest.raises(UniactError, match=r"state 'observation.state' gripper values go from .* outside the interface's 0 \(closed\) to 1 \(open\)"):
+    with pytest.raises(
+        UniactError, match=r"state 'observation.state' gripper values go from .* outside the interface's 0 \(closed\) to 1 \(open\)"
+    ):
         open_demos(dataset, airbot_workspace)
 
 
-@pytest.mark.parametrize("value, words", [
-    ([1, 1], r"gripper_range: \[1, 1\] is not allowed: needs two different finite numbers: \[closed, open\]"),
-    ([0, "inf"], r"gripper_range: \[0, 'inf'\] is not allowed: needs two different finite numbers"),
-    ([0], r"gripper_range\[1\]: Field required"),
-])
+@pytest.mark.parametrize(
+    "value, words",
+    [
+        ([1, 1], r"gripper_range: \[1, 1\] is not allowed: needs two different finite numbers: \[closed, open\]"),
+        ([0, "inf"], r"gripper_range: \[0, 'inf'\] is not allowed: needs two different finite numbers"),
+        ([0], r"gripper_range\[1\]: Field required"),
+    ],
+)
 def test_gripper_range_is_validated_on_load(airbot_workspace, value, words):
     set_gripper_range(airbot_workspace.root, value)
     with pytest.raises(ConfigError, match=rf"features.yaml: {words}"):

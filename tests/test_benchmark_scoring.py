@@ -4,7 +4,6 @@ import json
 from pathlib import Path
 
 import pytest
-
 from conftest import load_script
 
 REPO = Path(__file__).resolve().parents[1]
@@ -40,6 +39,7 @@ def test_a_benchmark_reuses_a_run_of_the_same_settings_and_starts_afresh_on_othe
             heads.mkdir(exist_ok=True)
             (heads / "state").write_text(weights)
             return {"weights": weights}
+
         return run
 
     assert setup.reuse_or_run(record, {"weights": "a"}, train("a"), folder=heads) == {"weights": "a"}

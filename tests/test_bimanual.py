@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import write_demo_dataset
 
 from uniact_adapt.config import dump_model, load_model, write_text_atomic
 from uniact_adapt.errors import UniactError
@@ -16,8 +17,6 @@ from uniact_adapt.scaffold import new_robot
 from uniact_adapt.training.trainer import TrainConfig, train_head
 from uniact_adapt.workspace import HEAD_FILE, load_workspace
 from uniact_adapt_cli.main import main as cli_main
-
-from conftest import write_demo_dataset
 
 CAMERAS = ("top", "left_wrist", "right_wrist")
 IMAGE_SIZE = 32
@@ -50,8 +49,15 @@ def bimanual_action_names(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def bimanual_demos(tmp_path_factory, bimanual_action_names):
-    return write_demo_dataset(tmp_path_factory.mktemp("bimanual") / "demos", bimanual_action_names, cameras=CAMERAS,
-                              episodes=2, frames=6, size=IMAGE_SIZE, state_dim=14)
+    return write_demo_dataset(
+        tmp_path_factory.mktemp("bimanual") / "demos",
+        bimanual_action_names,
+        cameras=CAMERAS,
+        episodes=2,
+        frames=6,
+        size=IMAGE_SIZE,
+        state_dim=14,
+    )
 
 
 @pytest.mark.parametrize(
@@ -77,14 +83,28 @@ def test_interface_for_the_wrong_number_of_arms_writes_nothing(tmp_path, monkeyp
     ],
     ids=["missing_wrist_camera", "single_arm_proprio"],
 )
-def test_train_refuses_a_dataset_the_head_cannot_read(tmp_path, monkeypatch, capsys, bimanual_action_names, feature_cache_dir,
-                                                      dataset, words):
+def test_train_refuses_a_dataset_the_head_cannot_read(
+    tmp_path, monkeypatch, capsys, bimanual_action_names, feature_cache_dir, dataset, words
+):
     workspace = tiny_act_workspace(tmp_path / "bi")
-    demos = write_demo_dataset(tmp_path / "demos", bimanual_action_names, episodes=1, frames=2, size=IMAGE_SIZE,
-                               **{"state_dim": 14, **dataset})
+    demos = write_demo_dataset(
+        tmp_path / "demos", bimanual_action_names, episodes=1, frames=2, size=IMAGE_SIZE, **{"state_dim": 14, **dataset}
+    )
     heads = tmp_path / "heads"
-    status, stderr = run_cli(monkeypatch, capsys, "train", str(workspace.root), "--dataset", str(demos), "--out", str(heads),
-                             "--extractor", "uniact-mini-random", "--steps", "1")
+    status, stderr = run_cli(
+        monkeypatch,
+        capsys,
+        "train",
+        str(workspace.root),
+        "--dataset",
+        str(demos),
+        "--out",
+        str(heads),
+        "--extractor",
+        "uniact-mini-random",
+        "--steps",
+        "1",
+    )
     assert status == 1
     assert stderr.startswith("error: ") and stderr.count("\n") == 1 and words in stderr
     assert not heads.exists() and not feature_cache_dir.exists()
@@ -121,15 +141,29 @@ CPU_ACT = {"d_model": 256, "n_heads": 8, "encoder_layers": 2, "decoder_layers": 
 PAPER_ACT = {"d_model": 512, "n_heads": 8, "encoder_layers": 4, "decoder_layers": 2, "feedforward": 2048}
 
 
-@pytest.mark.parametrize(("act_size", "sizes", "note"), [(None, CPU_ACT, "act: a CPU size"), ("paper", PAPER_ACT, "act: UniAct's decoder size")],
-                         ids=["default_cpu", "paper"])
+@pytest.mark.parametrize(
+    ("act_size", "sizes", "note"),
+    [(None, CPU_ACT, "act: a CPU size"), ("paper", PAPER_ACT, "act: UniAct's decoder size")],
+    ids=["default_cpu", "paper"],
+)
 def test_new_robot_writes_an_explicit_act_block_of_the_chosen_size(tmp_path, monkeypatch, capsys, act_size, sizes, note):
     import yaml
 
     folder = tmp_path / "bi"
     size_option = ["--act-size", act_size] if act_size else []
-    status, stderr = run_cli(monkeypatch, capsys, "new-robot", "airbot_bimanual", "--interface", "bimanual_abs_joint", "--head", "act",
-                             *size_option, "--out", str(folder))
+    status, stderr = run_cli(
+        monkeypatch,
+        capsys,
+        "new-robot",
+        "airbot_bimanual",
+        "--interface",
+        "bimanual_abs_joint",
+        "--head",
+        "act",
+        *size_option,
+        "--out",
+        str(folder),
+    )
     assert status == 0, stderr
     text = (folder / HEAD_FILE).read_text()
     assert f"# {note}" in text  # the header says which size is written and how to get the other
@@ -140,8 +174,9 @@ def test_new_robot_writes_an_explicit_act_block_of_the_chosen_size(tmp_path, mon
 
 def test_new_robot_refuses_an_unknown_act_size(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    status, stderr = run_cli(monkeypatch, capsys, "new-robot", "airbot_bimanual", "--interface", "bimanual_abs_joint", "--head", "act",
-                             "--act-size", "huge")
+    status, stderr = run_cli(
+        monkeypatch, capsys, "new-robot", "airbot_bimanual", "--interface", "bimanual_abs_joint", "--head", "act", "--act-size", "huge"
+    )
     assert status == 1
     assert stderr.startswith("error: ") and stderr.count("\n") == 1 and "unknown ACT size 'huge'; valid: paper, cpu" in stderr
     assert list(tmp_path.iterdir()) == []

@@ -23,7 +23,9 @@ CLI = [sys.executable, "-m", "uniact_adapt_cli.main"]
 
 def run_check(workspace: Path, *args: str, seeds: int = 2) -> subprocess.CompletedProcess:
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    return subprocess.run([*CLI, "check", str(workspace), "--seeds", str(seeds), *args], capture_output=True, text=True, env=env, timeout=600)
+    return subprocess.run(
+        [*CLI, "check", str(workspace), "--seeds", str(seeds), *args], capture_output=True, text=True, env=env, timeout=600
+    )
 
 
 def test_check_reports_a_ready_workspace(tmp_path):

@@ -144,8 +144,14 @@ def test_identity_fingerprints_the_weights(extractor):
 
 def test_backbone_has_timm_resnet18_names_without_classifier():
     keys = set(ResNet18Backbone().state_dict())
-    assert {"conv1.weight", "bn1.running_mean", "bn1.num_batches_tracked", "layer1.0.conv2.weight",
-            "layer2.0.downsample.0.weight", "layer4.1.bn2.bias"} <= keys
+    assert {
+        "conv1.weight",
+        "bn1.running_mean",
+        "bn1.num_batches_tracked",
+        "layer1.0.conv2.weight",
+        "layer2.0.downsample.0.weight",
+        "layer4.1.bn2.bias",
+    } <= keys
     assert not any(key.startswith("fc.") for key in keys)
     assert sum(p.numel() for p in ResNet18Backbone().parameters()) == 11_176_512
 

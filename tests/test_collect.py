@@ -18,16 +18,16 @@ import yaml
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from typer.testing import CliRunner
 
+from uniact_adapt.collect import CollectConfig, collect, dart_joint_stds
 from uniact_adapt.data.recording import episode_columns, open_dataset, read_info, recover
 from uniact_adapt.data.relabel import relabel
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface
 from uniact_adapt.replay import replay
 from uniact_adapt.scaffold import new_robot
-from uniact_adapt.collect import CollectConfig, collect, dart_joint_stds
 from uniact_adapt.workspace import load_workspace
-from uniact_adapt_cli.app import app
 from uniact_adapt_cli import sim_commands  # noqa: F401  (registers the commands on `app`)
+from uniact_adapt_cli.app import app
 
 INTERFACES = ["abs_joint", "rel_joint", "abs_eef", "rel_eef"]
 SIZE = 32
@@ -180,8 +180,11 @@ def test_dart_executes_perturbed_commands_and_records_the_experts_actions(datase
     info_json = json.loads((older / "meta" / "info.json").read_text())
     info_json["features"] = {key: value for key, value in info_json["features"].items() if not key.startswith("expert.")}
     (older / "meta" / "info.json").write_text(json.dumps(info_json))
-    with pytest.raises(UniactError, match=r"cannot resume .*dart-older-version: its columns differ \(this run records "
-                                          r"expert.gripper, expert.joints, which it lacks\)"):
+    with pytest.raises(
+        UniactError,
+        match=r"cannot resume .*dart-older-version: its columns differ \(this run records "
+        r"expert.gripper, expert.joints, which it lacks\)",
+    ):
         collect(workspace, older, CollectConfig(episodes=2, cameras=[], dart_noise=0.02), resume=True, progress=False)
     assert len(read_info(older).episodes) == 1
     # Without the option, task.yaml's level (new-robot writes 0.01 m for a one-arm robot).
@@ -278,8 +281,24 @@ def test_bad_input_is_refused_and_loses_nothing(dataset, workspaces, tmp_path):
 def test_cli_prints_one_json_object_and_writes_videos(dataset, workspaces, tmp_path):
     runner = CliRunner()
     root = str(workspaces["abs_joint"].root)
-    result = runner.invoke(app, ["collect", root, "--episodes", "1", "--out", str(tmp_path / "one"), "--cameras", "primary",
-                                 "--variant", "hard", "--video", str(tmp_path / "one.gif"), "--json"])
+    result = runner.invoke(
+        app,
+        [
+            "collect",
+            root,
+            "--episodes",
+            "1",
+            "--out",
+            str(tmp_path / "one"),
+            "--cameras",
+            "primary",
+            "--variant",
+            "hard",
+            "--video",
+            str(tmp_path / "one.gif"),
+            "--json",
+        ],
+    )
     assert result.exit_code == 0, result.output
     report = json.loads(result.stdout)
     assert (report["episodes"], report["failures"], report["success_rate"]) == (1, 0, 1.0)
@@ -289,8 +308,14 @@ def test_cli_prints_one_json_object_and_writes_videos(dataset, workspaces, tmp_p
     result = runner.invoke(app, ["replay", str(dataset), root, "--episodes", "2", "--video", str(tmp_path / "replay.mp4"), "--json"])
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout) | {"seconds": 0} == {
-        "dataset": str(dataset), "interface": "abs_joint", "episodes": 2, "successes": 2, "success_rate": 1.0,
-        "failed_episodes": [], "seconds": 0, "video": str(tmp_path / "replay.mp4"),
+        "dataset": str(dataset),
+        "interface": "abs_joint",
+        "episodes": 2,
+        "successes": 2,
+        "success_rate": 1.0,
+        "failed_episodes": [],
+        "seconds": 0,
+        "video": str(tmp_path / "replay.mp4"),
     }
     with av.open(str(tmp_path / "replay.mp4")) as container:
         frame = next(container.decode(video=0))
@@ -305,7 +330,9 @@ def test_cli_prints_one_json_object_and_writes_videos(dataset, workspaces, tmp_p
 def test_cli_errors_are_one_line_with_exit_status_1(dataset, workspaces):
     result = subprocess.run(
         [sys.executable, "-m", "uniact_adapt_cli.main", "replay", str(dataset), str(workspaces["abs_eef"].root)],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert result.returncode == 1 and result.stdout == ""
     assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1

@@ -92,8 +92,9 @@ def test_evaluate_a_trained_policy(trained, executed, tmp_path):
 
 def test_eval_command_on_a_trained_head(trained, executed, tmp_path):
     workspace, heads = trained
-    result = CliRunner().invoke(app, ["eval", str(workspace.root), "--head", str(heads), "--episodes", str(EPISODES),
-                                      "--out", str(tmp_path / "cli"), "--json"])
+    result = CliRunner().invoke(
+        app, ["eval", str(workspace.root), "--head", str(heads), "--episodes", str(EPISODES), "--out", str(tmp_path / "cli"), "--json"]
+    )
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert summary["episodes"] == EPISODES and 0.0 <= summary["ci95"][0] <= summary["success_rate"] <= summary["ci95"][1] <= 1.0
@@ -108,14 +109,17 @@ def test_episodes_in_parallel_processes_give_the_results_of_one(trained, tmp_pat
     step counts and closest approaches match a serial run's, in seed order, videos included."""
     workspace, heads = trained
     serial = evaluate(Policy.load(workspace, heads), episodes=3, max_steps=12, videos=1, out=tmp_path / "serial", progress=False)
-    parallel = evaluate(Policy.load(workspace, heads), episodes=3, max_steps=12, videos=1, out=tmp_path / "parallel", progress=False,
-                        workers=2)
+    parallel = evaluate(
+        Policy.load(workspace, heads), episodes=3, max_steps=12, videos=1, out=tmp_path / "parallel", progress=False, workers=2
+    )
     assert [asdict(r) for r in parallel.per_episode] == [asdict(r) for r in serial.per_episode]
     assert [r.seed for r in parallel.per_episode] == [workspace.task.seed + i for i in range(3)]
     assert len(parallel.videos) == 1 and Path(parallel.videos[0]).stat().st_size > 0
     assert parallel.latency_ms > 0
-    result = CliRunner().invoke(app, ["eval", str(workspace.root), "--head", str(heads), "--episodes", "2", "--workers", "2",
-                                      "--out", str(tmp_path / "cli"), "--json"])
+    result = CliRunner().invoke(
+        app,
+        ["eval", str(workspace.root), "--head", str(heads), "--episodes", "2", "--workers", "2", "--out", str(tmp_path / "cli"), "--json"],
+    )
     assert result.exit_code == 0, result.output
     stored = json.loads(Path(json.loads(result.stdout)["results_file"]).read_text())
     assert [e["seed"] for e in stored["per_episode"]] == [workspace.task.seed, workspace.task.seed + 1]

@@ -202,8 +202,11 @@ def test_describe_lists_every_head_of_a_folder_or_one_file(tmp_path):
 
 def test_describe_a_plain_safetensors_weights_file(tmp_path):
     path = tmp_path / "extractor.safetensors"
-    save_file({"codebook.embed.weight": torch.zeros(256, 128), "vision_backbone.conv1.weight": torch.zeros(64, 3, 7, 7)},
-              path, metadata={"name": "embedded"})
+    save_file(
+        {"codebook.embed.weight": torch.zeros(256, 128), "vision_backbone.conv1.weight": torch.zeros(64, 3, 7, 7)},
+        path,
+        metadata={"name": "embedded"},
+    )
     assert not is_head_checkpoint(path)
     report = describe_safetensors(path)
     assert report["tensors"] == 2 and report["values_by_module"] == {"codebook": 32768, "vision_backbone": 9408}

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 import torch
 from safetensors.torch import load_file, save_file
+from test_head_checkpoint import mlp_head
 
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.mini import MiniConfig, MiniExtractor
@@ -25,8 +26,6 @@ from uniact_adapt.training import feature_cache, trainer
 from uniact_adapt.training.demos import open_demos
 from uniact_adapt.training.trainer import NonFiniteLoss, TrainConfig, train_head
 
-from test_head_checkpoint import mlp_head
-
 HEAD = "airbot_abs_joint"
 TINY = dict(steps=2, batch_size=8)
 
@@ -37,8 +36,10 @@ def head_weights(folder: Path, name: str = HEAD) -> dict[str, torch.Tensor]:
 
 # --- 1. A non-finite loss stops training and keeps the last good checkpoint -------------------------
 
-def test_a_nan_loss_stops_training_and_keeps_the_last_good_checkpoint(airbot_workspace, demo_dataset, random_extractor,
-                                                                      tmp_path, monkeypatch):
+
+def test_a_nan_loss_stops_training_and_keeps_the_last_good_checkpoint(
+    airbot_workspace, demo_dataset, random_extractor, tmp_path, monkeypatch
+):
     config = TrainConfig(steps=10, batch_size=8, checkpoint_every=4, validate_every=1000)
     straight = train_head(airbot_workspace, demo_dataset, tmp_path / "straight", random_extractor, config, progress=False)
     calls = {"count": 0}
@@ -51,7 +52,9 @@ def test_a_nan_loss_stops_training_and_keeps_the_last_good_checkpoint(airbot_wor
 
     monkeypatch.setattr(trainer, "_loss_of", poisoned_at_step_6)
     out = tmp_path / "heads"
-    with pytest.raises(NonFiniteLoss, match=r"loss is nan .* at step 6; .*the last good checkpoint, step 4, is kept in .*Lower --lr") as caught:
+    with pytest.raises(
+        NonFiniteLoss, match=r"loss is nan .* at step 6; .*the last good checkpoint, step 4, is kept in .*Lower --lr"
+    ) as caught:
         train_head(airbot_workspace, demo_dataset, out, random_extractor, config, progress=False)
     assert "\n" not in str(caught.value) and isinstance(caught.value, UniactError)
     assert list_heads(out) == [] and not (out / f"{HEAD}.train.json").exists()  # no head from poisoned weights
@@ -68,6 +71,7 @@ def test_a_nan_loss_stops_training_and_keeps_the_last_good_checkpoint(airbot_wor
 
 # --- 2. The feature-cache key covers everything the features depend on ------------------------------
 
+
 def _key(workspace, dataset, inputs, mode=None, crops=None, **head_edits) -> str:
     workspace = dataclasses.replace(workspace, head=workspace.head.model_copy(update=head_edits))
     demos = open_demos(dataset, workspace, workspace.interface())
@@ -81,13 +85,13 @@ def _swapped_cameras(workspace):
 
 
 def test_swapping_cameras_in_features_yaml_recomputes_features_and_rebuild_keeps_the_other_entry(
-        airbot_workspace, demo_dataset, random_extractor, tmp_path, feature_cache_dir):
+    airbot_workspace, demo_dataset, random_extractor, tmp_path, feature_cache_dir
+):
     assert airbot_workspace.head.backbone_cameras == ["primary", "wrist"]
     swapped = _swapped_cameras(airbot_workspace)
     first = train_head(airbot_workspace, demo_dataset, tmp_path / "a", random_extractor, TrainConfig(**TINY), progress=False)
     entry = {path.name: path.read_bytes() for path in feature_cache_dir.iterdir()}
-    again = train_head(swapped, demo_dataset, tmp_path / "b", random_extractor, TrainConfig(**TINY), progress=False,
-                       rebuild_cache=True)
+    again = train_head(swapped, demo_dataset, tmp_path / "b", random_extractor, TrainConfig(**TINY), progress=False, rebuild_cache=True)
     assert not first.cache_hit and not again.cache_hit  # the swapped views are computed, not read from the cache
     assert len(list(feature_cache_dir.glob("*.safetensors"))) == 2
     assert all((feature_cache_dir / name).read_bytes() == data for name, data in entry.items())  # --rebuild-cache left it alone
@@ -144,40 +148,54 @@ def test_the_official_extractors_processor_folder_is_part_of_its_cache_inputs():
 
 # --- 3. --resume without saved state refuses instead of retraining over a finished head -----------
 
+
 def test_resume_without_saved_state_refuses_to_overwrite_the_head(airbot_workspace, demo_dataset, random_extractor, tmp_path):
     out = tmp_path / "heads"
     train_head(airbot_workspace, demo_dataset, out, random_extractor, TrainConfig(**TINY), progress=False)
     before = {path.name: path.read_bytes() for path in out.iterdir() if path.is_file()}
     shutil.rmtree(out / ".train_state")
-    with pytest.raises(UniactError, match=r"--resume: .*\.train_state/airbot_abs_joint holds no saved training state for head "
-                                          r"'airbot_abs_joint'.*remove them or choose another --out to start afresh"):
+    with pytest.raises(
+        UniactError,
+        match=r"--resume: .*\.train_state/airbot_abs_joint holds no saved training state for head "
+        r"'airbot_abs_joint'.*remove them or choose another --out to start afresh",
+    ):
         train_head(airbot_workspace, demo_dataset, out, random_extractor, TrainConfig(**TINY), progress=False, resume=True)
     assert {path.name: path.read_bytes() for path in out.iterdir() if path.is_file()} == before
     # Where nothing of the head is there yet (killed before its first checkpoint), --resume starts it.
-    fresh = train_head(airbot_workspace, demo_dataset, tmp_path / "fresh", random_extractor, TrainConfig(**TINY), progress=False,
-                       resume=True)
+    fresh = train_head(
+        airbot_workspace, demo_dataset, tmp_path / "fresh", random_extractor, TrainConfig(**TINY), progress=False, resume=True
+    )
     assert fresh.steps_run == 2
 
 
 # --- 4. Curves are per head ---------------------------------------------------------------------
 
+
 def test_each_head_keeps_its_own_curves_and_a_resume_extends_only_its_own(airbot_workspace, demo_dataset, random_extractor, tmp_path):
     out = tmp_path / "heads"
     config = TrainConfig(steps=6, batch_size=8, checkpoint_every=3, validate_every=3)
     train_head(airbot_workspace, demo_dataset, out, random_extractor, config, head_name="a", progress=False)
-    train_head(airbot_workspace, demo_dataset, out, random_extractor, config.model_copy(update={"seed": 1}), head_name="b",
-               progress=False)
+    train_head(airbot_workspace, demo_dataset, out, random_extractor, config.model_copy(update={"seed": 1}), head_name="b", progress=False)
     a_rows, b_rows = ((out / f"{name}.curves.csv").read_text().splitlines() for name in ("a", "b"))
     assert a_rows != b_rows and (out / "a.curves.png").is_file() and (out / "b.curves.png").is_file()
     assert not (out / "curves.csv").exists()
-    train_head(airbot_workspace, demo_dataset, out, random_extractor, config.model_copy(update={"steps": 9}), head_name="a",
-               progress=False, resume=True)
+    train_head(
+        airbot_workspace,
+        demo_dataset,
+        out,
+        random_extractor,
+        config.model_copy(update={"steps": 9}),
+        head_name="a",
+        progress=False,
+        resume=True,
+    )
     extended = (out / "a.curves.csv").read_text().splitlines()
-    assert extended[:len(a_rows)] == a_rows and [int(row.split(",")[0]) for row in extended[1:]] == list(range(1, 10))
+    assert extended[: len(a_rows)] == a_rows and [int(row.split(",")[0]) for row in extended[1:]] == list(range(1, 10))
     assert (out / "b.curves.csv").read_text().splitlines() == b_rows
 
 
 # --- 5. A head's weights and JSON are one unit --------------------------------------------------
+
 
 def _two_versions():
     head, metadata = mlp_head()
@@ -185,8 +203,9 @@ def _two_versions():
     with torch.no_grad():
         for parameter in newer.parameters():
             parameter.add_(1.0)
-    renormalized = metadata.model_copy(update={"normalization": metadata.normalization.model_copy(
-        update={"action": {"mean": [5.0] * 7, "std": [2.0] * 7}})})
+    renormalized = metadata.model_copy(
+        update={"normalization": metadata.normalization.model_copy(update={"action": {"mean": [5.0] * 7, "std": [2.0] * 7}})}
+    )
     return (head, metadata), (newer, renormalized)
 
 
@@ -221,7 +240,9 @@ def test_a_save_cut_short_after_the_json_is_refused_at_load(tmp_path, monkeypatc
     with pytest.raises(KeyboardInterrupt):
         save_head(tmp_path, "h", new, new_metadata)
     monkeypatch.undo()
-    with pytest.raises(UniactError, match=r"h\.safetensors: these weights are not the ones h\.json was saved with \(weights_sha256 differs\)"):
+    with pytest.raises(
+        UniactError, match=r"h\.safetensors: these weights are not the ones h\.json was saved with \(weights_sha256 differs\)"
+    ):
         load_head(tmp_path, "h")
     save_head(tmp_path, "h", new, new_metadata)  # saving again repairs it
     assert load_head(tmp_path, "h").metadata == new_metadata
@@ -302,6 +323,7 @@ def test_collect_into_a_dataset_being_written_is_refused(airbot_workspace, tmp_p
 
 # --- 7. pretrain --ship keeps the model it replaces ----------------------------------------------
 
+
 def _fake_run(folder: Path, seed: int, heads: bool) -> Path:
     """A finished pretraining run as `ship` reads it: weights, a card, pretraining heads."""
     torch.manual_seed(seed)
@@ -309,10 +331,19 @@ def _fake_run(folder: Path, seed: int, heads: bool) -> Path:
     folder.mkdir(parents=True)
     save_file({k: v.contiguous() for k, v in MiniExtractor(config).state_dict().items()}, folder / "extractor.safetensors")
     card = {
-        "name": f"run{seed}", "config": {"model": config.model_dump(mode="json")}, "loss": {},
+        "name": f"run{seed}",
+        "config": {"model": config.model_dump(mode="json")},
+        "loss": {},
         "data_mix": {"frames": 1, "episodes": 1, "arms": [], "interfaces": [], "tasks": [], "domains": []},
-        "training": {"steps": 1, "batch_size": 1, "wall_seconds": 1.0, "epochs": 1.0, "seconds_per_step": 1.0,
-                     "temperature_start": 1.0, "temperature_end": 0.5},
+        "training": {
+            "steps": 1,
+            "batch_size": 1,
+            "wall_seconds": 1.0,
+            "epochs": 1.0,
+            "seconds_per_step": 1.0,
+            "temperature_start": 1.0,
+            "temperature_end": 0.5,
+        },
         "codebook": {"frames": 1, "codes_used": seed + 1, "perplexity": 1.0, "per_domain": {}},
     }
     (folder / "card.json").write_text(json.dumps(card))
@@ -334,8 +365,9 @@ def test_ship_keeps_the_model_it_replaces_and_says_how_to_restore_it(tmp_path):
     assert file_sha256(embedded / "uniact-mini.safetensors") == second.weights_file_sha256 and list_heads(embedded / "heads") == []
     # The report's command puts the previous model back, heads and all, and it loads as before.
     subprocess.run(["bash", "-c", second.restore], check=True)
-    restored = {path.relative_to(embedded): path.read_bytes() for path in embedded.rglob("*")
-                if path.is_file() and "previous" not in path.parts}
+    restored = {
+        path.relative_to(embedded): path.read_bytes() for path in embedded.rglob("*") if path.is_file() and "previous" not in path.parts
+    }
     assert restored == shipped_before
     load_embedded(embedded / "uniact-mini.safetensors", embedded / "uniact-mini.json")
     assert list_heads(embedded / "heads") == ["panda_abs_joint"]

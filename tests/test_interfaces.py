@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import template_kinematics
+
 from uniact_adapt.interfaces import InterfaceExecutor, RobotInterface, SafetyEnvelope, interface_names
 from uniact_adapt.interfaces.rotations import matrix_to_6d, matrix_to_rotvec, rotvec_to_matrix, sixd_to_matrix
 

@@ -15,8 +15,10 @@ PACKAGE = Path(__file__).resolve().parents[1] / "uniact_adapt"
 
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     # Errors, YAML configs, name registries, file locks and worker pools: the building blocks of every layer.
-    ("foundation", ("uniact_adapt.errors", "uniact_adapt.config", "uniact_adapt.registry", "uniact_adapt.locking",
-                    "uniact_adapt.processes")),
+    (
+        "foundation",
+        ("uniact_adapt.errors", "uniact_adapt.config", "uniact_adapt.registry", "uniact_adapt.locking", "uniact_adapt.processes"),
+    ),
     ("robot", ("uniact_adapt.robot",)),  # robot spec, URDF, kinematics, grippers
     ("interfaces", ("uniact_adapt.interfaces",)),  # control interfaces and the safety envelope
     ("sim", ("uniact_adapt.sim",)),  # PyBullet scene, tasks and their experts, the sim env
@@ -31,10 +33,18 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("training", ("uniact_adapt.training",)),
     ("pretraining", ("uniact_adapt.pretraining",)),
     # Whole commands over a workspace, and the package's own `uniact_adapt.Policy`.
-    ("commands", (
-        "uniact_adapt.collect", "uniact_adapt.replay", "uniact_adapt.check", "uniact_adapt.describe",
-        "uniact_adapt.scaffold", "uniact_adapt.demo", "uniact_adapt",
-    )),
+    (
+        "commands",
+        (
+            "uniact_adapt.collect",
+            "uniact_adapt.replay",
+            "uniact_adapt.check",
+            "uniact_adapt.describe",
+            "uniact_adapt.scaffold",
+            "uniact_adapt.demo",
+            "uniact_adapt",
+        ),
+    ),
     ("cli", ("uniact_adapt_cli",)),  # ./cli, the Typer app: nothing in the library imports it
 ]
 RANK = {layer: rank for rank, (layer, _) in enumerate(LAYERS)}

@@ -37,9 +37,11 @@ def observation(policy: Policy) -> dict:
     rng = np.random.default_rng(3)
     config = policy.metadata.head
     cameras = {config.extractor_camera, *config.backbone_cameras}
-    return {"images": {c: rng.integers(0, 255, (32, 32, 3), dtype=np.uint8) for c in cameras},
-            "instruction": "stack the small cube on the cuboid",
-            "proprio": rng.normal(size=policy.metadata.inputs.proprio_dim)}
+    return {
+        "images": {c: rng.integers(0, 255, (32, 32, 3), dtype=np.uint8) for c in cameras},
+        "instruction": "stack the small cube on the cuboid",
+        "proprio": rng.normal(size=policy.metadata.inputs.proprio_dim),
+    }
 
 
 def test_only_the_adapters_and_the_head_train(airbot_workspace, demo_dataset, random_extractor, tmp_path):
@@ -78,8 +80,11 @@ def test_policy_rebuilds_the_trained_model(airbot_workspace, demo_dataset, rando
     _, tensors = train_state(out)
     metadata = policy.metadata
     adapted = copy.deepcopy(random_extractor)
-    trained = TrainedModel(build_head(metadata.head, len(metadata.action_names), metadata.inputs.proprio_dim), None,
-                           ExtractorLora(adapted, lora_spec(adapted, 4)))
+    trained = TrainedModel(
+        build_head(metadata.head, len(metadata.action_names), metadata.inputs.proprio_dim),
+        None,
+        ExtractorLora(adapted, lora_spec(adapted, 4)),
+    )
     trained.load_state_dict({k.removeprefix("model."): v for k, v in tensors.items() if k.startswith("model.")}, strict=True)
     trained.eval()
 
@@ -92,8 +97,11 @@ def test_policy_rebuilds_the_trained_model(airbot_workspace, demo_dataset, rando
         assert not torch.allclose(policy.extractor.features(image, [seen["instruction"]]), base)  # the adapters act
         views = torch.stack([torch.as_tensor(seen["images"][c]).permute(2, 0, 1) for c in metadata.head.backbone_cameras])[None]
         tokens = random_extractor.vision_backbone(views).tokens.mean(dim=2, keepdim=True)
-        proprio = (torch.as_tensor(policy.normalizer.normalize_proprio(seen["proprio"]), dtype=torch.float32)[None]
-                   if metadata.inputs.proprio_dim else None)
+        proprio = (
+            torch.as_tensor(policy.normalizer.normalize_proprio(seen["proprio"]), dtype=torch.float32)[None]
+            if metadata.inputs.proprio_dim
+            else None
+        )
         expected = policy.normalizer.denormalize_actions(trained.head(tokens, u, proprio).actions[0].double().numpy())
     np.testing.assert_allclose(policy.predict_chunk(seen), expected, rtol=1e-6, atol=1e-6)
 
@@ -114,8 +122,9 @@ def test_policy_rebuilds_the_trained_model(airbot_workspace, demo_dataset, rando
 def test_resume_with_adapters_continues_exactly(airbot_workspace, demo_dataset, random_extractor, tmp_path):
     train_head(airbot_workspace, demo_dataset, tmp_path / "straight", random_extractor, TrainConfig(steps=4, **LORA), progress=False)
     train_head(airbot_workspace, demo_dataset, tmp_path / "split", random_extractor, TrainConfig(steps=2, **LORA), progress=False)
-    train_head(airbot_workspace, demo_dataset, tmp_path / "split", random_extractor, TrainConfig(steps=4, **LORA), progress=False,
-               resume=True)
+    train_head(
+        airbot_workspace, demo_dataset, tmp_path / "split", random_extractor, TrainConfig(steps=4, **LORA), progress=False, resume=True
+    )
     straight = load_file(tmp_path / "straight" / f"{HEAD}.safetensors")
     split = load_file(tmp_path / "split" / f"{HEAD}.safetensors")
     assert straight.keys() == split.keys() and any(k.startswith(EXTRACTOR_LORA_PREFIX) for k in straight)
@@ -138,8 +147,22 @@ def test_bad_rank_is_refused_in_one_line(airbot_workspace, demo_dataset):
         TrainConfig(extractor_lora_rank=-1)
     with pytest.raises(UniactError, match="--extractor-lora adapts u\\*, which --no-universal-action replaces"):
         TrainConfig.defaults_for("mlp", extractor_lora_rank=4, universal_action=False)
-    run = subprocess.run([sys.executable, "-m", "uniact_adapt_cli.main", "train", str(airbot_workspace.root), "--dataset",
-                          str(demo_dataset), "--extractor-lora", "0"], env={**os.environ, "HF_HUB_OFFLINE": "1"},
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "uniact_adapt_cli.main",
+            "train",
+            str(airbot_workspace.root),
+            "--dataset",
+            str(demo_dataset),
+            "--extractor-lora",
+            "0",
+        ],
+        env={**os.environ, "HF_HUB_OFFLINE": "1"},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 1
     assert run.stderr.strip() == "error: train options: extractor_lora_rank: 0 is not allowed: Input should be greater than 0"

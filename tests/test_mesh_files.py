@@ -49,15 +49,19 @@ def test_collada_triangles_in_metres_with_node_transforms(tmp_path):
 def sphere_triangles(rings: int, segments: int, radius: float) -> np.ndarray:
     theta = np.linspace(0, np.pi, rings + 1)
     phi = np.linspace(0, 2 * np.pi, segments + 1)
-    grid = radius * np.stack([np.sin(theta)[:, None] * np.cos(phi), np.sin(theta)[:, None] * np.sin(phi),
-                              np.cos(theta)[:, None] * np.ones_like(phi)], axis=-1)
+    grid = radius * np.stack(
+        [np.sin(theta)[:, None] * np.cos(phi), np.sin(theta)[:, None] * np.sin(phi), np.cos(theta)[:, None] * np.ones_like(phi)], axis=-1
+    )
     quads = [(grid[i, j], grid[i + 1, j], grid[i + 1, j + 1], grid[i, j + 1]) for i in range(rings) for j in range(segments)]
     return np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
 
 
 def write_binary_stl(triangles: np.ndarray, path: Path) -> None:
-    path.write_bytes(b"\0" * 80 + struct.pack("<I", len(triangles))
-                     + b"".join(struct.pack("<12fH", 0, 0, 0, *t.reshape(-1), 0) for t in triangles.astype(np.float32)))
+    path.write_bytes(
+        b"\0" * 80
+        + struct.pack("<I", len(triangles))
+        + b"".join(struct.pack("<12fH", 0, 0, 0, *t.reshape(-1), 0) for t in triangles.astype(np.float32))
+    )
 
 
 def test_heavy_visual_mesh_drawn_from_a_light_copy_of_the_same_shape(tmp_path):

@@ -67,8 +67,21 @@ def test_bimanual_workspace_with_act_head(tmp_path, interface):
 def test_workspace_from_z1_urdf_through_the_cli(tmp_path):
     urdf = resolve_urdf(Z1_URDF, ".")
     joints = ",".join(f"joint{i}" for i in range(1, 7))
-    result = run_cli("new-robot", "z1arm", "--interface", "rel_eef", "--urdf", str(urdf), "--tcp-frame", "gripperStator",
-                     "--arm-joints", joints, "--gripper-joints", "jointGripper", cwd=tmp_path)
+    result = run_cli(
+        "new-robot",
+        "z1arm",
+        "--interface",
+        "rel_eef",
+        "--urdf",
+        str(urdf),
+        "--tcp-frame",
+        "gripperStator",
+        "--arm-joints",
+        joints,
+        "--gripper-joints",
+        "jointGripper",
+        cwd=tmp_path,
+    )
     assert result.returncode == 0, result.stderr
     workspace = load_workspace(tmp_path / "z1arm")
     arm = workspace.robot.arms[0]
@@ -83,7 +96,10 @@ def test_workspace_from_z1_urdf_through_the_cli(tmp_path):
     ("args", "words"),
     [
         (["new-robot", "airbot", "--interface", "abs_jiont"], "unknown interface 'abs_jiont'; valid: abs_joint, rel_joint"),
-        (["new-robot", "bot", "--urdf", "missing.urdf", "--tcp-frame", "tcp", "--arm-joints", "joint1"], "missing.urdf: URDF file not found"),
+        (
+            ["new-robot", "bot", "--urdf", "missing.urdf", "--tcp-frame", "tcp", "--arm-joints", "joint1"],
+            "missing.urdf: URDF file not found",
+        ),
         (["new-robot", "bot", "--template", "airbot", "--interface", "bimanual_abs_joint"], "is for 2-arm robots"),
         (["new-robot", "bot"], "'bot' is not a template"),
         (["new-robot", "bot", "--template", "nosuch"], "unknown template 'nosuch'"),

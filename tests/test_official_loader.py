@@ -58,12 +58,24 @@ OFFICIAL_LAYOUT = [
 def tiny_vlm_config() -> LlavaOnevisionConfig:
     return LlavaOnevisionConfig(
         vision_config={
-            "model_type": "siglip_vision_model", "hidden_size": 32, "intermediate_size": 64, "num_hidden_layers": 2,
-            "num_attention_heads": 2, "image_size": IMAGE_SIZE, "patch_size": 14, "vision_use_head": False,
+            "model_type": "siglip_vision_model",
+            "hidden_size": 32,
+            "intermediate_size": 64,
+            "num_hidden_layers": 2,
+            "num_attention_heads": 2,
+            "image_size": IMAGE_SIZE,
+            "patch_size": 14,
+            "vision_use_head": False,
         },
         text_config={
-            "model_type": "qwen2", "hidden_size": 32, "intermediate_size": 64, "num_hidden_layers": 2,
-            "num_attention_heads": 4, "num_key_value_heads": 2, "vocab_size": len(VOCAB), "tie_word_embeddings": False,
+            "model_type": "qwen2",
+            "hidden_size": 32,
+            "intermediate_size": 64,
+            "num_hidden_layers": 2,
+            "num_attention_heads": 4,
+            "num_key_value_heads": 2,
+            "vocab_size": len(VOCAB),
+            "tie_word_embeddings": False,
         },
         image_token_index=VOCAB["<image>"],
         video_token_index=VOCAB["<video>"],
@@ -77,8 +89,11 @@ def tiny_processor(padding_side: str = "left") -> LlavaOnevisionProcessor:
     tokenizer = Tokenizer(models.WordLevel(VOCAB, unk_token="<unk>"))
     tokenizer.pre_tokenizer = pre_tokenizers.Split(Regex(r"\s"), behavior="isolated")
     tokenizer = PreTrainedTokenizerFast(
-        tokenizer_object=tokenizer, pad_token="<pad>", unk_token="<unk>",
-        additional_special_tokens=["<|im_start|>", "<|im_end|>", "<image>", "<video>"], padding_side=padding_side,
+        tokenizer_object=tokenizer,
+        pad_token="<pad>",
+        unk_token="<unk>",
+        additional_special_tokens=["<|im_start|>", "<|im_end|>", "<image>", "<video>"],
+        padding_side=padding_side,
     )
     size = {"height": IMAGE_SIZE, "width": IMAGE_SIZE}
     return LlavaOnevisionProcessor(
@@ -95,7 +110,7 @@ def to_official_layout(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor
     renamed = {}
     for key, tensor in state.items():
         current, official = next((c, o) for c, o in OFFICIAL_LAYOUT if key.startswith(c))
-        renamed[official + key[len(current):]] = tensor.to(torch.bfloat16) if tensor.is_floating_point() else tensor
+        renamed[official + key[len(current) :]] = tensor.to(torch.bfloat16) if tensor.is_floating_point() else tensor
     return renamed
 
 
@@ -132,6 +147,7 @@ def save_checkpoint(tmp_path):
         path = tmp_path / "basemodel.pt"
         torch.save(state, path)
         return path
+
     return save
 
 
@@ -193,7 +209,7 @@ def test_prompt_is_the_chat_template_with_a_one_frame_video(reference):
     assert (inputs["input_ids"] == video).sum(dim=1).tolist() == [2, 2]
     assert inputs["pixel_values_videos"].shape == (2, 1, 3, IMAGE_SIZE, IMAGE_SIZE)
     last = last_real_token(inputs["attention_mask"])
-    tokens = reference.processor.tokenizer.convert_ids_to_tokens(inputs["input_ids"][0, last[0] - 3: last[0] + 1])
+    tokens = reference.processor.tokenizer.convert_ids_to_tokens(inputs["input_ids"][0, last[0] - 3 : last[0] + 1])
     assert tokens == ["<|im_end|>", "<|im_start|>", "assistant", "\n"]  # the generation prompt ends every prompt
 
 
@@ -206,7 +222,7 @@ def test_feature_is_read_at_the_last_real_token_whatever_the_padding(reference, 
     images, instructions = prompt_batch(model)
     with torch.no_grad():
         batched = model.features(images, instructions)
-        alone = torch.cat([model.features(images[i:i + 1], instructions[i:i + 1]) for i in range(2)])
+        alone = torch.cat([model.features(images[i : i + 1], instructions[i : i + 1]) for i in range(2)])
     assert model.prompt_inputs(images, instructions)["attention_mask"].min() == 0  # the batch really is padded
     torch.testing.assert_close(batched, alone, atol=1e-5, rtol=1e-5)
 
@@ -311,7 +327,8 @@ def test_official_head_file_with_several_domains_needs_a_choice(tmp_path):
     assert load_official_mlp_head(path, "bridge_dataset").domain == "bridge_dataset"
     report = describe_extractor_checkpoint(path)
     assert [(h["domain"], h["parameters"], h["action_dim"]) for h in report["heads"]] == [
-        ("libero-1-rgb", 74_956, 7), ("bridge_dataset", 74_956, 7)
+        ("libero-1-rgb", 74_956, 7),
+        ("bridge_dataset", 74_956, 7),
     ]
 
 

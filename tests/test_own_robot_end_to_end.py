@@ -48,8 +48,22 @@ def last_json(done: subprocess.CompletedProcess) -> dict:
 @pytest.fixture(scope="module")
 def so101(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("own_robot") / "so101"
-    uniact("new-robot", "so101", "--interface", "abs_joint", "--urdf", str(resolve_urdf(SO101_URDF, ".")),
-           "--tcp-frame", "gripper_frame_link", "--arm-joints", SO101_JOINTS, "--gripper-joints", "gripper", "--out", str(folder))
+    uniact(
+        "new-robot",
+        "so101",
+        "--interface",
+        "abs_joint",
+        "--urdf",
+        str(resolve_urdf(SO101_URDF, ".")),
+        "--tcp-frame",
+        "gripper_frame_link",
+        "--arm-joints",
+        SO101_JOINTS,
+        "--gripper-joints",
+        "gripper",
+        "--out",
+        str(folder),
+    )
     return folder
 
 
@@ -102,7 +116,9 @@ def test_check_collect_train_eval(so101, tmp_path):
     assert set(range(2)) - set(report["expert"]["dart_failed_seeds"]) <= set(kept)
 
     heads = tmp_path / "heads"
-    training = uniact("train", str(so101), "--dataset", str(demos), "--out", str(heads), "--extractor", "uniact-mini-random", "--steps", "3", "--json")
+    training = uniact(
+        "train", str(so101), "--dataset", str(demos), "--out", str(heads), "--extractor", "uniact-mini-random", "--steps", "3", "--json"
+    )
     assert "Warning" not in training.stderr, training.stderr  # third-party warnings the user cannot act on are silenced
     trained = last_json(training)
     assert trained["steps_run"] == 3 and trained["episodes"] == 2 and np.isfinite(trained["train_loss"])

@@ -30,7 +30,9 @@ def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out), str(source)],
-        check=True, capture_output=True, timeout=300,
+        check=True,
+        capture_output=True,
+        timeout=300,
     )
     return next(out.glob("uniact_adapt-*.whl"))
 
@@ -47,7 +49,9 @@ def test_wheel_contains_templates_cli_and_no_top_level_cli(wheel):
 
 def test_wheel_install_scaffolds_from_its_own_templates(wheel, tmp_path):
     target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)], check=True, timeout=300)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)], check=True, timeout=300
+    )
     code = (
         "import uniact_adapt, uniact_adapt_templates, sys\n"
         "from uniact_adapt.scaffold import new_robot\n"

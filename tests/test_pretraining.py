@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from conftest import load_script, write_demo_dataset
 from safetensors.torch import load_file
 from typer.testing import CliRunner
 
@@ -23,20 +24,26 @@ from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.mini import MiniConfig, resize_to_input
 from uniact_adapt.extractors.registry import EMBEDDED_CARD, load_embedded, load_extractor
 from uniact_adapt.heads.checkpoint import list_heads, load_head
-from uniact_adapt.pretraining import refinement, trainer as pretrain_trainer
+from uniact_adapt.pretraining import refinement
+from uniact_adapt.pretraining import trainer as pretrain_trainer
 from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, ship
 from uniact_adapt.pretraining.config import PretrainConfig, load_pretrain_config
 from uniact_adapt.pretraining.frames import open_frame_store, read_dataset, read_frame_vectors
 from uniact_adapt.pretraining.trainer import choose_domain, pretrain
 from uniact_adapt.training.demos import Demos, fingerprint_dataset, split_episodes
 
-from conftest import load_script, write_demo_dataset
-
 REPO = Path(__file__).resolve().parents[1]
 JOINT_NAMES = [f"joint{i}" for i in range(1, 7)] + ["gripper"]
 EEF_NAMES = ["x", "y", "z", "r11", "r21", "r31", "r12", "r22", "r32", "gripper"]
-SMALL = {"steps": 12, "batch_size": 8, "log_every": 2, "validate_every": 4, "checkpoint_every": 4, "held_out_fraction": 0.34,
-         "model": {"image_size": 32}}
+SMALL = {
+    "steps": 12,
+    "batch_size": 8,
+    "log_every": 2,
+    "validate_every": 4,
+    "checkpoint_every": 4,
+    "held_out_fraction": 0.34,
+    "model": {"image_size": 32},
+}
 
 
 @pytest.fixture(scope="session")
@@ -45,25 +52,45 @@ def datasets(tmp_path_factory) -> Path:
     second of which names cubes by colour, as `lift` does (its random images give the cubes colours)."""
     root = tmp_path_factory.mktemp("pretrain-data")
     write_demo_dataset(root / "panda_abs_joint", JOINT_NAMES, cameras=("primary",), episodes=3, frames=10, size=32, objects=2)
-    (root / "panda_abs_joint" / "meta" / "uniact.json").write_text(json.dumps({"robot": {"name": "panda"}, "interface": "abs_joint", "task": "lift"}))
+    (root / "panda_abs_joint" / "meta" / "uniact.json").write_text(
+        json.dumps({"robot": {"name": "panda"}, "interface": "abs_joint", "task": "lift"})
+    )
     for seed, task in [(1, "push"), (2, "lift")]:
         colour_words = {"instructions": ("lift the red cube", "lift the blue cube")} if task == "lift" else {}
-        write_demo_dataset(root / "z1_abs_eef" / task, EEF_NAMES, cameras=("primary",), episodes=3, frames=10, size=32, seed=seed,
-                           action_fn=lambda episode, t, action: action * (1 + episode), objects=1 + seed, **colour_words)
+        write_demo_dataset(
+            root / "z1_abs_eef" / task,
+            EEF_NAMES,
+            cameras=("primary",),
+            episodes=3,
+            frames=10,
+            size=32,
+            seed=seed,
+            action_fn=lambda episode, t, action: action * (1 + episode),
+            objects=1 + seed,
+            **colour_words,
+        )
     (root / "z1_abs_eef" / "lift" / "meta" / "uniact.json").write_text(
-        json.dumps({"robot": {"name": "z1"}, "interface": "abs_eef", "task": "lift", "variant": "hard"}))
+        json.dumps({"robot": {"name": "z1"}, "interface": "abs_eef", "task": "lift", "variant": "hard"})
+    )
     return root
 
 
 def write_recipe(folder: Path, datasets: Path, **overrides) -> Path:
     recipe = {
-        "out": "run", "frame_dir": "frames",
+        "out": "run",
+        "frame_dir": "frames",
         "domains": [
             {"name": "panda_abs_joint", "arm": "panda", "interface": "abs_joint", "datasets": [str(datasets / "panda_abs_joint")]},
-            {"name": "z1_abs_eef", "arm": "z1", "interface": "abs_eef", "weight": 2.0,
-             "datasets": [str(datasets / "z1_abs_eef" / "push"), str(datasets / "z1_abs_eef" / "lift")]},
+            {
+                "name": "z1_abs_eef",
+                "arm": "z1",
+                "interface": "abs_eef",
+                "weight": 2.0,
+                "datasets": [str(datasets / "z1_abs_eef" / "push"), str(datasets / "z1_abs_eef" / "lift")],
+            },
         ],
-        **SMALL, **overrides,
+        **SMALL,
+        **overrides,
     }
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "recipe.yaml"
@@ -92,7 +119,9 @@ def test_recipe_errors_name_the_file_and_the_field(datasets, tmp_path):
     base = yaml.safe_load(write_recipe(tmp_path, datasets).read_text())
     negative = [base["domains"][0], {**base["domains"][1], "weight": -1}]
     assert error_of(domains=negative).startswith(f"{tmp_path / 'recipe.yaml'}: domains[1].weight: -1 is not allowed")
-    assert "domains[0].interface: 'velocity' is not allowed: allowed: abs_joint" in error_of(domains=[{**base["domains"][0], "interface": "velocity"}])
+    assert "domains[0].interface: 'velocity' is not allowed: allowed: abs_joint" in error_of(
+        domains=[{**base["domains"][0], "interface": "velocity"}]
+    )
     assert "domains: [" in error_of(domains=[base["domains"][0]] * 2) and "used twice" in error_of(domains=[base["domains"][0]] * 2)
     assert "recipe.yaml: model: " in (message := error_of(model={"trunk_channels": [12, 32, 64, 128, 256]})) and "multiple of 8" in message
     assert "lr_schedule: unknown field" in error_of(lr_schedule="cosine")
@@ -127,7 +156,9 @@ def test_the_shipped_weights_were_trained_by_the_shipped_recipe():
     # Paths aside (the card keeps them as the run's recipe wrote them), rerunning the recipe is
     # rerunning what made the embedded weights.
     def training_fields(config: dict) -> dict:
-        domains = [{key: value for key, value in domain.items() if key not in ("datasets", "fixed_datasets")} for domain in config["domains"]]
+        domains = [
+            {key: value for key, value in domain.items() if key not in ("datasets", "fixed_datasets")} for domain in config["domains"]
+        ]
         return {**{key: value for key, value in config.items() if key not in ("out", "frame_dir")}, "domains": domains}
 
     # Read as a recipe, so that a field added since takes its default (which keeps what it adds off).
@@ -166,34 +197,69 @@ def test_the_data_tool_splits_the_frames_over_the_task_datasets_and_adds_the_fix
     monkeypatch.setattr(tool, "rendered_seconds_per_step", lambda workspace, task, variant, cameras: 0.01 - tool.WRITE_SECONDS_PER_FRAME)
     data = tmp_path / "data"
     recipe = tmp_path / "recipe.yaml"
-    recipe.write_text(yaml.safe_dump({"out": "run", "frame_dir": "frames", "domains": [
-        {"name": "panda_abs_joint", "arm": "panda", "interface": "abs_joint",
-         "datasets": [str(data / "panda_abs_joint" / name) for name in ("lift", "lift_more", "push")],
-         "fixed_datasets": {"lift_more": {"task": "lift", "episodes": 30, "seed": 9000}}},
-        {"name": "z1_abs_eef", "arm": "z1", "interface": "abs_eef", "datasets": [str(data / "z1_abs_eef" / "push")]}]}))
+    recipe.write_text(
+        yaml.safe_dump(
+            {
+                "out": "run",
+                "frame_dir": "frames",
+                "domains": [
+                    {
+                        "name": "panda_abs_joint",
+                        "arm": "panda",
+                        "interface": "abs_joint",
+                        "datasets": [str(data / "panda_abs_joint" / name) for name in ("lift", "lift_more", "push")],
+                        "fixed_datasets": {"lift_more": {"task": "lift", "episodes": 30, "seed": 9000}},
+                    },
+                    {"name": "z1_abs_eef", "arm": "z1", "interface": "abs_eef", "datasets": [str(data / "z1_abs_eef" / "push")]},
+                ],
+            }
+        )
+    )
 
     def planned(scale=1.0, budget=1e9, like=None):
         datasets, _, alpha = tool.plan(recipe, None, round(3000 * scale), "easy", tmp_path / "workspaces", budget, scale, like)
         return {f"{d.domain}/{d.out.name}": (d.task, d.episodes, d.seed) for d in datasets}, alpha
 
     # 1000 frames (20 episodes) for each task dataset, seeds in the split's order; the fixed one as written.
-    assert planned() == ({"panda_abs_joint/lift": ("lift", 20, 0), "panda_abs_joint/lift_more": ("lift", 30, 9000),
-                          "panda_abs_joint/push": ("push", 20, 2000), "z1_abs_eef/push": ("push", 20, 4000)}, 0.0)
+    assert planned() == (
+        {
+            "panda_abs_joint/lift": ("lift", 20, 0),
+            "panda_abs_joint/lift_more": ("lift", 30, 9000),
+            "panda_abs_joint/push": ("push", 20, 2000),
+            "z1_abs_eef/push": ("push", 20, 4000),
+        },
+        0.0,
+    )
     assert planned(scale=0.1)[0]["panda_abs_joint/lift_more"] == ("lift", 3, 9000)
     # The fixed dataset's 15 s lie outside the split's budget: 30 s of even split still fit 32 s,
     # 29 s no longer.
     assert planned(budget=32.0)[1] == 0.0 and planned(budget=29.0)[1] > 0
     # --like: every dataset gets the episodes its namesake there holds, at the same seeds.
     like = tmp_path / "before"
-    for name, episodes in [("panda_abs_joint/lift", 7), ("panda_abs_joint/lift_more", 5), ("panda_abs_joint/push", 6), ("z1_abs_eef/push", 4)]:
+    for name, episodes in [
+        ("panda_abs_joint/lift", 7),
+        ("panda_abs_joint/lift_more", 5),
+        ("panda_abs_joint/push", 6),
+        ("z1_abs_eef/push", 4),
+    ]:
         (like / name / "meta").mkdir(parents=True)
         (like / name / "meta" / "info.json").write_text(json.dumps({"total_episodes": episodes}))
-    assert planned(like=like) == ({"panda_abs_joint/lift": ("lift", 7, 0), "panda_abs_joint/lift_more": ("lift", 5, 9000),
-                                   "panda_abs_joint/push": ("push", 6, 2000), "z1_abs_eef/push": ("push", 4, 4000)}, None)
+    assert planned(like=like) == (
+        {
+            "panda_abs_joint/lift": ("lift", 7, 0),
+            "panda_abs_joint/lift_more": ("lift", 5, 9000),
+            "panda_abs_joint/push": ("push", 6, 2000),
+            "z1_abs_eef/push": ("push", 4, 4000),
+        },
+        None,
+    )
     with pytest.raises(SystemExit, match=r"--like: .*nowhere/panda_abs_joint/lift is not a dataset"):
         planned(like=tmp_path / "nowhere")
+
     # Each dataset records the cameras its domain's backbone reads.
-    cameras = lambda: {d.cameras for d in tool.plan(recipe, None, 3000, "easy", tmp_path / "workspaces", 1e9)[0]}
+    def cameras():
+        return {d.cameras for d in tool.plan(recipe, None, 3000, "easy", tmp_path / "workspaces", 1e9)[0]}
+
     assert cameras() == {("primary",)}
     recipe.write_text(yaml.safe_dump({**yaml.safe_load(recipe.read_text()), "extra_camera_keys": ["observation.images.wrist"]}))
     assert cameras() == {("primary", "wrist")}
@@ -208,18 +274,35 @@ def test_a_fixed_dataset_may_move_the_cameras_less_than_the_data_tools_scenes(tm
     monkeypatch.setattr(tool, "rendered_seconds_per_step", lambda workspace, task, variant, cameras: 0.01)
     data = tmp_path / "data" / "panda_abs_joint"
     recipe = tmp_path / "recipe.yaml"
-    recipe.write_text(yaml.safe_dump({"out": "run", "frame_dir": "frames", "domains": [
-        {"name": "panda_abs_joint", "arm": "panda", "interface": "abs_joint",
-         "datasets": [str(data / name) for name in ("lift", "lift_more", "lift_demos")],
-         "fixed_datasets": {"lift_more": {"task": "lift", "episodes": 3, "seed": 9000},
-                            "lift_demos": {"task": "lift", "episodes": 3, "seed": 9000, "camera_jitter": 0.01}}}]}))
+    recipe.write_text(
+        yaml.safe_dump(
+            {
+                "out": "run",
+                "frame_dir": "frames",
+                "domains": [
+                    {
+                        "name": "panda_abs_joint",
+                        "arm": "panda",
+                        "interface": "abs_joint",
+                        "datasets": [str(data / name) for name in ("lift", "lift_more", "lift_demos")],
+                        "fixed_datasets": {
+                            "lift_more": {"task": "lift", "episodes": 3, "seed": 9000},
+                            "lift_demos": {"task": "lift", "episodes": 3, "seed": 9000, "camera_jitter": 0.01},
+                        },
+                    }
+                ],
+            }
+        )
+    )
     datasets, _, _ = tool.plan(recipe, None, 300, "easy", tmp_path / "workspaces", 1e9)
     jitter = {d.out.name: d.camera_jitter for d in datasets}
     assert jitter == {"lift": tool.SCENE.camera_jitter, "lift_more": tool.SCENE.camera_jitter, "lift_demos": 0.01}
     assert tool.SCENE.camera_jitter == 0.03
     # The collection records its scenes with that jitter and the data tool's other randomization.
     scenes = []
-    monkeypatch.setattr(tool, "collect", lambda workspace, out, config, **_: scenes.append(config.scene) or CollectReport(out, 3, 3, 3, 0, 0.0, None))
+    monkeypatch.setattr(
+        tool, "collect", lambda workspace, out, config, **_: scenes.append(config.scene) or CollectReport(out, 3, 3, 3, 0, 0.0, None)
+    )
     monkeypatch.setattr(tool, "load_workspace", lambda workspace: None)
     monkeypatch.setattr(tool, "total_frames", lambda root: 0)
     tool.collect_dataset(datasets[-1], tmp_path / "workspaces" / "panda_abs_joint", "easy")
@@ -231,14 +314,23 @@ def test_the_data_tool_keeps_the_split_its_first_run_planned_when_the_costs_come
     # 50-step expert episodes; each domain's cost per frame as measured now (the workspace folder is the domain's name).
     cost = {"panda_abs_joint": 0.01, "z1_abs_eef": 0.01}
     monkeypatch.setattr(tool, "expert_steps", lambda arm, task, variant, workspace: 50.0)
-    monkeypatch.setattr(tool, "rendered_seconds_per_step",
-                        lambda workspace, task, variant, cameras: cost[Path(workspace).name] - tool.WRITE_SECONDS_PER_FRAME)
+    monkeypatch.setattr(
+        tool,
+        "rendered_seconds_per_step",
+        lambda workspace, task, variant, cameras: cost[Path(workspace).name] - tool.WRITE_SECONDS_PER_FRAME,
+    )
     data = tmp_path / "data"
     recipe = tmp_path / "recipe.yaml"
-    domains = [{"name": "panda_abs_joint", "arm": "panda", "interface": "abs_joint",
-                "datasets": [str(data / "panda_abs_joint" / name) for name in ("lift", "lift_more")],
-                "fixed_datasets": {"lift_more": {"task": "lift", "episodes": 30, "seed": 9000}}},
-               {"name": "z1_abs_eef", "arm": "z1", "interface": "abs_eef", "datasets": [str(data / "z1_abs_eef" / "push")]}]
+    domains = [
+        {
+            "name": "panda_abs_joint",
+            "arm": "panda",
+            "interface": "abs_joint",
+            "datasets": [str(data / "panda_abs_joint" / name) for name in ("lift", "lift_more")],
+            "fixed_datasets": {"lift_more": {"task": "lift", "episodes": 30, "seed": 9000}},
+        },
+        {"name": "z1_abs_eef", "arm": "z1", "interface": "abs_eef", "datasets": [str(data / "z1_abs_eef" / "push")]},
+    ]
     recipe.write_text(yaml.safe_dump({"out": "run", "frame_dir": "frames", "domains": domains}))
 
     def planned() -> tuple[dict, int]:
@@ -250,7 +342,11 @@ def test_the_data_tool_keeps_the_split_its_first_run_planned_when_the_costs_come
 
     first = {"panda_abs_joint/lift": (20, 0), "panda_abs_joint/lift_more": (30, 9000), "z1_abs_eef/push": (20, 2000)}
     assert planned() == (first, 0)
-    assert json.loads((data / tool.PLAN_FILE).read_text())["datasets"]["panda_abs_joint/lift"] == {"task": "lift", "seed": 0, "episodes": 20}
+    assert json.loads((data / tool.PLAN_FILE).read_text())["datasets"]["panda_abs_joint/lift"] == {
+        "task": "lift",
+        "seed": 0,
+        "episodes": 20,
+    }
     # Panda measured 4x dearer: a fresh plan would give it fewer frames; the saved plan stands.
     cost["panda_abs_joint"] = 0.04
     fresh, _, alpha = tool.plan(recipe, None, 2000, "easy", tmp_path / "workspaces", 30.0)
@@ -268,9 +364,20 @@ def test_the_data_tool_keeps_the_split_its_first_run_planned_when_the_costs_come
 def test_a_recipe_starts_from_its_base_whose_paths_stay_relative_to_the_base(tmp_path):
     base = tmp_path / "shipped" / "recipe.yaml"
     base.parent.mkdir()
-    base.write_text(yaml.safe_dump({"out": "run", "frame_dir": "frames", "steps": 7, "lr": 1e-3, "domains": [
-        {"name": "a", "arm": "panda", "interface": "abs_joint", "datasets": ["data/a"]},
-        {"name": "b", "arm": "z1", "interface": "abs_eef", "datasets": ["data/b"], "chunk_length": 2}]}))
+    base.write_text(
+        yaml.safe_dump(
+            {
+                "out": "run",
+                "frame_dir": "frames",
+                "steps": 7,
+                "lr": 1e-3,
+                "domains": [
+                    {"name": "a", "arm": "panda", "interface": "abs_joint", "datasets": ["data/a"]},
+                    {"name": "b", "arm": "z1", "interface": "abs_eef", "datasets": ["data/b"], "chunk_length": 2},
+                ],
+            }
+        )
+    )
     experiment = tmp_path / "experiments" / "more" / "recipe.yaml"
     experiment.parent.mkdir(parents=True)
     experiment.write_text(yaml.safe_dump({"base": "../../shipped/recipe.yaml", "out": "run", "steps": 3, "chunk_length": 8}))
@@ -320,8 +427,10 @@ def test_each_domain_has_its_own_head_and_normalization(finished, datasets):
     recipe, result = finished
     config = load_pretrain_config(recipe)
     out = config.out
-    for domain, names, sources in [("panda_abs_joint", JOINT_NAMES, [datasets / "panda_abs_joint"]),
-                                   ("z1_abs_eef", EEF_NAMES, [datasets / "z1_abs_eef" / "push", datasets / "z1_abs_eef" / "lift"])]:
+    for domain, names, sources in [
+        ("panda_abs_joint", JOINT_NAMES, [datasets / "panda_abs_joint"]),
+        ("z1_abs_eef", EEF_NAMES, [datasets / "z1_abs_eef" / "push", datasets / "z1_abs_eef" / "lift"]),
+    ]:
         loaded = load_head(out / "heads", domain)
         head, metadata = loaded.head, loaded.metadata
         assert metadata.action_names == names and head.action_dim == len(names)
@@ -375,11 +484,19 @@ def test_temperature_decays_linearly_from_start_to_end(finished):
     assert points == [(s, pytest.approx(2.0 - 1.5 * (s - 1) / 12)) for s in range(2, 13, 2)]
 
 
-@pytest.mark.parametrize("proprio", [{}, {"use_proprio": True, "proprio_noise": 0.05}, {"object_loss_weight": 1.0}, {"goal_loss_weight": 1.0},
-                                     {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5},
-                                     # killed at step 4, inside the warm-up
-                                     {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5, "goal_warmup_steps": 5}],
-                         ids=["paper", "proprio", "object_positions", "goal_position", "counterfactual_goals", "goal_warmup"])
+@pytest.mark.parametrize(
+    "proprio",
+    [
+        {},
+        {"use_proprio": True, "proprio_noise": 0.05},
+        {"object_loss_weight": 1.0},
+        {"goal_loss_weight": 1.0},
+        {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5},
+        # killed at step 4, inside the warm-up
+        {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5, "goal_warmup_steps": 5},
+    ],
+    ids=["paper", "proprio", "object_positions", "goal_position", "counterfactual_goals", "goal_warmup"],
+)
 def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, request, proprio):
     if proprio.get("goal_counterfactual_share"):
         # With counterfactuals, two identical runs at two threads differ in the 7th digit (measured;
@@ -410,10 +527,13 @@ def test_resume_continues_exactly(datasets, tmp_path, monkeypatch, request, prop
             torch.testing.assert_close(resumed[key], value, rtol=0, atol=0)
     assert (tmp_path / "split" / "run" / "curves.csv").read_text() == (tmp_path / "straight" / "run" / "curves.csv").read_text()
 
-    toggled = [{"use_proprio": not proprio.get("use_proprio", False)}, {"object_loss_weight": 0.0 if proprio.get("object_loss_weight") else 1.0},
-               {"goal_loss_weight": 0.0 if proprio.get("goal_loss_weight") else 1.0, "goal_counterfactual_share": 0.0},
-               {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.0 if proprio.get("goal_counterfactual_share") else 0.5},
-               {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5, "goal_warmup_steps": 0 if proprio.get("goal_warmup_steps") else 2}]
+    toggled = [
+        {"use_proprio": not proprio.get("use_proprio", False)},
+        {"object_loss_weight": 0.0 if proprio.get("object_loss_weight") else 1.0},
+        {"goal_loss_weight": 0.0 if proprio.get("goal_loss_weight") else 1.0, "goal_counterfactual_share": 0.0},
+        {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.0 if proprio.get("goal_counterfactual_share") else 0.5},
+        {"goal_loss_weight": 1.0, "goal_counterfactual_share": 0.5, "goal_warmup_steps": 0 if proprio.get("goal_warmup_steps") else 2},
+    ]
     for change in [{"lr": 1e-3}, {"model": {"image_size": 32, "feature_dim": 128}}, *toggled]:
         settings = {**proprio, **change}
         if not settings.get("goal_counterfactual_share"):
@@ -428,8 +548,15 @@ def test_a_backbone_that_reads_the_wrist_camera_pretrains_on_both_views(datasets
     write_demo_dataset(data, JOINT_NAMES, cameras=("primary", "wrist"), episodes=3, frames=10, size=32, objects=2)
     (data / "meta" / "uniact.json").write_text(json.dumps({"robot": {"name": "panda"}, "interface": "abs_joint", "task": "lift"}))
     domains = [{"name": "panda_abs_joint", "arm": "panda", "interface": "abs_joint", "datasets": [str(data)]}]
-    recipe = write_recipe(tmp_path, datasets, steps=4, domains=domains, extra_camera_keys=["observation.images.wrist"],
-                          head={"vision_pooling": "view_mean"}, object_loss_weight=1.0)
+    recipe = write_recipe(
+        tmp_path,
+        datasets,
+        steps=4,
+        domains=domains,
+        extra_camera_keys=["observation.images.wrist"],
+        head={"vision_pooling": "view_mean"},
+        object_loss_weight=1.0,
+    )
     config = load_pretrain_config(recipe)
     domain = pretrain_trainer.prepare_domain(config, 0, recipe, progress=False)
     index = domain.train_frames[:5]
@@ -452,8 +579,10 @@ def test_a_backbone_that_reads_the_wrist_camera_pretrains_on_both_views(datasets
     primary_only = write_recipe(tmp_path / "primary_only", datasets, extra_camera_keys=["observation.images.wrist"])
     with pytest.raises(ConfigError, match=r"domains\[0\].datasets\[0\]: .*no camera key 'observation.images.wrist'"):
         run(primary_only)
-    for keys, wanted in [(["wrist"], "not a camera key: allowed are observation.images.<camera>"),
-                         (["observation.images.primary"], "listed twice")]:
+    for keys, wanted in [
+        (["wrist"], "not a camera key: allowed are observation.images.<camera>"),
+        (["observation.images.primary"], "listed twice"),
+    ]:
         with pytest.raises(ConfigError, match=r"domains\[0\].extra_camera_keys: .*" + wanted):
             load_pretrain_config(write_recipe(tmp_path / "bad", datasets, extra_camera_keys=keys))
 
@@ -490,8 +619,10 @@ def test_training_batches_get_the_recipes_crops(datasets, tmp_path, monkeypatch)
         load_pretrain_config(write_recipe(tmp_path / "bad", datasets, crop_area=[0.8, 1.2]))
 
 
-@pytest.mark.parametrize("field, setting", [("proprio_key", {"use_proprio": True}), ("pixels_key", {"object_loss_weight": 1.0}),
-                                            ("pixels_key", {"goal_loss_weight": 1.0})])
+@pytest.mark.parametrize(
+    "field, setting",
+    [("proprio_key", {"use_proprio": True}), ("pixels_key", {"object_loss_weight": 1.0}), ("pixels_key", {"goal_loss_weight": 1.0})],
+)
 def test_a_missing_input_is_refused_naming_the_field(datasets, tmp_path, field, setting):
     recipe = write_recipe(tmp_path, datasets, **setting)
     data = yaml.safe_load(recipe.read_text())
@@ -570,7 +701,8 @@ def test_ship_writes_weights_the_loader_verifies(finished, tmp_path):
     # Every pretraining head ships beside the weights, and names exactly them, so it runs on the shipped extractor.
     assert report.heads == list_heads(out / "heads") and "z1_abs_eef" in report.heads
     assert list_heads(tmp_path / "heads") == report.heads and sorted(p.name for p in (tmp_path / "heads").iterdir()) == sorted(
-        p.name for p in (out / "heads").iterdir())
+        p.name for p in (out / "heads").iterdir()
+    )
     assert load_head(tmp_path / "heads", "z1_abs_eef").metadata.extractor == model.identity()
     assert (tmp_path / "heads").stat().st_mode & 0o777 == 0o755  # readable by every user of the package
     # Shipping again replaces the heads folder whole: a head the new run lacks does not linger.
@@ -633,9 +765,30 @@ def domains_per_step(run_folder: Path, domains: list[str]) -> list[str]:
 def test_two_cpu_processes_train_the_same_domains(datasets, tmp_path):
     recipe = write_recipe(tmp_path / "two", datasets, steps=6, log_every=1)
     launched = subprocess.run(
-        [sys.executable, "-m", "accelerate.commands.launch", "--cpu", "--num_processes", "2", "--num_machines", "1",
-         "--mixed_precision", "no", "--dynamo_backend", "no", "-m", "uniact_adapt_cli.main", "pretrain", "--config", str(recipe), "--json"],
-        env={**os.environ, "HF_HUB_OFFLINE": "1"}, capture_output=True, text=True, timeout=600,
+        [
+            sys.executable,
+            "-m",
+            "accelerate.commands.launch",
+            "--cpu",
+            "--num_processes",
+            "2",
+            "--num_machines",
+            "1",
+            "--mixed_precision",
+            "no",
+            "--dynamo_backend",
+            "no",
+            "-m",
+            "uniact_adapt_cli.main",
+            "pretrain",
+            "--config",
+            str(recipe),
+            "--json",
+        ],
+        env={**os.environ, "HF_HUB_OFFLINE": "1"},
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert launched.returncode == 0, launched.stderr[-3000:]
     single = write_recipe(tmp_path / "one", datasets, steps=6, log_every=1)
@@ -649,8 +802,7 @@ def test_the_goal_is_the_first_object_slot_unsorted_and_follows_the_crop():
     from uniact_adapt.pretraining.trainer import goal_targets
 
     # One TCP slot, then the instruction's object (first, though right of the other), then another.
-    pixels = torch.tensor([[[0.1, 0.2, 1], [0.5, -0.5, 1], [-0.4, 0.3, 1]],
-                           [[0.1, 0.2, 1], [-0.6, 0.1, 1], [0.4, 0.3, 1]]])
+    pixels = torch.tensor([[[0.1, 0.2, 1], [0.5, -0.5, 1], [-0.4, 0.3, 1]], [[0.1, 0.2, 1], [-0.6, 0.1, 1], [0.4, 0.3, 1]]])
     goal, mask = goal_targets(pixels, tcp_slots=1, crops=None)
     torch.testing.assert_close(goal, torch.tensor([[0.5, -0.5], [-0.6, 0.1]]))
     assert mask.tolist() == [True, True]
@@ -742,8 +894,9 @@ def test_the_goal_position_term_reads_u_and_trains_only_when_the_recipe_asks(dat
 def test_the_goal_warmup_trains_the_goal_term_alone_on_first_frames_before_the_recipe(datasets, tmp_path, monkeypatch):
     from uniact_adapt.pretraining.trainer import prepare_domain
 
-    recipe = write_recipe(tmp_path, datasets, steps=2, goal_loss_weight=1.0, goal_counterfactual_share=0.5,
-                          goal_warmup_steps=4, goal_warmup_frames=2)
+    recipe = write_recipe(
+        tmp_path, datasets, steps=2, goal_loss_weight=1.0, goal_counterfactual_share=0.5, goal_warmup_steps=4, goal_warmup_frames=2
+    )
     config = load_pretrain_config(recipe)
     domain = prepare_domain(config, 0, recipe, progress=False)
     train_episodes = np.unique(domain.frames.episode_index[domain.train_frames])
@@ -783,8 +936,11 @@ def test_the_goal_warmup_trains_the_goal_term_alone_on_first_frames_before_the_r
     rows = list(csv.DictReader(open(config.out / "curves.csv")))
     # Warm-up rows have a goal loss and no head loss; each stage has its own temperature schedule
     # (a row's is that of its last step: 2.0 → 0.5 over 4 warm-up steps, then over 2 recipe steps).
-    assert [(r["step"], r["train_loss"] == "", float(r["goal_loss"]) > 0, float(r["temperature"])) for r in rows] == \
-        [("2", True, True, 1.625), ("4", True, True, 0.875), ("6", False, True, 1.25)]
+    assert [(r["step"], r["train_loss"] == "", float(r["goal_loss"]) > 0, float(r["temperature"])) for r in rows] == [
+        ("2", True, True, 1.625),
+        ("4", True, True, 0.875),
+        ("6", False, True, 1.25),
+    ]
     card = json.loads((config.out / "card.json").read_text())
     assert card["training"]["steps"] == 6 and card["training"]["goal_warmup_steps"] == 4
     assert "the first 4 of them the goal warm-up" in (config.out / "card.md").read_text()
@@ -820,7 +976,9 @@ def test_head_refinement_trains_only_the_heads_on_frozen_features_and_resumes_pe
         domain = pretrain_trainer.prepare_domain(config, position, recipe, progress=False)
         head = load_head(out / ".state" / "unrefined_heads", "z1_abs_eef").head
         inputs = refinement.domain_inputs(load_extractor("uniact-mini", checkpoint=out).eval(), domain, progress=False)
-        refinement.refine_head(head, domain, inputs["train"], config.head_refinement, refinement.domain_seed(config.seed, position), progress=False)
+        refinement.refine_head(
+            head, domain, inputs["train"], config.head_refinement, refinement.domain_seed(config.seed, position), progress=False
+        )
         return head.state_dict()
 
     assert same(refined_again(), load_head(out / "heads", "z1_abs_eef").head.state_dict())

@@ -9,9 +9,9 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from conftest import template_kinematics
 from typer.testing import CliRunner
 
-from conftest import template_kinematics
 from uniact_adapt.errors import NonFiniteActionError, NonFiniteObservationError, UniactError
 from uniact_adapt.evaluation import evaluate
 from uniact_adapt.interfaces import InterfaceExecutor, RobotInterface, SafetyEnvelope
@@ -155,13 +155,16 @@ def test_results_of_two_heads_in_one_folder_are_kept_apart_and_name_the_head(air
     assert stored["first_head"]["extractor_weights_sha256"] == "f" * 64 and stored["second_head"]["extractor_weights_sha256"] == "s" * 64
 
 
-@pytest.mark.parametrize("counts, message", [
-    ({"episodes": 0}, "episodes must be at least 1, got 0"),
-    ({"episodes": -1}, "episodes must be at least 1, got -1"),
-    ({"videos": -1}, "videos must be at least 0, got -1"),
-    ({"max_steps": 0}, "max_steps must be at least 1, got 0"),
-    ({"seed": -3}, "seed must be at least 0, got -3"),
-])
+@pytest.mark.parametrize(
+    "counts, message",
+    [
+        ({"episodes": 0}, "episodes must be at least 1, got 0"),
+        ({"episodes": -1}, "episodes must be at least 1, got -1"),
+        ({"videos": -1}, "videos must be at least 0, got -1"),
+        ({"max_steps": 0}, "max_steps must be at least 1, got 0"),
+        ({"seed": -3}, "seed must be at least 0, got -3"),
+    ],
+)
 def test_evaluate_refuses_meaningless_counts_and_writes_nothing(airbot_workspace, tmp_path, counts, message):
     policy = ScriptedPolicy(airbot_workspace, lambda step: np.zeros(7))
     with pytest.raises(UniactError, match=message):
@@ -169,7 +172,9 @@ def test_evaluate_refuses_meaningless_counts_and_writes_nothing(airbot_workspace
     assert not (tmp_path / "eval").exists()
 
 
-@pytest.mark.parametrize("option", [["--episodes", "0"], ["--episodes", "-1"], ["--video", "-1"], ["--seed", "-1"], ["--open-loop-steps", "0"]])
+@pytest.mark.parametrize(
+    "option", [["--episodes", "0"], ["--episodes", "-1"], ["--video", "-1"], ["--seed", "-1"], ["--open-loop-steps", "0"]]
+)
 def test_eval_command_refuses_meaningless_counts(airbot_workspace, tmp_path, option):
     from uniact_adapt_cli.main import app
 

@@ -58,7 +58,12 @@ def project(camera: Camera, point: np.ndarray) -> tuple[float, float]:
 def test_projection_follows_the_pinhole_intrinsics():
     """An off-centre principal point and unequal focal lengths land where u = cx + fx X/Z says."""
     spec = CameraSpec(
-        name="c", position=[0.0, 0.0, 1.0], look_at=[0.0, 0.0, 0.0], up=[0.0, 1.0, 0.0], width=80, height=60,
+        name="c",
+        position=[0.0, 0.0, 1.0],
+        look_at=[0.0, 0.0, 0.0],
+        up=[0.0, 1.0, 0.0],
+        width=80,
+        height=60,
         intrinsics=Intrinsics(fx=70.0, fy=50.0, cx=30.0, cy=20.0),
     )
     camera = Camera(spec)
@@ -108,10 +113,14 @@ def test_wrist_camera_sees_from_its_link_and_world_camera_stays(workspace):
         # What a world camera placed at the TCP's current pose sees, pixel for pixel.
         spec = workspace.robot.camera("wrist")
         position, rotation = env.robot.frame_pose(spec.frame)
-        world = spec.model_copy(update={
-            "frame": "world", "position": list(position + rotation @ spec.position),
-            "look_at": list(position + rotation @ spec.look_at), "up": list(rotation @ spec.up),
-        })
+        world = spec.model_copy(
+            update={
+                "frame": "world",
+                "position": list(position + rotation @ spec.position),
+                "look_at": list(position + rotation @ spec.look_at),
+                "up": list(rotation @ spec.up),
+            }
+        )
         assert np.array_equal(env.scene.render(Camera(world), np.zeros(3), np.eye(3)), moved.images["wrist"])
         # The world camera sees the arm move, but its view itself is unchanged: most pixels stay
         # (the arm fills about a fifth of AIRBOT's primary view).
@@ -176,7 +185,7 @@ def test_place_apart_keeps_gaps_and_refuses_impossible_layouts():
         centres = place_apart(rng, radii, (0.1, 0.5), (-0.2, 0.2), gap=0.01, occupied=occupied)
         circles = occupied + list(zip(centres, radii))
         for i, (a, ra) in enumerate(circles):
-            for b, rb in circles[i + 1:]:
+            for b, rb in circles[i + 1 :]:
                 assert np.linalg.norm(a - b) >= ra + rb + 0.01 - 1e-12
     with pytest.raises(RuntimeError, match="too crowded"):
         place_apart(rng, [0.05] * 10, (0.0, 0.1), (0.0, 0.1), gap=0.0, tries=50)
@@ -237,8 +246,11 @@ def test_stack_cube_layouts_stay_in_the_workspace_and_apart(workspace):
                 for xy in (cube[:2], cuboid[:2]):
                     assert region.x[0] <= xy[0] <= region.x[1] and region.y[0] <= xy[1] <= region.y[1]
                 assert np.linalg.norm(cube[:2] - cuboid[:2]) >= FINGER_REACH + CUBOID.footprint_radius
-                clutter = [b for b in range(p.getNumBodies(physicsClientId=env.scene.client))
-                           if b not in (env.scene.table, env.robot.body, env.episode.cube, env.episode.cuboid)]
+                clutter = [
+                    b
+                    for b in range(p.getNumBodies(physicsClientId=env.scene.client))
+                    if b not in (env.scene.table, env.robot.body, env.episode.cube, env.episode.cuboid)
+                ]
                 if variant == "easy":
                     assert clutter == []
                     continue

@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
+from conftest import template_kinematics
 
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.robot.gripper import gripper_opening
@@ -27,8 +28,6 @@ from uniact_adapt.sim.tasks.placement import _base_turns, down_pointing_side
 from uniact_adapt.sim.tasks.reach import largest_rectangle
 from uniact_adapt.templates import load_template, template_dir
 from uniact_adapt.workspace import load_workspace
-
-from conftest import template_kinematics
 
 Z1_URDF = "example-robot-data://z1_description/urdf/z1.urdf"
 SO101_URDF = "example-robot-data://so_arm_description/urdf/so101.urdf"
@@ -50,19 +49,26 @@ def airbot_geometry(**task_update):
 
 def test_a_gripper_too_small_for_the_objects_is_refused_in_millimetres():
     spec, task = load_template("airbot")
-    narrow = spec.model_copy(update={"arms": [spec.arms[0].model_copy(update={
-        "gripper": spec.arms[0].gripper.model_copy(update={"open": [0.01, 0.01]})})]})
+    narrow = spec.model_copy(
+        update={"arms": [spec.arms[0].model_copy(update={"gripper": spec.arms[0].gripper.model_copy(update={"open": [0.01, 0.01]})})]}
+    )
     kinematics = RobotKinematics(narrow, resolve_urdf(spec.urdf, template_dir("airbot")))
     assert gripper_opening(kinematics, 0) == pytest.approx(0.02, abs=1e-6)
-    with pytest.raises(UniactError, match=r"task 'lift' cannot run on robot 'airbot': the gripper of arm 'arm' opens 20 mm, "
-                                          r"the task's objects need 36 mm"):
+    with pytest.raises(
+        UniactError,
+        match=r"task 'lift' cannot run on robot 'airbot': the gripper of arm 'arm' opens 20 mm, "
+        r"the task's objects need 36 mm",
+    ):
         get_task("lift", robot_geometry(narrow, kinematics, task))
 
 
 def test_a_region_too_small_for_the_task_is_refused_with_its_size():
     small = airbot_geometry(object_region=RegionConfig(x=[0.25, 0.30], y=[-0.05, 0.05]))
-    with pytest.raises(UniactError, match=r"the top-down object region of arm 'arm' is 0.05 x 0.10 m \(x 0.25..0.30, y -0.05..0.05\), "
-                                          r"the task needs at least 0.14 x 0.20 m \(either way round\)"):
+    with pytest.raises(
+        UniactError,
+        match=r"the top-down object region of arm 'arm' is 0.05 x 0.10 m \(x 0.25..0.30, y -0.05..0.05\), "
+        r"the task needs at least 0.14 x 0.20 m \(either way round\)",
+    ):
         get_task("pick_place", small)
     assert get_task("lift", airbot_geometry()).region.x == (0.2, 0.36)  # task.yaml's region
 
@@ -101,21 +107,44 @@ def test_gripper_kind_is_inferred_from_the_urdf_and_checked(tmp_path):
     assert robot["arms"][0]["gripper"]["kind"] == "revolute_jaws"
     robot["arms"][0]["gripper"]["kind"] = "prismatic_fingers"
     (folder / "robot.yaml").write_text(yaml.safe_dump(robot))
-    with pytest.raises(ConfigError, match=r"arms\[0\].gripper.kind.*'prismatic_fingers' does not match the URDF's joints, which make it 'revolute_jaws'"):
+    with pytest.raises(
+        ConfigError, match=r"arms\[0\].gripper.kind.*'prismatic_fingers' does not match the URDF's joints, which make it 'revolute_jaws'"
+    ):
         load_workspace(folder)
 
 
 def so101_kinematics() -> RobotKinematics:
     urdf = resolve_urdf(SO101_URDF, ".")
     joints = ["shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll"]
-    spec = RobotSpec.model_validate({
-        "name": "so101", "urdf": str(urdf), "interface": "abs_joint",
-        "arms": [{"base_frame": "base_link", "tcp_frame": "gripper_frame_link", "joints": joints,
-                  "lower": [-1.9, -1.7, -1.6, -1.6, -2.7], "upper": [1.9, 1.7, 1.6, 1.6, 2.8], "max_speed": [3.0] * 5, "home": [0.0] * 5,
-                  "gripper": {"joints": ["gripper"], "open": [1.74533], "closed": [-0.174533]}}],
-        "cameras": [{"name": "primary", "position": [1, 0, 1], "look_at": [0, 0, 0], "width": 32, "height": 32,
-                     "intrinsics": {"fx": 30, "fy": 30, "cx": 16, "cy": 16}}],
-    })
+    spec = RobotSpec.model_validate(
+        {
+            "name": "so101",
+            "urdf": str(urdf),
+            "interface": "abs_joint",
+            "arms": [
+                {
+                    "base_frame": "base_link",
+                    "tcp_frame": "gripper_frame_link",
+                    "joints": joints,
+                    "lower": [-1.9, -1.7, -1.6, -1.6, -2.7],
+                    "upper": [1.9, 1.7, 1.6, 1.6, 2.8],
+                    "max_speed": [3.0] * 5,
+                    "home": [0.0] * 5,
+                    "gripper": {"joints": ["gripper"], "open": [1.74533], "closed": [-0.174533]},
+                }
+            ],
+            "cameras": [
+                {
+                    "name": "primary",
+                    "position": [1, 0, 1],
+                    "look_at": [0, 0, 0],
+                    "width": 32,
+                    "height": 32,
+                    "intrinsics": {"fx": 30, "fy": 30, "cx": 16, "cy": 16},
+                }
+            ],
+        }
+    )
     return RobotKinematics(spec, urdf)
 
 
@@ -135,8 +164,9 @@ def test_a_tcp_frame_that_follows_the_convention_is_kept():
     """The AIRBOT's `tcp` already has z = approach, x = finger opening and the clearance: no frame is added."""
     spec = load_template("airbot")[0]
     arm = spec.arms[0]
-    rotation = convention_rotation(resolve_urdf(spec.urdf, template_dir("airbot")), arm.tcp_frame, arm.joints, arm.gripper.joints,
-                                   arm.gripper.open, arm.gripper.closed)
+    rotation = convention_rotation(
+        resolve_urdf(spec.urdf, template_dir("airbot")), arm.tcp_frame, arm.joints, arm.gripper.joints, arm.gripper.open, arm.gripper.closed
+    )
     assert not needs_new_frame(rotation)
     assert np.allclose(rotation, np.eye(3), atol=1e-3)
     # and it sits 1 cm short of the fingertips, as the measure that places new arms' TCPs finds
@@ -152,14 +182,41 @@ def test_an_arm_that_works_to_its_side_is_turned_to_face_the_table():
     urdf = resolve_urdf(TALOS_LEFT_ARM_URDF, ".")
     joints = [f"arm_left_{i}_joint" for i in range(2, 8)]
     model = pin.buildModelFromUrdf(str(urdf))
-    limits = [(model.lowerPositionLimit[model.joints[model.getJointId(j)].idx_q], model.upperPositionLimit[model.joints[model.getJointId(j)].idx_q]) for j in joints]
-    spec = RobotSpec.model_validate({
-        "name": "talos_left_arm", "urdf": str(urdf), "interface": "abs_joint",
-        "arms": [{"base_frame": "arm_left_1_link", "tcp_frame": "gripper_left_fingertip_3_link", "joints": joints,
-                  "lower": [lo for lo, _ in limits], "upper": [hi for _, hi in limits], "max_speed": [1.0] * 6, "home": [0.0] * 6}],
-        "cameras": [{"name": "primary", "position": [1, 0, 1], "look_at": [0, 0, 0], "width": 32, "height": 32,
-                     "intrinsics": {"fx": 30, "fy": 30, "cx": 16, "cy": 16}}],
-    })
+    limits = [
+        (
+            model.lowerPositionLimit[model.joints[model.getJointId(j)].idx_q],
+            model.upperPositionLimit[model.joints[model.getJointId(j)].idx_q],
+        )
+        for j in joints
+    ]
+    spec = RobotSpec.model_validate(
+        {
+            "name": "talos_left_arm",
+            "urdf": str(urdf),
+            "interface": "abs_joint",
+            "arms": [
+                {
+                    "base_frame": "arm_left_1_link",
+                    "tcp_frame": "gripper_left_fingertip_3_link",
+                    "joints": joints,
+                    "lower": [lo for lo, _ in limits],
+                    "upper": [hi for _, hi in limits],
+                    "max_speed": [1.0] * 6,
+                    "home": [0.0] * 6,
+                }
+            ],
+            "cameras": [
+                {
+                    "name": "primary",
+                    "position": [1, 0, 1],
+                    "look_at": [0, 0, 0],
+                    "width": 32,
+                    "height": 32,
+                    "intrinsics": {"fx": 30, "fy": 30, "cx": 16, "cy": 16},
+                }
+            ],
+        }
+    )
     kinematics = RobotKinematics(spec, urdf)
     assert down_pointing_side(spec, kinematics) == pytest.approx(math.pi / 2, abs=math.radians(20))
     given, turned = _base_turns(spec, kinematics, 0)
@@ -171,8 +228,11 @@ def test_continuous_joints_are_bounded_and_unaligned_hinges_are_revolute(tmp_pat
     bounds the named ones to a turn either way in its URDF copy. A hinge about 0 0 -1 (Pinocchio's
     JointModelRevoluteUnaligned, like the Bravo 7's first finger) is an ordinary revolute joint."""
     urdf = tmp_path / "arm.urdf"
-    link = '<link name="{}"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
-    urdf.write_text(textwrap.dedent(f"""\
+    link = (
+        '<link name="{}"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
+    )
+    urdf.write_text(
+        textwrap.dedent(f"""\
         <robot name="arm">
           {link.format("base")}{link.format("a")}{link.format("b")}
           <joint name="roll" type="continuous"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
@@ -180,7 +240,8 @@ def test_continuous_joints_are_bounded_and_unaligned_hinges_are_revolute(tmp_pat
           <joint name="jaw" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 0 0.1"/><axis xyz="0 0 -1"/>
             <limit lower="0" upper="1" effort="5" velocity="2"/></joint>
           {link.format("c")}<joint name="spin" type="continuous"><parent link="b"/><child link="c"/><axis xyz="0 0 1"/></joint>
-        </robot>"""))
+        </robot>""")
+    )
     before = read_urdf(urdf).joints
     assert before["roll"].kind == "continuous" and before["jaw"].kind == "revolute"
     assert bound_continuous_joints(urdf, ["roll", "jaw", "spin"]) == ["roll", "spin"]
@@ -190,4 +251,3 @@ def test_continuous_joints_are_bounded_and_unaligned_hinges_are_revolute(tmp_pat
     # No <limit> at all: no effort is made up (SimRobot refuses a joint with effort 0 by name).
     spin = next(j for j in ET.parse(urdf).getroot().iter("joint") if j.get("name") == "spin").find("limit")
     assert (spin.get("effort"), spin.get("velocity")) == ("0", "0")
-

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_script, template_kinematics
 
 from uniact_adapt.errors import UniactError
 from uniact_adapt.scaffold import new_robot
@@ -24,8 +25,6 @@ from uniact_adapt.sim.waypoints import ExpertCommand, follow_waypoints
 from uniact_adapt.templates import load_template, template_names
 from uniact_adapt.workspace import load_workspace
 
-from conftest import load_script, template_kinematics
-
 REPO = Path(__file__).resolve().parents[1]
 # The one-arm templates, each with the object region its task.yaml keeps.
 REGION_ARMS = sorted(name for name in template_names() if load_template(name)[1].object_region is not None)
@@ -33,8 +32,14 @@ PRETRAINING_TASKS = ["lift", "pick_place", "push", "stack_colors"]
 BIMANUAL_TASKS = ["transport_pen", "cup_on_plate"]
 GENERATED_ARMS = ["kuka_iiwa", "xarm6", "ur5", "z1"]
 # One cheap arm per task for the default suite; the 7-DoF arms' IK is the slowest.
-QUICK = {"lift": "xarm6", "pick_place": "z1", "push": "ur5", "stack_colors": "panda",
-         "transport_pen": "airbot_bimanual", "cup_on_plate": "airbot_bimanual"}
+QUICK = {
+    "lift": "xarm6",
+    "pick_place": "z1",
+    "push": "ur5",
+    "stack_colors": "panda",
+    "transport_pen": "airbot_bimanual",
+    "cup_on_plate": "airbot_bimanual",
+}
 # The field of each episode that the instruction names (the object or place it decides).
 TARGET_FIELDS = {"lift": ["target"], "pick_place": ["cube", "tray"], "push": ["cube", "square"], "stack_colors": ["top", "bottom"]}
 
@@ -111,7 +116,9 @@ def test_each_arm_reaches_the_corners_of_its_region_top_down(arm, workspaces):
         for x in region.x:
             for y in region.y:
                 for turn in (-math.pi / 4, math.pi / 4):
-                    goals = [hand.waypoint((x, y, height), hand.yaw + turn, 1.0) for height in (TRANSFER_HEIGHT, GRASP_HEIGHT, TRANSFER_HEIGHT)]
+                    goals = [
+                        hand.waypoint((x, y, height), hand.yaw + turn, 1.0) for height in (TRANSFER_HEIGHT, GRASP_HEIGHT, TRANSFER_HEIGHT)
+                    ]
                     commands = list(follow_waypoints(env.kinematics, start, goals[:2], 20.0))
                     position, rotation = kinematics.fk(commands[-1].q)
                     assert np.linalg.norm(position - goals[1].goals[0].position) < 1e-3, (x, y, turn)
@@ -201,7 +208,9 @@ def other_colour(task: str, episode, field: str) -> str:
     return next(colour for colour in pool if colour not in named)
 
 
-@pytest.mark.parametrize(("task", "field"), [("lift", "target"), ("pick_place", "cube"), ("pick_place", "tray"), ("push", "cube"), ("stack_colors", "top")])
+@pytest.mark.parametrize(
+    ("task", "field"), [("lift", "target"), ("pick_place", "cube"), ("pick_place", "tray"), ("push", "cube"), ("stack_colors", "top")]
+)
 def test_doing_it_with_the_wrong_object_does_not_succeed(task, field, workspaces):
     """The expert of the same episode retargeted to another object (the other cube, the other
     tray, or the cubes swapped) achieves its own goal, and the instructed goal stays unmet."""
@@ -242,12 +251,14 @@ def template_geometry(robot: str, keep_region: bool = True):
 def test_tasks_refuse_robots_that_cannot_do_them_and_unknown_names():
     bimanual, panda = template_geometry("airbot_bimanual"), template_geometry("panda")
     for task in PRETRAINING_TASKS:
-        with pytest.raises(UniactError, match=fr"task '{task}' cannot run on robot 'airbot_bimanual': it needs 1 arm\(s\), the robot has 2"):
+        with pytest.raises(
+            UniactError, match=rf"task '{task}' cannot run on robot 'airbot_bimanual': it needs 1 arm\(s\), the robot has 2"
+        ):
             get_task(task, bimanual)
         with pytest.raises(UniactError, match=f"task '{task}' has no variant 'medium'"):
             get_task(task, panda, "medium")
     for task in BIMANUAL_TASKS:
-        with pytest.raises(UniactError, match=fr"task '{task}' cannot run on robot 'panda': it needs 2 arm\(s\), the robot has 1"):
+        with pytest.raises(UniactError, match=rf"task '{task}' cannot run on robot 'panda': it needs 2 arm\(s\), the robot has 1"):
             get_task(task, panda)
     with pytest.raises(UniactError, match="unknown task 'lfit'"):
         get_task("lfit")

@@ -15,14 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import write_demo_dataset
 from safetensors.torch import load_file
 
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.checkpoint import load_head
 from uniact_adapt.training.demos import action_chunks, split_episodes
 from uniact_adapt.training.trainer import TrainConfig, train_head
-
-from conftest import write_demo_dataset
 
 QUICK = dict(steps=40, batch_size=16, checkpoint_every=20, validate_every=20)
 
@@ -32,8 +31,14 @@ def weights(folder: Path, name: str = "airbot_abs_joint") -> dict[str, torch.Ten
 
 
 def test_training_fits_the_demos_and_saves_a_complete_head(airbot_workspace, demo_dataset, random_extractor, tmp_path):
-    result = train_head(airbot_workspace, demo_dataset, tmp_path / "heads", random_extractor,
-                        TrainConfig(steps=600, batch_size=32, lr=1e-3, validate_every=200), progress=False)
+    result = train_head(
+        airbot_workspace,
+        demo_dataset,
+        tmp_path / "heads",
+        random_extractor,
+        TrainConfig(steps=600, batch_size=32, lr=1e-3, validate_every=200),
+        progress=False,
+    )
     curves = (tmp_path / "heads" / "airbot_abs_joint.curves.csv").read_text().splitlines()
     first_loss = float(curves[1].split(",")[1])
     assert result.train_loss < 0.3 * first_loss
@@ -45,7 +50,9 @@ def test_training_fits_the_demos_and_saves_a_complete_head(airbot_workspace, dem
     assert result.episodes == 4 and result.frames == 80 and result.validation_loss is not None
 
 
-def test_feature_cache_is_reused_and_invalidated_by_data_or_weights(airbot_workspace, demo_dataset, random_extractor, tmp_path, feature_cache_dir):
+def test_feature_cache_is_reused_and_invalidated_by_data_or_weights(
+    airbot_workspace, demo_dataset, random_extractor, tmp_path, feature_cache_dir
+):
     config = TrainConfig(steps=2, batch_size=8)
     first = train_head(airbot_workspace, demo_dataset, tmp_path / "a", random_extractor, config, progress=False)
     second = train_head(airbot_workspace, demo_dataset, tmp_path / "b", random_extractor, config, progress=False)
@@ -108,8 +115,13 @@ def test_proprio_noise_perturbs_training_batches_only():
             return HeadOutput(actions=targets)
 
     frames, scale = 4000, torch.tensor([0.5, 0.01])  # rad per normalized unit of each proprio dimension
-    tensors = TrainingTensors(vision=torch.zeros(frames, 1, 1, 4), u=torch.zeros(frames, 8), proprio=torch.zeros(frames, 2),
-                              targets=torch.zeros(frames, 4, 3), past_end=torch.zeros(frames, 4, dtype=torch.bool))
+    tensors = TrainingTensors(
+        vision=torch.zeros(frames, 1, 1, 4),
+        u=torch.zeros(frames, 8),
+        proprio=torch.zeros(frames, 2),
+        targets=torch.zeros(frames, 4, 3),
+        past_end=torch.zeros(frames, 4, dtype=torch.bool),
+    )
     head = HeadConfig()
     index = torch.arange(frames)
     offset = torch.randn(frames, 2, generator=torch.Generator().manual_seed(0)) * (0.05 / scale)
@@ -138,15 +150,21 @@ def test_feature_crops_cache_each_frame_and_crops_of_it(airbot_workspace, demo_d
         assert (cropped["vision"][:, copy].float() - plain["vision"]).abs().mean() > 0.05 * plain["vision"].abs().mean()
     assert not torch.equal(cropped["vision"][:, 1], cropped["vision"][:, 2])
     # The same crops whichever process caches an episode, so split caching gives the same cache.
-    halves = [feature_cache.compute_features(random_extractor, demos, head, "pooled", part, crops=crops)
-              for part in (everything[::2], everything[1::2])]
+    halves = [
+        feature_cache.compute_features(random_extractor, demos, head, "pooled", part, crops=crops)
+        for part in (everything[::2], everything[1::2])
+    ]
     order = torch.argsort(torch.cat([h["index"] for h in halves]))
     assert torch.equal(torch.cat([h["vision"] for h in halves])[order], cropped["vision"][torch.argsort(cropped["index"])])
     # Caches without crops keep their keys; crops of another seed are another cache.
     key, description = feature_cache.cache_key("sha", demos, head, "pooled")
     assert "crops" not in description
     other = dataclasses.replace(crops, seed=1)
-    keys = {key, feature_cache.cache_key("sha", demos, head, "pooled", crops)[0], feature_cache.cache_key("sha", demos, head, "pooled", other)[0]}
+    keys = {
+        key,
+        feature_cache.cache_key("sha", demos, head, "pooled", crops)[0],
+        feature_cache.cache_key("sha", demos, head, "pooled", other)[0],
+    }
     assert len(keys) == 3
 
 
@@ -165,8 +183,14 @@ def test_feature_crops_train_on_the_copies_and_validate_on_the_frames():
     frames, copies = 6, 3
     # Every copy's features hold its copy number, so what the head reads shows which copy it got.
     marks = torch.arange(copies, dtype=torch.float32).view(1, copies, 1, 1, 1).expand(frames, copies, 2, 1, 4)
-    tensors = TrainingTensors(vision=marks.half(), u=marks[:, :, 0, 0, :1].expand(frames, copies, 8).contiguous(), proprio=None,
-                              targets=torch.zeros(frames, 4, 3), past_end=torch.zeros(frames, 4, dtype=torch.bool), feature_copies=True)
+    tensors = TrainingTensors(
+        vision=marks.half(),
+        u=marks[:, :, 0, 0, :1].expand(frames, copies, 8).contiguous(),
+        proprio=None,
+        targets=torch.zeros(frames, 4, 3),
+        past_end=torch.zeros(frames, 4, dtype=torch.bool),
+        feature_copies=True,
+    )
     index, chosen = torch.tensor([0, 1, 2, 5]), torch.tensor([2, 0, 1, 2])
     _loss_of(Recorder(), tensors, index, HeadConfig(), Augmentation(images=None, proprio_offset=None, feature_copy=chosen))
     _loss_of(Recorder(), tensors, index, HeadConfig())  # validation
@@ -210,8 +234,9 @@ def test_resuming_a_finished_run_returns_its_record(airbot_workspace, demo_datas
     assert train_head(airbot_workspace, demo_dataset, out, random_extractor, config, progress=False, resume=True) == first
     assert (out / "airbot_abs_joint.train.json").read_bytes() == record
     assert (out / "airbot_abs_joint.safetensors").read_bytes() == weights_before
-    extended = train_head(airbot_workspace, demo_dataset, out, random_extractor, config.model_copy(update={"steps": 5}),
-                          progress=False, resume=True)
+    extended = train_head(
+        airbot_workspace, demo_dataset, out, random_extractor, config.model_copy(update={"steps": 5}), progress=False, resume=True
+    )
     assert (extended.steps, extended.steps_run) == (5, 3)
 
 
@@ -225,16 +250,33 @@ def test_existing_head_is_not_overwritten_without_resume(airbot_workspace, demo_
 
 def cli(*args, env_extra=None, **kwargs):
     env = {**os.environ, "HF_HUB_OFFLINE": "1", **(env_extra or {})}
-    return subprocess.Popen([sys.executable, "-m", "uniact_adapt_cli.main", *args], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kwargs)
+    return subprocess.Popen(
+        [sys.executable, "-m", "uniact_adapt_cli.main", *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs
+    )
 
 
 def test_kill_9_loses_at_most_one_checkpoint_interval(airbot_workspace, demo_dataset, tmp_path):
     """A run killed with SIGKILL resumes from its last checkpoint, and the resumed head equals, weight
     for weight, the head of an uninterrupted run of as many steps."""
+
     def train(out: Path, steps: int, *extra: str) -> subprocess.Popen:
-        return cli("train", str(airbot_workspace.root), "--dataset", str(demo_dataset), "--out", str(out),
-                   "--extractor", "uniact-mini-random", "--steps", str(steps), "--batch-size", "8", "--checkpoint-every", "50", *extra)
+        return cli(
+            "train",
+            str(airbot_workspace.root),
+            "--dataset",
+            str(demo_dataset),
+            "--out",
+            str(out),
+            "--extractor",
+            "uniact-mini-random",
+            "--steps",
+            str(steps),
+            "--batch-size",
+            "8",
+            "--checkpoint-every",
+            "50",
+            *extra,
+        )
 
     out = tmp_path / "heads"
     process = train(out, 100_000)
@@ -263,15 +305,46 @@ def test_kill_9_loses_at_most_one_checkpoint_interval(airbot_workspace, demo_dat
 
 
 def test_two_cpu_processes_match_one(airbot_workspace, demo_dataset, tmp_path):
-    common = ["train", str(airbot_workspace.root), "--dataset", str(demo_dataset), "--extractor", "uniact-mini-random",
-              "--steps", "30", "--batch-size", "16", "--json"]
+    common = [
+        "train",
+        str(airbot_workspace.root),
+        "--dataset",
+        str(demo_dataset),
+        "--extractor",
+        "uniact-mini-random",
+        "--steps",
+        "30",
+        "--batch-size",
+        "16",
+        "--json",
+    ]
     single = cli(*common, "--out", str(tmp_path / "one"))
     assert single.wait(timeout=300) == 0, single.stderr.read()
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
     launched = subprocess.run(
-        [sys.executable, "-m", "accelerate.commands.launch", "--cpu", "--num_processes", "2", "--num_machines", "1",
-         "--mixed_precision", "no", "--dynamo_backend", "no", "-m", "uniact_adapt_cli.main", *common, "--out", str(tmp_path / "two")],
-        env=env, capture_output=True, text=True, timeout=600,
+        [
+            sys.executable,
+            "-m",
+            "accelerate.commands.launch",
+            "--cpu",
+            "--num_processes",
+            "2",
+            "--num_machines",
+            "1",
+            "--mixed_precision",
+            "no",
+            "--dynamo_backend",
+            "no",
+            "-m",
+            "uniact_adapt_cli.main",
+            *common,
+            "--out",
+            str(tmp_path / "two"),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert launched.returncode == 0, launched.stderr[-3000:]
     one, two = weights(tmp_path / "one"), weights(tmp_path / "two")
@@ -393,8 +466,7 @@ def test_crop_ranges_are_checked():
 
 
 def test_proprio_noise_is_given_in_raw_units():
-    from uniact_adapt.data.normalization import fit_normalization
-    from uniact_adapt.data.normalization import normalized_proprio_noise
+    from uniact_adapt.data.normalization import fit_normalization, normalized_proprio_noise
 
     rng = np.random.default_rng(0)
     proprio = np.stack([rng.normal(0, 0.5, 1000), rng.normal(0, 0.02, 1000)], axis=1)  # a wide and a narrow joint

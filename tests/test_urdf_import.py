@@ -127,8 +127,12 @@ def test_package_and_relative_meshes_make_a_self_contained_workspace(tmp_path, m
 SHIPPED_ARMS = {
     "kuka": ("pybullet_data://kuka_iiwa/model.urdf", "lbr_iiwa_link_7", [f"lbr_iiwa_joint_{i}" for i in range(1, 8)], 8),
     "xarm": ("pybullet_data://xarm/xarm6_robot.urdf", "link6", [f"joint{i}" for i in range(1, 7)], 7),
-    "ur5": ("example-robot-data://ur_description/urdf/ur5_robot.urdf", "tool0",
-            ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"], 7),
+    "ur5": (
+        "example-robot-data://ur_description/urdf/ur5_robot.urdf",
+        "tool0",
+        ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"],
+        7,
+    ),
 }
 
 
@@ -164,13 +168,19 @@ LIMIT = '<limit lower="-1" upper="1" effort="1" velocity="1"/>'
     ("body", "words"),
     [
         ('  <link name="a">\n</robot>\n', "tiny.urdf: line 4, column 2: not valid XML (mismatched tag)"),
-        (f'  <link name="a"/>\n  <joint name="j" type="revolute"><parent link="a"/><child link="nolink"/>{LIMIT}</joint>\n</robot>\n',
-         "tiny.urdf: joint 'j': child link 'nolink' is not defined; links: a"),
+        (
+            f'  <link name="a"/>\n  <joint name="j" type="revolute"><parent link="a"/><child link="nolink"/>{LIMIT}</joint>\n</robot>\n',
+            "tiny.urdf: joint 'j': child link 'nolink' is not defined; links: a",
+        ),
         # urdfdom's own reason, which it prints on fd 2, becomes the error's.
-        ('  <link name="a"/><link name="b"/>\n  <joint name="j" type="revolute"><parent link="a"/><child link="b"/></joint>\n</robot>\n',
-         "Pinocchio cannot parse this URDF (Joint [j] is of type REVOLUTE but it does not specify limits)"),
-        ('  <link name="a"><visual><geometry><mesh filename="package://nopkg/meshes/m.stl"/></geometry></visual></link>\n</robot>\n',
-         "tiny.urdf: link 'a': file 'package://nopkg/meshes/m.stl' not found (package 'nopkg' not found: no folder of that name above"),
+        (
+            '  <link name="a"/><link name="b"/>\n  <joint name="j" type="revolute"><parent link="a"/><child link="b"/></joint>\n</robot>\n',
+            "Pinocchio cannot parse this URDF (Joint [j] is of type REVOLUTE but it does not specify limits)",
+        ),
+        (
+            '  <link name="a"><visual><geometry><mesh filename="package://nopkg/meshes/m.stl"/></geometry></visual></link>\n</robot>\n',
+            "tiny.urdf: link 'a': file 'package://nopkg/meshes/m.stl' not found (package 'nopkg' not found: no folder of that name above",
+        ),
     ],
     ids=["malformed-xml", "joint-to-missing-link", "no-limits", "missing-package"],
 )
@@ -188,7 +198,9 @@ def test_missing_relative_mesh_names_the_link_and_the_file(tmp_path):
     urdf = tmp_path / "tiny.urdf"
     urdf.write_text(two_joint_urdf("base.stl", "meshes/arm.stl", "meshes/arm.stl"))
     (tmp_path / "base.stl").write_text(TRIANGLE_STL)
-    with pytest.raises(UniactError, match=f"tiny.urdf: link 'arm': file 'meshes/arm.stl' not found \\(looked for {tmp_path}/meshes/arm.stl\\)"):
+    with pytest.raises(
+        UniactError, match=f"tiny.urdf: link 'arm': file 'meshes/arm.stl' not found \\(looked for {tmp_path}/meshes/arm.stl\\)"
+    ):
         new_robot("tiny", urdf=UrdfArm(urdf, "tool", ["j1", "j2"], []), out=tmp_path / "ws")
     assert not (tmp_path / "ws").exists()
 
@@ -200,7 +212,9 @@ def test_pybullet_refusal_quotes_what_pybullet_printed(tmp_path, monkeypatch):
     with pytest.raises(UniactError, match="mesh 'shape.xyz' is not one of the formats both simulators load: .stl, .obj, .dae"):
         read_urdf(urdf)
     monkeypatch.setattr(urdf_module, "MESH_FORMATS", (".xyz",))  # past our check, PyBullet's refusal is quoted
-    with pytest.raises(UniactError, match=r"tiny.urdf: PyBullet cannot load this URDF \(invalid mesh filename extension '.xyz'; Could not parse visual"):
+    with pytest.raises(
+        UniactError, match=r"tiny.urdf: PyBullet cannot load this URDF \(invalid mesh filename extension '.xyz'; Could not parse visual"
+    ):
         read_urdf(urdf)
 
 
@@ -210,11 +224,15 @@ def test_pybullet_refusal_quotes_what_pybullet_printed(tmp_path, monkeypatch):
         ("<link name='a'/>", "the root element is <robt>; a URDF's is <robot>"),
         ("<link name='a'/><link name='a'/>", "link 'a': is defined twice"),
         ("<link name='a'/><link name='b'/>", "links a, b have no parent joint; a URDF's links form one tree with one root"),
-        ("<link name='a'/><link name='b'/><joint name='j' type='hinge'><parent link='a'/><child link='b'/></joint>",
-         "joint 'j': type 'hinge' is not one of: revolute, continuous"),
-        ("<link name='a'/><link name='b'/><link name='c'/><joint name='j' type='fixed'><parent link='a'/><child link='c'/></joint>"
-         "<joint name='k' type='fixed'><parent link='b'/><child link='c'/></joint>",
-         "joint 'k': link 'c' is already the child of joint 'j'; a link has one parent"),
+        (
+            "<link name='a'/><link name='b'/><joint name='j' type='hinge'><parent link='a'/><child link='b'/></joint>",
+            "joint 'j': type 'hinge' is not one of: revolute, continuous",
+        ),
+        (
+            "<link name='a'/><link name='b'/><link name='c'/><joint name='j' type='fixed'><parent link='a'/><child link='c'/></joint>"
+            "<joint name='k' type='fixed'><parent link='b'/><child link='c'/></joint>",
+            "joint 'k': link 'c' is already the child of joint 'j'; a link has one parent",
+        ),
     ],
 )
 def test_urdf_structure_errors(tmp_path, body, words):

@@ -170,7 +170,7 @@ def _snap(x: float) -> float:
 
 
 def f(x: float) -> str:
-    s = "%.9g" % _snap(x)
+    s = f"{_snap(x):.9g}"
     return "0" if s in ("-0", "0") else s
 
 
@@ -223,12 +223,12 @@ def housing(radius, length, material="airbot_grey") -> Prim:
 def composite_inertia(prims, mass, com) -> np.ndarray:
     """Inertia of the primitives (mass split by volume) about the point com, link axes."""
     vols = np.array([p.volume() for p in prims])
-    I = np.zeros((3, 3))
+    inertia = np.zeros((3, 3))
     for p, v in zip(prims, vols):
         m = mass * v / vols.sum()
         d = p.xyz - com
-        I += p.R @ p.inertia_local(m) @ p.R.T + m * ((d @ d) * np.eye(3) - np.outer(d, d))
-    return I
+        inertia += p.R @ p.inertia_local(m) @ p.R.T + m * ((d @ d) * np.eye(3) - np.outer(d, d))
+    return inertia
 
 
 # ----------------------------------------------------------------------------- robot description
@@ -248,8 +248,7 @@ def arm_links():
         cylinder_between(zero, nxt[0] - np.array([0.0, 0.0, 0.045]), 0.05, "airbot_white"),
     ]
     links.append(("base_link", base, nxt[0] / 2))
-    radii = [(0.045, 0.09, 0.0), (0.045, 0.10, 0.035), (0.04, 0.08, 0.03),
-             (0.034, 0.07, 0.0), (0.033, 0.068, 0.0), (0.032, 0.04, 0.028)]
+    radii = [(0.045, 0.09, 0.0), (0.045, 0.10, 0.035), (0.04, 0.08, 0.03), (0.034, 0.07, 0.0), (0.033, 0.068, 0.0), (0.032, 0.04, 0.028)]
     for i in range(6):
         name = f"link{i + 1}"
         h_r, h_len, seg_r = radii[i]
@@ -286,13 +285,13 @@ def arm_joints():
     return joints
 
 
-def _inertial_xml(mass, com, I, ind):
+def _inertial_xml(mass, com, inertia, ind):
     return [
         f"{ind}<inertial>",
         f'{ind}  <origin xyz="{fv(com)}" rpy="0 0 0"/>',
         f'{ind}  <mass value="{f(mass)}"/>',
-        f'{ind}  <inertia ixx="{f(I[0, 0])}" ixy="{f(I[0, 1])}" ixz="{f(I[0, 2])}" '
-        f'iyy="{f(I[1, 1])}" iyz="{f(I[1, 2])}" izz="{f(I[2, 2])}"/>',
+        f'{ind}  <inertia ixx="{f(inertia[0, 0])}" ixy="{f(inertia[0, 1])}" ixz="{f(inertia[0, 2])}" '
+        f'iyy="{f(inertia[1, 1])}" iyz="{f(inertia[1, 2])}" izz="{f(inertia[2, 2])}"/>',
         f"{ind}</inertial>",
     ]
 
@@ -382,8 +381,10 @@ def single_urdf() -> str:
 
 
 def bimanual_urdf() -> str:
-    lines = _header("airbot_bimanual", "Two arms, names prefixed left_/right_; left base at (0, +0.25, 0), "
-                    "right base at (0, -0.25, 0), both facing +x. " + TCP_COMMENT)
+    lines = _header(
+        "airbot_bimanual",
+        "Two arms, names prefixed left_/right_; left base at (0, +0.25, 0), right base at (0, -0.25, 0), both facing +x. " + TCP_COMMENT,
+    )
     lines += _frame_link_xml("world")
     for prefix, xyz in BIMANUAL_BASES.items():
         lines += [
@@ -477,8 +478,7 @@ def main(argv=None) -> None:
     T = fk_numpy(q)[-1]
     print("HOME_Q = (" + ", ".join(f(x) for x in q) + ")")
     print(f"HOME_Q min joint-limit margin {min(min(x - d[4], d[5] - x) for x, d in zip(q, DH)):.3f} rad")
-    print(f"HOME tcp position {fv(np.round(T[:3, 3], 6))}, tcp z axis {fv(np.round(T[:3, 2], 6))}, "
-          f"tcp x axis {fv(np.round(T[:3, 0], 6))}")
+    print(f"HOME tcp position {fv(np.round(T[:3, 3], 6))}, tcp z axis {fv(np.round(T[:3, 2], 6))}, tcp x axis {fv(np.round(T[:3, 0], 6))}")
 
 
 if __name__ == "__main__":

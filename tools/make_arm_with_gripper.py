@@ -37,7 +37,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from make_airbot_urdf import (
     FINGER_EFFORT,
     FINGER_STROKE,
@@ -87,24 +86,48 @@ class ArmSource:
 
 ARMS = {
     "kuka_iiwa": ArmSource(
-        "KUKA LBR iiwa 7 R800", "pybullet_data://kuka_iiwa/model.urdf", "lbr_iiwa_link_0", "lbr_iiwa_link_7",
+        "KUKA LBR iiwa 7 R800",
+        "pybullet_data://kuka_iiwa/model.urdf",
+        "lbr_iiwa_link_0",
+        "lbr_iiwa_link_7",
         # The media flange is 0.126 m from the J6 axis; joint 7 sits 0.081 m from it.
-        (0.0, 0.0, 0.045), (0.0, 0.0, 0.0), 0.065, 0.055,
+        (0.0, 0.0, 0.045),
+        (0.0, 0.0, 0.0),
+        0.065,
+        0.055,
     ),
     "xarm6": ArmSource(
-        "UFACTORY xArm6", "pybullet_data://xarm/xarm6_robot.urdf", "link_base", "link6",
+        "UFACTORY xArm6",
+        "pybullet_data://xarm/xarm6_robot.urdf",
+        "link_base",
+        "link6",
         # link6's origin is the flange (the vendor gripper mounts there with an identity joint).
-        (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.05, 0.04,
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0),
+        0.05,
+        0.04,
     ),
     "ur5": ArmSource(
-        "Universal Robots UR5", "example-robot-data://ur_description/urdf/ur5_robot.urdf", "base_link", "wrist_3_link",
+        "Universal Robots UR5",
+        "example-robot-data://ur_description/urdf/ur5_robot.urdf",
+        "base_link",
+        "wrist_3_link",
         # The URDF's own `tool0` flange frame.
-        (0.0, 0.0823, 0.0), (-math.pi / 2, 0.0, 0.0), 0.055, 0.045,
+        (0.0, 0.0823, 0.0),
+        (-math.pi / 2, 0.0, 0.0),
+        0.055,
+        0.045,
     ),
     "z1": ArmSource(
-        "Unitree Z1", "example-robot-data://z1_description/urdf/z1.urdf", "link00", "link06",
+        "Unitree Z1",
+        "example-robot-data://z1_description/urdf/z1.urdf",
+        "link00",
+        "link06",
         # Where the vendor gripper's stator is fixed; the flange faces link06's +x.
-        (0.051, 0.0, 0.0), (0.0, math.pi / 2, 0.0), 0.04, 0.03,
+        (0.051, 0.0, 0.0),
+        (0.0, math.pi / 2, 0.0),
+        0.04,
+        0.03,
     ),
 }
 
@@ -142,12 +165,16 @@ def read_chain(root: ET.Element, arm: ArmSource) -> list[ChainJoint]:
     for joint in root.findall("joint"):
         origin, axis, limit = joint.find("origin"), joint.find("axis"), joint.find("limit")
         by_child[joint.find("child").get("link")] = ChainJoint(
-            name=joint.get("name"), kind=joint.get("type"), parent=joint.find("parent").get("link"),
+            name=joint.get("name"),
+            kind=joint.get("type"),
+            parent=joint.find("parent").get("link"),
             child=joint.find("child").get("link"),
             xyz=_vector(origin.get("xyz") if origin is not None else None),
             rpy=_vector(origin.get("rpy") if origin is not None else None),
             axis=_vector(axis.get("xyz")) if axis is not None and joint.get("type") != "fixed" else None,
-            limit=tuple(float(limit.get(k)) for k in ("lower", "upper", "effort", "velocity")) if limit is not None and joint.get("type") != "fixed" else None,
+            limit=tuple(float(limit.get(k)) for k in ("lower", "upper", "effort", "velocity"))
+            if limit is not None and joint.get("type") != "fixed"
+            else None,
         )
     chain, link = [], arm.flange_link
     while link != arm.root_link:

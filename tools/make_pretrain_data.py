@@ -127,7 +127,7 @@ def frame_shares(costs: list[float], frames: int, budget: float) -> tuple[list[f
     used, over budget, when nothing fits). Returns the shares and alpha."""
 
     def shares(alpha: float) -> list[float]:
-        weights = [c ** -alpha for c in costs]
+        weights = [c**-alpha for c in costs]
         return [frames * w / sum(weights) for w in weights]
 
     def seconds(alpha: float) -> float:
@@ -143,7 +143,13 @@ def frame_shares(costs: list[float], frames: int, budget: float) -> tuple[list[f
 
 
 def plan(
-    recipe_path: Path, out: Path | None, frames: int, variant: str, workspace_root: Path, budget: float, scale: float = 1.0,
+    recipe_path: Path,
+    out: Path | None,
+    frames: int,
+    variant: str,
+    workspace_root: Path,
+    budget: float,
+    scale: float = 1.0,
     like: Path | None = None,
 ) -> tuple[list[Dataset], dict[str, Path], float | None]:
     """Every dataset of the recipe, sized and costed; the workspace of each domain (written under
@@ -157,8 +163,10 @@ def plan(
     for domain, path, fixed in targets:
         # Split dataset k collects seeds from k * SEED_STRIDE: a fixed one must start above them all.
         if fixed is not None and fixed.seed < split_count * SEED_STRIDE:
-            raise SystemExit(f"{recipe_path}: {domain.name}: fixed_datasets: {path.name}: seed {fixed.seed} falls in the split "
-                             f"datasets' seed ranges; use a seed >= {split_count * SEED_STRIDE}")
+            raise SystemExit(
+                f"{recipe_path}: {domain.name}: fixed_datasets: {path.name}: seed {fixed.seed} falls in the split "
+                f"datasets' seed ranges; use a seed >= {split_count * SEED_STRIDE}"
+            )
     workspaces, step_cost, measured = {}, {}, []
     for domain, path, fixed in targets:
         task = fixed.task if fixed else path.name
@@ -167,7 +175,9 @@ def plan(
         workspace = workspaces[domain.name]
         load_workspace(workspace).sim_env(task=task, variant=variant, cameras=[]).close()  # the arm must be able to do the task
         if domain.name not in step_cost:
-            step_cost[domain.name] = rendered_seconds_per_step(workspace, task, variant, tuple(domain.backbone_cameras)) + WRITE_SECONDS_PER_FRAME
+            step_cost[domain.name] = (
+                rendered_seconds_per_step(workspace, task, variant, tuple(domain.backbone_cameras)) + WRITE_SECONDS_PER_FRAME
+            )
         measured.append((task, expert_steps(domain.arm, task, variant, workspace), step_cost[domain.name]))
     fixed_episodes = [max(1, round(fixed.episodes * scale)) if fixed else 0 for _, _, fixed in targets]
     split = [m for m, (_, _, fixed) in zip(measured, targets) if fixed is None]
@@ -182,12 +192,22 @@ def plan(
             seed = fixed.seed
         if like is not None:
             episodes, alpha = episodes_of(like / path.parent.name / path.name), None
-        datasets.append(Dataset(
-            domain=domain.name, arm=domain.arm, interface=domain.interface, task=task,
-            out=(out / path.parent.name / path.name) if out else path, seed=seed, episodes=episodes,
-            cameras=tuple(domain.backbone_cameras), steps_per_episode=steps, seconds_per_frame=cost, fixed=fixed is not None,
-            camera_jitter=SCENE.camera_jitter if fixed is None or fixed.camera_jitter is None else fixed.camera_jitter,
-        ))
+        datasets.append(
+            Dataset(
+                domain=domain.name,
+                arm=domain.arm,
+                interface=domain.interface,
+                task=task,
+                out=(out / path.parent.name / path.name) if out else path,
+                seed=seed,
+                episodes=episodes,
+                cameras=tuple(domain.backbone_cameras),
+                steps_per_episode=steps,
+                seconds_per_frame=cost,
+                fixed=fixed is not None,
+                camera_jitter=SCENE.camera_jitter if fixed is None or fixed.camera_jitter is None else fixed.camera_jitter,
+            )
+        )
     return datasets, workspaces, alpha
 
 
@@ -247,16 +267,22 @@ def split_label(datasets: list[Dataset], alpha: float | None, kept: int = 0) -> 
 def print_plan(datasets: list[Dataset], jobs: int, split: str) -> None:
     print(f"{'dataset':<40} {'episodes':>8} {'steps/ep':>8} {'frames':>7} {'ms/frame':>8} {'minutes':>7}")
     for d in datasets:
-        print(f"{d.domain + '/' + d.out.name:<40} {d.episodes:>8} {d.steps_per_episode:>8.0f} {d.frames:>7} "
-              f"{1000 * d.seconds_per_frame:>8.1f} {d.seconds / 60:>7.1f}")
+        print(
+            f"{d.domain + '/' + d.out.name:<40} {d.episodes:>8} {d.steps_per_episode:>8.0f} {d.frames:>7} "
+            f"{1000 * d.seconds_per_frame:>8.1f} {d.seconds / 60:>7.1f}"
+        )
     domains = sorted({d.domain for d in datasets})
     frames, seconds = sum(d.frames for d in datasets), sum(d.seconds for d in datasets)
-    print(f"{len(domains)} domains ({', '.join(domains)}), {len({d.arm for d in datasets})} arms, "
-          f"{len({d.interface for d in datasets})} interfaces, {len({d.task for d in datasets})} tasks; "
-          f"cameras {', '.join(sorted({c for d in datasets for c in d.cameras}))}")
-    print(f"{sum(d.episodes for d in datasets)} episodes, about {frames} frames ({split}); "
-          f"ETA {seconds / parallel_speedup(jobs) / 60:.0f} min with {jobs} jobs ({seconds / 60:.0f} min of single-process work)",
-          flush=True)
+    print(
+        f"{len(domains)} domains ({', '.join(domains)}), {len({d.arm for d in datasets})} arms, "
+        f"{len({d.interface for d in datasets})} interfaces, {len({d.task for d in datasets})} tasks; "
+        f"cameras {', '.join(sorted({c for d in datasets for c in d.cameras}))}"
+    )
+    print(
+        f"{sum(d.episodes for d in datasets)} episodes, about {frames} frames ({split}); "
+        f"ETA {seconds / parallel_speedup(jobs) / 60:.0f} min with {jobs} jobs ({seconds / 60:.0f} min of single-process work)",
+        flush=True,
+    )
 
 
 def _info(root: Path) -> dict | None:
@@ -280,7 +306,11 @@ def episodes_of(root: Path) -> int:
 def collect_dataset(dataset: Dataset, workspace: Path, variant: str) -> dict:
     """Collect (or continue) one dataset; its report, with the frames it holds and this run added."""
     config = CollectConfig(
-        episodes=dataset.episodes, task=dataset.task, variant=variant, seed=dataset.seed, cameras=list(dataset.cameras),
+        episodes=dataset.episodes,
+        task=dataset.task,
+        variant=variant,
+        seed=dataset.seed,
+        cameras=list(dataset.cameras),
         scene=SCENE.model_copy(update={"camera_jitter": dataset.camera_jitter}),
     )
     before = total_frames(dataset.out)
@@ -297,9 +327,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scale", type=float, default=1.0, help="Multiply --frames (e.g. 0.01 for a quick check).")
     parser.add_argument("--variant", default="easy", help="Task variant of every dataset.")
     parser.add_argument("--jobs", type=int, default=2, help="Datasets collected at a time (one process each).")
-    parser.add_argument("--minutes", type=float, default=60.0, help="Time budget: fewer frames go to the costlier domains when an even split would not fit.")
-    parser.add_argument("--like", type=Path, default=None,
-                        help="Give every dataset the episodes of its namesake in this data folder (same seeds, so the same episodes).")
+    parser.add_argument(
+        "--minutes", type=float, default=60.0, help="Time budget: fewer frames go to the costlier domains when an even split would not fit."
+    )
+    parser.add_argument(
+        "--like",
+        type=Path,
+        default=None,
+        help="Give every dataset the episodes of its namesake in this data folder (same seeds, so the same episodes).",
+    )
     parser.add_argument("--replan", action="store_true", help=f"Split the frames afresh, not as the data folder's {PLAN_FILE} did.")
     parser.add_argument("--dry-run", action="store_true", help="Print the plan only.")
     args = parser.parse_args(argv)
@@ -331,17 +367,26 @@ def main(argv: list[str] | None = None) -> None:
         futures = {pool.submit(collect_dataset, d, workspaces[d.domain], args.variant): d for d in order}
         for future in as_completed(futures):
             dataset, report = futures[future], future.result()
-            done_frames, new_frames, new_episodes = done_frames + report["frames"], new_frames + report["new_frames"], new_episodes + report["new_episodes"]
+            done_frames, new_frames, new_episodes = (
+                done_frames + report["frames"],
+                new_frames + report["new_frames"],
+                new_episodes + report["new_episodes"],
+            )
             estimated_done += dataset.seconds
             elapsed = time.monotonic() - started
             eta = elapsed * (estimated_all - estimated_done) / estimated_done
-            print(f"done {dataset.domain}/{dataset.out.name}: {report['episodes']} episodes ({report['new_episodes']} new, "
-                  f"{report['seconds'] / max(report['new_episodes'], 1):.1f} s each), {report['frames']} frames, "
-                  f"{report['failures']} expert failures; {done_frames} frames in {elapsed / 60:.1f} min, about {eta / 60:.0f} min left",
-                  flush=True)
+            print(
+                f"done {dataset.domain}/{dataset.out.name}: {report['episodes']} episodes ({report['new_episodes']} new, "
+                f"{report['seconds'] / max(report['new_episodes'], 1):.1f} s each), {report['frames']} frames, "
+                f"{report['failures']} expert failures; {done_frames} frames in {elapsed / 60:.1f} min, about {eta / 60:.0f} min left",
+                flush=True,
+            )
     elapsed = time.monotonic() - started
-    print(f"finished: {done_frames} frames; this run added {new_episodes} episodes, {new_frames} frames in {elapsed / 60:.1f} min "
-          f"({elapsed / max(new_episodes, 1):.2f} s per episode, {1000 * elapsed / max(new_frames, 1):.1f} ms per frame, wall)", flush=True)
+    print(
+        f"finished: {done_frames} frames; this run added {new_episodes} episodes, {new_frames} frames in {elapsed / 60:.1f} min "
+        f"({elapsed / max(new_episodes, 1):.2f} s per episode, {1000 * elapsed / max(new_frames, 1):.1f} ms per frame, wall)",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

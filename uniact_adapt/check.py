@@ -74,11 +74,15 @@ class ArmCheck:
 
     def to_json(self) -> dict:
         return {
-            "name": self.name, "gripper": self.gripper.to_json() if self.gripper else None,
-            "computed_region": _region_json(self.computed_region), "reach": self.reach,
-            "region": _region_json(self.region), "region_source": self.region_source,
+            "name": self.name,
+            "gripper": self.gripper.to_json() if self.gripper else None,
+            "computed_region": _region_json(self.computed_region),
+            "reach": self.reach,
+            "region": _region_json(self.region),
+            "region_source": self.region_source,
             "ik_success": None if self.ik_success is None else round(self.ik_success, 4),
-            "ik_tried": self.ik_tried, "ik_failed": [list(goal) for goal in self.ik_failed],
+            "ik_tried": self.ik_tried,
+            "ik_failed": [list(goal) for goal in self.ik_failed],
         }
 
 
@@ -105,10 +109,17 @@ class ExpertCheck:
         return self.seeds - len(self.dart_failed_seeds)
 
     def to_json(self) -> dict:
-        return {"task": self.task, "variant": self.variant, "seeds": self.seeds, "successes": self.successes,
-                "success_rate": round(self.success_rate, 4), "failed_seeds": self.failed_seeds,
-                "dart_noise": self.dart_noise, "dart_successes": self.dart_successes if self.dart_noise else None,
-                "dart_failed_seeds": self.dart_failed_seeds}
+        return {
+            "task": self.task,
+            "variant": self.variant,
+            "seeds": self.seeds,
+            "successes": self.successes,
+            "success_rate": round(self.success_rate, 4),
+            "failed_seeds": self.failed_seeds,
+            "dart_noise": self.dart_noise,
+            "dart_successes": self.dart_successes if self.dart_noise else None,
+            "dart_failed_seeds": self.dart_failed_seeds,
+        }
 
 
 @dataclass(frozen=True)
@@ -130,10 +141,16 @@ class CheckReport:
 
     def to_json(self) -> dict:
         return {
-            "workspace": str(self.workspace), "robot": self.robot, "ok": self.ok, "task": self.task,
-            "task_verdict": self.task_verdict, "expert": self.expert.to_json() if self.expert else None,
-            "arms": [arm.to_json() for arm in self.arms], "tasks": self.tasks,
-            "images": {name: str(path) for name, path in self.images.items()}, "advice": self.advice,
+            "workspace": str(self.workspace),
+            "robot": self.robot,
+            "ok": self.ok,
+            "task": self.task,
+            "task_verdict": self.task_verdict,
+            "expert": self.expert.to_json() if self.expert else None,
+            "arms": [arm.to_json() for arm in self.arms],
+            "tasks": self.tasks,
+            "images": {name: str(path) for name, path in self.images.items()},
+            "advice": self.advice,
         }
 
     def summary(self) -> str:
@@ -144,7 +161,10 @@ class CheckReport:
             lines.append(f"arm {arm.name!r}:")
             lines.append(
                 f"  gripper: {gripper.kind}, opens {gripper.opening_mm:.0f} mm (joints {', '.join(gripper.joints)}: "
-                f"open {_numbers(gripper.open)}, closed {_numbers(gripper.closed)})" if gripper else "  gripper: none")
+                f"open {_numbers(gripper.open)}, closed {_numbers(gripper.closed)})"
+                if gripper
+                else "  gripper: none"
+            )
             lines.append(f"  computed region: {_region_text(arm.computed_region)}, top-down reach {arm.reach:.2f} m")
             if arm.region is not None:
                 lines.append(f"  region in use ({arm.region_source}): {_region_text(arm.region)}")
@@ -152,11 +172,15 @@ class CheckReport:
         lines.append("tasks:")
         lines += [f"  {name:<14} {verdict}" for name, verdict in self.tasks.items()]
         if self.expert is not None:
-            lines.append(f"expert on {self.expert.task} ({self.expert.variant}): {self.expert.successes}/{self.expert.seeds} seeds succeed"
-                         + (f" (failed: {', '.join(map(str, self.expert.failed_seeds))})" if self.expert.failed_seeds else ""))
+            lines.append(
+                f"expert on {self.expert.task} ({self.expert.variant}): {self.expert.successes}/{self.expert.seeds} seeds succeed"
+                + (f" (failed: {', '.join(map(str, self.expert.failed_seeds))})" if self.expert.failed_seeds else "")
+            )
             if self.expert.dart_noise:
-                lines.append(f"  with task.yaml's DART noise ({self.expert.dart_noise:g} m): {self.expert.dart_successes}/{self.expert.seeds} "
-                             f"(collect keeps only the successes)")
+                lines.append(
+                    f"  with task.yaml's DART noise ({self.expert.dart_noise:g} m): {self.expert.dart_successes}/{self.expert.seeds} "
+                    f"(collect keeps only the successes)"
+                )
         else:
             lines.append(f"expert on {self.task}: not run ({self.task_verdict})")
         lines += [f"camera {name}: {path}" for name, path in self.images.items()]
@@ -201,10 +225,18 @@ def _arm_checks(workspace: Workspace, geometry: RobotGeometry) -> list[ArmCheck]
         computed, region = geometry.top_down(index), geometry.region(index)
         source = None if region is None else ("task.yaml" if index == 0 and overridden else "computed")
         success = top_down_success(spec, geometry.kinematics, index, region) if region is not None else None
-        arms.append(ArmCheck(
-            arm.name, gripper, computed.region, computed.reach, region, source,
-            success.tried if success else 0, success.failed if success else (),
-        ))
+        arms.append(
+            ArmCheck(
+                arm.name,
+                gripper,
+                computed.region,
+                computed.reach,
+                region,
+                source,
+                success.tried if success else 0,
+                success.failed if success else (),
+            )
+        )
     return arms
 
 
@@ -229,8 +261,14 @@ def _draw_regions(image: np.ndarray, camera: Camera, pose, regions: list[Region 
     for region, colour in zip(regions, REGION_COLOURS):
         if region is None:
             continue
-        corners = np.array([[region.x[0], region.y[0], 0.0], [region.x[1], region.y[0], 0.0],
-                            [region.x[1], region.y[1], 0.0], [region.x[0], region.y[1], 0.0]])
+        corners = np.array(
+            [
+                [region.x[0], region.y[0], 0.0],
+                [region.x[1], region.y[0], 0.0],
+                [region.x[1], region.y[1], 0.0],
+                [region.x[0], region.y[1], 0.0],
+            ]
+        )
         # image_positions spans -1..1 across the image, x right and y down.
         pixels = (camera.image_positions(corners, *pose) + 1.0) / 2.0 * np.array([width, height])
         outline = [tuple(point) for point in pixels.tolist()]
@@ -267,8 +305,11 @@ def _run_expert(env: SimEnv, seeds: int, dart_noise: float, progress: bool) -> E
     """The expert as it is, and under the DART noise `collect` will apply (the share of attempts it keeps)."""
 
     def failures(noise: float, label: str) -> list[int]:
-        return [seed for seed in tqdm(range(seeds), desc=label, unit="seed", disable=not progress)
-                if not rollout_expert(env, seed, noise).success]
+        return [
+            seed
+            for seed in tqdm(range(seeds), desc=label, unit="seed", disable=not progress)
+            if not rollout_expert(env, seed, noise).success
+        ]
 
     failed = failures(0.0, f"expert on {env.task.name}")
     dart_failed = failures(dart_noise, "expert with DART noise") if dart_noise else []
@@ -280,38 +321,53 @@ def _advice(workspace: Workspace, arms: list[ArmCheck], verdict: str, verdicts: 
     advice = []
     for index, arm in enumerate(arms):
         if arm.computed_region is None:
-            advice.append(f"arm {arm.name!r} has no top-down region: point the TCP down at home ({robot_file} arms[{index}].home) "
-                          f"and check tcp_frame's z is the approach direction (arms[{index}].tcp_frame)")
+            advice.append(
+                f"arm {arm.name!r} has no top-down region: point the TCP down at home ({robot_file} arms[{index}].home) "
+                f"and check tcp_frame's z is the approach direction (arms[{index}].tcp_frame)"
+            )
         if arm.ik_success is not None and arm.ik_success < 1.0:
             x, y, turn = arm.ik_failed[0]
             where = f"e.g. x {x:.3f}, y {y:.3f} m at yaw turn {turn:+.0f} deg"
             if arm.region_source == "task.yaml":
-                target = (f"narrow or move {task_file} object_region into the computed one ({_region_text(arm.computed_region)})"
-                          if arm.computed_region is not None else f"remove {task_file} object_region and fix the arm first")
+                target = (
+                    f"narrow or move {task_file} object_region into the computed one ({_region_text(arm.computed_region)})"
+                    if arm.computed_region is not None
+                    else f"remove {task_file} object_region and fix the arm first"
+                )
             else:
                 target = f"set {task_file} object_region to a smaller rectangle inside it"
-            advice.append(f"the expert's top-down paths miss {len(arm.ik_failed)} of {arm.ik_tried} goals over the region of arm {arm.name!r} "
-                          f"({where}): {target}")
+            advice.append(
+                f"the expert's top-down paths miss {len(arm.ik_failed)} of {arm.ik_tried} goals over the region of arm {arm.name!r} "
+                f"({where}): {target}"
+            )
     task = workspace.task.task
     if verdict != OK:
         runnable = [name for name, reason in verdicts.items() if reason == OK]
-        advice.append(f"task {task!r} cannot run: {verdict}; "
-                      + (f"tasks this robot can run: {', '.join(runnable)} ({task_file} task)" if runnable else "no task can run on this robot yet"))
+        advice.append(
+            f"task {task!r} cannot run: {verdict}; "
+            + (f"tasks this robot can run: {', '.join(runnable)} ({task_file} task)" if runnable else "no task can run on this robot yet")
+        )
     needed = get_task(task).needs.opening if task in verdicts else None
     for index, arm in enumerate(arms):
         if needed is not None and arm.gripper is not None and arm.gripper.opening_mm < needed * 1000:
-            advice.append(f"the gripper of arm {arm.name!r} opens {arm.gripper.opening_mm:.0f} mm, {task!r} needs {needed * 1000:.0f} mm: "
-                          f"check {robot_file} arms[{index}].gripper open and closed (closed: jaws touching; open: widest, within the URDF limits) "
-                          f"and that tcp_frame sits between the fingertips")
+            advice.append(
+                f"the gripper of arm {arm.name!r} opens {arm.gripper.opening_mm:.0f} mm, {task!r} needs {needed * 1000:.0f} mm: "
+                f"check {robot_file} arms[{index}].gripper open and closed (closed: jaws touching; open: widest, within the URDF limits) "
+                f"and that tcp_frame sits between the fingertips"
+            )
     if expert is not None and expert.success_rate < EXPERT_TARGET:
-        advice.append(f"the scripted expert succeeds on {expert.successes}/{expert.seeds} seeds (needs {EXPERT_TARGET:.0%}): watch a failure with "
-                      f"`uniact-adapt collect {workspace.root} --episodes 1 --seed {expert.failed_seeds[0]} --keep-failures --video fail.mp4 --out fail`; "
-                      f"if the objects sit where the IK above misses, narrow {task_file} object_region; if the grasp slips, "
-                      f"check {robot_file} gripper open/closed and the arms' max_speed")
+        advice.append(
+            f"the scripted expert succeeds on {expert.successes}/{expert.seeds} seeds (needs {EXPERT_TARGET:.0%}): watch a failure with "
+            f"`uniact-adapt collect {workspace.root} --episodes 1 --seed {expert.failed_seeds[0]} --keep-failures --video fail.mp4 --out fail`; "
+            f"if the objects sit where the IK above misses, narrow {task_file} object_region; if the grasp slips, "
+            f"check {robot_file} gripper open/closed and the arms' max_speed"
+        )
     if expert is not None and expert.dart_noise and expert.dart_successes < DART_TARGET * expert.seeds:
-        advice.append(f"under task.yaml's DART noise of {expert.dart_noise:g} m the expert succeeds on {expert.dart_successes}/{expert.seeds} "
-                      f"seeds: collect will need about {expert.seeds / max(expert.dart_successes, 1):.0f} attempts per demo and keeps "
-                      f"the calmer ones; lower {task_file} dart_noise (0 collects plain demos)")
+        advice.append(
+            f"under task.yaml's DART noise of {expert.dart_noise:g} m the expert succeeds on {expert.dart_successes}/{expert.seeds} "
+            f"seeds: collect will need about {expert.seeds / max(expert.dart_successes, 1):.0f} attempts per demo and keeps "
+            f"the calmer ones; lower {task_file} dart_noise (0 collects plain demos)"
+        )
     return advice
 
 
@@ -328,8 +384,15 @@ def check_workspace(workspace: Workspace, *, seeds: int = 10, out: Path, progres
     regions = [arm.region for arm in arms]
     expert = None
     if verdict == OK:
-        env = SimEnv(workspace.robot, workspace.urdf_path, kinematics, get_task(workspace.task.task, geometry, workspace.task.variant),
-                     workspace.task.variant, workspace.interface(), cameras=[])
+        env = SimEnv(
+            workspace.robot,
+            workspace.urdf_path,
+            kinematics,
+            get_task(workspace.task.task, geometry, workspace.task.variant),
+            workspace.task.variant,
+            workspace.interface(),
+            cameras=[],
+        )
         try:
             env.reset(0)
             images = _render_views(env.scene, env.robot, workspace, regions, out)
@@ -339,6 +402,13 @@ def check_workspace(workspace: Workspace, *, seeds: int = 10, out: Path, progres
     else:
         images = _render_without_task(workspace, regions, out)
     return CheckReport(
-        workspace=workspace.root, robot=workspace.robot.name, task=workspace.task.task, arms=arms, tasks=verdicts,
-        task_verdict=verdict, expert=expert, images=images, advice=_advice(workspace, arms, verdict, verdicts, expert),
+        workspace=workspace.root,
+        robot=workspace.robot.name,
+        task=workspace.task.task,
+        arms=arms,
+        tasks=verdicts,
+        task_verdict=verdict,
+        expert=expert,
+        images=images,
+        advice=_advice(workspace, arms, verdict, verdicts, expert),
     )

@@ -43,7 +43,6 @@ from uniact_adapt.sim.video import VideoWriter, tile
 from uniact_adapt.sim.waypoints import ExpertCommand
 from uniact_adapt.workspace import Workspace, load_workspace
 
-
 # Demonstrations use seeds from 0; evaluation starts at task.yaml's seed (100000 by default), so
 # a policy is never evaluated on the scenes it was trained on.
 DEFAULT_SEED = 0
@@ -87,9 +86,14 @@ class CollectReport:
 
     def to_json(self) -> dict:
         return {
-            "dataset": str(self.dataset), "episodes": self.episodes, "new_episodes": self.new_episodes,
-            "attempts": self.attempts, "failures": self.failures, "success_rate": round(self.success_rate, 4),
-            "seconds": round(self.seconds, 2), "video": str(self.video) if self.video else None,
+            "dataset": str(self.dataset),
+            "episodes": self.episodes,
+            "new_episodes": self.new_episodes,
+            "attempts": self.attempts,
+            "failures": self.failures,
+            "success_rate": round(self.success_rate, 4),
+            "seconds": round(self.seconds, 2),
+            "video": str(self.video) if self.video else None,
         }
 
 
@@ -107,7 +111,7 @@ def dart_joint_stds(kinematics: RobotKinematics, home: np.ndarray, tcp_noise: fl
     by `tcp_noise` (m, root mean square) at home: the same level in metres on arms of any size."""
     stds, start = [], 0
     for arm in kinematics.arms:
-        q = home[start:start + arm.arm.dof]
+        q = home[start : start + arm.arm.dof]
         stds.append(np.full(arm.arm.dof, tcp_noise / arm.tcp_lever(q)))
         start += arm.arm.dof
     return np.concatenate(stds)
@@ -178,12 +182,19 @@ def rollout_expert(env: SimEnv, seed: int, dart_noise: float = 0.0) -> EpisodeRe
         gripper.append(result.command.gripper)
         observation, success = result.observation, result.success
     return EpisodeRecord(
-        seed=seed, instruction=env.instruction, success=success, start_joints=start,
+        seed=seed,
+        instruction=env.instruction,
+        success=success,
+        start_joints=start,
         images={name: np.stack(frames) for name, frames in images.items()},
         pixels={name: np.stack(rows) for name, rows in pixels.items()},
-        state=np.stack(state), tcp_pose=np.stack(tcp), commanded_joints=np.stack(q_commanded),
-        commanded_gripper=np.stack(gripper), action=np.stack(actions),
-        expert_joints=np.stack(expert_q) if expert_q else None, expert_gripper=np.stack(expert_gripper) if expert_gripper else None,
+        state=np.stack(state),
+        tcp_pose=np.stack(tcp),
+        commanded_joints=np.stack(q_commanded),
+        commanded_gripper=np.stack(gripper),
+        action=np.stack(actions),
+        expert_joints=np.stack(expert_q) if expert_q else None,
+        expert_gripper=np.stack(expert_gripper) if expert_gripper else None,
     )
 
 
@@ -275,7 +286,9 @@ def _check_same_recording(existing: DatasetInfo, requested: DatasetInfo, root: P
         if old != new:
             raise UniactError(f"cannot resume {root}: it was recorded with {field} {_show(old)}, this run asks for {_show(new)}")
     if existing.robot != requested.robot:
-        raise UniactError(f"cannot resume {root}: it was recorded with a different robot spec ({existing.robot.name}); collect into a new folder")
+        raise UniactError(
+            f"cannot resume {root}: it was recorded with a different robot spec ({existing.robot.name}); collect into a new folder"
+        )
 
 
 def _show(value) -> str:
@@ -349,7 +362,11 @@ def _collect(workspace: Workspace, out: Path, config: CollectConfig, resume: boo
     if video_writer:
         video_writer.close()
     return CollectReport(
-        dataset=out, episodes=writer.episodes, new_episodes=writer.episodes - already, attempts=attempts,
-        failures=failures, seconds=time.monotonic() - started,
+        dataset=out,
+        episodes=writer.episodes,
+        new_episodes=writer.episodes - already,
+        attempts=attempts,
+        failures=failures,
+        seconds=time.monotonic() - started,
         video=video if video_writer and video_writer.frames else None,
     )

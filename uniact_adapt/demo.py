@@ -32,7 +32,9 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--steps", type=int, default=10_000, help="head training steps")
     parser.add_argument("--workers", type=int, default=2, help="processes for collection and evaluation")
-    parser.add_argument("--extractor", default=None, help="default: uniact-mini (embedded), or its untrained stand-in when the weights are missing")
+    parser.add_argument(
+        "--extractor", default=None, help="default: uniact-mini (embedded), or its untrained stand-in when the weights are missing"
+    )
     args = parser.parse_args()
 
     started = time.monotonic()
@@ -46,21 +48,26 @@ def main() -> None:
     print(f"[1/4] workspace {folder}: {workspace.robot.name}, {workspace.robot.interface}, task {workspace.task.task}")
 
     demos = folder / "demos"
-    report = collect(workspace, demos, CollectConfig(episodes=args.episodes, workers=args.workers, cameras=workspace.head.cameras),
-                     resume=demos.exists())
+    report = collect(
+        workspace, demos, CollectConfig(episodes=args.episodes, workers=args.workers, cameras=workspace.head.cameras), resume=demos.exists()
+    )
     print(f"[2/4] {report.episodes} demos in {demos} (expert success {report.success_rate:.0%}, {report.seconds:.0f} s)")
 
     heads = folder / "heads" / extractor_name
     extractor = load_extractor(extractor_name)
     trained = train_head(workspace, demos, heads, extractor, TrainConfig(steps=args.steps), resume=heads.exists())
-    print(f"[3/4] head {trained.head_name} trained in {trained.train_seconds:.0f} s "
-          f"(features {'from cache' if trained.cache_hit else f'cached in {trained.cache_seconds:.0f} s'})")
+    print(
+        f"[3/4] head {trained.head_name} trained in {trained.train_seconds:.0f} s "
+        f"(features {'from cache' if trained.cache_hit else f'cached in {trained.cache_seconds:.0f} s'})"
+    )
 
     policy = Policy.load(workspace, heads)
     result = evaluate(policy, episodes=args.eval_episodes, variant="easy", videos=1, out=folder / "eval", workers=args.workers)
     low, high = result.ci95
-    print(f"[4/4] stack_cube easy: success {result.success_rate:.0%} over {result.episodes} episodes "
-          f"(95% CI {low:.0%}-{high:.0%}), policy latency {result.latency_ms:.1f} ms/step")
+    print(
+        f"[4/4] stack_cube easy: success {result.success_rate:.0%} over {result.episodes} episodes "
+        f"(95% CI {low:.0%}-{high:.0%}), policy latency {result.latency_ms:.1f} ms/step"
+    )
     print(f"video: {result.videos[0] if result.videos else 'none'}; per-episode results: {result.results_file}")
     print(json.dumps({"extractor": extractor_name, **result.summary(), "minutes": round((time.monotonic() - started) / 60, 1)}))
 

@@ -25,15 +25,17 @@ def describe_templates() -> list[dict]:
     described = []
     for name in template_names():
         spec, task = load_template(name)
-        described.append({
-            "name": name,
-            "arms": len(spec.arms),
-            "dof": sum(arm.dof for arm in spec.arms),
-            "cameras": spec.camera_names,
-            "interface": spec.interface,
-            "task": task.task,
-            "urdf": spec.urdf,
-        })
+        described.append(
+            {
+                "name": name,
+                "arms": len(spec.arms),
+                "dof": sum(arm.dof for arm in spec.arms),
+                "cameras": spec.camera_names,
+                "interface": spec.interface,
+                "task": task.task,
+                "urdf": spec.urdf,
+            }
+        )
     return described
 
 
@@ -58,14 +60,16 @@ def describe_interfaces(robot: str = "airbot") -> dict:
         shown = spec if arms == len(spec.arms) else load_template(_EXAMPLE_ROBOT_BY_ARMS[arms])[0]
         interface = RobotInterface(name, shown)
         arm = interface.arm_interface
-        interfaces.append({
-            "name": name,
-            "robot": shown.name,
-            "summary": arm.summary,
-            "frame": arm.frame,
-            "rotation": arm.rotation,
-            "relative": arm.relative,
-            "action_dim": interface.action_dim,
-            "action_names": interface.action_names,
-        })
+        interfaces.append(
+            {
+                "name": name,
+                "robot": shown.name,
+                "summary": arm.summary,
+                "frame": arm.frame,
+                "rotation": arm.rotation,
+                "relative": arm.relative,
+                "action_dim": interface.action_dim,
+                "action_names": interface.action_names,
+            }
+        )
     return {"robot": spec.name, "conventions": CONVENTIONS, "interfaces": interfaces}

@@ -75,10 +75,21 @@ class EvalReport:
     extractor_weights_sha256: str | None = None
 
     def summary(self) -> dict:
-        return {"success_rate": self.success_rate, "ci95": list(self.ci95), "episodes": self.episodes, "latency_ms": self.latency_ms,
-                "task": self.task, "variant": self.variant, "results_file": self.results_file, "videos": self.videos,
-                "refused_steps": self.refused_steps, "head_name": self.head_name, "head_folder": self.head_folder,
-                "extractor": self.extractor, "extractor_weights_sha256": self.extractor_weights_sha256}
+        return {
+            "success_rate": self.success_rate,
+            "ci95": list(self.ci95),
+            "episodes": self.episodes,
+            "latency_ms": self.latency_ms,
+            "task": self.task,
+            "variant": self.variant,
+            "results_file": self.results_file,
+            "videos": self.videos,
+            "refused_steps": self.refused_steps,
+            "head_name": self.head_name,
+            "head_folder": self.head_folder,
+            "extractor": self.extractor,
+            "extractor_weights_sha256": self.extractor_weights_sha256,
+        }
 
 
 def policy_device(policy) -> str:
@@ -90,9 +101,12 @@ def policy_identity(policy) -> dict:
     baselines, test doubles) may lack them."""
     extractor = getattr(policy.metadata, "extractor", None)
     folder = getattr(policy, "head_folder", None)
-    return {"head_name": getattr(policy, "head_name", None), "head_folder": None if folder is None else str(folder),
-            "extractor": None if extractor is None else extractor.name,
-            "extractor_weights_sha256": None if extractor is None else extractor.weights_sha256}
+    return {
+        "head_name": getattr(policy, "head_name", None),
+        "head_folder": None if folder is None else str(folder),
+        "extractor": None if extractor is None else extractor.name,
+        "extractor_weights_sha256": None if extractor is None else extractor.weights_sha256,
+    }
 
 
 def check_counts(episodes: int, videos: int, max_steps: int, seed: int) -> None:
@@ -183,8 +197,18 @@ def _episode_results(job: _EpisodeJob, seeds: list[int], video_paths: list[str |
         _worker_job = None
 
 
-def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None = None, seed: int | None = None,
-             videos: int = 0, out: Path, max_steps: int | None = None, progress: bool = True, workers: int = 1) -> EvalReport:
+def evaluate(
+    policy: Policy,
+    *,
+    episodes: int | None = None,
+    variant: str | None = None,
+    seed: int | None = None,
+    videos: int = 0,
+    out: Path,
+    max_steps: int | None = None,
+    progress: bool = True,
+    workers: int = 1,
+) -> EvalReport:
     from tqdm.auto import tqdm
 
     workspace = policy.workspace
@@ -221,12 +245,20 @@ def evaluate(policy: Policy, *, episodes: int | None = None, variant: str | None
         bar.close()
         torch.set_num_threads(threads)
     report = EvalReport(
-        task=task.task, variant=variant, episodes=episodes, success_rate=successes / episodes,
+        task=task.task,
+        variant=variant,
+        episodes=episodes,
+        success_rate=successes / episodes,
         ci95=tuple(round(x, 4) for x in wilson_interval(successes, episodes)),
         latency_ms=round(float(np.mean(latencies)), 3) if latencies else 0.0,
-        results_file=str(out / f"{stem}.json"), videos=[p for p in video_paths if p], per_episode=results,
-        refused_steps=sum(r.refused_steps for r in results), **identity,
+        results_file=str(out / f"{stem}.json"),
+        videos=[p for p in video_paths if p],
+        per_episode=results,
+        refused_steps=sum(r.refused_steps for r in results),
+        **identity,
     )
-    write_text_atomic(out / f"{stem}.json", json.dumps({**report.summary(), **policy.execution_settings,
-                                                         "per_episode": [asdict(r) for r in results]}, indent=2) + "\n")
+    write_text_atomic(
+        out / f"{stem}.json",
+        json.dumps({**report.summary(), **policy.execution_settings, "per_episode": [asdict(r) for r in results]}, indent=2) + "\n",
+    )
     return report

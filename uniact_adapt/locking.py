@@ -67,8 +67,9 @@ def _held(lock_path: Path, what: str) -> Iterator[None]:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
-            raise LockHeld(f"{what} is being written by {_describe_holder(lock_path)}; wait for it to finish or stop it "
-                           f"(lock file {lock_path})") from None
+            raise LockHeld(
+                f"{what} is being written by {_describe_holder(lock_path)}; wait for it to finish or stop it (lock file {lock_path})"
+            ) from None
         # The previous holder removes the file before it lets go: a lock taken on a removed file
         # guards nothing, so take it again on the file now at that path.
         try:

@@ -83,9 +83,20 @@ def resolve_head(path: Path, name: str | None, workspace: Workspace) -> tuple[Pa
 
 
 class Policy:
-    def __init__(self, workspace: Workspace, head, metadata, extractor, execution: ExecutionMode = "replan",
-                 open_loop_steps: int | None = None, device: str = "cpu", ensemble_decay: float | None = None,
-                 *, head_name: str | None = None, head_folder: Path | None = None):
+    def __init__(
+        self,
+        workspace: Workspace,
+        head,
+        metadata,
+        extractor,
+        execution: ExecutionMode = "replan",
+        open_loop_steps: int | None = None,
+        device: str = "cpu",
+        ensemble_decay: float | None = None,
+        *,
+        head_name: str | None = None,
+        head_folder: Path | None = None,
+    ):
         """`head_name`, `head_folder`: where the head was loaded from (`load` sets them; they name
         evaluation results)."""
         if execution not in EXECUTION_MODES:
@@ -119,9 +130,20 @@ class Policy:
         self.reset()
 
     @classmethod
-    def load(cls, workspace: Path | Workspace, head: Path, *, head_name: str | None = None, extractor: str | None = None,
-             checkpoint: Path | None = None, processor: Path | None = None, execution: ExecutionMode | None = None,
-             open_loop_steps: int | None = None, device: str = "cpu", ensemble_decay: float | None = None) -> "Policy":
+    def load(
+        cls,
+        workspace: Path | Workspace,
+        head: Path,
+        *,
+        head_name: str | None = None,
+        extractor: str | None = None,
+        checkpoint: Path | None = None,
+        processor: Path | None = None,
+        execution: ExecutionMode | None = None,
+        open_loop_steps: int | None = None,
+        device: str = "cpu",
+        ensemble_decay: float | None = None,
+    ) -> Policy:
         """Load a head and the extractor it was trained on (checked by weights hash)."""
         workspace = workspace if isinstance(workspace, Workspace) else load_workspace(Path(workspace))
         folder, name = resolve_head(head, head_name, workspace)
@@ -139,8 +161,18 @@ class Policy:
             load_strict(adapters, load_extractor_lora_state(folder, name, device), f"{folder / name}.safetensors")
         if execution is None:
             execution = loaded.metadata.head.default_execution
-        policy = cls(workspace, loaded.head, loaded.metadata, model, execution, open_loop_steps, device, ensemble_decay,
-                     head_name=name, head_folder=folder)
+        policy = cls(
+            workspace,
+            loaded.head,
+            loaded.metadata,
+            model,
+            execution,
+            open_loop_steps,
+            device,
+            ensemble_decay,
+            head_name=name,
+            head_folder=folder,
+        )
         if loaded.vision_backbone_state is not None:  # trained with --train-vision-backbone
             backbone = copy.deepcopy(model.vision_backbone)
             load_strict(backbone, loaded.vision_backbone_state, f"{folder / name}.safetensors")
@@ -202,8 +234,10 @@ class Policy:
         output = self.head(tokens.float(), universal.float(), proprio)
         actions = self.normalizer.denormalize_actions(output.actions[0].double().cpu().numpy())
         if not np.isfinite(actions).all() and not self._warned_non_finite:
-            logger.warning("the head predicted non-finite actions at step %d; they are not executed "
-                           "(later ones of this episode are not logged)", self._step)
+            logger.warning(
+                "the head predicted non-finite actions at step %d; they are not executed (later ones of this episode are not logged)",
+                self._step,
+            )
             self._warned_non_finite = True
         return actions
 

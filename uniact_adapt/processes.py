@@ -17,5 +17,6 @@ def _start(initializer: Callable, initargs: tuple) -> None:
 def forked_pool(workers: int, initializer: Callable, initargs: tuple = ()) -> ProcessPoolExecutor:
     """A pool of `workers` forked processes, each set up by `initializer(*initargs)`. Forked, so
     workers start in milliseconds and need none of the parent's heavy imports again."""
-    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"), initializer=_start,
-                               initargs=(initializer, initargs))
+    return ProcessPoolExecutor(
+        workers, mp_context=multiprocessing.get_context("fork"), initializer=_start, initargs=(initializer, initargs)
+    )

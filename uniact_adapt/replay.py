@@ -41,9 +41,13 @@ class ReplayReport:
 
     def to_json(self) -> dict:
         return {
-            "dataset": str(self.dataset), "interface": self.interface, "episodes": self.episodes,
-            "successes": self.successes, "success_rate": round(self.success_rate, 4),
-            "failed_episodes": self.failed_episodes, "seconds": round(self.seconds, 2),
+            "dataset": str(self.dataset),
+            "interface": self.interface,
+            "episodes": self.episodes,
+            "successes": self.successes,
+            "success_rate": round(self.success_rate, 4),
+            "failed_episodes": self.failed_episodes,
+            "seconds": round(self.seconds, 2),
             "video": str(self.video) if self.video else None,
         }
 
@@ -108,6 +112,11 @@ def replay(
     if video_writer:
         video_writer.close()
     return ReplayReport(
-        dataset=root, interface=info.interface, episodes=len(selected), successes=len(selected) - len(failed),
-        failed_episodes=failed, seconds=time.monotonic() - started, video=video if video_writer and video_writer.frames else None,
+        dataset=root,
+        interface=info.interface,
+        episodes=len(selected),
+        successes=len(selected) - len(failed),
+        failed_episodes=failed,
+        seconds=time.monotonic() - started,
+        video=video if video_writer and video_writer.frames else None,
     )

@@ -177,11 +177,13 @@ def _spec_with_home(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
                 raise ConfigError(flag, "", f"no movable joint {joint_name!r} in {arm.urdf.name}; movable joints: {movable}")
             # Two full turns are a real limit; URDFs write ±2π rounded up (xarm6: ±6.28318530718).
             if not (math.isfinite(joint.lower) and math.isfinite(joint.upper)) or joint.upper - joint.lower > 4 * math.pi + 1e-6:
-                raise ConfigError(str(arm.urdf), joint_name, f"limits [{joint.lower}, {joint.upper}] are missing or unbounded; add a <limit> to the URDF")
+                raise ConfigError(
+                    str(arm.urdf), joint_name, f"limits [{joint.lower}, {joint.upper}] are missing or unbounded; add a <limit> to the URDF"
+                )
             joints.append(joint)
     if arm.tcp_frame not in urdf.frames:
         raise ConfigError("--tcp-frame", "", f"no link or frame {arm.tcp_frame!r} in {arm.urdf.name}")
-    arm_joints, gripper_joints = joints[: len(arm.arm_joints)], joints[len(arm.arm_joints):]
+    arm_joints, gripper_joints = joints[: len(arm.arm_joints)], joints[len(arm.arm_joints) :]
     lower = [j.lower for j in arm_joints]
     upper = [j.upper for j in arm_joints]
     speed = [j.velocity if 0 < j.velocity < 1e6 else DEFAULT_SPEED for j in arm_joints]
@@ -198,10 +200,19 @@ def _spec_with_home(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
     data = {
         "name": name,
         "urdf": str(arm.urdf.resolve()),
-        "arms": [{
-            "name": "arm", "base_frame": urdf.root_link, "tcp_frame": arm.tcp_frame, "joints": [j.name for j in arm_joints],
-            "lower": lower, "upper": upper, "max_speed": speed, "home": home, "gripper": gripper,
-        }],
+        "arms": [
+            {
+                "name": "arm",
+                "base_frame": urdf.root_link,
+                "tcp_frame": arm.tcp_frame,
+                "joints": [j.name for j in arm_joints],
+                "lower": lower,
+                "upper": upper,
+                "max_speed": speed,
+                "home": home,
+                "gripper": gripper,
+            }
+        ],
         "cameras": [],
         "interface": interface,
     }
@@ -245,16 +256,26 @@ def cameras_for_region(spec: RobotSpec, region: RegionConfig) -> list[dict]:
     offset = PRIMARY_OFFSET
     look_at = [*centre, 0.02]
     position = [*(centre + offset[0] * forward + offset[1] * left), look_at[2] + offset[2]]
-    primary = CameraSpec(name="primary", position=[round(float(v), 3) for v in position], look_at=[round(float(v), 3) for v in look_at],
-                         width=CAMERA_PIXELS, height=CAMERA_PIXELS,
-                         intrinsics=Intrinsics.from_vertical_fov(PRIMARY_FOV_DEG, CAMERA_PIXELS, CAMERA_PIXELS))
+    primary = CameraSpec(
+        name="primary",
+        position=[round(float(v), 3) for v in position],
+        look_at=[round(float(v), 3) for v in look_at],
+        width=CAMERA_PIXELS,
+        height=CAMERA_PIXELS,
+        intrinsics=Intrinsics.from_vertical_fov(PRIMARY_FOV_DEG, CAMERA_PIXELS, CAMERA_PIXELS),
+    )
     return [primary.model_dump(), _wrist_camera(spec.arms[0].tcp_frame)]
 
 
 def _wrist_camera(tcp_frame: str) -> dict:
     mount = {k: v for k, v in WRIST_CAMERA.items() if k != "fov_deg"}
-    return CameraSpec(**mount, frame=tcp_frame, width=CAMERA_PIXELS, height=CAMERA_PIXELS,
-                      intrinsics=Intrinsics.from_vertical_fov(WRIST_CAMERA["fov_deg"], CAMERA_PIXELS, CAMERA_PIXELS)).model_dump()
+    return CameraSpec(
+        **mount,
+        frame=tcp_frame,
+        width=CAMERA_PIXELS,
+        height=CAMERA_PIXELS,
+        intrinsics=Intrinsics.from_vertical_fov(WRIST_CAMERA["fov_deg"], CAMERA_PIXELS, CAMERA_PIXELS),
+    ).model_dump()
 
 
 def _camera_looking_at(reach: float) -> dict:
@@ -318,12 +339,33 @@ def new_robot(
     # A URDF given with --urdf is imported (copied with its meshes, the TCP convention added)
     # into a scratch folder first: everything is checked on that copy before the workspace gets it.
     with tempfile.TemporaryDirectory(prefix="uniact-urdf-") as scratch:
-        return _new_robot(name, interface=interface, template=template, urdf=urdf, head=head, act_size=act_size,
-                          mlp_recipe=mlp_recipe, out=out, force=force, scratch=Path(scratch))
+        return _new_robot(
+            name,
+            interface=interface,
+            template=template,
+            urdf=urdf,
+            head=head,
+            act_size=act_size,
+            mlp_recipe=mlp_recipe,
+            out=out,
+            force=force,
+            scratch=Path(scratch),
+        )
 
 
-def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: UrdfArm | None, head: str, act_size: str,
-               mlp_recipe: str, out: Path | None, force: bool, scratch: Path) -> Path:
+def _new_robot(
+    name: str,
+    *,
+    interface: str | None,
+    template: str | None,
+    urdf: UrdfArm | None,
+    head: str,
+    act_size: str,
+    mlp_recipe: str,
+    out: Path | None,
+    force: bool,
+    scratch: Path,
+) -> Path:
     if interface is not None and interface not in interface_names():
         raise ConfigError("--interface", "", f"unknown interface {interface!r}; valid: {', '.join(interface_names())}")
     if head not in ("mlp", "act"):
@@ -390,15 +432,21 @@ def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: 
             spec = spec.model_copy(update={"urdf": workspace_urdf})
             robot_header += f"\n{workspace_urdf} and its meshes are copied from {urdf.urdf.resolve()}."
             if notes.bounded_joints:
-                robot_header += (f"\nContinuous joints {', '.join(notes.bounded_joints)} are revolute in that copy, limited to a turn "
-                                 f"either way (-2pi..2pi).")
+                robot_header += (
+                    f"\nContinuous joints {', '.join(notes.bounded_joints)} are revolute in that copy, limited to a turn "
+                    f"either way (-2pi..2pi)."
+                )
             if notes.light_meshes:
-                robot_header += (f"\nVisual meshes of more than {MAX_TRIANGLES} triangles are drawn from light copies "
-                                 f"(*{RENDER_SUFFIX}, vertices merged on a grid) in that copy, for render speed.")
+                robot_header += (
+                    f"\nVisual meshes of more than {MAX_TRIANGLES} triangles are drawn from light copies "
+                    f"(*{RENDER_SUFFIX}, vertices merged on a grid) in that copy, for render speed."
+                )
             if spec.arms[0].tcp_frame != urdf.tcp_frame:
-                robot_header += (f"\nTCP frame {spec.arms[0].tcp_frame}: {urdf.tcp_frame} turned to the toolkit's convention "
-                                 f"(z = approach, x = finger opening, {FINGERTIP_CLEARANCE * 100:.0f} cm short of the fingertips), "
-                                 f"added to that copy.")
+                robot_header += (
+                    f"\nTCP frame {spec.arms[0].tcp_frame}: {urdf.tcp_frame} turned to the toolkit's convention "
+                    f"(z = approach, x = finger opening, {FINGERTIP_CLEARANCE * 100:.0f} cm short of the fingertips), "
+                    f"added to that copy."
+                )
         write_text_atomic(staging / ROBOT_FILE, dump_model(spec, robot_header))
         head_header = f"Head config: which head decodes universal actions, and what it sees.\n{ACT_SIZE_NOTES[act_size]}"
         write_text_atomic(staging / HEAD_FILE, dump_model(head_config, head_header))
@@ -407,10 +455,14 @@ def _new_robot(name: str, *, interface: str | None, template: str | None, urdf: 
             task_header += f"\nNot yet runnable: {task.task} {task_problem}.\nEdit robot.yaml (home, tcp_frame) until `uniact-adapt collect` accepts it."
             logging.getLogger(__name__).warning("%s: %s cannot run yet: %s", folder, task.task, task_problem)
         elif urdf is not None:
-            task_header += ("\nobject_region: where the task puts objects (world x, y, m), computed by new-robot from the arm's\n"
-                            "top-down reach. Narrow it freely.")
+            task_header += (
+                "\nobject_region: where the task puts objects (world x, y, m), computed by new-robot from the arm's\n"
+                "top-down reach. Narrow it freely."
+            )
         write_text_atomic(staging / TASK_FILE, dump_model(task, task_header))
-        write_text_atomic(staging / FEATURES_FILE, dump_model(features, "LeRobot dataset keys for each input (defaults: what `collect` writes)."))
+        write_text_atomic(
+            staging / FEATURES_FILE, dump_model(features, "LeRobot dataset keys for each input (defaults: what `collect` writes).")
+        )
         write_text_atomic(staging / "README.md", _workspace_readme(spec, head_config, task, folder))
         _replace_folder(staging, folder)
     except BaseException as error:

@@ -66,8 +66,13 @@ class Workspace:
         task_name, variant = task or self.task.task, variant or self.task.variant
         kinematics = self.kinematics()
         return SimEnv(
-            self.robot, self.urdf_path, kinematics,
-            get_task(task_name, robot_geometry(self.robot, kinematics, self.task), variant), variant, self.interface(interface), cameras,
+            self.robot,
+            self.urdf_path,
+            kinematics,
+            get_task(task_name, robot_geometry(self.robot, kinematics, self.task), variant),
+            variant,
+            self.interface(interface),
+            cameras,
             scene_config,
         )
 
@@ -100,7 +105,9 @@ def check_cameras(spec: RobotSpec, head: HeadConfig, features: FeatureMapping, r
             raise ConfigError(str(root / HEAD_FILE), field, f"camera {name!r} is not in robot.yaml; cameras: {', '.join(known)}")
     for name in features.cameras:
         if name not in known:
-            raise ConfigError(str(root / FEATURES_FILE), f"cameras.{name}", f"camera {name!r} is not in robot.yaml; cameras: {', '.join(known)}")
+            raise ConfigError(
+                str(root / FEATURES_FILE), f"cameras.{name}", f"camera {name!r} is not in robot.yaml; cameras: {', '.join(known)}"
+            )
 
 
 def load_workspace(root: Path) -> Workspace:

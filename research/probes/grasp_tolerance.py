@@ -16,8 +16,6 @@ import json
 from pathlib import Path
 from unittest import mock
 
-import numpy as np
-
 import uniact_adapt.sim.tasks.stack_cube as stack_cube
 from uniact_adapt.collect import rollout_expert
 from uniact_adapt.sim.scene import Primitive
@@ -56,12 +54,24 @@ def main() -> None:
             cube = Primitive("box", (size,) * 3, stack_cube.CUBE.rgba, mass=stack_cube.CUBE.mass)
             for offset in args.offsets:
                 for sign in (1, -1) if offset else (1,):
-                    with mock.patch.object(stack_cube, "CUBE", cube), \
-                            mock.patch.object(stack_cube, "CUBE_BELOW_TCP", stack_cube.GRASP_HEIGHT - size / 2), \
-                            mock.patch.object(stack_cube, "follow_waypoints", shifted(sign * offset)):
+                    with (
+                        mock.patch.object(stack_cube, "CUBE", cube),
+                        mock.patch.object(stack_cube, "CUBE_BELOW_TCP", stack_cube.GRASP_HEIGHT - size / 2),
+                        mock.patch.object(stack_cube, "follow_waypoints", shifted(sign * offset)),
+                    ):
                         successes = sum(rollout_expert(env, seed).success for seed in range(args.seeds))
-                    print(json.dumps({"robot": workspace.robot.name, "cube_m": size, "offset_m": round(sign * offset, 4),
-                                      "successes": int(successes), "seeds": args.seeds}), flush=True)
+                    print(
+                        json.dumps(
+                            {
+                                "robot": workspace.robot.name,
+                                "cube_m": size,
+                                "offset_m": round(sign * offset, 4),
+                                "successes": int(successes),
+                                "seeds": args.seeds,
+                            }
+                        ),
+                        flush=True,
+                    )
         env.close()
 
 

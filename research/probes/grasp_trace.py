@@ -40,8 +40,10 @@ def main() -> None:
             cube = np.asarray(env.episode.object_centres()[0])
             tcp = np.asarray(env.robot.frame_pose(tcp_frame)[0])
             if step % args.every == 0 or result.success:
-                print(f"  step {step:3d}  gripper command {action[-1]:5.2f}  opening {observation.state[-1]:5.2f}  "
-                      f"cube height {cube[2]:.3f}  cube-TCP horizontal {np.linalg.norm(cube[:2] - tcp[:2]):.3f}")
+                print(
+                    f"  step {step:3d}  gripper command {action[-1]:5.2f}  opening {observation.state[-1]:5.2f}  "
+                    f"cube height {cube[2]:.3f}  cube-TCP horizontal {np.linalg.norm(cube[:2] - tcp[:2]):.3f}"
+                )
             if result.success:
                 print("  success")
                 break

@@ -28,8 +28,12 @@ EPISODES_DIR = "meta/episodes"
 DATA_DIR = "data"
 # The meta/info.json keys LeRobot reads when it opens a dataset, with their JSON types.
 REQUIRED_INFO_KEYS = {
-    "codebase_version": str, "fps": (int, float), "features": dict,
-    "total_episodes": int, "total_frames": int, "data_path": str,
+    "codebase_version": str,
+    "fps": (int, float),
+    "features": dict,
+    "total_episodes": int,
+    "total_frames": int,
+    "data_path": str,
 }
 READS_VERSION = "v3"
 DAMAGED = "damaged or truncated: restore it from a backup or record the dataset again"
@@ -146,8 +150,10 @@ def check_local_dataset(root: Path) -> None:
         )
     frames = sum(_parquet_rows(path) for path in _parquet_files(root, DATA_DIR))
     if frames != info["total_frames"]:
-        raise UniactError(f"{root / DATA_DIR}: holds {frames} frames but {info_path} says total_frames {info['total_frames']}; "
-                          f"a data file is missing or {DAMAGED}")
+        raise UniactError(
+            f"{root / DATA_DIR}: holds {frames} frames but {info_path} says total_frames {info['total_frames']}; "
+            f"a data file is missing or {DAMAGED}"
+        )
     for episode in episodes:
         path = root / info["data_path"].format(chunk_index=episode["data/chunk_index"], file_index=episode["data/file_index"])
         if not path.is_file():
@@ -177,8 +183,10 @@ def hub_fallback_refused(root: Path) -> Iterator[None]:
     import lerobot.datasets.lerobot_dataset as lerobot_dataset
 
     def refuse(*args, **kwargs):
-        raise UniactError(f"{root}: incomplete dataset: LeRobot would download the missing files from the Hugging Face Hub; "
-                          "restore the folder or record it again")
+        raise UniactError(
+            f"{root}: incomplete dataset: LeRobot would download the missing files from the Hugging Face Hub; "
+            "restore the folder or record it again"
+        )
 
     saved = lerobot_dataset.get_safe_version, lerobot_dataset.snapshot_download
     lerobot_dataset.get_safe_version = lerobot_dataset.snapshot_download = refuse

@@ -40,5 +40,5 @@ class FeatureMapping(StrictModel):
         return (recorded - closed) / (opened - closed)
 
     @classmethod
-    def default_for(cls, camera_names: list[str]) -> "FeatureMapping":
+    def default_for(cls, camera_names: list[str]) -> FeatureMapping:
         return cls(cameras={name: CAMERA_KEY_PREFIX + name for name in camera_names})

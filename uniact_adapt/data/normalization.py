@@ -68,8 +68,12 @@ def fit_stats(values: np.ndarray, mode: str, gripper_dims: list[int], floor: flo
         raise UniactError(f"normalization mode {mode!r} is not one of {', '.join(MODES)}")
     values = np.asarray(values, dtype=np.float64)
     summary = {
-        "mean": values.mean(0), "std": values.std(0), "min": values.min(0), "max": values.max(0),
-        "q01": np.quantile(values, 0.01, axis=0), "q99": np.quantile(values, 0.99, axis=0),
+        "mean": values.mean(0),
+        "std": values.std(0),
+        "min": values.min(0),
+        "max": values.max(0),
+        "q01": np.quantile(values, 0.01, axis=0),
+        "q99": np.quantile(values, 0.99, axis=0),
     }
     if mode == "mean_std":
         offset, scale = summary["mean"], summary["std"]
@@ -107,8 +111,7 @@ class Normalizer:
         self.mode = normalization.mode
         self._action = (np.asarray(normalization.action["offset"]), np.asarray(normalization.action["scale"]))
         self._proprio = (
-            (np.asarray(normalization.proprio["offset"]), np.asarray(normalization.proprio["scale"]))
-            if normalization.proprio else None
+            (np.asarray(normalization.proprio["offset"]), np.asarray(normalization.proprio["scale"])) if normalization.proprio else None
         )
 
     @staticmethod

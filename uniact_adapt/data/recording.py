@@ -63,7 +63,9 @@ FORMAT_VERSION = 1
 VIDEO_BACKEND = "pyav"
 # LeRobot decodes "pyav" videos through torchvision, which warns on every dataset opened that its
 # video API is deprecated: noise the user cannot act on, burying the progress bars and results.
-warnings.filterwarnings("ignore", message="The video decoding and encoding capabilities of torchvision are deprecated", category=UserWarning)
+warnings.filterwarnings(
+    "ignore", message="The video decoding and encoding capabilities of torchvision are deprecated", category=UserWarning
+)
 TCP_POSE_NAMES = ["x", "y", "z", "qx", "qy", "qz", "qw"]
 # Paths that LeRobot writes once and never rewrites after finalize() (resuming opens new files):
 # a staging copy hard-links them and copies everything else.
@@ -211,7 +213,9 @@ def read_info(root: Path) -> DatasetInfo:
         raise UniactError(f"{path}: not valid JSON ({error.msg})") from None
     info = parse_model(DatasetInfo, data, str(path))
     if info.format_version > FORMAT_VERSION:
-        raise UniactError(f"{path}: format version {info.format_version} is newer than this uniact-adapt reads ({FORMAT_VERSION}); upgrade it")
+        raise UniactError(
+            f"{path}: format version {info.format_version} is newer than this uniact-adapt reads ({FORMAT_VERSION}); upgrade it"
+        )
     return info
 
 
@@ -263,9 +267,14 @@ def _check_same_columns(root: Path, features: dict) -> None:
     recorded = set(read_info_json(root)["features"]) - set(DEFAULT_FEATURES)
     missing, extra = sorted(set(features) - recorded), sorted(recorded - set(features))
     if missing or extra:
-        differences = "; ".join(part for part in (
-            f"this run records {', '.join(missing)}, which it lacks" if missing else "",
-            f"it has {', '.join(extra)}, which this run does not record" if extra else "") if part)
+        differences = "; ".join(
+            part
+            for part in (
+                f"this run records {', '.join(missing)}, which it lacks" if missing else "",
+                f"it has {', '.join(extra)}, which this run does not record" if extra else "",
+            )
+            if part
+        )
         raise UniactError(f"cannot resume {root}: its columns differ ({differences}); collect into a new folder")
 
 
@@ -331,7 +340,7 @@ class DatasetWriter:
         self._staged_episodes: list[EpisodeMeta] = []
 
     @classmethod
-    def open(cls, root: Path, info: DatasetInfo, features: dict, urdf_path: Path, *, resume: bool) -> "DatasetWriter":
+    def open(cls, root: Path, info: DatasetInfo, features: dict, urdf_path: Path, *, resume: bool) -> DatasetWriter:
         """A writer for a new dataset at `root` (nothing appears there before the first commit),
         or with `resume` for the dataset already there, whose own `info` then applies."""
         root = Path(root)
@@ -361,8 +370,13 @@ class DatasetWriter:
             _clone(self.root, staging)
             return open_local(self.info.repo_id, staging)
         dataset = LeRobotDataset.create(
-            self.info.repo_id, fps=fps_of(self.info.robot), features=self._features, root=staging,
-            robot_type=self.info.robot.name, use_videos=True, video_backend=VIDEO_BACKEND,
+            self.info.repo_id,
+            fps=fps_of(self.info.robot),
+            features=self._features,
+            root=staging,
+            robot_type=self.info.robot.name,
+            use_videos=True,
+            video_backend=VIDEO_BACKEND,
         )
         shutil.copyfile(self._urdf_path, staging / URDF_FILE)
         return dataset

@@ -54,8 +54,11 @@ class RelabelReport:
 
     def to_json(self) -> dict:
         return {
-            "dataset": str(self.dataset), "interface": self.interface, "source_interface": self.source_interface,
-            "episodes": self.episodes, "frames": self.frames,
+            "dataset": str(self.dataset),
+            "interface": self.interface,
+            "source_interface": self.source_interface,
+            "episodes": self.episodes,
+            "frames": self.frames,
         }
 
 
@@ -105,7 +108,7 @@ def expert_actions(interface: RobotInterface, kinematics, columns: dict[str, np.
     joints, then the last tick's commanded joints) to the expert's own command."""
     in_force = np.vstack([start[None], columns["commanded.joints"][:-1]])
     targets, grippers = columns["expert.joints"], columns["expert.gripper"]
-    return np.stack([interface.relabel(kinematics, targets[t:t + 1], grippers[t:t + 1], in_force[t])[0] for t in range(len(targets))])
+    return np.stack([interface.relabel(kinematics, targets[t : t + 1], grippers[t : t + 1], in_force[t])[0] for t in range(len(targets))])
 
 
 def _interface(info: DatasetInfo, name: str) -> RobotInterface:

@@ -42,9 +42,7 @@ class UniversalActionCodebook(nn.Module):
         self.pre_proj = nn.Linear(feature_dim, num_codes)
         self.embed = nn.Embedding(num_codes, code_dim)
 
-    def forward(
-        self, features: torch.Tensor, mode: CodeMode = "hard", temperature: float = INFERENCE_TEMPERATURE
-    ) -> UniversalAction:
+    def forward(self, features: torch.Tensor, mode: CodeMode = "hard", temperature: float = INFERENCE_TEMPERATURE) -> UniversalAction:
         """features: (B, feature_dim). `temperature` is used by the soft mode only."""
         if mode == "hard":
             # No gradient reaches the extractor or the codebook: they stay frozen during adaptation.

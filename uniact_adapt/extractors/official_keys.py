@@ -29,14 +29,14 @@ def official_to_local(key: str) -> str | None:
     """The UniAct05B name of a `basemodel.pt` key; None for a key no rule covers."""
     for official, local, _ in BASEMODEL_PREFIXES:
         if key.startswith(official):
-            return local + key[len(official):]
+            return local + key[len(official) :]
     return None
 
 
 def local_to_official(key: str) -> str:
     for official, local, _ in BASEMODEL_PREFIXES:
         if key.startswith(local):
-            return official + key[len(local):]
+            return official + key[len(local) :]
     raise KeyError(f"no official name for module key {key!r}")
 
 

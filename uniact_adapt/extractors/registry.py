@@ -74,8 +74,10 @@ def load_pretraining_run(path: Path) -> MiniExtractor:
     weights = path / RUN_WEIGHTS if path.is_dir() else path
     card = weights.parent / RUN_CARD
     if not (weights.is_file() and card.is_file()):
-        raise UniactError(f"{path}: not a finished pretraining run (needs {RUN_WEIGHTS} and {RUN_CARD}); "
-                          "--checkpoint with uniact-mini takes the `out` folder of `uniact-adapt pretrain`")
+        raise UniactError(
+            f"{path}: not a finished pretraining run (needs {RUN_WEIGHTS} and {RUN_CARD}); "
+            "--checkpoint with uniact-mini takes the `out` folder of `uniact-adapt pretrain`"
+        )
     try:
         config = MiniConfig(**json.loads(card.read_text())["config"]["model"])
         tensors = load_file(weights)
@@ -86,8 +88,9 @@ def load_pretraining_run(path: Path) -> MiniExtractor:
     return model.eval()
 
 
-def load_extractor(name: str = DEFAULT_EXTRACTOR, checkpoint: Path | None = None, processor: Path | None = None,
-                   device: str | torch.device = "cpu") -> Extractor:
+def load_extractor(
+    name: str = DEFAULT_EXTRACTOR, checkpoint: Path | None = None, processor: Path | None = None, device: str | torch.device = "cpu"
+) -> Extractor:
     if name == "uniact-mini":
         return (load_embedded() if checkpoint is None else load_pretraining_run(checkpoint)).to(device)
     if name == "uniact-mini-random":

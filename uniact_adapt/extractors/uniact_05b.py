@@ -89,9 +89,7 @@ class UniAct05B(Extractor):
             raise UniactError(f"attention implementation {attn_implementation!r}: use 'sdpa' or 'eager'")
         # Built in `dtype` rather than cast afterwards: casting would also round constant fp32
         # buffers (the RoPE frequencies) to bf16, which transformers keeps in fp32.
-        self.vlm = LlavaOnevisionForConditionalGeneration._from_config(
-            vlm_config, attn_implementation=attn_implementation, dtype=dtype
-        )
+        self.vlm = LlavaOnevisionForConditionalGeneration._from_config(vlm_config, attn_implementation=attn_implementation, dtype=dtype)
         self.codebook.to(dtype)
         self.vision_backbone.to(dtype)
         if processor is not None:
@@ -114,9 +112,7 @@ class UniAct05B(Extractor):
             for instruction in instructions
         ]
         # Each sample is a one-frame video (1, 3, H, W); the processor resizes it to 384².
-        batch = self.processor(
-            text=prompts, videos=[frame[None] for frame in frames.cpu()], padding=True, return_tensors="pt"
-        )
+        batch = self.processor(text=prompts, videos=[frame[None] for frame in frames.cpu()], padding=True, return_tensors="pt")
         return {key: batch[key] for key in ("input_ids", "attention_mask", "pixel_values_videos")}
 
     def features_from_inputs(

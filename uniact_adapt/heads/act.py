@@ -99,9 +99,7 @@ class LatentEncoder(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         batch = actions.shape[0]
         if actions.shape[1:] != (self.chunk_length, self.action_dim):
-            raise UniactError(
-                f"CVAE expects target actions (batch, {self.chunk_length}, {self.action_dim}), got {tuple(actions.shape)}"
-            )
+            raise UniactError(f"CVAE expects target actions (batch, {self.chunk_length}, {self.action_dim}), got {tuple(actions.shape)}")
         tokens = [self.cls.expand(batch, -1, -1)]
         if self.proprio_proj is not None:
             tokens.append(self.proprio_proj(proprio)[:, None])

@@ -55,8 +55,7 @@ class Head(nn.Module, ABC):
         """Refuse inputs of another shape than the head was built for (e.g. a camera missing at deploy time)."""
         if vision_tokens.ndim != 4 or vision_tokens.shape[1] != self.num_views or vision_tokens.shape[3] != BACKBONE_DIM:
             raise UniactError(
-                f"head expects vision tokens (batch, {self.num_views} views, tokens, {BACKBONE_DIM}), "
-                f"got {tuple(vision_tokens.shape)}"
+                f"head expects vision tokens (batch, {self.num_views} views, tokens, {BACKBONE_DIM}), got {tuple(vision_tokens.shape)}"
             )
         if u.shape != (vision_tokens.shape[0], CODE_DIM):
             raise UniactError(f"head expects u* of shape (batch, {CODE_DIM}), got {tuple(u.shape)}")

@@ -84,7 +84,7 @@ class HeadMetadata(StrictModel):
         action_names: list[str],
         normalization: Normalization,
         extractor: ExtractorIdentity,
-    ) -> "HeadMetadata":
+    ) -> HeadMetadata:
         """Metadata whose shapes and config are read off the head itself."""
         return cls(
             robot=robot,
@@ -98,13 +98,15 @@ class HeadMetadata(StrictModel):
         )
 
     @pydantic.model_validator(mode="after")
-    def _consistent(self) -> "HeadMetadata":
+    def _consistent(self) -> HeadMetadata:
         if len(set(self.action_names)) != len(self.action_names):
             raise ValueError("action_names: a name is listed twice")
         if self.chunk_length != self.head.chunk_length:
             raise ValueError(f"chunk_length {self.chunk_length} differs from head.chunk_length {self.head.chunk_length}")
         if self.inputs.num_views != len(self.head.backbone_cameras):
-            raise ValueError(f"inputs.num_views {self.inputs.num_views} differs from the {len(self.head.backbone_cameras)} head.backbone_cameras")
+            raise ValueError(
+                f"inputs.num_views {self.inputs.num_views} differs from the {len(self.head.backbone_cameras)} head.backbone_cameras"
+            )
         if (self.inputs.proprio_dim > 0) != self.head.use_proprio:
             raise ValueError(f"inputs.proprio_dim {self.inputs.proprio_dim} does not fit head.use_proprio {self.head.use_proprio}")
         for group, stats, size in [
@@ -127,8 +129,14 @@ class LoadedHead(NamedTuple):
     vision_backbone_state: dict[str, torch.Tensor] | None = None  # the fine-tuned backbone, if the head has one
 
 
-def save_head(folder: Path, name: str, head: Head, metadata: HeadMetadata, vision_backbone: torch.nn.Module | None = None,
-              extractor_lora: torch.nn.Module | None = None) -> None:
+def save_head(
+    folder: Path,
+    name: str,
+    head: Head,
+    metadata: HeadMetadata,
+    vision_backbone: torch.nn.Module | None = None,
+    extractor_lora: torch.nn.Module | None = None,
+) -> None:
     """Write head `name` into `folder` (created if needed), replacing a head of that name; a
     fine-tuned vision backbone and extractor LoRA adapters go into the same weights file."""
     _check_name(name)
@@ -162,7 +170,8 @@ def list_heads(folder: Path) -> list[str]:
     if not folder.is_dir():
         return []
     return sorted(
-        path.stem for path in folder.glob(f"*{METADATA_SUFFIX}")
+        path.stem
+        for path in folder.glob(f"*{METADATA_SUFFIX}")
         if _HEAD_NAME.match(path.stem) and (folder / f"{path.stem}{WEIGHTS_SUFFIX}").is_file()
     )
 
@@ -199,7 +208,8 @@ def _check_pair(path: Path, recorded: str | None) -> None:
         raise UniactError(
             f"{path}: these weights are not the ones {path.with_suffix(METADATA_SUFFIX).name} was saved with "
             f"({WEIGHTS_HASH_FIELD} differs): the head's save was cut short; save it again (`train --resume` with the "
-            f"same options finishes it) or retrain it")
+            f"same options finishes it) or retrain it"
+        )
 
 
 def _with_prefix(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
@@ -212,12 +222,16 @@ def load_head(folder: Path, name: str, device: str | torch.device = "cpu") -> Lo
     head = build_head(metadata.head, len(metadata.action_names), metadata.inputs.proprio_dim).to(device)
     backbone = _with_prefix(tensors, BACKBONE_PREFIX)
     if bool(backbone) != (metadata.vision_backbone == "fine-tuned"):
-        raise UniactError(f"{path}: fine-tuned backbone weights are {'present' if backbone else 'missing'}, "
-                          f"but the JSON says vision_backbone {metadata.vision_backbone!r}")
+        raise UniactError(
+            f"{path}: fine-tuned backbone weights are {'present' if backbone else 'missing'}, "
+            f"but the JSON says vision_backbone {metadata.vision_backbone!r}"
+        )
     adapters = _with_prefix(tensors, EXTRACTOR_LORA_PREFIX)
     if bool(adapters) != (metadata.extractor_lora is not None):
-        raise UniactError(f"{path}: extractor LoRA weights are {'present' if adapters else 'missing'}, "
-                          f"but the JSON {'has no' if metadata.extractor_lora is None else 'has an'} extractor_lora entry")
+        raise UniactError(
+            f"{path}: extractor LoRA weights are {'present' if adapters else 'missing'}, "
+            f"but the JSON {'has no' if metadata.extractor_lora is None else 'has an'} extractor_lora entry"
+        )
     load_strict(head, {k: v for k, v in tensors.items() if not k.startswith((BACKBONE_PREFIX, EXTRACTOR_LORA_PREFIX))}, str(path))
     _check_pair(path, recorded)
     return LoadedHead(head=head.eval(), metadata=metadata, vision_backbone_state=backbone or None)
@@ -248,19 +262,21 @@ def describe_head_checkpoint(path: Path) -> dict:
     heads = []
     for name in names:
         head, metadata, _ = load_head(folder, name)
-        heads.append({
-            "name": name,
-            "robot": metadata.robot,
-            "interface": metadata.interface,
-            "type": metadata.head.type,
-            "action_names": metadata.action_names,
-            "chunk_length": metadata.chunk_length,
-            "num_views": metadata.inputs.num_views,
-            "proprio_dim": metadata.inputs.proprio_dim,
-            "parameters": sum(parameter.numel() for parameter in head.parameters()),
-            "normalization": metadata.normalization.mode,
-            "extractor": metadata.extractor.model_dump(),
-        })
+        heads.append(
+            {
+                "name": name,
+                "robot": metadata.robot,
+                "interface": metadata.interface,
+                "type": metadata.head.type,
+                "action_names": metadata.action_names,
+                "chunk_length": metadata.chunk_length,
+                "num_views": metadata.inputs.num_views,
+                "proprio_dim": metadata.inputs.proprio_dim,
+                "parameters": sum(parameter.numel() for parameter in head.parameters()),
+                "normalization": metadata.normalization.mode,
+                "extractor": metadata.extractor.model_dump(),
+            }
+        )
     return {"kind": "head checkpoint", "folder": str(folder), "heads": heads}
 
 

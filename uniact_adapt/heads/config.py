@@ -8,7 +8,6 @@ import pydantic
 
 from uniact_adapt.config import StrictModel
 
-
 # How the MLP head turns the vision tokens (views × tokens × 512) into its input vector:
 # - mean (official): the mean over every token of every view, 512-d;
 # - view_mean: each view's mean, concatenated, so views are not blended (views × 512);
@@ -40,7 +39,7 @@ class ACTHeadConfig(StrictModel):
     latent_dim: pydantic.PositiveInt = 32
 
     @pydantic.model_validator(mode="after")
-    def _heads_divide_width(self) -> "ACTHeadConfig":
+    def _heads_divide_width(self) -> ACTHeadConfig:
         if self.d_model % self.n_heads:
             raise ValueError(f"d_model {self.d_model} is not divisible by n_heads {self.n_heads}")
         return self
@@ -104,18 +103,31 @@ class HeadConfig(StrictModel):
         return cameras
 
     @classmethod
-    def default_for(cls, head_type: str, cameras: list[str], primary: str, mlp_recipe: str = "closed_loop") -> "HeadConfig":
+    def default_for(cls, head_type: str, cameras: list[str], primary: str, mlp_recipe: str = "closed_loop") -> HeadConfig:
         """ACT as the official recipe (every camera and proprio), with the closed-loop MLP's 16-step
         chunks (with the official 4, ensembled, the CPU-size ACT stalled on bimanual `transport_pen`
         and scored 0/50 on AIRBOT `stack_cube` hard), each executed whole: open loop, the bimanual
         `transport_pen` head scored 40% (20/50) against 6% with ACT's temporal ensembling (research/log.md,
         bimanual ACT). MLP per `mlp_recipe` (MLP_RECIPES)."""
         if head_type == "act":
-            return cls(type="act", chunk_length=16, extractor_camera=primary, backbone_cameras=list(cameras), use_proprio=True,
-                       execution="open_loop")
+            return cls(
+                type="act",
+                chunk_length=16,
+                extractor_camera=primary,
+                backbone_cameras=list(cameras),
+                use_proprio=True,
+                execution="open_loop",
+            )
         if mlp_recipe == "paper":
             return cls(type="mlp", extractor_camera=primary, backbone_cameras=[primary], use_proprio=False)
         if mlp_recipe != "closed_loop":
             raise ValueError(f"unknown MLP recipe {mlp_recipe!r}; valid: {', '.join(MLP_RECIPES)}")
-        return cls(type="mlp", chunk_length=16, extractor_camera=primary, backbone_cameras=list(cameras), use_proprio=True,
-                   mlp=MLPHeadConfig(hidden_sizes=[512, 512]), execution="ensemble")
+        return cls(
+            type="mlp",
+            chunk_length=16,
+            extractor_camera=primary,
+            backbone_cameras=list(cameras),
+            use_proprio=True,
+            mlp=MLPHeadConfig(hidden_sizes=[512, 512]),
+            execution="ensemble",
+        )

@@ -16,9 +16,7 @@ from uniact_adapt.heads.base import HeadOutput
 from uniact_adapt.heads.config import HeadConfig
 
 
-def masked_huber_loss(
-    predicted: torch.Tensor, target: torch.Tensor, past_episode_end: torch.Tensor, delta: float = 0.1
-) -> torch.Tensor:
+def masked_huber_loss(predicted: torch.Tensor, target: torch.Tensor, past_episode_end: torch.Tensor, delta: float = 0.1) -> torch.Tensor:
     """Mean Huber loss over the action elements of every chunk step inside its episode.
 
     predicted, target: (B, chunk, A); past_episode_end: (B, chunk) bool, True where the step is

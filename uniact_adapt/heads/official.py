@@ -82,11 +82,13 @@ def describe_extractor_checkpoint(path: Path, vlm_config: LlavaOnevisionConfig |
 def _describe_official_heads(path: Path) -> dict:
     heads = []
     for domain, head in read_official_heads(path):
-        heads.append({
-            "domain": domain,
-            "hidden_sizes": head.config.mlp.hidden_sizes,
-            "chunk_length": head.config.chunk_length,
-            "action_dim": head.action_dim,
-            "parameters": sum(parameter.numel() for parameter in head.parameters()),
-        })
+        heads.append(
+            {
+                "domain": domain,
+                "hidden_sizes": head.config.mlp.hidden_sizes,
+                "chunk_length": head.config.chunk_length,
+                "action_dim": head.action_dim,
+                "parameters": sum(parameter.numel() for parameter in head.parameters()),
+            }
+        )
     return {"kind": "official UniAct MLP heads", "path": str(path), "heads": heads}

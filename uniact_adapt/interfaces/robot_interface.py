@@ -12,10 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# Importing the modules registers the built-in interfaces.
-from uniact_adapt.interfaces import joint, eef  # noqa: F401  (joint first: listing order)
-from uniact_adapt.interfaces.base import ArmInterface, arm_interface, arm_interface_names
 from uniact_adapt.errors import NonFiniteActionError
+
+# Importing the modules registers the built-in interfaces.
+from uniact_adapt.interfaces import eef, joint  # noqa: F401  (joint first: listing order)
+from uniact_adapt.interfaces.base import ArmInterface, arm_interface, arm_interface_names
 from uniact_adapt.interfaces.safety import SafetyEnvelope, require_finite
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
@@ -33,7 +34,7 @@ def interface_names() -> list[str]:
 
 def split_interface_name(name: str) -> tuple[ArmInterface, int]:
     """The arm interface and the number of arms an interface name stands for."""
-    base, arms = (name[len(BIMANUAL_PREFIX):], 2) if name.startswith(BIMANUAL_PREFIX) else (name, 1)
+    base, arms = (name[len(BIMANUAL_PREFIX) :], 2) if name.startswith(BIMANUAL_PREFIX) else (name, 1)
     if base not in arm_interface_names():
         raise KeyError(name)
     return arm_interface(base), arms
@@ -98,7 +99,9 @@ class RobotInterface:
         gripper = np.asarray(gripper, dtype=float).reshape(len(q_commanded), len(self.spec.arms))
         actions = np.zeros((len(q_commanded), self.action_dim))
         for a, arm in enumerate(self.layout):
-            actions[:, arm.dims] = self.arm_interface.actions(kinematics.arms[a], q_commanded[:, arm.joints], np.asarray(q_start)[arm.joints])
+            actions[:, arm.dims] = self.arm_interface.actions(
+                kinematics.arms[a], q_commanded[:, arm.joints], np.asarray(q_start)[arm.joints]
+            )
             actions[:, arm.gripper] = gripper[:, a]
         return actions
 
@@ -124,8 +127,14 @@ class InterfaceExecutor:
     NonFiniteActionError instead (state unchanged too), for a real-robot loop that would rather stop.
     """
 
-    def __init__(self, interface: RobotInterface, kinematics: RobotKinematics, q_start: np.ndarray,
-                 gripper_start: np.ndarray | None = None, strict: bool = False):
+    def __init__(
+        self,
+        interface: RobotInterface,
+        kinematics: RobotKinematics,
+        q_start: np.ndarray,
+        gripper_start: np.ndarray | None = None,
+        strict: bool = False,
+    ):
         """`gripper_start`: the openings in force before the first action (default open, as a
         simulated episode starts); held when the first action is refused."""
         self.interface = interface
@@ -150,7 +159,9 @@ class InterfaceExecutor:
             if not self._warned:
                 logger.warning("%s; holding the last safe command (later refusals are counted, not logged)", error)
                 self._warned = True
-            return JointCommand(q=self.q_commanded.copy(), gripper=self.gripper_commanded.copy(), reachable=True, clamped=False, refused=True)
+            return JointCommand(
+                q=self.q_commanded.copy(), gripper=self.gripper_commanded.copy(), reachable=True, clamped=False, refused=True
+            )
         self.q_commanded, self.gripper_commanded = command.q.copy(), command.gripper.copy()
         return command
 

@@ -71,8 +71,13 @@ def hard_codes(extractor: MiniExtractor, domain: DomainFrames, frames: np.ndarra
     """The HARD-mode code of each given frame (no augmentation, no noise)."""
     device = next(extractor.parameters()).device
     codes = [
-        extractor(domain.images(frames[start:start + CODE_BATCH]).to(device), domain.instructions_of(frames[start:start + CODE_BATCH]),
-                  mode="hard").code_index.cpu().numpy()
+        extractor(
+            domain.images(frames[start : start + CODE_BATCH]).to(device),
+            domain.instructions_of(frames[start : start + CODE_BATCH]),
+            mode="hard",
+        )
+        .code_index.cpu()
+        .numpy()
         for start in range(0, len(frames), CODE_BATCH)
     ]
     return np.concatenate(codes) if codes else np.zeros(0, dtype=np.int64)
@@ -123,8 +128,11 @@ def card_markdown(card: dict) -> str:
         "## Training",
         "",
         f"- steps: {training['steps']} (batch {training['batch_size']}, {training['epochs']:.2f} epochs of the training frames)"
-        + (f", the first {training['goal_warmup_steps']} of them the goal warm-up (the goal term alone, on episodes' first frames)"
-           if training.get("goal_warmup_steps") else ""),
+        + (
+            f", the first {training['goal_warmup_steps']} of them the goal warm-up (the goal term alone, on episodes' first frames)"
+            if training.get("goal_warmup_steps")
+            else ""
+        ),
         f"- wall time: {training['wall_seconds']:.0f} s ({training['seconds_per_step'] * 1000:.0f} ms per step)",
         f"- Gumbel-softmax temperature: {training['temperature_start']} → {training['temperature_end']}",
         "",
@@ -164,9 +172,11 @@ def card_markdown(card: dict) -> str:
             "",
             "| domain | training frames | held-out frames |",
             "|---|---|---|",
-            *(f"| {name} | {_number(loss['train_before'])} → {_number(loss['train_after'])} "
-              f"| {_number(loss['validation_before'])} → {_number(loss['validation_after'])} |"
-              for name, loss in refinement["loss"].items()),
+            *(
+                f"| {name} | {_number(loss['train_before'])} → {_number(loss['train_after'])} "
+                f"| {_number(loss['validation_before'])} → {_number(loss['validation_after'])} |"
+                for name, loss in refinement["loss"].items()
+            ),
             "",
         ]
     lines += [
@@ -210,7 +220,9 @@ def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
     run = Path(run)
     weights_path = run / EXTRACTOR_FILE
     if not (weights_path.is_file() and (run / CARD_JSON).is_file()):
-        raise UniactError(f"{run}: no finished pretraining run to ship (needs {EXTRACTOR_FILE} and {CARD_JSON}); run `uniact-adapt pretrain` first")
+        raise UniactError(
+            f"{run}: no finished pretraining run to ship (needs {EXTRACTOR_FILE} and {CARD_JSON}); run `uniact-adapt pretrain` first"
+        )
     model = load_pretraining_run(run)  # refuses weights that do not fit the card's config
     card = json.loads((run / CARD_JSON).read_text())
     tensors = {key: value.contiguous() for key, value in model.state_dict().items()}
@@ -218,7 +230,9 @@ def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
     head_files = [run / RUN_HEADS / f"{name}{suffix}" for name in heads for suffix in (WEIGHTS_SUFFIX, METADATA_SUFFIX)]
     size = sum(t.numel() * t.element_size() for t in tensors.values()) + sum(path.stat().st_size for path in head_files)
     if size > MAX_SHIPPED_BYTES:
-        raise UniactError(f"{run}: {size / 2**20:.1f} MB of weights and heads; the embedded model must stay under {MAX_SHIPPED_BYTES // 2**20} MB")
+        raise UniactError(
+            f"{run}: {size / 2**20:.1f} MB of weights and heads; the embedded model must stay under {MAX_SHIPPED_BYTES // 2**20} MB"
+        )
 
     embedded_dir = Path(embedded_dir)
     embedded_dir.mkdir(parents=True, exist_ok=True)
@@ -231,10 +245,16 @@ def ship(run: Path, embedded_dir: Path = EMBEDDED_DIR) -> ShipReport:
     write_text_atomic(embedded_dir / f"{EMBEDDED_NAME}.json", json.dumps(meta, indent=2) + "\n")
     write_text_atomic(embedded_dir / f"{EMBEDDED_NAME}.md", card_markdown(card))
     codebook = card["codebook"]
-    return ShipReport(weights=str(target), weights_file_sha256=digest, megabytes=round(size / 2**20, 2),
-                      codes_used=codebook["codes_used"], perplexity=codebook["perplexity"], heads=heads,
-                      previous=str(previous) if previous else None,
-                      restore=restore_command(previous, embedded_dir) if previous else None)
+    return ShipReport(
+        weights=str(target),
+        weights_file_sha256=digest,
+        megabytes=round(size / 2**20, 2),
+        codes_used=codebook["codes_used"],
+        perplexity=codebook["perplexity"],
+        heads=heads,
+        previous=str(previous) if previous else None,
+        restore=restore_command(previous, embedded_dir) if previous else None,
+    )
 
 
 def restore_command(backup: Path, embedded_dir: Path) -> str:

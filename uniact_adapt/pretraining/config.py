@@ -28,9 +28,9 @@ from pathlib import Path
 import pydantic
 
 from uniact_adapt.config import StrictModel, load_yaml, parse_model
-from uniact_adapt.errors import ConfigError
 from uniact_adapt.data.features import CAMERA_KEY_PREFIX
 from uniact_adapt.data.normalization import ModeField
+from uniact_adapt.errors import ConfigError
 from uniact_adapt.extractors.mini import MiniConfig
 from uniact_adapt.heads.config import ExecutionMode, HeadConfig, MLPHeadConfig
 from uniact_adapt.interfaces import interface_names
@@ -246,12 +246,14 @@ class PretrainConfig(OptimizerSettings, CropSettings):
         return self.object_loss_weight > 0 or self.goal_loss_weight > 0
 
     @pydantic.model_validator(mode="after")
-    def _counterfactuals_need_the_goal_term(self) -> "PretrainConfig":
+    def _counterfactuals_need_the_goal_term(self) -> PretrainConfig:
         if self.goal_counterfactual_share > 0 and self.goal_loss_weight == 0:
             raise ValueError("goal_counterfactual_share trains the goal-position term: set goal_loss_weight > 0 too")
         if self.goal_warmup_steps > 0 and self.goal_counterfactual_share == 0:
-            raise ValueError("goal_warmup_steps trains the goal term on first frames, which only counterfactual instructions "
-                             "make about the colour word: set goal_counterfactual_share > 0 too")
+            raise ValueError(
+                "goal_warmup_steps trains the goal term on first frames, which only counterfactual instructions "
+                "make about the colour word: set goal_counterfactual_share > 0 too"
+            )
         return self
 
     def resume_relevant(self) -> dict:
@@ -305,7 +307,8 @@ def _paths_made_absolute(fields: dict, folder: Path) -> dict:
     if isinstance(fields.get("domains"), list):
         fields["domains"] = [
             {**domain, "datasets": [absolute(p) for p in domain["datasets"]]}
-            if isinstance(domain, dict) and isinstance(domain.get("datasets"), list) else domain
+            if isinstance(domain, dict) and isinstance(domain.get("datasets"), list)
+            else domain
             for domain in fields["domains"]
         ]
     return fields

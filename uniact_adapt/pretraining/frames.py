@@ -81,16 +81,20 @@ class DomainFrames:
     other_views: tuple[list[FrameStore], ...] = ()
 
     @classmethod
-    def join(cls, stores: list[FrameStore], other_views: tuple[list[FrameStore], ...] = ()) -> "DomainFrames":
+    def join(cls, stores: list[FrameStore], other_views: tuple[list[FrameStore], ...] = ()) -> DomainFrames:
         for store in stores[1:]:
             if store.action_names != stores[0].action_names:
-                raise UniactError(f"frame store {store.folder}: action names {store.action_names} differ from "
-                                  f"{stores[0].action_names} of the domain's first dataset")
+                raise UniactError(
+                    f"frame store {store.folder}: action names {store.action_names} differ from "
+                    f"{stores[0].action_names} of the domain's first dataset"
+                )
         for view in other_views:
             for store, primary in zip(view, stores, strict=True):
                 if store.num_frames != primary.num_frames:
-                    raise UniactError(f"frame store {store.folder}: {store.num_frames} frames, but {primary.folder} of the "
-                                      f"same dataset has {primary.num_frames}")
+                    raise UniactError(
+                        f"frame store {store.folder}: {store.num_frames} frames, but {primary.folder} of the "
+                        f"same dataset has {primary.num_frames}"
+                    )
         instructions = list(dict.fromkeys(text for store in stores for text in store.instructions))
         numbering = {text: i for i, text in enumerate(instructions)}
         episode_offsets = np.cumsum([0] + [store.num_episodes for store in stores[:-1]])
@@ -99,8 +103,9 @@ class DomainFrames:
             actions=np.concatenate([store.actions for store in stores]),
             # Dense per store first: a store's episode ids need not start at 0 or be consecutive.
             episode_index=np.concatenate([np.unique(s.episode_index, return_inverse=True)[1] + o for s, o in zip(stores, episode_offsets)]),
-            instruction_index=np.concatenate([np.array([numbering[t] for t in s.instructions], dtype=np.int64)[s.instruction_index]
-                                              for s in stores]),
+            instruction_index=np.concatenate(
+                [np.array([numbering[t] for t in s.instructions], dtype=np.int64)[s.instruction_index] for s in stores]
+            ),
             instructions=instructions,
             action_names=stores[0].action_names,
             store_of=np.concatenate([np.full(s.num_frames, i, dtype=np.int64) for i, s in enumerate(stores)]),
@@ -178,8 +183,16 @@ def read_dataset(root: Path, camera_key: str, action_key: str, fingerprint: str)
         raise UniactError(f"{root}: action is NaN or inf in episode {episode_index[first]} frame {frame} ({int(bad.sum())} frames)")
     task_names = dataset.meta.tasks.index.tolist()
     instructions = [task_names[int(t)] for t in columns["task_index"]]
-    demos = Demos(root=root, dataset=dataset, actions=actions, proprio=None, episode_index=episode_index,
-                  instructions=instructions, camera_keys={"primary": camera_key}, fingerprint=fingerprint)
+    demos = Demos(
+        root=root,
+        dataset=dataset,
+        actions=actions,
+        proprio=None,
+        episode_index=episode_index,
+        instructions=instructions,
+        camera_keys={"primary": camera_key},
+        fingerprint=fingerprint,
+    )
     return demos, action_names
 
 
@@ -203,19 +216,27 @@ def read_frame_vectors(root: Path, key: str) -> tuple[np.ndarray, list[str]]:
     values = np.asarray(columns[key], dtype=np.float64).reshape(-1, width)
     if not np.isfinite(values).all():
         first = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
-        raise UniactError(f"{root}: {key} is NaN or inf in episode {int(np.asarray(columns['episode_index'])[first])} "
-                          f"frame {int(np.asarray(columns['frame_index'])[first])}")
+        raise UniactError(
+            f"{root}: {key} is NaN or inf in episode {int(np.asarray(columns['episode_index'])[first])} "
+            f"frame {int(np.asarray(columns['frame_index'])[first])}"
+        )
     return values, names
 
 
 def store_key(fingerprint: str, camera_key: str, action_key: str, image_size: int) -> tuple[str, dict]:
-    description = {"format": STORE_FORMAT, "dataset_fingerprint": fingerprint, "camera_key": camera_key,
-                   "action_key": action_key, "image_size": image_size}
+    description = {
+        "format": STORE_FORMAT,
+        "dataset_fingerprint": fingerprint,
+        "camera_key": camera_key,
+        "action_key": action_key,
+        "image_size": image_size,
+    }
     return hashlib.sha256(json.dumps(description, sort_keys=True).encode()).hexdigest()[:32], description
 
 
-def open_frame_store(dataset: Path, frame_dir: Path, image_size: int, camera_key: str, action_key: str,
-                     progress: bool = True) -> FrameStore:
+def open_frame_store(
+    dataset: Path, frame_dir: Path, image_size: int, camera_key: str, action_key: str, progress: bool = True
+) -> FrameStore:
     """The dataset's frame store, building (or finishing) it first if needed."""
     check_is_dataset(dataset)
     key, description = store_key(fingerprint_dataset(dataset), camera_key, action_key, image_size)
@@ -240,12 +261,17 @@ def _build(dataset: Path, folder: Path, description: dict, progress: bool) -> No
     else:
         frames = np.load(partial / FRAMES_FILE, mmap_mode="r+")
     episodes = demos.episodes
-    bar = tqdm(total=demos.num_frames, initial=sum(len(e) for e in episodes[:done]), unit="frame",
-               desc=f"decoding {dataset.parent.name}/{dataset.name}", disable=not progress)
+    bar = tqdm(
+        total=demos.num_frames,
+        initial=sum(len(e) for e in episodes[:done]),
+        unit="frame",
+        desc=f"decoding {dataset.parent.name}/{dataset.name}",
+        disable=not progress,
+    )
     for position in range(done, len(episodes)):
         index = episodes[position]
         images = resize_to_input(demos.episode_images(index, "primary"), size)
-        frames[index[0]:index[-1] + 1] = (images * 255).round().clamp(0, 255).to(torch.uint8).numpy()
+        frames[index[0] : index[-1] + 1] = (images * 255).round().clamp(0, 255).to(torch.uint8).numpy()
         # Frames reach the file before the progress that counts them: a kill never skips an episode.
         frames.flush()
         write_text_atomic(partial / PROGRESS_FILE, json.dumps({"description": description, "episodes_done": position + 1}))
@@ -255,10 +281,17 @@ def _build(dataset: Path, folder: Path, description: dict, progress: bool) -> No
 
     numbering = {text: i for i, text in enumerate(dict.fromkeys(demos.instructions))}
     instruction_index = np.array([numbering[text] for text in demos.instructions], dtype=np.int64)
-    save_file({"actions": demos.actions, "episode_index": demos.episode_index, "instruction_index": instruction_index},
-              str(partial / ARRAYS_FILE))
-    meta = {**description, "dataset": str(dataset), "frames": demos.num_frames, "episodes": len(episodes),
-            "instructions": list(numbering), "action_names": action_names}
+    save_file(
+        {"actions": demos.actions, "episode_index": demos.episode_index, "instruction_index": instruction_index}, str(partial / ARRAYS_FILE)
+    )
+    meta = {
+        **description,
+        "dataset": str(dataset),
+        "frames": demos.num_frames,
+        "episodes": len(episodes),
+        "instructions": list(numbering),
+        "action_names": action_names,
+    }
     write_text_atomic(partial / META_FILE, json.dumps(meta, indent=2) + "\n")
     (partial / PROGRESS_FILE).unlink()
     shutil.rmtree(folder, ignore_errors=True)
@@ -283,9 +316,19 @@ def _load(folder: Path, description: dict) -> FrameStore:
     except (OSError, ValueError, SafetensorError):
         raise UniactError(damaged) from None
     size = description["image_size"]
-    if ({k: meta.get(k) for k in description} != description or frames.shape != (meta["frames"], 3, size, size)
-            or any(len(arrays[k]) != meta["frames"] for k in ("actions", "episode_index", "instruction_index"))):
+    if (
+        {k: meta.get(k) for k in description} != description
+        or frames.shape != (meta["frames"], 3, size, size)
+        or any(len(arrays[k]) != meta["frames"] for k in ("actions", "episode_index", "instruction_index"))
+    ):
         raise UniactError(damaged)
-    return FrameStore(folder=folder, frames=frames, actions=arrays["actions"], episode_index=arrays["episode_index"],
-                      instruction_index=arrays["instruction_index"], instructions=meta["instructions"],
-                      action_names=meta["action_names"], dataset_fingerprint=meta["dataset_fingerprint"])
+    return FrameStore(
+        folder=folder,
+        frames=frames,
+        actions=arrays["actions"],
+        episode_index=arrays["episode_index"],
+        instruction_index=arrays["instruction_index"],
+        instructions=meta["instructions"],
+        action_names=meta["action_names"],
+        dataset_fingerprint=meta["dataset_fingerprint"],
+    )

@@ -50,7 +50,7 @@ class HeadInputs:
         u, vision = [], []
         with torch.no_grad():
             for start in range(0, len(frames), FEATURE_BATCH):
-                index = frames[start:start + FEATURE_BATCH]
+                index = frames[start : start + FEATURE_BATCH]
                 views = domain.frames.views(index).to(device)
                 u.append(extractor(views[:, 0], domain.frames.instructions_of(index), mode="hard").u.float().cpu())
                 tokens = extractor.encode_views(views).tokens.float()
@@ -74,10 +74,16 @@ def domain_inputs(extractor: Extractor, domain: Domain, progress: bool = True) -
     """What the domain's head reads at run time on its training and its held-out frames."""
     from tqdm.auto import tqdm
 
-    with tqdm(total=len(domain.train_frames) + len(domain.held_out_frames), desc=f"refinement inputs {domain.name}",
-              unit="frame", disable=not progress) as bar:
-        return {"train": HeadInputs(extractor, domain, domain.train_frames, bar.update),
-                "validation": HeadInputs(extractor, domain, domain.held_out_frames, bar.update)}
+    with tqdm(
+        total=len(domain.train_frames) + len(domain.held_out_frames),
+        desc=f"refinement inputs {domain.name}",
+        unit="frame",
+        disable=not progress,
+    ) as bar:
+        return {
+            "train": HeadInputs(extractor, domain, domain.train_frames, bar.update),
+            "validation": HeadInputs(extractor, domain, domain.held_out_frames, bar.update),
+        }
 
 
 def domain_seed(seed: int, position: int) -> int:
@@ -96,8 +102,9 @@ def mean_loss(head: torch.nn.Module, domain: Domain, inputs: HeadInputs) -> floa
     return total / len(inputs.frames)
 
 
-def refine_heads(model: PretrainModel, domains: list[Domain], settings: HeadRefinement, seed: int, state_folder: Path,
-                 metadata_of, progress: bool = True) -> dict:
+def refine_heads(
+    model: PretrainModel, domains: list[Domain], settings: HeadRefinement, seed: int, state_folder: Path, metadata_of, progress: bool = True
+) -> dict:
     """Refine every domain's head of `model` in place (extractor frozen); returns the card's
     section: per domain the loss on training and on held-out frames (hard codes, as
     `validation_loss` scores them) before and after."""
@@ -123,13 +130,17 @@ def refine_heads(model: PretrainModel, domains: list[Domain], settings: HeadRefi
         else:
             refine_head(head, domain, inputs["train"], settings, domain_seed(seed, position), progress)
             save_head(refined_dir, domain.name, head, metadata_of(domain, head))
-        report[domain.name] = {f"{split}_{when}": mean_loss(which, domain, inputs[split])
-                               for split in inputs for when, which in (("before", unrefined), ("after", head))}
+        report[domain.name] = {
+            f"{split}_{when}": mean_loss(which, domain, inputs[split])
+            for split in inputs
+            for when, which in (("before", unrefined), ("after", head))
+        }
     return {**wanted, "seconds": round(time.perf_counter() - started, 1), "loss": report}
 
 
-def refine_head(head: torch.nn.Module, domain: Domain, inputs: HeadInputs, settings: HeadRefinement, seed: int,
-                progress: bool = True) -> None:
+def refine_head(
+    head: torch.nn.Module, domain: Domain, inputs: HeadInputs, settings: HeadRefinement, seed: int, progress: bool = True
+) -> None:
     """Train `head` in place for `settings.steps` on `inputs` (the domain's training frames)."""
     from tqdm.auto import tqdm
 
@@ -138,7 +149,11 @@ def refine_head(head: torch.nn.Module, domain: Domain, inputs: HeadInputs, setti
     head.train()
     for _ in tqdm(range(settings.steps), desc=f"refining {domain.name}", unit="step", disable=not progress):
         rows = torch.randint(len(inputs.frames), (settings.batch_size,), generator=generator)
-        offset = None if domain.proprio_noise is None else torch.randn(settings.batch_size, domain.proprio_dim, generator=generator) * domain.proprio_noise
+        offset = (
+            None
+            if domain.proprio_noise is None
+            else torch.randn(settings.batch_size, domain.proprio_dim, generator=generator) * domain.proprio_noise
+        )
         loss = inputs.loss(head, domain, rows, offset)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()

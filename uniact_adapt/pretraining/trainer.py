@@ -47,9 +47,9 @@ from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.interfaces.robot_interface import GRIPPER
 from uniact_adapt.pretraining import card as model_card
 from uniact_adapt.pretraining.config import DomainConfig, PretrainConfig
-from uniact_adapt.pretraining.refinement import refine_heads
 from uniact_adapt.pretraining.counterfactuals import counterfactual_goals, episode_object_colours
 from uniact_adapt.pretraining.frames import DomainFrames, check_is_dataset, open_frame_store, read_frame_vectors
+from uniact_adapt.pretraining.refinement import refine_heads
 from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.training.augment import augment_views_and_crops, positions_after_crop
 from uniact_adapt.training.curves import write_curves
@@ -107,12 +107,21 @@ class Domain:
         """This domain's row of the card's data mix (dataset paths relative to the recipe's folder)."""
         held_out = len(np.unique(self.frames.episode_index[self.held_out_frames]))
         return {
-            "name": self.name, "arm": self.config.arm, "interface": self.config.interface, "weight": self.config.weight,
+            "name": self.name,
+            "arm": self.config.arm,
+            "interface": self.config.interface,
+            "weight": self.config.weight,
             "sampling_probability": probability,
-            "datasets": [{"path": os.path.relpath(path, recipe_dir), "fingerprint": store.dataset_fingerprint, "frames": store.num_frames}
-                         for path, store in zip(self.config.datasets, self.frames.stores)],
-            "frames": self.frames.num_frames, "episodes": len(self.frames.episodes), "held_out_episodes": held_out,
-            "action_names": self.frames.action_names, "chunk_length": self.config.chunk_length, "tasks": self.tasks,
+            "datasets": [
+                {"path": os.path.relpath(path, recipe_dir), "fingerprint": store.dataset_fingerprint, "frames": store.num_frames}
+                for path, store in zip(self.config.datasets, self.frames.stores)
+            ],
+            "frames": self.frames.num_frames,
+            "episodes": len(self.frames.episodes),
+            "held_out_episodes": held_out,
+            "action_names": self.frames.action_names,
+            "chunk_length": self.config.chunk_length,
+            "tasks": self.tasks,
             "instructions": self.frames.instructions,
         }
 
@@ -130,7 +139,9 @@ def _recorded_task(domain: DomainConfig, dataset: Path, field: str, config_path:
     recorded = {"arm": recording.get("robot", {}).get("name"), "interface": recording.get("interface")}
     for name, value in recorded.items():
         if value is not None and value != getattr(domain, name):
-            raise ConfigError(str(config_path), field, f"{dataset} was recorded with {name} {value!r}, the domain says {getattr(domain, name)!r}")
+            raise ConfigError(
+                str(config_path), field, f"{dataset} was recorded with {name} {value!r}, the domain says {getattr(domain, name)!r}"
+            )
     return RecordedTask(recording["task"], recording.get("variant")) if recording.get("task") else None
 
 
@@ -158,8 +169,11 @@ def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progre
             except UniactError as error:
                 raise ConfigError(str(config_path), f"domains[{index}].{key_field}", str(error)) from None
             if read[-1][1] != read[0][1]:
-                raise ConfigError(str(config_path), field, f"{getattr(domain, key_field)} names {read[-1][1]} differ from "
-                                  f"{read[0][1]} of the domain's first dataset")
+                raise ConfigError(
+                    str(config_path),
+                    field,
+                    f"{getattr(domain, key_field)} names {read[-1][1]} differ from {read[0][1]} of the domain's first dataset",
+                )
 
     def joined(read: list) -> tuple[np.ndarray, list[str]] | None:
         return (np.concatenate([values for values, _ in read]), read[0][1]) if read else None
@@ -171,8 +185,14 @@ def gripper_dimensions(names: list[str]) -> list[int]:
     return [i for i, name in enumerate(names) if name == GRIPPER or name.endswith(f".{GRIPPER}")]
 
 
-def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFrames, store_tasks: list[RecordedTask | None],
-                 proprio: tuple[np.ndarray, list[str]] | None = None, pixels: tuple[np.ndarray, list[str]] | None = None) -> Domain:
+def build_domain(
+    config: PretrainConfig,
+    domain: DomainConfig,
+    frames: DomainFrames,
+    store_tasks: list[RecordedTask | None],
+    proprio: tuple[np.ndarray, list[str]] | None = None,
+    pixels: tuple[np.ndarray, list[str]] | None = None,
+) -> Domain:
     """Split a domain's episodes, fit its normalization on the training ones and build its targets.
     `proprio`: (N, P) values and their names, needed when the recipe's heads read proprio;
     `pixels`: (N, 3 · slots) image positions and their names (`collect`'s observation.pixels), needed
@@ -189,17 +209,27 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
     if config.use_proprio and (proprio is None or len(proprio[0]) != frames.num_frames):
         raise UniactError(f"domain {domain.name!r}: its heads read proprio, which needs one proprio row per frame")
     train_proprio, proprio_grippers = (proprio[0][train_frames], gripper_dimensions(proprio[1])) if config.use_proprio else (None, None)
-    normalization, floored = fit_normalization(config.normalization, frames.actions[train_frames], gripper_dimensions(names),
-                                               train_proprio, proprio_grippers)
+    normalization, floored = fit_normalization(
+        config.normalization, frames.actions[train_frames], gripper_dimensions(names), train_proprio, proprio_grippers
+    )
     if floored:
-        warnings.warn(f"domain {domain.name}: action dimensions {', '.join(names[d] for d in floored)} are "
-                      "nearly constant in the training episodes; their scale was raised to the floor", stacklevel=2)
+        warnings.warn(
+            f"domain {domain.name}: action dimensions {', '.join(names[d] for d in floored)} are "
+            "nearly constant in the training episodes; their scale was raised to the floor",
+            stacklevel=2,
+        )
     targets, past_end = action_chunks(frames.actions, frames.episode_index, domain.chunk_length)
     normalized = torch.as_tensor(Normalizer(normalization).normalize_actions(targets), dtype=torch.float32)
     past_end = torch.as_tensor(past_end)
-    head_config = HeadConfig(type="mlp", chunk_length=domain.chunk_length, huber_delta=config.huber_delta, mlp=config.head,
-                             use_proprio=config.use_proprio, execution=config.execution,
-                             backbone_cameras=domain.backbone_cameras)
+    head_config = HeadConfig(
+        type="mlp",
+        chunk_length=domain.chunk_length,
+        huber_delta=config.huber_delta,
+        mlp=config.head,
+        use_proprio=config.use_proprio,
+        execution=config.execution,
+        backbone_cameras=domain.backbone_cameras,
+    )
     if config.reads_pixels and (pixels is None or len(pixels[0]) != frames.num_frames):
         raise UniactError(f"domain {domain.name!r}: the object- and goal-position terms need one row of object pixels per frame")
     pixel_rows = None if pixels is None else torch.as_tensor(pixels[0], dtype=torch.float32).view(frames.num_frames, -1, 3)
@@ -208,12 +238,23 @@ def build_domain(config: PretrainConfig, domain: DomainConfig, frames: DomainFra
     normalized_proprio = None
     if config.use_proprio:
         normalized_proprio = torch.as_tensor(Normalizer(normalization).normalize_proprio(proprio[0]), dtype=torch.float32)
-    return Domain(config=domain, frames=frames, train_frames=train_frames, held_out_frames=frames_of(held_out_episodes),
-                  targets=normalized.masked_fill(past_end[..., None], 0.0), past_end=past_end,
-                  normalization=normalization, head_config=head_config, store_tasks=store_tasks, proprio=normalized_proprio,
-                  proprio_noise=normalized_proprio_noise(config.proprio_noise, normalization) if config.use_proprio else None,
-                  pixels=pixel_rows, tcp_slots=tcp_slots, object_colours=colours,
-                  goal_warmup_frames=frames.first_frames(train_episodes, config.goal_warmup_frames) if config.goal_warmup_steps else None)
+    return Domain(
+        config=domain,
+        frames=frames,
+        train_frames=train_frames,
+        held_out_frames=frames_of(held_out_episodes),
+        targets=normalized.masked_fill(past_end[..., None], 0.0),
+        past_end=past_end,
+        normalization=normalization,
+        head_config=head_config,
+        store_tasks=store_tasks,
+        proprio=normalized_proprio,
+        proprio_noise=normalized_proprio_noise(config.proprio_noise, normalization) if config.use_proprio else None,
+        pixels=pixel_rows,
+        tcp_slots=tcp_slots,
+        object_colours=colours,
+        goal_warmup_frames=frames.first_frames(train_episodes, config.goal_warmup_frames) if config.goal_warmup_steps else None,
+    )
 
 
 def object_colours(frames: DomainFrames, pixels: torch.Tensor, tcp_slots: int, store_tasks: list[RecordedTask | None]) -> torch.Tensor:
@@ -249,18 +290,26 @@ class PretrainModel(nn.Module):
     """The extractor (with its codebook and vision backbone), one MLP head per domain, and the
     object- and goal-position MLPs when the recipe trains those terms (training aids: not shipped)."""
 
-    def __init__(self, extractor: Extractor, heads: dict[str, nn.Module], object_head: nn.Module | None = None,
-                 goal_head: nn.Module | None = None):
+    def __init__(
+        self, extractor: Extractor, heads: dict[str, nn.Module], object_head: nn.Module | None = None, goal_head: nn.Module | None = None
+    ):
         super().__init__()
         self.extractor = extractor
         self.heads = nn.ModuleDict(heads)
         self.object_head = object_head
         self.goal_head = goal_head
 
-    def forward(self, views: torch.Tensor, instructions: list[str], domain: str, mode: CodeMode, temperature: float,
-                proprio: torch.Tensor | None = None,
-                counterfactuals: Counterfactuals | None = None,
-                goal_only: bool = False) -> tuple[HeadOutput | None, UniversalAction, PositionGuesses]:
+    def forward(
+        self,
+        views: torch.Tensor,
+        instructions: list[str],
+        domain: str,
+        mode: CodeMode,
+        temperature: float,
+        proprio: torch.Tensor | None = None,
+        counterfactuals: Counterfactuals | None = None,
+        goal_only: bool = False,
+    ) -> tuple[HeadOutput | None, UniversalAction, PositionGuesses]:
         """The domain head's output, the universal action, and the training aids' guesses, from
         (B, V, 3, S, S) views, the extractor's camera first; `goal_only`: the universal action and
         the goal guess alone (the goal warm-up's pass)."""
@@ -270,8 +319,10 @@ class PretrainModel(nn.Module):
             return None, universal, PositionGuesses(goal=self.goal_head(universal.u))
         vision = self.extractor.encode_views(views)
         # The recorded object positions are the extractor camera's: its view's tokens alone.
-        guesses = PositionGuesses(objects=None if self.object_head is None else self.object_positions(vision.tokens[:, 0].mean(dim=1)),
-                                  goal=None if self.goal_head is None else self.goal_head(universal.u))
+        guesses = PositionGuesses(
+            objects=None if self.object_head is None else self.object_positions(vision.tokens[:, 0].mean(dim=1)),
+            goal=None if self.goal_head is None else self.goal_head(universal.u),
+        )
         if counterfactuals is not None:
             named = self.extractor(images[counterfactuals.rows], counterfactuals.instructions, mode=mode, temperature=temperature)
             guesses.counterfactual_goal = self.goal_head(named.u)
@@ -327,8 +378,9 @@ def object_targets(pixels: torch.Tensor, tcp_slots: int, crops: torch.Tensor | N
     return targets, torch.cat([visible[:, :tcp_slots], torch.gather(objects_visible, 1, order)], dim=1)
 
 
-def goal_targets(pixels: torch.Tensor, tcp_slots: int, crops: torch.Tensor | None,
-                 named: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+def goal_targets(
+    pixels: torch.Tensor, tcp_slots: int, crops: torch.Tensor | None, named: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, slots, 3) recorded pixels → (B, 2) image position of the instruction's object (the first
     object slot, or the (B,) `named` object slots, moved by the images' crops) and a (B,) mask:
     filled and inside the (cropped) image."""
@@ -348,9 +400,17 @@ def choose_domain(probabilities: torch.Tensor, generator: torch.Generator) -> in
     return int(torch.multinomial(probabilities, 1, generator=generator))
 
 
-def domain_loss(model: nn.Module, domain: Domain, index: np.ndarray, views: torch.Tensor, mode: CodeMode,
-                temperature: float, proprio_offset: torch.Tensor | None = None, crops: torch.Tensor | None = None,
-                counterfactuals: Counterfactuals | None = None) -> tuple[torch.Tensor, UniversalAction, dict[str, torch.Tensor]]:
+def domain_loss(
+    model: nn.Module,
+    domain: Domain,
+    index: np.ndarray,
+    views: torch.Tensor,
+    mode: CodeMode,
+    temperature: float,
+    proprio_offset: torch.Tensor | None = None,
+    crops: torch.Tensor | None = None,
+    counterfactuals: Counterfactuals | None = None,
+) -> tuple[torch.Tensor, UniversalAction, dict[str, torch.Tensor]]:
     """The masked Huber loss of the domain's head on these frames ((B, V, 3, S, S) views already on the device),
     the universal action, and the losses of the training aids the model has ("object", "goal");
     `proprio_offset` (B, P) is training noise added to the normalized proprio, `crops` the (B, 2, 3)
@@ -360,7 +420,9 @@ def domain_loss(model: nn.Module, domain: Domain, index: np.ndarray, views: torc
     if domain.proprio is not None:
         proprio = domain.proprio[rows] if proprio_offset is None else domain.proprio[rows] + proprio_offset
         proprio = proprio.to(views.device)
-    output, universal, guesses = model(views, domain.frames.instructions_of(index), domain.name, mode, temperature, proprio, counterfactuals)
+    output, universal, guesses = model(
+        views, domain.frames.instructions_of(index), domain.name, mode, temperature, proprio, counterfactuals
+    )
     targets, past_end = domain.targets[rows].to(views.device), domain.past_end[rows].to(views.device)
     aids = {}
     if guesses.objects is not None:
@@ -369,9 +431,12 @@ def domain_loss(model: nn.Module, domain: Domain, index: np.ndarray, views: torc
         guess, (wanted, mask) = guesses.goal, goal_targets(domain.pixels[rows], domain.tcp_slots, crops)
         if guesses.counterfactual_goal is not None:
             chosen = counterfactuals.rows
-            other_wanted, other_mask = goal_targets(domain.pixels[rows[chosen]], domain.tcp_slots,
-                                                    None if crops is None else crops[chosen], counterfactuals.named)
-            guess, wanted, mask = (torch.cat(pair) for pair in [(guess, guesses.counterfactual_goal), (wanted, other_wanted), (mask, other_mask)])
+            other_wanted, other_mask = goal_targets(
+                domain.pixels[rows[chosen]], domain.tcp_slots, None if crops is None else crops[chosen], counterfactuals.named
+            )
+            guess, wanted, mask = (
+                torch.cat(pair) for pair in [(guess, guesses.counterfactual_goal), (wanted, other_wanted), (mask, other_mask)]
+            )
         aids["goal"] = _masked_position_loss(guess, wanted, mask)
     return head_loss(output, targets, past_end, domain.head_config).total, universal, aids
 
@@ -380,13 +445,16 @@ def domain_loss(model: nn.Module, domain: Domain, index: np.ndarray, views: torc
 OBJECT_HUBER_DELTA = 0.05
 
 
-def draw_counterfactuals(domain: Domain, index: np.ndarray, share: float, generator: torch.Generator,
-                         mine: slice) -> Counterfactuals | None:
+def draw_counterfactuals(
+    domain: Domain, index: np.ndarray, share: float, generator: torch.Generator, mine: slice
+) -> Counterfactuals | None:
     """Which frames of the batch the goal term also sees with another cube named (about `share` of
     those that have one), as positions in this process's slice `mine`; drawn for the whole batch,
     so N processes draw what one does."""
     chosen = torch.rand(len(index), generator=generator) < share
-    instructions, named = counterfactual_goals(domain.frames.instructions_of(index), domain.object_colours[torch.as_tensor(index)], generator)
+    instructions, named = counterfactual_goals(
+        domain.frames.instructions_of(index), domain.object_colours[torch.as_tensor(index)], generator
+    )
     rows = torch.arange(len(index))[mine]
     rows = rows[(chosen & (named > 0))[mine]]
     if len(rows) == 0:
@@ -394,9 +462,16 @@ def draw_counterfactuals(domain: Domain, index: np.ndarray, share: float, genera
     return Counterfactuals(rows=rows - mine.start, instructions=[instructions[r] for r in rows.tolist()], named=named[rows])
 
 
-def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelerator, domains: list[Domain],
-                  probabilities: torch.Tensor, generator: torch.Generator, config: PretrainConfig,
-                  temperature: float) -> tuple[Domain, float, UniversalAction, dict[str, float]]:
+def training_step(
+    trained: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    accelerator,
+    domains: list[Domain],
+    probabilities: torch.Tensor,
+    generator: torch.Generator,
+    config: PretrainConfig,
+    temperature: float,
+) -> tuple[Domain, float, UniversalAction, dict[str, float]]:
     """One optimizer step on one domain drawn by weight. Every process draws the same domain and
     global batch from its equally seeded generator and trains on its own slice of the batch."""
     domain = domains[choose_domain(probabilities, generator)]
@@ -406,12 +481,27 @@ def training_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelera
         views, crops = augment_views_and_crops(views, generator, config.crop_area, config.crop_aspect)
         crops = crops.unflatten(0, views.shape[:2])[:, 0]
     # Drawn for the whole batch from the shared generator, then sliced: N processes add what one adds.
-    offset = None if domain.proprio_noise is None else torch.randn(config.batch_size, domain.proprio_dim, generator=generator) * domain.proprio_noise
+    offset = (
+        None
+        if domain.proprio_noise is None
+        else torch.randn(config.batch_size, domain.proprio_dim, generator=generator) * domain.proprio_noise
+    )
     local = config.batch_size // accelerator.num_processes
     mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
-    counterfactuals = None if domain.object_colours is None else draw_counterfactuals(domain, index, config.goal_counterfactual_share, generator, mine)
-    loss, universal, aids = domain_loss(trained, domain, index[mine], views[mine].to(accelerator.device), "soft", temperature,
-                                        None if offset is None else offset[mine], None if crops is None else crops[mine], counterfactuals)
+    counterfactuals = (
+        None if domain.object_colours is None else draw_counterfactuals(domain, index, config.goal_counterfactual_share, generator, mine)
+    )
+    loss, universal, aids = domain_loss(
+        trained,
+        domain,
+        index[mine],
+        views[mine].to(accelerator.device),
+        "soft",
+        temperature,
+        None if offset is None else offset[mine],
+        None if crops is None else crops[mine],
+        counterfactuals,
+    )
     total = loss + config.codebook_usage_weight * codebook_usage_penalty(universal.code_logits) if config.codebook_usage_weight else loss
     weights = {"object": config.object_loss_weight, "goal": config.goal_loss_weight}
     for name, aid_loss in aids.items():
@@ -435,9 +525,16 @@ def counterfactuals_in_place(domain: Domain, index: np.ndarray, share: float, ge
     return instructions, named
 
 
-def goal_warmup_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accelerator, domains: list[Domain],
-                     probabilities: torch.Tensor, generator: torch.Generator, config: PretrainConfig,
-                     temperature: float) -> tuple[UniversalAction, float]:
+def goal_warmup_step(
+    trained: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    accelerator,
+    domains: list[Domain],
+    probabilities: torch.Tensor,
+    generator: torch.Generator,
+    config: PretrainConfig,
+    temperature: float,
+) -> tuple[UniversalAction, float]:
     """One optimizer step of the goal warm-up (recipe `goal_warmup_steps`): the goal term alone on
     first frames of one domain drawn by weight, a counterfactual instruction in place of the
     recorded one in about `goal_counterfactual_share` of the rows. Drawn as `training_step` draws."""
@@ -449,7 +546,9 @@ def goal_warmup_step(trained: nn.Module, optimizer: torch.optim.Optimizer, accel
     mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
     images = domain.frames.images(index[mine]).to(accelerator.device)
     _, universal, guesses = trained(images[:, None], instructions[mine], domain.name, "soft", temperature, goal_only=True)
-    loss = _masked_position_loss(guesses.goal, *goal_targets(domain.pixels[torch.as_tensor(index[mine])], domain.tcp_slots, None, named[mine]))
+    loss = _masked_position_loss(
+        guesses.goal, *goal_targets(domain.pixels[torch.as_tensor(index[mine])], domain.tcp_slots, None, named[mine])
+    )
     optimizer.zero_grad(set_to_none=True)
     accelerator.backward(loss)
     accelerator.clip_grad_norm_(trained.parameters(), config.grad_clip)
@@ -473,7 +572,7 @@ def validation_loss(model: PretrainModel, domain: Domain, max_frames: int) -> fl
     device = next(model.parameters()).device
     total = 0.0
     for start in range(0, len(frames), VALIDATION_BATCH):
-        index = frames[start:start + VALIDATION_BATCH]
+        index = frames[start : start + VALIDATION_BATCH]
         loss, _, _ = domain_loss(model, domain, index, domain.frames.views(index).to(device), "hard", 1.0)
         total += float(loss) * len(index)
     return total / len(frames)
@@ -497,7 +596,7 @@ def object_position_errors(model: PretrainModel, domains: list[Domain], image_si
     for domain in domains:
         frames = evenly_spaced(domain.held_out_frames, max_frames)
         for start in range(0, len(frames), VALIDATION_BATCH):
-            index = frames[start:start + VALIDATION_BATCH]
+            index = frames[start : start + VALIDATION_BATCH]
             guess = model.object_positions(model.extractor.encode_views(domain.frames.images(index)[:, None]).pooled)
             tcp, objects = placement_errors(guess, domain.pixels[torch.as_tensor(index)], domain.tcp_slots, image_size)
             distances["tcp"].append(tcp)
@@ -527,7 +626,7 @@ def goal_position_scores(model: PretrainModel, domains: list[Domain], image_size
         firsts = domain.frames.first_frames(np.unique(domain.frames.episode_index[domain.held_out_frames]))
         for frames, scores in [(evenly_spaced(domain.held_out_frames, max_frames), distances), (firsts, chosen)]:
             for start in range(0, len(frames), VALIDATION_BATCH):
-                index = frames[start:start + VALIDATION_BATCH]
+                index = frames[start : start + VALIDATION_BATCH]
                 universal = model.extractor(domain.frames.images(index), domain.frames.instructions_of(index), mode="hard")
                 guess, pixels = model.goal_head(universal.u).float().cpu(), domain.pixels[torch.as_tensor(index)]
                 if scores is chosen:
@@ -646,8 +745,9 @@ def validates_after(step: int, config: PretrainConfig) -> bool:
     return logged and step > config.goal_warmup_steps and (step % config.validate_every == 0 or step == total_steps)
 
 
-def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False, progress: bool = True,
-             accelerator=None) -> PretrainResult | None:
+def pretrain(
+    config: PretrainConfig, config_path: Path, *, resume: bool = False, progress: bool = True, accelerator=None
+) -> PretrainResult | None:
     """Train (or continue) the run of this recipe and finish it; the result on the main process, None on the others."""
     from accelerate import Accelerator
     from accelerate.utils import DistributedDataParallelKwargs
@@ -656,8 +756,11 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
     if accelerator is None:
         on_gpu = torch.cuda.is_available()
         # Each step trains one domain's head: the others get no gradient, which DDP must be told.
-        accelerator = Accelerator(cpu=not on_gpu, mixed_precision="bf16" if on_gpu else "no",
-                                  kwargs_handlers=[DistributedDataParallelKwargs(find_unused_parameters=True)])
+        accelerator = Accelerator(
+            cpu=not on_gpu,
+            mixed_precision="bf16" if on_gpu else "no",
+            kwargs_handlers=[DistributedDataParallelKwargs(find_unused_parameters=True)],
+        )
     out = Path(config.out)
     state_folder = out / STATE_DIR
     if not resume and (load_state_meta(state_folder) is not None or (out / model_card.CARD_JSON).exists()):
@@ -685,13 +788,17 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
     if saved is not None:
         # Compared before loading: weights of another architecture would not even load.
         if saved["config"] != config.resume_relevant() or saved["data"] != fingerprints:
-            raise UniactError(f"{state_folder}: the saved run used other settings or data; set another `out` in {config_path} instead of --resume")
+            raise UniactError(
+                f"{state_folder}: the saved run used other settings or data; set another `out` in {config_path} instead of --resume"
+            )
         meta = restore_state(state_folder, model, optimizer, generator)
         step, rows, train_seconds = meta["step"], meta["rows"], meta["train_seconds"]
         interval = IntervalStats(**meta["interval"])
     # The goal warm-up's steps come first, each stage with its own temperature schedule.
     warmup, total_steps = config.goal_warmup_steps, config.goal_warmup_steps + config.steps
-    warmup_schedule = TemperatureSchedule(warmup, config.temperature_start, config.temperature_end, steps_done=min(step, warmup)) if warmup else None
+    warmup_schedule = (
+        TemperatureSchedule(warmup, config.temperature_start, config.temperature_end, steps_done=min(step, warmup)) if warmup else None
+    )
     schedule = TemperatureSchedule(config.steps, config.temperature_start, config.temperature_end, steps_done=max(step - warmup, 0))
     probabilities = torch.tensor([d.config.weight for d in domains], dtype=torch.float64)
     probabilities /= probabilities.sum()
@@ -699,9 +806,20 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
 
     def checkpoint(at_step: int, seconds: float) -> None:
         if accelerator.is_main_process:
-            save_state(state_folder, at_step, accelerator.unwrap_model(trained), optimizer, generator,
-                       {"config": config.resume_relevant(), "data": fingerprints, "rows": rows, "train_seconds": seconds,
-                        "interval": asdict(interval)})
+            save_state(
+                state_folder,
+                at_step,
+                accelerator.unwrap_model(trained),
+                optimizer,
+                generator,
+                {
+                    "config": config.resume_relevant(),
+                    "data": fingerprints,
+                    "rows": rows,
+                    "train_seconds": seconds,
+                    "interval": asdict(interval),
+                },
+            )
             if rows:
                 write_curves(out, rows)
                 write_domain_curves(out, rows, names)
@@ -718,7 +836,9 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
             interval.add_goal_warmup(goal_loss, universal)
         else:
             temperature = schedule.temperature
-            domain, loss, universal, aids = training_step(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature)
+            domain, loss, universal, aids = training_step(
+                trained, optimizer, accelerator, domains, probabilities, generator, config, temperature
+            )
             schedule.step()
             interval.add(domain.name, loss, universal, aids)
         step += 1
@@ -734,7 +854,9 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
             rows.append(row)
             interval = IntervalStats()
             shown = {"goal_loss": row["goal_loss"]} if row["train_loss"] is None else {"loss": row["train_loss"]}
-            bar.set_postfix({name: f"{value:.4f}" for name, value in shown.items()} | {"tau": f"{temperature:.2f}", "codes": row["batch_codes_used"]})
+            bar.set_postfix(
+                {name: f"{value:.4f}" for name, value in shown.items()} | {"tau": f"{temperature:.2f}", "codes": row["batch_codes_used"]}
+            )
         bar.update(1)
         if step % config.checkpoint_every == 0 and step < total_steps:
             checkpoint(step, train_seconds + time.perf_counter() - session_started)
@@ -745,14 +867,24 @@ def pretrain(config: PretrainConfig, config_path: Path, *, resume: bool = False,
     model = accelerator.unwrap_model(trained).cpu().eval()
     result = None
     if accelerator.is_main_process:
-        result = finish_run(config, Path(config_path).resolve().parent, model, domains, rows, step, train_seconds, probabilities.tolist(),
-                            progress)
+        result = finish_run(
+            config, Path(config_path).resolve().parent, model, domains, rows, step, train_seconds, probabilities.tolist(), progress
+        )
     accelerator.wait_for_everyone()
     return result
 
 
-def finish_run(config: PretrainConfig, recipe_dir: Path, model: PretrainModel, domains: list[Domain], rows: list[dict],
-               steps: int, train_seconds: float, probabilities: list[float], progress: bool = False) -> PretrainResult:
+def finish_run(
+    config: PretrainConfig,
+    recipe_dir: Path,
+    model: PretrainModel,
+    domains: list[Domain],
+    rows: list[dict],
+    steps: int,
+    train_seconds: float,
+    probabilities: list[float],
+    progress: bool = False,
+) -> PretrainResult:
     """Extractor weights, one head checkpoint per domain, and the model card (its paths relative to the recipe)."""
     out = Path(config.out)
     extractor = model.extractor
@@ -761,8 +893,14 @@ def finish_run(config: PretrainConfig, recipe_dir: Path, model: PretrainModel, d
     identity = extractor.identity()
 
     def metadata_of(domain: Domain, head: nn.Module) -> HeadMetadata:
-        return HeadMetadata.for_head(head, robot=domain.config.arm, interface=domain.config.interface,
-                                     action_names=domain.frames.action_names, normalization=domain.normalization, extractor=identity)
+        return HeadMetadata.for_head(
+            head,
+            robot=domain.config.arm,
+            interface=domain.config.interface,
+            action_names=domain.frames.action_names,
+            normalization=domain.normalization,
+            extractor=identity,
+        )
 
     refinement = None
     if config.head_refinement is not None:
@@ -793,26 +931,46 @@ def finish_run(config: PretrainConfig, recipe_dir: Path, model: PretrainModel, d
             "instructions": sorted({text for s in summaries for text in s["instructions"]}),
         },
         "training": {
-            "steps": steps, "batch_size": config.batch_size, "samples": steps * config.batch_size,
-            "epochs": (steps - config.goal_warmup_steps) * config.batch_size / max(train_frames, 1), "wall_seconds": round(train_seconds, 1),
-            "seconds_per_step": train_seconds / max(steps, 1), "goal_warmup_steps": config.goal_warmup_steps,
+            "steps": steps,
+            "batch_size": config.batch_size,
+            "samples": steps * config.batch_size,
+            "epochs": (steps - config.goal_warmup_steps) * config.batch_size / max(train_frames, 1),
+            "wall_seconds": round(train_seconds, 1),
+            "seconds_per_step": train_seconds / max(steps, 1),
+            "goal_warmup_steps": config.goal_warmup_steps,
             "temperature_start": config.temperature_start,
             "temperature_end": config.temperature_end,
         },
         "loss": loss,
-        "codebook": {**usage.to_json(), "num_codes": NUM_CODES,
-                     "per_domain": {name: model_card.codebook_usage(c).to_json() for name, c in codes.items()}},
+        "codebook": {
+            **usage.to_json(),
+            "num_codes": NUM_CODES,
+            "per_domain": {name: model_card.codebook_usage(c).to_json() for name, c in codes.items()},
+        },
         "config": config.as_written(recipe_dir),
     }
     if model.object_head is not None:
-        card["object_positions"] = {"weight": config.object_loss_weight, "train_loss": last("object_loss"),
-                                    "held_out_error_px": object_position_errors(model, domains, config.model.image_size, config.validation_frames)}
+        card["object_positions"] = {
+            "weight": config.object_loss_weight,
+            "train_loss": last("object_loss"),
+            "held_out_error_px": object_position_errors(model, domains, config.model.image_size, config.validation_frames),
+        }
     if model.goal_head is not None:
-        card["goal_positions"] = {"weight": config.goal_loss_weight, "counterfactual_share": config.goal_counterfactual_share,
-                                  "train_loss": last("goal_loss"),
-                                  **goal_position_scores(model, domains, config.model.image_size, config.validation_frames)}
+        card["goal_positions"] = {
+            "weight": config.goal_loss_weight,
+            "counterfactual_share": config.goal_counterfactual_share,
+            "train_loss": last("goal_loss"),
+            **goal_position_scores(model, domains, config.model.image_size, config.validation_frames),
+        }
     if refinement is not None:
         card["head_refinement"] = refinement
     model_card.write_card(out, card)
-    return PretrainResult(out=str(out), steps=steps, train_seconds=round(train_seconds, 3), frames=card["data_mix"]["frames"],
-                          loss=loss, codes_used=usage.codes_used, perplexity=round(usage.perplexity, 3))
+    return PretrainResult(
+        out=str(out),
+        steps=steps,
+        train_seconds=round(train_seconds, 3),
+        frames=card["data_mix"]["frames"],
+        loss=loss,
+        codes_used=usage.codes_used,
+        perplexity=round(usage.perplexity, 3),
+    )

@@ -72,5 +72,8 @@ def check_gripper_kinds(spec: RobotSpec, joint_kinds: dict[str, str], source: st
         except ValueError as error:
             raise ConfigError(source, f"arms[{index}].gripper.joints", str(error)) from None
         if actual != arm.gripper.kind:
-            raise ConfigError(source, f"arms[{index}].gripper.kind",
-                              f"{arm.gripper.kind!r} does not match the URDF's joints, which make it {actual!r}; allowed: {', '.join(GRIPPER_KINDS)}")
+            raise ConfigError(
+                source,
+                f"arms[{index}].gripper.kind",
+                f"{arm.gripper.kind!r} does not match the URDF's joints, which make it {actual!r}; allowed: {', '.join(GRIPPER_KINDS)}",
+            )

@@ -24,7 +24,6 @@ import pinocchio as pin
 
 from uniact_adapt.robot.spec import ArmSpec, RobotSpec
 
-
 # Error weights of the IK of arms with fewer than six joints (see the module docstring).
 TILT_WEIGHT = 0.3
 YAW_WEIGHT = 0.03
@@ -115,15 +114,31 @@ class ArmKinematics:
         fewer than six joints first tries the whole pose (fast where the arm can make it), then,
         from the best of that, the position first (see the module docstring).
         """
-        options = dict(max_iterations=max_iterations, position_tolerance=position_tolerance, rotation_tolerance=rotation_tolerance,
-                       damping=damping, nullspace_gain=nullspace_gain)
+        options = dict(
+            max_iterations=max_iterations,
+            position_tolerance=position_tolerance,
+            rotation_tolerance=rotation_tolerance,
+            damping=damping,
+            nullspace_gain=nullspace_gain,
+        )
         whole = self._solve(position, rotation, q_init, position_first=False, **options)
         if whole.converged or self.arm.dof >= 6:
             return whole
         return self._solve(position, rotation, whole.q, position_first=True, **options)
 
-    def _solve(self, position, rotation, q_init, *, position_first: bool, max_iterations: int, position_tolerance: float,
-               rotation_tolerance: float, damping: float, nullspace_gain: float) -> IKResult:
+    def _solve(
+        self,
+        position,
+        rotation,
+        q_init,
+        *,
+        position_first: bool,
+        max_iterations: int,
+        position_tolerance: float,
+        rotation_tolerance: float,
+        damping: float,
+        nullspace_gain: float,
+    ) -> IKResult:
         target = pin.SE3(np.asarray(rotation, dtype=float), np.asarray(position, dtype=float))
         q = np.clip(np.asarray(q_init, dtype=float), self.lower, self.upper)
         best = None
@@ -145,9 +160,9 @@ class ArmKinematics:
                 return IKResult(q.copy(), True, p_err, r_err, iteration)
             if iteration == max_iterations:
                 break
-            jacobian_world = pin.computeFrameJacobian(
-                self.model, self.data, self._q_full, self._tcp_id, pin.LOCAL_WORLD_ALIGNED
-            )[:, self._v_index]
+            jacobian_world = pin.computeFrameJacobian(self.model, self.data, self._q_full, self._tcp_id, pin.LOCAL_WORLD_ALIGNED)[
+                :, self._v_index
+            ]
             rot_base_t = base.rotation.T
             jacobian = np.vstack([rot_base_t @ jacobian_world[:3], rot_base_t @ jacobian_world[3:]])
             if position_first:
@@ -166,7 +181,6 @@ class ArmKinematics:
             q = np.clip(q + step, self.lower, self.upper)
         return best
 
-
     def _position_first_step(self, jacobian: np.ndarray, error: np.ndarray, target_rotation: np.ndarray, damping: float) -> np.ndarray:
         """A joint step that reduces the position error, and the weighted rotation error (tilt of
         the approach axis before yaw, in the target TCP's axes) only within what leaves the
@@ -179,7 +193,9 @@ class ArmKinematics:
         null = np.eye(self.arm.dof) - np.linalg.pinv(position_rows) @ position_rows
         projected = rotation_rows @ null
         # The rotation the arm cannot make leaves near-zero singular values here: damp them hard.
-        secondary = projected.T @ np.linalg.solve(projected @ projected.T + SECONDARY_DAMPING * np.eye(3), rotation_error - rotation_rows @ step)
+        secondary = projected.T @ np.linalg.solve(
+            projected @ projected.T + SECONDARY_DAMPING * np.eye(3), rotation_error - rotation_rows @ step
+        )
         step = step + null @ secondary
         norm = float(np.linalg.norm(step))
         return step if norm <= MAX_STEP else step * (MAX_STEP / norm)

@@ -29,7 +29,7 @@ def read_triangles(path: Path) -> np.ndarray | None:
             return np.array(numbers, dtype=float).reshape(-1, 3, 3)
         count = struct.unpack("<I", data[80:84])[0]
         record = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
-        return np.frombuffer(data[84:84 + record.itemsize * count], dtype=record)["vertices"].astype(float)
+        return np.frombuffer(data[84 : 84 + record.itemsize * count], dtype=record)["vertices"].astype(float)
     if suffix == ".obj":
         vertices, triangles = [], []
         for line in path.read_text(errors="replace").splitlines():
@@ -126,7 +126,9 @@ def _geometry_triangles(geometry: ET.Element, q) -> np.ndarray | None:
                 continue
             width, offset = max(int(i.get("offset", 0)) for i in inputs) + 1, int(vertex.get("offset", 0))
             if kind == "polygons":
-                polygons = [np.asarray(p.text.split(), dtype=int).reshape(-1, width)[:, offset] for p in primitive.findall(q("p")) if p.text]
+                polygons = [
+                    np.asarray(p.text.split(), dtype=int).reshape(-1, width)[:, offset] for p in primitive.findall(q("p")) if p.text
+                ]
             else:
                 p_element = primitive.find(q("p"))
                 if p_element is None or not p_element.text:

@@ -48,7 +48,7 @@ class GripperSpec(StrictModel):
     kind: GripperKind | None = None
 
     @pydantic.model_validator(mode="after")
-    def _one_position_per_joint(self) -> "GripperSpec":
+    def _one_position_per_joint(self) -> GripperSpec:
         for field in ("open", "closed"):
             values = getattr(self, field)
             if len(values) != len(self.joints):
@@ -86,7 +86,7 @@ class ArmSpec(StrictModel):
     gripper: GripperSpec | None = None
 
     @pydantic.model_validator(mode="after")
-    def _vectors_match_joints(self) -> "ArmSpec":
+    def _vectors_match_joints(self) -> ArmSpec:
         n = len(self.joints)
         if len(set(self.joints)) != n:
             raise ValueError("a joint is listed twice")
@@ -120,7 +120,7 @@ class Intrinsics(StrictModel):
     cy: float
 
     @classmethod
-    def from_vertical_fov(cls, fov_deg: float, width: int, height: int) -> "Intrinsics":
+    def from_vertical_fov(cls, fov_deg: float, width: int, height: int) -> Intrinsics:
         focal = (height / 2) / math.tan(math.radians(fov_deg) / 2)
         return cls(fx=focal, fy=focal, cx=width / 2, cy=height / 2)
 
@@ -138,7 +138,7 @@ class CameraSpec(StrictModel):
     far: pydantic.PositiveFloat = 5.0
 
     @pydantic.model_validator(mode="after")
-    def _view_is_defined(self) -> "CameraSpec":
+    def _view_is_defined(self) -> CameraSpec:
         view = [t - p for t, p in zip(self.look_at, self.position)]
         norm = math.sqrt(sum(v * v for v in view))
         if norm < 1e-9:
@@ -166,7 +166,7 @@ class RobotSpec(StrictModel):
     interface: Name
 
     @pydantic.model_validator(mode="after")
-    def _names_unique(self) -> "RobotSpec":
+    def _names_unique(self) -> RobotSpec:
         for what, names in (("arm", [a.name for a in self.arms]), ("camera", [c.name for c in self.cameras])):
             if len(set(names)) != len(names):
                 raise ValueError(f"two {what}s share a name: {names}")

@@ -76,8 +76,14 @@ def _placements(model: pin.Model, positions: dict[str, float]) -> pin.Data:
     return data
 
 
-def convention_rotation(urdf_path: Path, tcp_frame: str, arm_joints: list[str], gripper_joints: list[str],
-                        gripper_open: list[float], gripper_closed: list[float]) -> np.ndarray:
+def convention_rotation(
+    urdf_path: Path,
+    tcp_frame: str,
+    arm_joints: list[str],
+    gripper_joints: list[str],
+    gripper_open: list[float],
+    gripper_closed: list[float],
+) -> np.ndarray:
     """Rotation (3, 3) from the URDF's tool frame to a frame with z = approach, x = opening."""
     model = pin.buildModelFromUrdf(str(urdf_path))
     tool = frame_id(model, tcp_frame)
@@ -187,8 +193,13 @@ def _posed_gripper(urdf_path: Path, spec: RobotSpec, arm_index: int) -> Iterator
     client = p.connect(p.DIRECT)
     try:
         with quiet_c_output():
-            body = p.loadURDF(str(urdf_path), basePosition=spec.base_pose.xyz, baseOrientation=p.getQuaternionFromEuler(spec.base_pose.rpy),
-                              useFixedBase=True, physicsClientId=client)
+            body = p.loadURDF(
+                str(urdf_path),
+                basePosition=spec.base_pose.xyz,
+                baseOrientation=p.getQuaternionFromEuler(spec.base_pose.rpy),
+                useFixedBase=True,
+                physicsClientId=client,
+            )
         infos = [p.getJointInfo(body, index, physicsClientId=client) for index in range(p.getNumJoints(body, physicsClientId=client))]
         joint_index = {info[1].decode(): info[0] for info in infos}
         link_index = {info[12].decode(): info[0] for info in infos}
@@ -200,9 +211,14 @@ def _posed_gripper(urdf_path: Path, spec: RobotSpec, arm_index: int) -> Iterator
         tcp = link_index.get(arm.tcp_frame, joint_index.get(arm.tcp_frame))
         state = p.getLinkState(body, tcp, computeForwardKinematics=True, physicsClientId=client)
         yield _PosedGripper(
-            client, body, {info[0]: info[16] for info in infos}, {info[0]: info[2] == p.JOINT_FIXED for info in infos},
-            joint_index[arm.joints[-1]], [joint_index[name] for name in jaws],
-            np.array(state[4]), np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3),
+            client,
+            body,
+            {info[0]: info[16] for info in infos},
+            {info[0]: info[2] == p.JOINT_FIXED for info in infos},
+            joint_index[arm.joints[-1]],
+            [joint_index[name] for name in jaws],
+            np.array(state[4]),
+            np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3),
         )
     finally:
         p.disconnect(client)

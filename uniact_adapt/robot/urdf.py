@@ -144,7 +144,11 @@ def urdf_file_references(root: ET.Element, urdf_path: Path) -> list[UrdfFileRefe
                         raise ConfigError(str(urdf_path), owner, 'a <mesh> has no filename="..."')
                     continue
                 if tag == "mesh" and Path(reference).suffix.lower() not in MESH_FORMATS:
-                    raise ConfigError(str(urdf_path), owner, f"mesh {reference!r} is not one of the formats both simulators load: {', '.join(MESH_FORMATS)}")
+                    raise ConfigError(
+                        str(urdf_path),
+                        owner,
+                        f"mesh {reference!r} is not one of the formats both simulators load: {', '.join(MESH_FORMATS)}",
+                    )
                 references.append(UrdfFileReference(named, owner, _find_referenced_file(reference, urdf_path, owner)))
     return references
 
@@ -162,8 +166,11 @@ def _find_referenced_file(reference: str, urdf_path: Path, owner: str) -> Path:
         package, _, inside = rest.partition("/")
         folders = _package_folders(package, urdf_path)
         candidates = [folder / inside for folder in folders]
-        looked = (f"in package {package!r} at {', '.join(map(str, folders))}" if folders else
-                  f"package {package!r} not found: no folder of that name above the URDF, in example-robot-data or on ROS_PACKAGE_PATH")
+        looked = (
+            f"in package {package!r} at {', '.join(map(str, folders))}"
+            if folders
+            else f"package {package!r} not found: no folder of that name above the URDF, in example-robot-data or on ROS_PACKAGE_PATH"
+        )
     else:
         raise ConfigError(str(urdf_path), owner, f"file {reference!r} has scheme {scheme!r}; allowed: package://, file:// or a path")
     for candidate in candidates:
@@ -272,7 +279,9 @@ def pybullet_reason(printed: str) -> str | None:
     dropped, as PyBullet read a copy). It prints `b3Error[source,line]:` or `b3Warning[...]:` and
     then the text, often in several pieces."""
     messages = re.findall(r"b3(Error|Warning)\[[^\]]*\]:\n(.*?)(?=b3(?:Error|Warning)\[|\Z)", printed, re.DOTALL)
-    pointed = [re.sub(r"^\S+:\d+: ", "", " ".join(text.split())) for kind, text in messages if kind == "Warning" and re.match(r"\S+:\d+: ", text)]
+    pointed = [
+        re.sub(r"^\S+:\d+: ", "", " ".join(text.split())) for kind, text in messages if kind == "Warning" and re.match(r"\S+:\d+: ", text)
+    ]
     errors = " ".join(" ".join(text.split()) for kind, text in messages if kind == "Error")
     return "; ".join(pointed + [errors] if errors else pointed) or None
 
@@ -288,7 +297,9 @@ def _pybullet_joint_names(path: Path, resolved: ET.Element) -> list[str]:
             client = p.connect(p.DIRECT)
             try:
                 body = p.loadURDF(str(copy), useFixedBase=True, physicsClientId=client)
-                return [p.getJointInfo(body, i, physicsClientId=client)[1].decode() for i in range(p.getNumJoints(body, physicsClientId=client))]
+                return [
+                    p.getJointInfo(body, i, physicsClientId=client)[1].decode() for i in range(p.getNumJoints(body, physicsClientId=client))
+                ]
             except p.error as error:
                 failure = str(error)  # "Cannot load URDF file."; what PyBullet printed says why
             finally:
@@ -352,7 +363,9 @@ def check_spec_against_urdf(spec: RobotSpec, urdf: UrdfInfo, source: str = "robo
 
     def joint_error(field: str, name: str) -> ConfigError:
         if name in urdf.joints:
-            return ConfigError(source, field, f"joint {name!r} is {urdf.joints[name].kind}; only revolute and prismatic joints can be commanded")
+            return ConfigError(
+                source, field, f"joint {name!r} is {urdf.joints[name].kind}; only revolute and prismatic joints can be commanded"
+            )
         return ConfigError(source, field, f"no joint {name!r} in {urdf.path.name}; movable joints: {', '.join(movable)}")
 
     tolerance = 1e-6
@@ -368,7 +381,8 @@ def check_spec_against_urdf(spec: RobotSpec, urdf: UrdfInfo, source: str = "robo
                 raise joint_error(f"{where}.joints[{j}]", name)
             if arm.lower[j] < joint.lower - tolerance or arm.upper[j] > joint.upper + tolerance:
                 raise ConfigError(
-                    source, f"{where}.lower/upper[{j}]",
+                    source,
+                    f"{where}.lower/upper[{j}]",
                     f"limits [{arm.lower[j]}, {arm.upper[j]}] of {name} exceed the URDF's [{joint.lower}, {joint.upper}]",
                 )
         if arm.gripper:
@@ -379,7 +393,9 @@ def check_spec_against_urdf(spec: RobotSpec, urdf: UrdfInfo, source: str = "robo
                 for field in ("open", "closed"):
                     value = getattr(arm.gripper, field)[j]
                     if not joint.lower - tolerance <= value <= joint.upper + tolerance:
-                        raise ConfigError(source, f"{where}.gripper.{field}[{j}]", f"{value} is outside {name}'s limits [{joint.lower}, {joint.upper}]")
+                        raise ConfigError(
+                            source, f"{where}.gripper.{field}[{j}]", f"{value} is outside {name}'s limits [{joint.lower}, {joint.upper}]"
+                        )
     for c, camera in enumerate(spec.cameras):
         if camera.frame != "world" and camera.frame not in urdf.frames:
             raise ConfigError(source, f"cameras[{c}].frame", f"no link or frame {camera.frame!r} in {urdf.path.name} (or use 'world')")

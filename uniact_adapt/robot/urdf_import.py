@@ -97,8 +97,9 @@ def bound_continuous_joints(urdf_path: Path, names: list[str]) -> list[str]:
     return bounded
 
 
-def point_meshes_at_derived(urdf_path: Path, meshes_of: Callable[[ET.Element], Iterable[ET.Element]],
-                            derive: Callable[[Path], Path | None], suffix: str) -> list[str]:
+def point_meshes_at_derived(
+    urdf_path: Path, meshes_of: Callable[[ET.Element], Iterable[ET.Element]], derive: Callable[[Path], Path | None], suffix: str
+) -> list[str]:
     """Point the `<mesh>` elements `meshes_of` picks in the URDF at `urdf_path` (a copy, rewritten
     in place) at files `derive` writes beside theirs (named `<mesh><suffix>`; None: keep the mesh);
     returns the meshes replaced, as the URDF names them. A mesh several elements share is derived once."""

@@ -36,8 +36,12 @@ class SimRobot:
         base = spec.base_pose
         with quiet_c_output():  # PyBullet warns on stdout about URDF details it ignores
             self.body = p.loadURDF(
-                str(urdf_path), basePosition=base.xyz, baseOrientation=p.getQuaternionFromEuler(base.rpy),
-                useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client,
+                str(urdf_path),
+                basePosition=base.xyz,
+                baseOrientation=p.getQuaternionFromEuler(base.rpy),
+                useFixedBase=True,
+                flags=p.URDF_USE_INERTIA_FROM_FILE,
+                physicsClientId=client,
             )
         joints, links, effort = {}, {}, {}
         for index in range(p.getNumJoints(self.body, physicsClientId=client)):
@@ -88,9 +92,13 @@ class SimRobot:
     def command(self, q: np.ndarray, gripper: np.ndarray) -> None:
         """Position targets for the next physics steps, at most the URDF effort per joint."""
         p.setJointMotorControlArray(
-            self.body, self.arm_joints + self._all_fingers, p.POSITION_CONTROL,
+            self.body,
+            self.arm_joints + self._all_fingers,
+            p.POSITION_CONTROL,
             targetPositions=list(np.asarray(q, dtype=float)) + self._finger_targets(gripper),
-            forces=self._forces, positionGains=self._gains, physicsClientId=self._client,
+            forces=self._forces,
+            positionGains=self._gains,
+            physicsClientId=self._client,
         )
 
     def joint_positions(self) -> np.ndarray:

@@ -44,7 +44,7 @@ class SceneConfig(StrictModel):
     camera_jitter: float = pydantic.Field(0.0, ge=0.0, le=0.05)
 
     @classmethod
-    def randomized(cls) -> "SceneConfig":
+    def randomized(cls) -> SceneConfig:
         """Every domain-randomization option on, at magnitudes that keep the task in view."""
         return cls(randomize_table_colour=True, randomize_light=True, camera_jitter=0.01)
 
@@ -180,9 +180,7 @@ class Scene:
         self.light_direction = DEFAULT_LIGHT_DIRECTION
         if self.config.randomize_light:
             azimuth, elevation = rng.uniform(-math.pi, math.pi), rng.uniform(math.radians(35), math.radians(80))
-            self.light_direction = (
-                math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth), math.sin(elevation)
-            )
+            self.light_direction = (math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth), math.sin(elevation))
         table = dataclasses.replace(TABLE, rgba=self.table_rgba)
         self.table = self.spawn(table, np.array(TABLE_CENTRE_XY), z=-table.height)
 
@@ -210,13 +208,20 @@ class Scene:
             collision = p.createCollisionShape(p.GEOM_SPHERE, radius=radius, physicsClientId=client)
             visual = p.createVisualShape(p.GEOM_SPHERE, radius=radius, rgbaColor=rgba, physicsClientId=client)
         body = p.createMultiBody(
-            baseMass=primitive.mass, baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual,
+            baseMass=primitive.mass,
+            baseCollisionShapeIndex=collision,
+            baseVisualShapeIndex=visual,
             basePosition=[float(xy[0]), float(xy[1]), z + primitive.height / 2],
-            baseOrientation=p.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=client,
+            baseOrientation=p.getQuaternionFromEuler([0, 0, yaw]),
+            physicsClientId=client,
         )
         # Rolling and spinning friction stop spheres and cylinders from drifting away when brushed.
         p.changeDynamics(
-            body, -1, lateralFriction=primitive.lateral_friction, rollingFriction=1e-4, spinningFriction=1e-3,
+            body,
+            -1,
+            lateralFriction=primitive.lateral_friction,
+            rollingFriction=1e-4,
+            spinningFriction=1e-3,
             physicsClientId=client,
         )
         return body
@@ -238,8 +243,14 @@ class Scene:
         """An RGB image (H, W, 3) uint8 from the camera whose frame is at the given world pose."""
         spec = camera.spec
         _, _, rgba, _, _ = p.getCameraImage(
-            spec.width, spec.height, camera.view_matrix(frame_position, frame_rotation), camera.projection,
-            lightDirection=list(self.light_direction), shadow=int(self.config.shadows),
-            renderer=p.ER_TINY_RENDERER, flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self.client,
+            spec.width,
+            spec.height,
+            camera.view_matrix(frame_position, frame_rotation),
+            camera.projection,
+            lightDirection=list(self.light_direction),
+            shadow=int(self.config.shadows),
+            renderer=p.ER_TINY_RENDERER,
+            flags=p.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self.client,
         )
         return np.asarray(rgba, dtype=np.uint8).reshape(spec.height, spec.width, 4)[:, :, :3].copy()

@@ -19,7 +19,7 @@ class RegionConfig(StrictModel):
     y: Range
 
     @pydantic.model_validator(mode="after")
-    def _ordered(self) -> "RegionConfig":
+    def _ordered(self) -> RegionConfig:
         for axis in ("x", "y"):
             low, high = getattr(self, axis)
             if not (math.isfinite(low) and math.isfinite(high) and low < high):

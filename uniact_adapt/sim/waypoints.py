@@ -84,7 +84,7 @@ def follow_waypoints(
     offsets = np.cumsum([0] + [arm.arm.dof for arm in arms])
     q = np.asarray(start.q, dtype=float).copy()
     gripper = np.asarray(start.gripper, dtype=float).copy()
-    poses = [arm.fk(q[offsets[a]:offsets[a + 1]]) for a, arm in enumerate(arms)]
+    poses = [arm.fk(q[offsets[a] : offsets[a + 1]]) for a, arm in enumerate(arms)]
     for waypoint in waypoints:
         if len(waypoint.goals) != len(arms):
             raise ValueError(f"a waypoint has {len(waypoint.goals)} arm goals for a robot with {len(arms)} arms")

@@ -49,8 +49,12 @@ def _between(low: float, high: float, draws: torch.Tensor) -> torch.Tensor:
     return low + (high - low) * draws
 
 
-def augment_views(views: torch.Tensor, generator: torch.Generator, crop_area: tuple[float, float] = CROP_AREA,
-                  crop_aspect: tuple[float, float] = CROP_ASPECT) -> torch.Tensor:
+def augment_views(
+    views: torch.Tensor,
+    generator: torch.Generator,
+    crop_area: tuple[float, float] = CROP_AREA,
+    crop_aspect: tuple[float, float] = CROP_ASPECT,
+) -> torch.Tensor:
     """(B, V, 3, H, W) uint8 views → float [0, 1] augmented views of the same size.
 
     Each image gets a crop covering a fraction of its area drawn from `crop_area` with a width/height
@@ -65,8 +69,12 @@ def positions_after_crop(positions: torch.Tensor, crops: torch.Tensor) -> torch.
     return (positions - offset[:, None]) / scale[:, None]
 
 
-def augment_views_and_crops(views: torch.Tensor, generator: torch.Generator, crop_area: tuple[float, float] = CROP_AREA,
-                            crop_aspect: tuple[float, float] = CROP_ASPECT) -> tuple[torch.Tensor, torch.Tensor]:
+def augment_views_and_crops(
+    views: torch.Tensor,
+    generator: torch.Generator,
+    crop_area: tuple[float, float] = CROP_AREA,
+    crop_aspect: tuple[float, float] = CROP_ASPECT,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """`augment_views`, and each image's crop as the (B·V, 2, 3) affine map from augmented to
     original image coordinates (see `positions_after_crop`)."""
     batch, num_views, _, height, width = views.shape

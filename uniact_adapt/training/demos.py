@@ -21,6 +21,7 @@ from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface, interface_names
 from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, Workspace
 
+
 @dataclass(frozen=True)
 class Demos:
     root: Path
@@ -80,10 +81,7 @@ def image_bytes(images: torch.Tensor) -> torch.Tensor:
 
 def load_views(demos: Demos, cameras: list[str]) -> torch.Tensor:
     """Every frame of the given cameras as uint8 (N, V, 3, H, W), for training a backbone on images."""
-    episodes = [
-        torch.stack([image_bytes(demos.episode_images(frames, camera)) for camera in cameras], dim=1)
-        for frames in demos.episodes
-    ]
+    episodes = [torch.stack([image_bytes(demos.episode_images(frames, camera)) for camera in cameras], dim=1) for frames in demos.episodes]
     return torch.cat(episodes)
 
 
@@ -126,8 +124,10 @@ def _action_size_fix(interface: RobotInterface, root: Path, shape: tuple, worksp
     if (root / DATASET_INFO_FILE).is_file():
         fix = f"convert the dataset with `uniact-adapt relabel {root} --interface {interface.name} --out NEW_FOLDER`"
     else:
-        fix = (f"point `action:` in {workspace_root / FEATURES_FILE} at a dataset key holding these {interface.action_dim} values "
-               "in this order, or record the action in this layout (`uniact-adapt interfaces` explains it)")
+        fix = (
+            f"point `action:` in {workspace_root / FEATURES_FILE} at a dataset key holding these {interface.action_dim} values "
+            "in this order, or record the action in this layout (`uniact-adapt interfaces` explains it)"
+        )
     fitting = []
     for name in interface_names():
         try:
@@ -168,8 +168,10 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
     check_action_feature(_feature(info, mapping.action, root, "action", fix), interface, root, mapping.action, workspace.root)
     cameras = head.cameras
     # A missing camera usually means the demos were recorded with fewer cameras than head.yaml reads.
-    camera_fix = (f"the head reads {', '.join(cameras)} ({workspace.root / HEAD_FILE}): collect with `--cameras {','.join(cameras)}` "
-                  f"or map the key in {workspace.root / FEATURES_FILE}")
+    camera_fix = (
+        f"the head reads {', '.join(cameras)} ({workspace.root / HEAD_FILE}): collect with `--cameras {','.join(cameras)}` "
+        f"or map the key in {workspace.root / FEATURES_FILE}"
+    )
     camera_keys = {}
     for camera in cameras:
         if camera not in mapping.cameras:
@@ -190,14 +192,18 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
     from uniact_adapt.data.recording import open_any_dataset, table_columns
 
     dataset = open_any_dataset(root)
-    columns = table_columns(dataset, [mapping.action, "episode_index", "frame_index", "task_index", *([mapping.state] if head.use_proprio else [])])
+    columns = table_columns(
+        dataset, [mapping.action, "episode_index", "frame_index", "task_index", *([mapping.state] if head.use_proprio else [])]
+    )
     actions = np.asarray(columns[mapping.action], dtype=np.float64)
     episode_index = np.asarray(columns["episode_index"], dtype=np.int64)
     frame_index = np.asarray(columns["frame_index"], dtype=np.int64)
     bad = ~np.isfinite(actions).all(axis=1)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
-        raise UniactError(f"{root}: action is NaN or inf in episode {episode_index[first]} frame {frame_index[first]} ({int(bad.sum())} frames)")
+        raise UniactError(
+            f"{root}: action is NaN or inf in episode {episode_index[first]} frame {frame_index[first]} ({int(bad.sum())} frames)"
+        )
     proprio = np.asarray(columns[mapping.state], dtype=np.float64) if head.use_proprio else None
     if proprio is not None and not np.isfinite(proprio).all():
         first = int(np.flatnonzero(~np.isfinite(proprio).all(axis=1))[0])
@@ -208,8 +214,14 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
     task_names = dataset.meta.tasks.index.tolist()
     instructions = [task_names[int(t)] for t in columns["task_index"]]
     return Demos(
-        root=root, dataset=dataset, actions=actions, proprio=proprio, episode_index=episode_index,
-        instructions=instructions, camera_keys=camera_keys, fingerprint=fingerprint_dataset(root),
+        root=root,
+        dataset=dataset,
+        actions=actions,
+        proprio=proprio,
+        episode_index=episode_index,
+        instructions=instructions,
+        camera_keys=camera_keys,
+        fingerprint=fingerprint_dataset(root),
     )
 
 

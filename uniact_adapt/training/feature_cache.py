@@ -101,8 +101,7 @@ def extractor_inputs(extractor, weights_sha256: str) -> dict:
     return inputs
 
 
-def cache_key(extractor: dict, demos: Demos, head: HeadConfig, mode: str,
-              crops: FeatureCrops | None = None) -> tuple[str, dict]:
+def cache_key(extractor: dict, demos: Demos, head: HeadConfig, mode: str, crops: FeatureCrops | None = None) -> tuple[str, dict]:
     """`extractor`: `extractor_inputs` of the extractor that computes the features."""
     description = {
         "format": CACHE_FORMAT,
@@ -122,8 +121,9 @@ def cache_key(extractor: dict, demos: Demos, head: HeadConfig, mode: str,
 
 
 @torch.no_grad()
-def compute_features(extractor, demos: Demos, head: HeadConfig, mode: str, episodes: list[int], progress=None,
-                     crops: FeatureCrops | None = None) -> dict[str, torch.Tensor]:
+def compute_features(
+    extractor, demos: Demos, head: HeadConfig, mode: str, episodes: list[int], progress=None, crops: FeatureCrops | None = None
+) -> dict[str, torch.Tensor]:
     """Features of the frames of the given episodes (by position in demos.episodes), in frame order."""
     device = next(extractor.parameters()).device
     cameras = list(head.backbone_cameras) if mode != "none" else []
@@ -133,8 +133,11 @@ def compute_features(extractor, demos: Demos, head: HeadConfig, mode: str, episo
     for episode in episodes:
         frames = demos.episodes[episode]
         primary = demos.episode_images(frames, head.extractor_camera)
-        images = torch.stack([primary if camera == head.extractor_camera else demos.episode_images(frames, camera)
-                              for camera in cameras] + ([primary] if primary_view == len(cameras) else []), dim=1)
+        images = torch.stack(
+            [primary if camera == head.extractor_camera else demos.episode_images(frames, camera) for camera in cameras]
+            + ([primary] if primary_view == len(cameras) else []),
+            dim=1,
+        )
         for start in range(0, len(frames), BATCH_FRAMES):
             batch = slice(start, start + BATCH_FRAMES)
             instructions = [demos.instructions[i] for i in frames[batch]]
@@ -144,8 +147,9 @@ def compute_features(extractor, demos: Demos, head: HeadConfig, mode: str, episo
                 for copy in range(1, crops.count + 1):
                     generator = torch.Generator().manual_seed(hash((crops.seed, episode, start, copy)) & 0x7FFFFFFF)
                     copies.append(augment_views(as_bytes, generator, crops.crop_area, crops.crop_aspect))
-            u, codes, vision = zip(*(_features_of(extractor, views.to(device), primary_view, len(cameras), instructions, mode)
-                                     for views in copies))
+            u, codes, vision = zip(
+                *(_features_of(extractor, views.to(device), primary_view, len(cameras), instructions, mode) for views in copies)
+            )
             if crops is None:
                 u, codes, vision = u[0], codes[0], vision[0]
             else:
@@ -159,8 +163,9 @@ def compute_features(extractor, demos: Demos, head: HeadConfig, mode: str, episo
     return {name: torch.cat(parts) for name, parts in outputs.items()}
 
 
-def _features_of(extractor, views: torch.Tensor, primary_view: int, backbone_views: int, instructions: list[str],
-                 mode: str) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def _features_of(
+    extractor, views: torch.Tensor, primary_view: int, backbone_views: int, instructions: list[str], mode: str
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """u*, code indices and vision features of one batch of (B, V, 3, H, W) views."""
     universal = extractor(views[:, primary_view], instructions, mode="hard")
     if mode == "none":

@@ -43,8 +43,9 @@ def _unflatten_optimizer(tensors: dict[str, torch.Tensor], meta: dict) -> dict:
     return {"state": state, "param_groups": meta["param_groups"]}
 
 
-def save_state(folder: Path, step: int, model: torch.nn.Module, optimizer: torch.optim.Optimizer,
-               generator: torch.Generator, extra: dict) -> None:
+def save_state(
+    folder: Path, step: int, model: torch.nn.Module, optimizer: torch.optim.Optimizer, generator: torch.Generator, extra: dict
+) -> None:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     optimizer_tensors, optimizer_meta = _flatten_optimizer(optimizer.state_dict())

@@ -81,12 +81,14 @@ class TrainConfig(OptimizerSettings, CropSettings):
     feature_crops: int = pydantic.Field(0, ge=0)
 
     @pydantic.model_validator(mode="after")
-    def _compatible_options(self) -> "TrainConfig":
+    def _compatible_options(self) -> TrainConfig:
         if self.extractor_lora_rank is not None and not self.universal_action:
             raise ValueError("--extractor-lora adapts u*, which --no-universal-action replaces by zeros; choose one")
         if self.feature_crops and (self.train_vision_backbone or self.extractor_lora_rank is not None):
-            raise ValueError("--feature-crops augments cached features; with --train-vision-backbone or --extractor-lora "
-                             "nothing is cached (the backbone's images are augmented anyway); choose one")
+            raise ValueError(
+                "--feature-crops augments cached features; with --train-vision-backbone or --extractor-lora "
+                "nothing is cached (the backbone's images are augmented anyway); choose one"
+            )
         return self
 
     def crops(self) -> feature_cache.FeatureCrops | None:
@@ -101,7 +103,7 @@ class TrainConfig(OptimizerSettings, CropSettings):
         return self.model_dump(mode="json", exclude={"steps", "checkpoint_every", "validate_every"})
 
     @classmethod
-    def defaults_for(cls, head_type: str, **overrides) -> "TrainConfig":
+    def defaults_for(cls, head_type: str, **overrides) -> TrainConfig:
         """ACT: sized for head.yaml's CPU size (`new-robot --act-size cpu`, 2.8M parameters), whose
         5000 steps of batch 64 take about 20 minutes on 2 CPU cores (benchmarks/act_speed.py); the
         paper size (21M) on a GPU may want more steps and a smaller lr (--steps, --lr)."""
@@ -173,8 +175,17 @@ def _frames_of(demos: Demos, episodes: np.ndarray) -> np.ndarray:
     return np.concatenate([demos.episodes[e] for e in episodes]) if len(episodes) else np.zeros(0, dtype=np.int64)
 
 
-def build_features(extractor, identity, demos: Demos, workspace: Workspace, mode: str, accelerator, rebuild: bool, progress: bool,
-                   crops: feature_cache.FeatureCrops | None = None):
+def build_features(
+    extractor,
+    identity,
+    demos: Demos,
+    workspace: Workspace,
+    mode: str,
+    accelerator,
+    rebuild: bool,
+    progress: bool,
+    crops: feature_cache.FeatureCrops | None = None,
+):
     """Load or compute the feature cache; computation is split over processes by episode."""
     inputs = feature_cache.extractor_inputs(extractor, identity.weights_sha256)
     key, description = feature_cache.cache_key(inputs, demos, workspace.head, mode, crops)
@@ -243,7 +254,7 @@ def validation_loss(model, tensors: TrainingTensors, frames: np.ndarray, config,
     model.eval()
     losses, weights = [], []
     for start in range(0, len(frames), batch):
-        index = torch.as_tensor(frames[start:start + batch])
+        index = torch.as_tensor(frames[start : start + batch])
         losses.append(float(_loss_of(model, tensors, index, config)))
         weights.append(len(index))
     model.train()
@@ -267,30 +278,46 @@ def train_head(
     time (a second is refused, naming the first's pid)."""
     from accelerate import Accelerator
 
-    accelerator = accelerator or Accelerator(cpu=not torch.cuda.is_available(),
-                                             mixed_precision="bf16" if torch.cuda.is_available() else "no")
+    accelerator = accelerator or Accelerator(
+        cpu=not torch.cuda.is_available(), mixed_precision="bf16" if torch.cuda.is_available() else "no"
+    )
     head_name = head_name or f"{workspace.robot.name}_{workspace.robot.interface}"
     out = Path(out)
     # The main process alone writes, so it alone holds the lock.
-    lock = exclusive(out / f".{head_name}.lock", f"head {head_name!r} in {out}") if accelerator.is_main_process else contextlib.nullcontext()
+    lock = (
+        exclusive(out / f".{head_name}.lock", f"head {head_name!r} in {out}") if accelerator.is_main_process else contextlib.nullcontext()
+    )
     with lock:
         return _train_head(workspace, dataset, out, extractor, config, head_name, resume, rebuild_cache, progress, accelerator)
 
 
-def _train_head(workspace: Workspace, dataset: Path, out: Path, extractor, config: TrainConfig, head_name: str, resume: bool,
-                rebuild_cache: bool, progress: bool, accelerator) -> TrainResult:
+def _train_head(
+    workspace: Workspace,
+    dataset: Path,
+    out: Path,
+    extractor,
+    config: TrainConfig,
+    head_name: str,
+    resume: bool,
+    rebuild_cache: bool,
+    progress: bool,
+    accelerator,
+) -> TrainResult:
     from tqdm.auto import tqdm
 
     interface = workspace.interface()
     state_folder = out / TRAIN_STATE_DIR / head_name
-    finished_files = [path.name for path in (out / f"{head_name}{suffix}" for suffix in (METADATA_SUFFIX, WEIGHTS_SUFFIX, RECORD_SUFFIX))
-                      if path.exists()]
+    finished_files = [
+        path.name for path in (out / f"{head_name}{suffix}" for suffix in (METADATA_SUFFIX, WEIGHTS_SUFFIX, RECORD_SUFFIX)) if path.exists()
+    ]
     if not resume and (load_state_meta(state_folder) is not None or finished_files):
         raise UniactError(f"{out} already holds head {head_name!r}; pass --resume to continue it or choose another --out")
     if resume and load_state_meta(state_folder) is None and finished_files:
         # Training from scratch would overwrite a finished head with a new one.
-        raise UniactError(f"--resume: {state_folder} holds no saved training state for head {head_name!r}, but {out} holds its "
-                          f"trained files ({', '.join(finished_files)}); remove them or choose another --out to start afresh")
+        raise UniactError(
+            f"--resume: {state_folder} holds no saved training state for head {head_name!r}, but {out} holds its "
+            f"trained files ({', '.join(finished_files)}); remove them or choose another --out to start afresh"
+        )
     if config.batch_size % accelerator.num_processes:
         raise UniactError(f"batch size {config.batch_size} is not divisible by {accelerator.num_processes} processes")
 
@@ -301,15 +328,16 @@ def _train_head(workspace: Workspace, dataset: Path, out: Path, extractor, confi
     mode = feature_cache.vision_mode(workspace.head, config.train_vision_backbone)
     # Built with extractor LoRA too: its vision features are still used (unless the backbone trains)
     # and its key, which covers the extractor and the data, is what --resume checks.
-    cached, cache_hit = build_features(extractor, identity, demos, workspace, mode, accelerator, rebuild_cache, progress,
-                                       config.crops())
+    cached, cache_hit = build_features(extractor, identity, demos, workspace, mode, accelerator, rebuild_cache, progress, config.crops())
     cache_seconds = time.perf_counter() - started
 
     gripper_dims = interface.gripper_indices
     proprio_grippers = list(range(sum(a.dof for a in workspace.robot.arms), demos.proprio.shape[1])) if demos.proprio is not None else None
     normalization, floored = fit_normalization(config.normalization, demos.actions, gripper_dims, demos.proprio, proprio_grippers)
     if floored:
-        warnings.warn(f"nearly constant action dimensions get the scale floor: {', '.join(interface.action_names[d] for d in floored)}")
+        warnings.warn(
+            f"nearly constant action dimensions get the scale floor: {', '.join(interface.action_names[d] for d in floored)}", stacklevel=2
+        )
     normalizer = Normalizer(normalization)
     targets, past_end = action_chunks(demos.actions, demos.episode_index, workspace.head.chunk_length)
     device = accelerator.device
@@ -317,8 +345,12 @@ def _train_head(workspace: Workspace, dataset: Path, out: Path, extractor, confi
     tensors = TrainingTensors(
         vision=(load_views(demos, workspace.head.backbone_cameras) if config.train_vision_backbone else cached.vision).to(device),
         u=None if extractor_trains else (cached.u if config.universal_action else torch.zeros_like(cached.u)).to(device),
-        proprio=torch.as_tensor(normalizer.normalize_proprio(demos.proprio), dtype=torch.float32, device=device) if demos.proprio is not None else None,
-        targets=torch.as_tensor(normalizer.normalize_actions(targets), dtype=torch.float32, device=device).masked_fill(torch.as_tensor(past_end, device=device)[..., None], 0.0),
+        proprio=torch.as_tensor(normalizer.normalize_proprio(demos.proprio), dtype=torch.float32, device=device)
+        if demos.proprio is not None
+        else None,
+        targets=torch.as_tensor(normalizer.normalize_actions(targets), dtype=torch.float32, device=device).masked_fill(
+            torch.as_tensor(past_end, device=device)[..., None], 0.0
+        ),
         past_end=torch.as_tensor(past_end, device=device),
         primary=load_views(demos, [workspace.head.extractor_camera])[:, 0].to(device) if extractor_trains else None,
         instructions=demos.instructions if extractor_trains else None,
@@ -357,8 +389,10 @@ def _train_head(workspace: Workspace, dataset: Path, out: Path, extractor, confi
         if config.feature_crops:
             draws = torch.Generator().manual_seed(hash((config.seed, at_step, -2)) & 0x7FFFFFFF)
             which = torch.randint(config.feature_crops + 1, (config.batch_size,), generator=draws)[batch_slice]
-        return Augmentation(images=images, proprio_offset=offset, crop_area=config.crop_area, crop_aspect=config.crop_aspect,
-                            feature_copy=which)
+        return Augmentation(
+            images=images, proprio_offset=offset, crop_area=config.crop_area, crop_aspect=config.crop_aspect, feature_copy=which
+        )
+
     step, rows = 0, []
     trained_head = workspace.head.trained_fields()
     saved = load_state_meta(state_folder) if resume else None
@@ -383,19 +417,29 @@ def _train_head(workspace: Workspace, dataset: Path, out: Path, extractor, confi
     def checkpoint(at_step: int) -> None:
         nonlocal last_saved
         if accelerator.is_main_process:
-            save_state(state_folder, at_step, accelerator.unwrap_model(model), optimizer, generator,
-                       {"config": config.resume_relevant(), "cache_key": cached.key, "head": trained_head})
+            save_state(
+                state_folder,
+                at_step,
+                accelerator.unwrap_model(model),
+                optimizer,
+                generator,
+                {"config": config.resume_relevant(), "cache_key": cached.key, "head": trained_head},
+            )
             write_curves(out, rows, f"{head_name}{CURVES_SUFFIX}")
         last_saved = at_step
         accelerator.wait_for_everyone()
 
     def non_finite(loss_value: float, grad_norm: float) -> NonFiniteLoss:
-        kept = (f"the last good checkpoint, step {last_saved}, is kept in {state_folder}" if last_saved is not None
-                else f"no checkpoint was saved yet (every {config.checkpoint_every} steps)")
+        kept = (
+            f"the last good checkpoint, step {last_saved}, is kept in {state_folder}"
+            if last_saved is not None
+            else f"no checkpoint was saved yet (every {config.checkpoint_every} steps)"
+        )
         return NonFiniteLoss(
             f"training {head_name}: the loss is {loss_value} (gradient norm {grad_norm}) at step {step + 1}; stopped before it "
             f"changed the weights, and {kept}. Lower --lr (in another --out: --resume keeps a run's settings) or check the "
-            f"dataset for outliers")
+            f"dataset for outliers"
+        )
 
     model.train()
     threads = torch.get_num_threads()
@@ -404,8 +448,9 @@ def _train_head(workspace: Workspace, dataset: Path, out: Path, extractor, confi
         # costs much when the machine is shared (the paper head: 2 ms with one thread, 60 ms with two).
         torch.set_num_threads(1)
     train_started = time.perf_counter()
-    bar = tqdm(total=config.steps, initial=step, desc=f"training {head_name}", unit="step",
-               disable=not (progress and accelerator.is_main_process))
+    bar = tqdm(
+        total=config.steps, initial=step, desc=f"training {head_name}", unit="step", disable=not (progress and accelerator.is_main_process)
+    )
     running, running_count = 0.0, 0
     last_loss = rows[-1]["train_loss"] if rows else math.nan
     try:
@@ -425,8 +470,11 @@ def _train_head(workspace: Workspace, dataset: Path, out: Path, extractor, confi
             running, running_count = running + loss_value, running_count + 1
             if step % log_every == 0 or step == config.steps:
                 last_loss = running / running_count
-                validation = (validation_loss(accelerator.unwrap_model(model), tensors, validation_frames, workspace.head)
-                              if step % config.validate_every == 0 or step == config.steps else None)
+                validation = (
+                    validation_loss(accelerator.unwrap_model(model), tensors, validation_frames, workspace.head)
+                    if step % config.validate_every == 0 or step == config.steps
+                    else None
+                )
                 rows.append({"step": step, "train_loss": last_loss, "validation_loss": validation})
                 running, running_count = 0.0, 0
                 bar.set_postfix(loss=f"{last_loss:.4f}", **({"val": f"{validation:.4f}"} if validation is not None else {}))
@@ -443,18 +491,33 @@ def _train_head(workspace: Workspace, dataset: Path, out: Path, extractor, confi
     if accelerator.is_main_process:
         trained = accelerator.unwrap_model(model).cpu()
         metadata = HeadMetadata.for_head(
-            trained.head, robot=workspace.robot.name, interface=interface.name, action_names=interface.action_names,
-            normalization=normalization, extractor=identity,
-        ).model_copy(update={"vision_backbone": "fine-tuned" if backbone is not None else "extractor",
-                             "universal_action": config.universal_action,
-                             "extractor_lora": extractor_lora.spec if extractor_lora is not None else None})
-        save_head(out, head_name, trained.head, metadata, vision_backbone=trained.vision_backbone,
-                  extractor_lora=trained.extractor_lora)
+            trained.head,
+            robot=workspace.robot.name,
+            interface=interface.name,
+            action_names=interface.action_names,
+            normalization=normalization,
+            extractor=identity,
+        ).model_copy(
+            update={
+                "vision_backbone": "fine-tuned" if backbone is not None else "extractor",
+                "universal_action": config.universal_action,
+                "extractor_lora": extractor_lora.spec if extractor_lora is not None else None,
+            }
+        )
+        save_head(out, head_name, trained.head, metadata, vision_backbone=trained.vision_backbone, extractor_lora=trained.extractor_lora)
     accelerator.wait_for_everyone()
     result = TrainResult(
-        head_folder=str(out), head_name=head_name, steps=step, steps_run=step - start_step, train_seconds=round(train_seconds, 3),
-        cache_seconds=round(cache_seconds, 3), cache_hit=cache_hit, frames=demos.num_frames,
-        episodes=len(demos.episodes), train_loss=last_loss, validation_loss=final_validation,
+        head_folder=str(out),
+        head_name=head_name,
+        steps=step,
+        steps_run=step - start_step,
+        train_seconds=round(train_seconds, 3),
+        cache_seconds=round(cache_seconds, 3),
+        cache_hit=cache_hit,
+        frames=demos.num_frames,
+        episodes=len(demos.episodes),
+        train_loss=last_loss,
+        validation_loss=final_validation,
         floored_dimensions=[interface.action_names[d] for d in floored],
     )
     if accelerator.is_main_process:

@@ -91,22 +91,28 @@ class Task(ABC):
             if opening is None:
                 return f"it needs a gripper, arm {arm.name!r} has none (robot.yaml arms[{index}].gripper)"
             if opening < needs.opening:
-                return (f"the gripper of arm {arm.name!r} opens {opening * 1000:.0f} mm, the task's objects need "
-                        f"{needs.opening * 1000:.0f} mm (robot.yaml arms[{index}].gripper open/closed)")
+                return (
+                    f"the gripper of arm {arm.name!r} opens {opening * 1000:.0f} mm, the task's objects need "
+                    f"{needs.opening * 1000:.0f} mm (robot.yaml arms[{index}].gripper open/closed)"
+                )
         for index, points in enumerate(needs.places):
             for xy, reached in zip(points, geometry.reaches(index, points)):
                 if not reached:
-                    return (f"arm {spec.arms[index].name!r} cannot point its TCP straight down over x {xy[0]:.2f}, y {xy[1]:.2f} m "
-                            f"(world), where the task's objects stand; place the arms with base_pose in robot.yaml")
+                    return (
+                        f"arm {spec.arms[index].name!r} cannot point its TCP straight down over x {xy[0]:.2f}, y {xy[1]:.2f} m "
+                        f"(world), where the task's objects stand; place the arms with base_pose in robot.yaml"
+                    )
         if needs.region is not None:
             region = geometry.region(0)
             if region is None:
                 return geometry.no_region_reason(0)
             size = (region.x[1] - region.x[0], region.y[1] - region.y[0])
             if not region.holds(needs.region):
-                return (f"the top-down object region of arm {spec.arms[0].name!r} is {size[0]:.2f} x {size[1]:.2f} m "
-                        f"(x {region.x[0]:.2f}..{region.x[1]:.2f}, y {region.y[0]:.2f}..{region.y[1]:.2f}), the task needs at least "
-                        f"{needs.region[0]:.2f} x {needs.region[1]:.2f} m (either way round)")
+                return (
+                    f"the top-down object region of arm {spec.arms[0].name!r} is {size[0]:.2f} x {size[1]:.2f} m "
+                    f"(x {region.x[0]:.2f}..{region.x[1]:.2f}, y {region.y[0]:.2f}..{region.y[1]:.2f}), the task needs at least "
+                    f"{needs.region[0]:.2f} x {needs.region[1]:.2f} m (either way round)"
+                )
         return None
 
     @property

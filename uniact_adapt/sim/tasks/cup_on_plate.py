@@ -76,8 +76,12 @@ class CupOnPlateEpisode(TaskEpisode):
         on = abs(cup_position[2] - (plate_height + CUP.height / 2)) <= 0.008
         plate_down = abs(plate_position[2] - plate_height / 2) < 0.005
         return bool(
-            centred and on and plate_down and cup_rotation[2, 2] >= UPRIGHT_COS
-            and released(self.scene, self.robot, self.cup) and released(self.scene, self.robot, self.plate)
+            centred
+            and on
+            and plate_down
+            and cup_rotation[2, 2] >= UPRIGHT_COS
+            and released(self.scene, self.robot, self.cup)
+            and released(self.scene, self.robot, self.plate)
         )
 
     def expert(self, kinematics: RobotKinematics, start: ExpertCommand) -> Iterator[ExpertCommand]:
@@ -90,7 +94,9 @@ class CupOnPlateEpisode(TaskEpisode):
         cup, plate = self.scene.pose(self.cup)[0][:2], self.scene.pose(self.plate)[0][:2]
 
         def both(cup_height, plate_height, gripper, **timing) -> Waypoint:
-            return Waypoint((left.goal((*cup, cup_height), left.yaw, gripper), right.goal((*plate, plate_height), right.yaw, gripper)), **timing)
+            return Waypoint(
+                (left.goal((*cup, cup_height), left.yaw, gripper), right.goal((*plate, plate_height), right.yaw, gripper)), **timing
+            )
 
         return [
             both(TRANSFER_HEIGHT, TRANSFER_HEIGHT, 1.0),
@@ -133,10 +139,14 @@ class CupOnPlate(Task):
     summary = "bimanual: the right arm brings a plate to the middle, the left arm puts a cup on it"
     variants = tuple(PLATES)
     # Left (first) arm: the cup and the meeting point; right arm: the plate, the meeting point, its rest.
-    needs = TaskNeeds(arms=2, opening=2 * max(p.primitive.size[0] for p in PLATES.values()) + 0.006, places=(
-        (*rectangle_corners(CUP_X, CUP_Y), *rectangle_corners(MEETING_X, MEETING_Y)),
-        (*rectangle_corners(PLATE_X, PLATE_Y), *rectangle_corners(MEETING_X, MEETING_Y), RIGHT_REST_XY),
-    ))
+    needs = TaskNeeds(
+        arms=2,
+        opening=2 * max(p.primitive.size[0] for p in PLATES.values()) + 0.006,
+        places=(
+            (*rectangle_corners(CUP_X, CUP_Y), *rectangle_corners(MEETING_X, MEETING_Y)),
+            (*rectangle_corners(PLATE_X, PLATE_Y), *rectangle_corners(MEETING_X, MEETING_Y), RIGHT_REST_XY),
+        ),
+    )
 
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> CupOnPlateEpisode:
         cup = scene.spawn(CUP, np.array([rng.uniform(*CUP_X), rng.uniform(*CUP_Y)]))

@@ -101,8 +101,9 @@ def _base_turns(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int) ->
     return [given] if abs(math.remainder(turned - given, 2 * math.pi)) < TURN_STEP / 2 else [given, round(turned, 6)]
 
 
-def place_arm(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int = 0,
-              region_sides: tuple[float, float] | None = None) -> Placement | None:
+def place_arm(
+    spec: RobotSpec, kinematics: RobotKinematics, arm_index: int = 0, region_sides: tuple[float, float] | None = None
+) -> Placement | None:
     """The base pose (turned only when it must be, raised from the table as little as needed) and
     home of a one-arm robot; None when no turn and height in `BASE_HEIGHTS` give a top-down home
     from which the arm serves an object region, with at least `region_sides` (m, the shorter
@@ -123,4 +124,3 @@ def place_arm(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int = 0,
             if region is not None and (region_sides is None or region.holds(region_sides)):
                 return Placement(pose, home)
     return None
-

@@ -67,7 +67,9 @@ class PushEpisode(TaskEpisode):
         return f"push the {self.cube} cube onto the {self.square} square"
 
     def object_centres(self) -> list[np.ndarray]:
-        return [self.scene.pose(body)[0] for body in self.cubes.values()] + [np.array([*centre, 0.0]) for centre, _ in self.squares.values()]
+        return [self.scene.pose(body)[0] for body in self.cubes.values()] + [
+            np.array([*centre, 0.0]) for centre, _ in self.squares.values()
+        ]
 
     def success(self) -> bool:
         """The named cube's centre is over the named square, on the table, at rest, and the robot
@@ -75,7 +77,9 @@ class PushEpisode(TaskEpisode):
         body = self.cubes[self.cube]
         centre, yaw = self.squares[self.square]
         return bool(
-            in_rectangle(self.scene.pose(body)[0], centre, yaw, (SQUARE_SIDE, SQUARE_SIDE)) and on_table(self.scene, body) and at_rest(self.scene, body)
+            in_rectangle(self.scene.pose(body)[0], centre, yaw, (SQUARE_SIDE, SQUARE_SIDE))
+            and on_table(self.scene, body)
+            and at_rest(self.scene, body)
             and not self.robot.touches(body)
         )
 
@@ -123,7 +127,9 @@ def _push_layout(rng: np.random.Generator, region: Region, other_cubes: int) -> 
         raise RuntimeError(f"no push fits the region {region}")
     # The squares are drawn, not solid: they only must not overlap each other or the cube.
     square_radius = SQUARE_SIDE / math.sqrt(2)
-    (other_square,) = place_apart(rng, [square_radius], region.x, region.y, gap=0.01, occupied=[(square, square_radius), (cube, CUBE_RADIUS)])
+    (other_square,) = place_apart(
+        rng, [square_radius], region.x, region.y, gap=0.01, occupied=[(square, square_radius), (cube, CUBE_RADIUS)]
+    )
     # The other cubes keep clear of the path the cube and the fingers sweep, and of the squares.
     keep_out = [(cube + a * (square - cube), CUBE_RADIUS + PATH_MARGIN) for a in np.linspace(-0.5, 1.0, 8)]
     keep_out += [(xy, SQUARE_SIDE / 2) for xy in (square, other_square)]

@@ -186,7 +186,9 @@ def _corners_reached(solver: _TopDownSolver, kinematics: RobotKinematics, arm_in
     then the grasp height, with the fingers turned 45 degrees either way."""
     return all(
         _expert_path_reaches(solver, kinematics, arm_index, (x, y), solver.home_yaw + turn, rate_hz)
-        for x in region.x for y in region.y for turn in (YAW_TURNS[0], YAW_TURNS[-1])
+        for x in region.x
+        for y in region.y
+        for turn in (YAW_TURNS[0], YAW_TURNS[-1])
     )
 
 
@@ -202,9 +204,9 @@ def _expert_path_reaches(solver: _TopDownSolver, kinematics: RobotKinematics, ar
         arm_goals[arm_index] = ArmGoal(*solver.goal(xy, height, yaw), 1.0)
         goals.append(Waypoint(tuple(arm_goals)))
     last = None
-    for last in follow_waypoints(kinematics, start, goals, rate_hz):
-        pass
-    return solver.reached(last.q[offset:offset + solver.arm.arm.dof], *solver.goal(xy, GRASP_HEIGHT, yaw))
+    for command in follow_waypoints(kinematics, start, goals, rate_hz):
+        last = command
+    return solver.reached(last.q[offset : offset + solver.arm.arm.dof], *solver.goal(xy, GRASP_HEIGHT, yaw))
 
 
 @dataclass(frozen=True)
@@ -234,14 +236,18 @@ def _chain_bound(spec: RobotSpec, solver: _TopDownSolver) -> tuple[np.ndarray, f
     points = [np.asarray(spec.base_pose.xyz) + root_rotation @ data.oMi[joint].translation for joint in joints]
     points.append(solver.home_tcp)
     bound = sum(float(np.linalg.norm(b - a)) for a, b in zip(points, points[1:]))
-    bound += sum(high - low for joint, low, high in zip(joints, arm.lower, arm.upper) if model.joints[joint].shortname().startswith("JointModelP"))
+    bound += sum(
+        high - low for joint, low, high in zip(joints, arm.lower, arm.upper) if model.joints[joint].shortname().startswith("JointModelP")
+    )
     gripper = arm.arm.gripper
     if gripper is not None:
         bound += sum(abs(o - c) for o, c in zip(gripper.open, gripper.closed))
     return points[0], bound
 
 
-def top_down_success(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int, region: Region, points_per_side: int = 5) -> TopDownSuccess:
+def top_down_success(
+    spec: RobotSpec, kinematics: RobotKinematics, arm_index: int, region: Region, points_per_side: int = 5
+) -> TopDownSuccess:
     """The expert's straight paths from home to a `points_per_side` x `points_per_side` grid over
     the region (corners included), at each finger yaw turn, descending to the grasp height."""
     solver = _TopDownSolver(spec, kinematics, arm_index)
@@ -250,7 +256,9 @@ def top_down_success(spec: RobotSpec, kinematics: RobotKinematics, arm_index: in
     for x in np.linspace(*region.x, points_per_side):
         for y in np.linspace(*region.y, points_per_side):
             # Beyond the chain's length no path can help (and a path to it costs the most IK).
-            beyond = max(float(np.linalg.norm(np.array([x, y, height]) - first_joint)) for height in (TRANSFER_HEIGHT, GRASP_HEIGHT)) > bound
+            beyond = (
+                max(float(np.linalg.norm(np.array([x, y, height]) - first_joint)) for height in (TRANSFER_HEIGHT, GRASP_HEIGHT)) > bound
+            )
             for turn in YAW_TURNS:
                 yaw = solver.home_yaw + turn
                 if beyond:
@@ -290,7 +298,9 @@ def top_down_reach(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int 
     for _ in range(10):
         if _corners_reached(solver, kinematics, arm_index, region, spec.control_rate_hz):
             break
-        region = Region((region.x[0] + GRID_STEP / 2, region.x[1] - GRID_STEP / 2), (region.y[0] + GRID_STEP / 2, region.y[1] - GRID_STEP / 2))
+        region = Region(
+            (region.x[0] + GRID_STEP / 2, region.x[1] - GRID_STEP / 2), (region.y[0] + GRID_STEP / 2, region.y[1] - GRID_STEP / 2)
+        )
         if region.x[0] >= region.x[1] or region.y[0] >= region.y[1]:
             return TopDownReach(None, reach, int(served.sum()))
     else:
@@ -338,10 +348,12 @@ class RobotGeometry:
     def no_region_reason(self, arm_index: int = 0) -> str:
         arm = self.spec.arms[arm_index]
         reach = _sampled_reach(_TopDownSolver(self.spec, self.kinematics, arm_index))
-        return (f"arm {arm.name!r} cannot point its TCP straight down {TRANSFER_HEIGHT} m above the table, and then at the grasp "
-                f"height, at its finger yaw +-45 degrees anywhere at least {MIN_FORWARD} m in front of its base (its TCP reaches "
-                f"{reach:.2f} m from the base in any posture); check home, base_pose and that tcp_frame's z is the approach "
-                f"direction in robot.yaml")
+        return (
+            f"arm {arm.name!r} cannot point its TCP straight down {TRANSFER_HEIGHT} m above the table, and then at the grasp "
+            f"height, at its finger yaw +-45 degrees anywhere at least {MIN_FORWARD} m in front of its base (its TCP reaches "
+            f"{reach:.2f} m from the base in any posture); check home, base_pose and that tcp_frame's z is the approach "
+            f"direction in robot.yaml"
+        )
 
     def opening(self, arm_index: int = 0) -> float | None:
         return gripper_opening(self.kinematics, arm_index)

@@ -60,8 +60,7 @@ class StackColorsEpisode(TaskEpisode):
         over = abs(local[0]) <= CUBE_SIZE / 2 and abs(local[1]) <= CUBE_SIZE / 2
         on = abs(local[2] - CUBE_SIZE) <= 0.008
         return bool(
-            over and on and on_table(self.scene, bottom) and self.scene.in_contact(top, bottom)
-            and released(self.scene, self.robot, top)
+            over and on and on_table(self.scene, bottom) and self.scene.in_contact(top, bottom) and released(self.scene, self.robot, top)
         )
 
     def expert(self, kinematics: RobotKinematics, start: ExpertCommand) -> Iterator[ExpertCommand]:

@@ -45,8 +45,14 @@ CLUTTER_MARGIN = (0.06, 0.08, 0.08)
 # outside this radius around the cube and the cuboid, and the cuboid outside it around the cube.
 FINGER_REACH = 0.055
 CLUTTER_COLOURS = [  # none of them red or blue, so the cube and the cuboid stay recognisable
-    (0.2, 0.7, 0.25), (0.95, 0.8, 0.15), (0.95, 0.5, 0.1), (0.55, 0.3, 0.7),
-    (0.92, 0.92, 0.9), (0.2, 0.75, 0.8), (0.45, 0.3, 0.2), (0.95, 0.55, 0.7),
+    (0.2, 0.7, 0.25),
+    (0.95, 0.8, 0.15),
+    (0.95, 0.5, 0.1),
+    (0.55, 0.3, 0.7),
+    (0.92, 0.92, 0.9),
+    (0.2, 0.75, 0.8),
+    (0.45, 0.3, 0.2),
+    (0.95, 0.55, 0.7),
 ]
 
 SAFE_HEIGHT = 0.12  # pre-grasp, lift and transfer height of the TCP above the table
@@ -89,7 +95,9 @@ class StackCubeEpisode(TaskEpisode):
         on_top = abs(local[2] - (CUBOID.height + CUBE.height) / 2) <= 0.008
         speed = np.linalg.norm(p.getBaseVelocity(self.cube, physicsClientId=self.scene.client)[0])
         return bool(
-            over_top and on_top and speed < 0.05
+            over_top
+            and on_top
+            and speed < 0.05
             and self.scene.in_contact(self.cube, self.cuboid)
             and not self.robot.touches(self.cube)
             and self.robot.gripper_openings()[0] > 0.5

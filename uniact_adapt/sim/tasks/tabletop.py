@@ -67,8 +67,6 @@ class Region:
         return short >= sides[0] - 1e-9 and long >= sides[1] - 1e-9
 
 
-
-
 # A cube is gripped across two faces: the fingers open this much wider than it.
 CUBE_GRIP_OPENING = CUBE_SIZE + 0.006
 
@@ -82,7 +80,10 @@ def spawn_cube(scene: Scene, colour: str, xy: np.ndarray, yaw: float, friction: 
 
 
 def cube_centres(
-    rng: np.random.Generator, region: Region, count: int, occupied: list[tuple[np.ndarray, float]] = (),
+    rng: np.random.Generator,
+    region: Region,
+    count: int,
+    occupied: list[tuple[np.ndarray, float]] = (),
 ) -> list[np.ndarray]:
     """Centres for cubes in the region, each graspable without touching the others, clear of the
     `occupied` circles (centre, radius)."""
@@ -90,12 +91,14 @@ def cube_centres(
 
 
 def spawn_cubes(
-    scene: Scene, rng: np.random.Generator, colours: list[str], centres: list[np.ndarray], friction: float = GRASP_FRICTION,
+    scene: Scene,
+    rng: np.random.Generator,
+    colours: list[str],
+    centres: list[np.ndarray],
+    friction: float = GRASP_FRICTION,
 ) -> dict[str, int]:
     """One cube per colour at its centre, at a random yaw; colour -> body."""
-    return {
-        colour: spawn_cube(scene, colour, xy, rng.uniform(-math.pi / 4, math.pi / 4), friction) for colour, xy in zip(colours, centres)
-    }
+    return {colour: spawn_cube(scene, colour, xy, rng.uniform(-math.pi / 4, math.pi / 4), friction) for colour, xy in zip(colours, centres)}
 
 
 def sample_layout(sample: Callable[[], T], tries: int = LAYOUT_TRIES) -> T:
@@ -116,8 +119,11 @@ def spawn_marker(scene: Scene, colour: str, xy: np.ndarray, yaw: float, size: tu
     half = [size[0] / 2, size[1] / 2, 0.0005]
     visual = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(COLOURS[colour]), physicsClientId=scene.client)
     return p.createMultiBody(
-        baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=visual,
-        basePosition=[float(xy[0]), float(xy[1]), half[2]], baseOrientation=p.getQuaternionFromEuler([0, 0, yaw]),
+        baseMass=0.0,
+        baseCollisionShapeIndex=-1,
+        baseVisualShapeIndex=visual,
+        basePosition=[float(xy[0]), float(xy[1]), half[2]],
+        baseOrientation=p.getQuaternionFromEuler([0, 0, yaw]),
         physicsClientId=scene.client,
     )
 
@@ -151,14 +157,22 @@ class Tray:
             boxes.append((half, (sx * offset, sy * offset, rim)))
         halves, centres = [list(h) for h, _ in boxes], [list(c) for _, c in boxes]
         client = scene.client
-        collision = p.createCollisionShapeArray([p.GEOM_BOX] * 5, halfExtents=halves, collisionFramePositions=centres, physicsClientId=client)
+        collision = p.createCollisionShapeArray(
+            [p.GEOM_BOX] * 5, halfExtents=halves, collisionFramePositions=centres, physicsClientId=client
+        )
         visual = p.createVisualShapeArray(
-            [p.GEOM_BOX] * 5, halfExtents=halves, visualFramePositions=centres, rgbaColors=[list(COLOURS[colour])] * 5,
+            [p.GEOM_BOX] * 5,
+            halfExtents=halves,
+            visualFramePositions=centres,
+            rgbaColors=[list(COLOURS[colour])] * 5,
             physicsClientId=client,
         )
         body = p.createMultiBody(
-            baseMass=0.0, baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual,
-            basePosition=[float(xy[0]), float(xy[1]), 0.0], baseOrientation=p.getQuaternionFromEuler([0, 0, yaw]),
+            baseMass=0.0,
+            baseCollisionShapeIndex=collision,
+            baseVisualShapeIndex=visual,
+            basePosition=[float(xy[0]), float(xy[1]), 0.0],
+            baseOrientation=p.getQuaternionFromEuler([0, 0, yaw]),
             physicsClientId=client,
         )
         p.changeDynamics(body, -1, lateralFriction=1.0, physicsClientId=client)

@@ -54,7 +54,7 @@ class TopDownArm:
         arm = kinematics.arms[arm_index]
         self.base_position, self.base_rotation = robot.frame_pose(arm.arm.base_frame)
         offset = sum(a.arm.dof for a in kinematics.arms[:arm_index])
-        position, rotation = arm.fk(np.asarray(start.q)[offset:offset + arm.arm.dof])
+        position, rotation = arm.fk(np.asarray(start.q)[offset : offset + arm.arm.dof])
         # The commanded TCP in the world, and its finger yaw: grasps turn as little as an
         # object's symmetry allows.
         self.tcp_position = self.base_position + self.base_rotation @ position
@@ -68,7 +68,9 @@ class TopDownArm:
     def goal(self, xyz, yaw: float, gripper: float) -> ArmGoal:
         world = np.asarray(xyz, dtype=float)
         return ArmGoal(
-            self.base_rotation.T @ (world - self.base_position), self.base_rotation.T @ top_down_rotation(yaw), gripper,
+            self.base_rotation.T @ (world - self.base_position),
+            self.base_rotation.T @ top_down_rotation(yaw),
+            gripper,
         )
 
     def waypoint(self, xyz, yaw: float, gripper: float, speed: float = TRANSLATION_SPEED, hold: int = 0) -> Waypoint:
@@ -127,12 +129,16 @@ class Grip:
 
 
 def follow_stages(
-    kinematics: RobotKinematics, start: ExpertCommand, rate_hz: float, stages: list[Callable[[ExpertCommand], list[Waypoint]]],
+    kinematics: RobotKinematics,
+    start: ExpertCommand,
+    rate_hz: float,
+    stages: list[Callable[[ExpertCommand], list[Waypoint]]],
 ) -> Iterator[ExpertCommand]:
     """Follow waypoints planned one stage at a time: a stage is planned (from the command in
     force) only once the commands before it were executed, so it can use where objects are now,
     e.g. how a hand really holds what it picked up."""
     command = start
     for plan in stages:
-        for command in follow_waypoints(kinematics, command, plan(command), rate_hz):
-            yield command
+        for step in follow_waypoints(kinematics, command, plan(command), rate_hz):
+            yield step
+            command = step

@@ -119,10 +119,12 @@ class TransportPenEpisode(TaskEpisode):
         place_xy, place_yaw = grip.tcp_for(self.zone_xy, nearest_symmetric_yaw(self.zone_yaw, pen_yaw, math.pi))
         place_height = RELEASE_CLEARANCE + PEN.height / 2 - grip.height
         return [
-            Waypoint((
-                left.goal((*LEFT_REST_XY, TRANSFER_HEIGHT), left.yaw, 1.0),
-                right.goal((*place_xy, TRANSFER_HEIGHT), place_yaw, 0.0),
-            )),
+            Waypoint(
+                (
+                    left.goal((*LEFT_REST_XY, TRANSFER_HEIGHT), left.yaw, 1.0),
+                    right.goal((*place_xy, TRANSFER_HEIGHT), place_yaw, 0.0),
+                )
+            ),
             right.waypoint((*place_xy, place_height), place_yaw, 0.0, speed=APPROACH_SPEED),
             right.waypoint((*place_xy, place_height), place_yaw, 1.0, hold=2),
             right.waypoint((*place_xy, TRANSFER_HEIGHT), place_yaw, 1.0),
@@ -135,10 +137,14 @@ class TransportPen(Task):
     summary = "bimanual: the left arm hands a pen to the right arm, which lays it in a zone"
     variants = ("easy",)
     # Left (first) arm: where the pen lies, and the handover; right arm: the handover and the zone.
-    needs = TaskNeeds(arms=2, opening=PEN.size[0] + 0.006, places=(
-        (*rectangle_corners(PEN_X, PEN_Y), (HANDOVER_XY[0], HANDOVER_XY[1] + HOLD_OFFSET)),
-        ((HANDOVER_XY[0], HANDOVER_XY[1] - HOLD_OFFSET), *rectangle_corners(ZONE_X, ZONE_Y)),
-    ))
+    needs = TaskNeeds(
+        arms=2,
+        opening=PEN.size[0] + 0.006,
+        places=(
+            (*rectangle_corners(PEN_X, PEN_Y), (HANDOVER_XY[0], HANDOVER_XY[1] + HOLD_OFFSET)),
+            ((HANDOVER_XY[0], HANDOVER_XY[1] - HOLD_OFFSET), *rectangle_corners(ZONE_X, ZONE_Y)),
+        ),
+    )
 
     def build(self, scene: Scene, robot: SimRobot, variant: str, rng: np.random.Generator) -> TransportPenEpisode:
         pen_xy = np.array([rng.uniform(*PEN_X), rng.uniform(*PEN_Y)])
