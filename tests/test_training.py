@@ -1,4 +1,5 @@
-"""Head training on cached features: results, cache keying, exact resume, kill -9, 2 processes, bad data."""
+"""Head training on cached features: results, cache keying, exact resume, kill -9, 2 processes, bad data,
+and the policy giving its head the inputs the cache trained it on."""
 
 from __future__ import annotations
 
@@ -408,6 +409,47 @@ def test_training_the_vision_backbone_stores_it_with_the_head(airbot_workspace, 
     assert policy.vision_backbone is not policy.extractor.vision_backbone
     for key, value in policy.vision_backbone.state_dict().items():
         torch.testing.assert_close(value, backbone[key])
+
+
+@pytest.mark.parametrize("pooling, universal_action", [("mean", True), ("grid", True), ("mean", False)])
+def test_the_policy_gives_its_head_the_inputs_the_feature_cache_trained_it_on(
+    airbot_workspace, demo_dataset, tmp_path, feature_cache_dir, pooling, universal_action
+):
+    """The frames of a demo, given to the policy as camera observations, reach the head as the cache
+    holds them: u* (zeros without it), per-view means in float32 (mean pooling) or every token in
+    float16 (grid pooling), and proprio normalized with the head's statistics. On the shipped
+    uniact-mini: a random one gives every image the same code, which would hide a wrong camera."""
+    from uniact_adapt.data.normalization import Normalizer
+    from uniact_adapt.extractors.registry import load_embedded
+    from uniact_adapt.policy import Policy
+    from uniact_adapt.training.demos import open_demos
+
+    head = airbot_workspace.head.model_copy(update={"mlp": airbot_workspace.head.mlp.model_copy(update={"vision_pooling": pooling})})
+    workspace = dataclasses.replace(airbot_workspace, head=head)
+    config = TrainConfig(steps=1, batch_size=8, universal_action=universal_action)
+    train_head(workspace, demo_dataset, tmp_path / "heads", load_embedded(), config, progress=False)
+    (cache_file,) = feature_cache_dir.glob("*.safetensors")
+    cached = load_file(cache_file)
+    policy = Policy.load(workspace, tmp_path / "heads")
+    seen = []
+    policy.head.register_forward_pre_hook(lambda module, inputs: seen.append(inputs))
+    demos = open_demos(demo_dataset, workspace, workspace.interface())
+    frames = demos.episodes[1]
+    images = {  # the decoded frames as a camera gives them: uint8 (H, W, 3)
+        camera: (demos.episode_images(frames, camera).permute(0, 2, 3, 1) * 255).round().to(torch.uint8).numpy() for camera in head.cameras
+    }
+    for t, frame in enumerate(frames):
+        observation = {"images": {c: images[c][t] for c in head.cameras}, "proprio": demos.proprio[frame]}
+        policy.predict_chunk({**observation, "instruction": demos.instructions[frame]})
+    vision, u, proprio = (torch.cat(inputs) for inputs in zip(*seen))
+    assert len(cached["codes"][frames].unique()) > 1  # u* tells the frames apart
+    torch.testing.assert_close(u, cached["u"][frames] if universal_action else torch.zeros_like(cached["u"][frames]))
+    if pooling == "mean":
+        torch.testing.assert_close(vision.mean(dim=2, keepdim=True), cached["vision"][frames], rtol=1e-5, atol=1e-5)
+    else:  # the cache rounds tokens to float16
+        torch.testing.assert_close(vision, cached["vision"][frames].float(), rtol=1e-3, atol=1e-3)
+    expected = Normalizer(policy.metadata.normalization).normalize_proprio(demos.proprio[frames])
+    torch.testing.assert_close(proprio, torch.as_tensor(expected, dtype=torch.float32))
 
 
 def _bright_pixels(views: torch.Tensor) -> torch.Tensor:

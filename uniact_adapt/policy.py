@@ -46,6 +46,7 @@ from uniact_adapt.extractors.registry import load_extractor
 from uniact_adapt.extractors.weights import load_strict
 from uniact_adapt.heads.checkpoint import list_heads, load_extractor_lora_state, load_head
 from uniact_adapt.heads.config import ExecutionMode
+from uniact_adapt.heads.inputs import normalized_proprio, observation_features
 from uniact_adapt.workspace import Workspace, load_workspace
 
 EXECUTION_MODES = get_args(ExecutionMode)
@@ -215,23 +216,23 @@ class Policy:
         """(chunk, A) de-normalized actions for this observation, as the head predicted them: a
         non-finite value is logged (once per episode), and `act` never executes it."""
         self.check_observation(observation)
-        head_config = self.metadata.head
-        images = observation["images"]
-
-        def tensor(image) -> torch.Tensor:
-            return torch.as_tensor(np.ascontiguousarray(image)).permute(2, 0, 1)[None].to(self.device)
-
-        if self.metadata.universal_action:
-            universal = self.extractor(tensor(images[head_config.extractor_camera]), [observation["instruction"]], mode="hard").u
-        else:
-            universal = torch.zeros(1, self.extractor.codebook.embed.embedding_dim, device=self.device)
-        views = torch.stack([tensor(images[c])[0] for c in head_config.backbone_cameras])[None]
-        tokens = self.vision_backbone(views).tokens
+        # (H, W, 3) camera images → a batch of one (1, 3, H, W) image each.
+        images = {
+            camera: torch.as_tensor(np.ascontiguousarray(observation["images"][camera])).permute(2, 0, 1)[None].to(self.device)
+            for camera in self.metadata.head.cameras
+        }
+        features = observation_features(
+            self.extractor,
+            self.metadata.head,
+            images,
+            [observation["instruction"]],
+            vision_backbone=self.vision_backbone,
+            universal_action=self.metadata.universal_action,
+        )
         proprio = None
         if self.metadata.inputs.proprio_dim:
-            raw = np.asarray(observation["proprio"], dtype=np.float64)
-            proprio = torch.as_tensor(self.normalizer.normalize_proprio(raw), dtype=torch.float32, device=self.device)[None]
-        output = self.head(tokens.float(), universal.float(), proprio)
+            proprio = normalized_proprio(self.normalizer, observation["proprio"], self.device)[None]
+        output = self.head(features.tokens.float(), features.u.float(), proprio)
         actions = self.normalizer.denormalize_actions(output.actions[0].double().cpu().numpy())
         if not np.isfinite(actions).all() and not self._warned_non_finite:
             logger.warning(

@@ -9,6 +9,9 @@ fingerprint, the cameras and which dataset key feeds each (`features.yaml`), and
 grid-pooling MLP head). Any change gives a new key, so an edited dataset, a remapped camera or new
 weights never reuse old features, and `--rebuild-cache` only ever replaces the entry of this key.
 
+The features are computed by `heads.inputs.observation_features`, as the policy computes them when it
+acts, so a head acts on the inputs it was trained on.
+
 With `train --feature-crops K` the cache holds K + 1 copies of every frame: the frame itself and K
 random resized crops with colour jitter (the augmentation of a trained backbone), each with its own
 u* and vision features, so a head on frozen features still trains on augmented images.
@@ -35,6 +38,7 @@ from safetensors.torch import load_file
 from uniact_adapt.config import write_safetensors_atomic, write_text_atomic
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.config import HeadConfig
+from uniact_adapt.heads.inputs import observation_features
 from uniact_adapt.training.augment import augment_views
 from uniact_adapt.training.demos import Demos, fingerprint_dataset, image_bytes
 
@@ -126,18 +130,13 @@ def compute_features(
 ) -> dict[str, torch.Tensor]:
     """Features of the frames of the given episodes (by position in demos.episodes), in frame order."""
     device = next(extractor.parameters()).device
-    cameras = list(head.backbone_cameras) if mode != "none" else []
-    # The extractor's camera is cropped like the backbone's views: one of them, or an extra view.
-    primary_view = cameras.index(head.extractor_camera) if head.extractor_camera in cameras else len(cameras)
+    # Every camera the features read, stacked as one tensor of views so that crops cut each frame's
+    # views together: the extractor's camera is one of the backbone's, or one view more.
+    cameras = list(dict.fromkeys([*(head.backbone_cameras if mode != "none" else []), head.extractor_camera]))
     outputs = {"index": [], "u": [], "codes": [], "vision": []}
     for episode in episodes:
         frames = demos.episodes[episode]
-        primary = demos.episode_images(frames, head.extractor_camera)
-        images = torch.stack(
-            [primary if camera == head.extractor_camera else demos.episode_images(frames, camera) for camera in cameras]
-            + ([primary] if primary_view == len(cameras) else []),
-            dim=1,
-        )
+        images = torch.stack([demos.episode_images(frames, camera) for camera in cameras], dim=1)
         for start in range(0, len(frames), BATCH_FRAMES):
             batch = slice(start, start + BATCH_FRAMES)
             instructions = [demos.instructions[i] for i in frames[batch]]
@@ -147,9 +146,7 @@ def compute_features(
                 for copy in range(1, crops.count + 1):
                     generator = torch.Generator().manual_seed(hash((crops.seed, episode, start, copy)) & 0x7FFFFFFF)
                     copies.append(augment_views(as_bytes, generator, crops.crop_area, crops.crop_aspect))
-            u, codes, vision = zip(
-                *(_features_of(extractor, views.to(device), primary_view, len(cameras), instructions, mode) for views in copies)
-            )
+            u, codes, vision = zip(*(_features_of(extractor, head, cameras, views.to(device), instructions, mode) for views in copies))
             if crops is None:
                 u, codes, vision = u[0], codes[0], vision[0]
             else:
@@ -164,16 +161,20 @@ def compute_features(
 
 
 def _features_of(
-    extractor, views: torch.Tensor, primary_view: int, backbone_views: int, instructions: list[str], mode: str
+    extractor, head: HeadConfig, cameras: list[str], views: torch.Tensor, instructions: list[str], mode: str
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """u*, code indices and vision features of one batch of (B, V, 3, H, W) views."""
-    universal = extractor(views[:, primary_view], instructions, mode="hard")
+    """u*, code indices and vision features of one batch of (B, V, 3, H, W) views of `cameras`, as
+    the cache stores them: u* float32, vision per-view means in float32 or every token in float16."""
+    images = {camera: views[:, view] for view, camera in enumerate(cameras)}
+    # u* is always computed: `--no-universal-action` replaces it by zeros after the cache, which it shares.
+    features = observation_features(
+        extractor, head, images, instructions, vision_backbone=None if mode == "none" else extractor.vision_backbone
+    )
     if mode == "none":
         vision = torch.zeros(len(instructions), 0)
     else:
-        tokens = extractor.encode_views(views[:, :backbone_views]).tokens
-        vision = tokens.mean(dim=2, keepdim=True).float() if mode == "pooled" else tokens.half()
-    return universal.u.float().cpu(), universal.code_index.cpu(), vision.cpu()
+        vision = features.tokens.mean(dim=2, keepdim=True).float() if mode == "pooled" else features.tokens.half()
+    return features.u.float().cpu(), features.codes.cpu(), vision.cpu()
 
 
 def _paths(key: str, folder: Path) -> tuple[Path, Path]:

@@ -30,6 +30,7 @@ from uniact_adapt.data.normalization import ModeField, Normalizer, fit_normaliza
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.lora import ExtractorLora, lora_spec
 from uniact_adapt.heads.checkpoint import METADATA_SUFFIX, WEIGHTS_SUFFIX, HeadMetadata, build_head, save_head
+from uniact_adapt.heads.inputs import normalized_proprio
 from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.locking import exclusive
 from uniact_adapt.training import feature_cache
@@ -345,9 +346,7 @@ def _train_head(
     tensors = TrainingTensors(
         vision=(load_views(demos, workspace.head.backbone_cameras) if config.train_vision_backbone else cached.vision).to(device),
         u=None if extractor_trains else (cached.u if config.universal_action else torch.zeros_like(cached.u)).to(device),
-        proprio=torch.as_tensor(normalizer.normalize_proprio(demos.proprio), dtype=torch.float32, device=device)
-        if demos.proprio is not None
-        else None,
+        proprio=normalized_proprio(normalizer, demos.proprio, device) if demos.proprio is not None else None,
         targets=torch.as_tensor(normalizer.normalize_actions(targets), dtype=torch.float32, device=device).masked_fill(
             torch.as_tensor(past_end, device=device)[..., None], 0.0
         ),
