@@ -1,7 +1,7 @@
 """ACT head training speed on a CPU, for a grid of sizes (issue 7's budget).
 
-    .venv/bin/python benchmarks/act_speed.py --json      # writes benchmarks/results/act_speed.json
-    .venv/bin/python benchmarks/act_speed.py --size d128-h4-L2+1-ff512 --batch-sizes 32 --results /tmp/act.json
+    .venv/bin/python -m benchmarks.act_speed --json      # writes benchmarks/results/act_speed.json
+    .venv/bin/python -m benchmarks.act_speed --size d128-h4-L2+1-ff512 --batch-sizes 32 --results /tmp/act.json
 
 Times the trainer's head step (forward, masked Huber loss, backward, gradient clipping, AdamW) of
 the ACT head that `new-robot airbot_bimanual --interface bimanual_abs_joint --head act` scaffolds
@@ -196,7 +196,7 @@ def main() -> None:
         )
         if max(load_before[0], load_after[0]) > cpus / 2
         else "the machine was close to idle",
-        "command": "python benchmarks/act_speed.py " + " ".join(sys.argv[1:]),
+        "command": "python -m benchmarks.act_speed " + " ".join(sys.argv[1:]),
     }
     write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
     if args.json:

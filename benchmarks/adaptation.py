@@ -3,8 +3,8 @@ an MLP head on the frozen extractor for every control interface, `easy` and `har
 LeRobot's ACTPolicy trained from scratch on the same demos for the same wall-clock budget as our
 whole adaptation run (feature caching + head training).
 
-    python benchmarks/adaptation.py --json                 # writes benchmarks/results/adaptation.json
-    python benchmarks/adaptation.py --demos 4 --eval-episodes 1 --steps 50 --work /tmp/quick --results /tmp/quick.json  # a quick check
+    python -m benchmarks.adaptation --json                 # writes benchmarks/results/adaptation.json
+    python -m benchmarks.adaptation --demos 4 --eval-episodes 1 --steps 50 --work /tmp/quick --results /tmp/quick.json  # a quick check
 
 Demos are collected once per variant (abs_joint) and relabelled into the other interfaces, so
 every interface learns from the same trajectories. Everything resumes when rerun: finished heads
@@ -18,11 +18,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 
 INTERFACES = ("abs_joint", "rel_joint", "abs_eef", "rel_eef")
 VARIANTS = ("easy", "hard")
@@ -47,9 +45,8 @@ def main() -> None:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("UNIACT_ADAPT_CACHE", str(args.work / "feature-cache"))
 
-    from benchmark_setup import default_extractor_name, repo_relative, reuse_or_run, workspace_at
-    from lerobot_act_baseline import ACTAdapter, train_act
-
+    from benchmarks.benchmark_setup import default_extractor_name, repo_relative, reuse_or_run, workspace_at
+    from benchmarks.lerobot_act_baseline import ACTAdapter, train_act
     from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.data.relabel import relabel

@@ -1,8 +1,8 @@
 """Bimanual AIRBOT with the ACT head, end to end on the bimanual tasks; and ACT vs MLP on
 single-arm AIRBOT `stack_cube` hard.
 
-    python benchmarks/bimanual.py --json                   # writes benchmarks/results/bimanual.json
-    python benchmarks/bimanual.py --demos 2 --eval-episodes 1 --steps 5 --work /tmp/bim-quick --results /tmp/bim-quick.json  # a quick check
+    python -m benchmarks.bimanual --json                   # writes benchmarks/results/bimanual.json
+    python -m benchmarks.bimanual --demos 2 --eval-episodes 1 --steps 5 --work /tmp/bim-quick --results /tmp/bim-quick.json  # a quick check
 
 For `transport_pen`, `cup_on_plate` and `cup_on_plate` `thick` (a thicker plate, whose grasp
 tolerates the height errors the learned grasps make): `new-robot airbot_bimanual --interface
@@ -34,11 +34,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 
 # Per bimanual task, task[:variant] (variant default easy), its demos and training steps (None: the
 # head's default), within the issue's 100-250 demos: `cup_on_plate` needs the most (docs/results.md,
@@ -88,8 +86,7 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from benchmark_setup import default_extractor_name, repo_relative, reuse_or_run, workspace_for_task
-
+    from benchmarks.benchmark_setup import default_extractor_name, repo_relative, reuse_or_run, workspace_for_task
     from uniact_adapt.collect import DEFAULT_SEED, CollectConfig, collect
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.errors import UniactError

@@ -1,13 +1,13 @@
 """Screens of the bimanual ACT head: one head.yaml or training change at a time, on the demos of
 `benchmarks/bimanual.py`, evaluated with one or more execution modes.
 
-    python benchmarks/bimanual_screen.py --task cup_on_plate --label no-proprio --set use_proprio=false \
+    python -m benchmarks.bimanual_screen --task cup_on_plate --label no-proprio --set use_proprio=false \
         --executions ensemble open_loop --episodes 20
 
-    python benchmarks/bimanual_screen.py --task transport_pen --label base --executions ensemble:0.3 open_loop:8
+    python -m benchmarks.bimanual_screen --task transport_pen --label base --executions ensemble:0.3 open_loop:8
 
 Copies the bimanual benchmark's workspace for the task (`BENCH/airbot_bimanual_TASK`, made by
-`benchmarks/bimanual.py --parts bimanual`; `--task cup_on_plate:thick` reads
+`python -m benchmarks.bimanual --parts bimanual`; `--task cup_on_plate:thick` reads
 `..._cup_on_plate_thick`) to `WORK/TASK-LABEL`, applies each `--set FIELD=VALUE` to its head.yaml
 (dotted for nested fields: `act.dropout=0.1`; values are YAML) and each `--train-set FIELD=VALUE`
 to the training options (`proprio_noise=0.2`), trains on the same demos with the ACT defaults (seed
@@ -29,10 +29,9 @@ from pathlib import Path
 
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
+from benchmarks.bimanual import BIMANUAL_TASKS, run_name  # the benchmark whose heads this screens
 
-from bimanual import BIMANUAL_TASKS, run_name  # noqa: E402  (the benchmark whose heads this screens)
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def assignments(pairs: list[str], option: str) -> dict:
@@ -87,8 +86,7 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from benchmark_setup import default_extractor_name, repo_relative, reuse_or_run
-
+    from benchmarks.benchmark_setup import default_extractor_name, repo_relative, reuse_or_run
     from uniact_adapt.config import dump_model, parse_model, write_text_atomic
     from uniact_adapt.errors import UniactError
     from uniact_adapt.evaluation import evaluate
@@ -103,7 +101,7 @@ def main() -> None:
     if not (base / HEAD_FILE).is_file() or not demos.is_dir():
         raise SystemExit(
             f"error: no bimanual benchmark workspace and demos in {args.bench}; "
-            f"run `python benchmarks/bimanual.py --parts bimanual --tasks {args.task}` first"
+            f"run `python -m benchmarks.bimanual --parts bimanual --tasks {args.task}` first"
         )
     changed = bool(args.head_set or args.train_set)
     # No change: evaluate the benchmark's own head, trained by bimanual.py.
@@ -159,7 +157,7 @@ def main() -> None:
         "validation_loss": trained["validation_loss"],
         "train_seconds": trained["train_seconds"],
         "success": {e: {k: r[k] for k in ("success_rate", "ci95", "episodes")} for e, r in evaluations.items()},
-        "commands": ["python benchmarks/bimanual_screen.py " + " ".join(sys.argv[1:])],
+        "commands": ["python -m benchmarks.bimanual_screen " + " ".join(sys.argv[1:])],
     }
     entry = repo_relative(entry, ROOT)
     results = json.loads(args.results.read_text()) if args.results.is_file() else {}

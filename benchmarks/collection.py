@@ -1,6 +1,6 @@
 """Benchmark of simulation and demonstration collection (issue 3's numbers).
 
-    .venv/bin/python benchmarks/collection.py --json
+    .venv/bin/python -m benchmarks.collection --json
 
 1. Expert success of every task x variant x supported template robot, over `--seeds` seeds
    (no rendering: the outcome does not depend on it).

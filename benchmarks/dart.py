@@ -1,9 +1,9 @@
 """What DART demonstrations and more of them buy: `collect --dart-noise METRES` and the demo count, same head recipe.
 
-    python benchmarks/dart.py --json                       # writes benchmarks/results/dart.json
-    python benchmarks/dart.py --noise 0 0.01 0.02 --demos 100 --eval-episodes 50 --steps 10000   # the defaults
-    python benchmarks/dart.py --noise 0.01 --demos 100 200 400 --json           # what more demos buy
-    python benchmarks/dart.py --noise 0 0.01 --demos 2 4 --eval-episodes 1 --steps 20 \\
+    python -m benchmarks.dart --json                       # writes benchmarks/results/dart.json
+    python -m benchmarks.dart --noise 0 0.01 0.02 --demos 100 --eval-episodes 50 --steps 10000   # the defaults
+    python -m benchmarks.dart --noise 0.01 --demos 100 200 400 --json           # what more demos buy
+    python -m benchmarks.dart --noise 0 0.01 --demos 2 4 --eval-episodes 1 --steps 20 \\
         --work /tmp/dart-quick --results /tmp/dart-quick.json                    # a quick check
 
 The README main job's setting: AIRBOT `stack_cube` easy, `abs_joint`, the workspace's default head
@@ -40,9 +40,7 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="write --results")
     args = parser.parse_args()
 
-    sys.path.insert(0, str(Path(__file__).parent))
-    from benchmark_setup import default_extractor_name, repo_relative, reuse_or_run, workspace_at
-
+    from benchmarks.benchmark_setup import default_extractor_name, repo_relative, reuse_or_run, workspace_at
     from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.evaluation import evaluate
@@ -108,8 +106,7 @@ def main() -> None:
             print(json.dumps(repo_relative(row, ROOT)), flush=True)
     if args.json:
         result = {
-            "command": "python "
-            + " ".join([str(Path(sys.argv[0]).relative_to(ROOT)) if Path(sys.argv[0]).is_absolute() else sys.argv[0], *sys.argv[1:]]),
+            "command": " ".join(["python -m benchmarks.dart", *sys.argv[1:]]),
             "robot": "airbot",
             "interface": "abs_joint",
             "task": "stack_cube",

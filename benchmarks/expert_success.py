@@ -1,7 +1,7 @@
 """Scripted-expert success of every task x variant x template robot it supports.
 
-    .venv/bin/python benchmarks/expert_success.py --json                  # all, 50 seeds each
-    .venv/bin/python benchmarks/expert_success.py --tasks lift push --robots panda z1 --seeds 10
+    .venv/bin/python -m benchmarks.expert_success --json                  # all, 50 seeds each
+    .venv/bin/python -m benchmarks.expert_success --tasks lift push --robots panda z1 --seeds 10
 
 Each row runs the task's expert for seeds 0 .. N-1 through the workspace's control interface
 (the template's abs_joint unless --interface), headless with no camera rendered (the outcome
@@ -101,7 +101,7 @@ def main() -> None:
     with ProcessPoolExecutor(args.workers) as pool:
         futures = [pool.submit(run_row, *row, args.seeds, args.interface) for row in rows]
         results = [future.result() for future in futures]
-    command = " ".join(["benchmarks/expert_success.py", *sys.argv[1:]])
+    command = " ".join(["python -m benchmarks.expert_success", *sys.argv[1:]])
     out = args.out or RESULTS
     # A run of some rows (e.g. after fixing one task) replaces those rows of the results, keeps the others.
     previous = json.loads(out.read_text()) if out.exists() and (args.tasks or args.robots) else {"rows": [], "commands": []}

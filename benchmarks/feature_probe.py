@@ -1,7 +1,7 @@
 """Where is the cube? How much of it each frozen feature of an extractor can say, from the first frame.
 
-    python benchmarks/feature_probe.py --json          # writes benchmarks/results/feature_probe.json
-    python benchmarks/feature_probe.py --dataset DEMOS --workspace WS --results OUT.json
+    python -m benchmarks.feature_probe --json          # writes benchmarks/results/feature_probe.json
+    python -m benchmarks.feature_probe --dataset DEMOS --workspace WS --results OUT.json
 
 A head can only act on what its inputs encode. At an episode's first frame the arm is at home and
 only the objects differ, so the expert's arm command at the moment it starts closing the gripper
@@ -27,7 +27,6 @@ import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 RIDGE_GRID = (1.0, 10.0, 100.0, 1000.0)
 FOLDS = 5
 
@@ -90,8 +89,7 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
     args = parser.parse_args()
 
-    from benchmark_setup import workspace_at
-
+    from benchmarks.benchmark_setup import workspace_at
     from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.data.recording import episode_columns, open_dataset, read_info
     from uniact_adapt.extractors.registry import load_extractor
@@ -138,7 +136,7 @@ def main() -> None:
         "folds": FOLDS,
         "ridge_grid": list(RIDGE_GRID),
         "r2": r2,
-        "commands": [*commands, " ".join(["python benchmarks/feature_probe.py", *sys.argv[1:]])],
+        "commands": [*commands, " ".join(["python -m benchmarks.feature_probe", *sys.argv[1:]])],
     }
     args.results.parent.mkdir(parents=True, exist_ok=True)
     temporary = args.results.with_suffix(".tmp")

@@ -1,6 +1,6 @@
 """Can the extractor learn which object the instruction names, from the first frame alone?
 
-    python benchmarks/grounding_probe.py --readout codes --counterfactual 0.0 0.5 --results OUT.json --json
+    python -m benchmarks.grounding_probe --readout codes --counterfactual 0.0 0.5 --results OUT.json --json
 
 `benchmarks/results/grounding_probe.json` gathers the rows of nine such runs (each row holds its
 command; one process per row at one thread, 6-8 min a row of 2000 steps).

@@ -1,11 +1,11 @@
 """How long should a pretraining head refine? The language test against `head_refinement` steps.
 
-    python benchmarks/head_refinement.py --pretrain-run runs/pretrain/uniact-mini-refined \\
+    python -m benchmarks.head_refinement --pretrain-run runs/pretrain/uniact-mini-refined \\
         --recipe configs/pretrain/experiments/uniact-mini-refined.yaml --steps 5000 10000 20000 40000 \\
         --eval-seed 200000 --results benchmarks/results/head_refinement.json     # choose on other seeds
-    python benchmarks/head_refinement.py ... --steps 10000 --eval-seed 100000 \\
+    python -m benchmarks.head_refinement ... --steps 10000 --eval-seed 100000 \\
         --results benchmarks/results/head_refinement_seed100000.json                 # then score the choice
-    python benchmarks/head_refinement.py --pretrain-run RUN --recipe RECIPE --steps 20 --eval-episodes 1 \\
+    python -m benchmarks.head_refinement --pretrain-run RUN --recipe RECIPE --steps 20 --eval-episodes 1 \\
         --work /tmp/refinement-quick --results /tmp/refinement-quick.json             # a quick check
 
 A finished pretraining run keeps its heads as pretraining left them (`.state/unrefined_heads`).
@@ -23,11 +23,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 TASK, VARIANT = "lift", "easy"
 
 
@@ -45,8 +43,7 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
-
+    from benchmarks.benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.errors import UniactError
     from uniact_adapt.evaluation import evaluate

@@ -10,7 +10,7 @@ Measures, on AIRBOT stack_cube demos (collected here if missing):
 - latency_ms: policy latency per control step in closed loop (`uniact-adapt eval`);
 - peak resident memory of `train` and `eval` (their own processes) and the cache size on disk.
 
-    python benchmarks/head_training.py --json      # writes benchmarks/results/head_training.json
+    python -m benchmarks.head_training --json      # writes benchmarks/results/head_training.json
 """
 
 from __future__ import annotations
@@ -84,8 +84,7 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
-    from benchmark_setup import repo_relative
-
+    from benchmarks.benchmark_setup import repo_relative
     from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.extractors.registry import EMBEDDED_WEIGHTS

@@ -1,8 +1,8 @@
 """Does u* depend on the instruction? The hard codes of pretraining `lift` frames, as recorded and with the colour swapped.
 
-    python benchmarks/language_codes.py --checkpoint runs/pretrain/uniact-mini --json   # the shipped run → benchmarks/results/language_codes.json
-    python benchmarks/language_codes.py --results OUT.json        # the embedded weights alone (no goal MLP to read)
-    python benchmarks/language_codes.py --checkpoint RUN --results OUT.json   # a pretraining run of your own
+    python -m benchmarks.language_codes --checkpoint runs/pretrain/uniact-mini --json   # the shipped run → benchmarks/results/language_codes.json
+    python -m benchmarks.language_codes --results OUT.json        # the embedded weights alone (no goal MLP to read)
+    python -m benchmarks.language_codes --checkpoint RUN --results OUT.json   # a pretraining run of your own
 
 A head reads u*, the vision tokens and perhaps proprio; only u* depends on the instruction, so a
 head can follow "lift the red cube" only where u* changes with it. For every domain of the
@@ -30,7 +30,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 RECIPE = ROOT / "configs" / "pretrain" / "uniact-mini.yaml"
 INSTRUCTION = re.compile(r"lift the (\w+) cube")
 
@@ -46,8 +45,8 @@ def main() -> None:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
     import torch
-    from feature_probe import display_path
 
+    from benchmarks.feature_probe import display_path
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.data.recording import TCP_SLOT
     from uniact_adapt.extractors.registry import load_extractor
@@ -126,7 +125,7 @@ def main() -> None:
         "changed_by_colour_swap": {"min": min(changed), "max": max(changed), "mean": round(float(np.mean(changed)), 4)},
         "goal_nearer_named_cube_first_frames": {"mean": round(float(np.mean(nearer)), 4), "chance": 0.5} if nearer else None,
         "domains": domains,
-        "command": " ".join(["python benchmarks/language_codes.py", *sys.argv[1:]]),
+        "command": " ".join(["python -m benchmarks.language_codes", *sys.argv[1:]]),
     }
     args.results.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")

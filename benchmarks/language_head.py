@@ -1,8 +1,8 @@
 """Does the frozen uniact-mini carry the instruction? A closed-loop head on it, on the language test's task.
 
-    python benchmarks/language_head.py --json      # writes benchmarks/results/language_head.json
-    python benchmarks/language_head.py --demos 300 600 --steps 10000 --eval-episodes 50   # the defaults
-    python benchmarks/language_head.py --demos 2 --steps 20 --eval-episodes 1 \\
+    python -m benchmarks.language_head --json      # writes benchmarks/results/language_head.json
+    python -m benchmarks.language_head --demos 300 600 --steps 10000 --eval-episodes 50   # the defaults
+    python -m benchmarks.language_head --demos 2 --steps 20 --eval-episodes 1 \\
         --work /tmp/language-head-quick --results /tmp/language-head-quick.json     # a quick check
 
 The language test of `benchmarks/transfer.py` runs a pretraining head: `lift` easy on the Panda
@@ -27,11 +27,9 @@ import argparse
 import json
 import os
 import shutil
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 ROBOT, INTERFACE, TASK, VARIANT = "panda", "abs_joint", "lift", "easy"
 CAMERAS = ["primary"]
 DEMO_SEED = 80000  # the pretraining recipe's `lift_more` seeds
@@ -51,8 +49,7 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
-
+    from benchmarks.benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
     from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import dump_model, write_text_atomic
     from uniact_adapt.evaluation import evaluate

@@ -3,8 +3,8 @@ robot, end to end), against the AIRBOT template with the same recipe and demo co
 
     new-robot --urdf … → check → collect N → train (the workspace's default head) → eval M
 
-    python benchmarks/new_arms.py --json                   # writes benchmarks/results/new_arms.json
-    python benchmarks/new_arms.py --demos 2 --eval-episodes 1 --steps 20 --work /tmp/arms-quick --results /tmp/arms-quick.json
+    python -m benchmarks.new_arms --json                   # writes benchmarks/results/new_arms.json
+    python -m benchmarks.new_arms --demos 2 --eval-episodes 1 --steps 20 --work /tmp/arms-quick --results /tmp/arms-quick.json
 
 An arm stops at the first stage that refuses it, and its row says which and why (the command's
 one-line error). Every stage's output is kept in `<work>/<arm>/`; a rerun makes the workspace
@@ -23,7 +23,6 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 
 # name → new-robot arguments (a template name, or --urdf and what it needs); the URDFs ship with
 # example-robot-data: the SO-101 has five arm joints and one revolute jaw against a fixed one,
@@ -103,7 +102,7 @@ def run_arm(
     name: str, folder: Path, demos: int, eval_episodes: int, steps: int, extractor: str, workers: int, dart_noise: float | None
 ) -> dict:
     """Every stage for one arm; stops at the first that fails, saying why."""
-    from benchmark_setup import reuse_or_run
+    from benchmarks.benchmark_setup import reuse_or_run
 
     folder.mkdir(parents=True, exist_ok=True)
     workspace = folder / "workspace"
@@ -224,8 +223,7 @@ def main() -> None:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("UNIACT_ADAPT_CACHE", str(args.work / "feature-cache"))
 
-    from benchmark_setup import default_extractor_name, repo_relative
-
+    from benchmarks.benchmark_setup import default_extractor_name, repo_relative
     from uniact_adapt.config import write_text_atomic
 
     extractor = default_extractor_name(args.extractor)

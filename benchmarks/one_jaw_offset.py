@@ -3,8 +3,8 @@ against the TCP's distance from the fixed jaw's inner face (`FIXED_JAW_TO_TCP`) 
 clearance short of the fingertips (`ONE_JAW_CLEARANCE`), each setting through `new-robot --urdf`
 and `check` (robot/tcp_convention.py; docs/your-own-robot.md quotes the result):
 
-    python benchmarks/one_jaw_offset.py --json          # writes benchmarks/results/one_jaw_offset.json; 20 seeds per setting
-    python benchmarks/one_jaw_offset.py --settings 0.013,0.019 --seeds 2
+    python -m benchmarks.one_jaw_offset --json          # writes benchmarks/results/one_jaw_offset.json; 20 seeds per setting
+    python -m benchmarks.one_jaw_offset --settings 0.013,0.019 --seeds 2
 """
 
 from __future__ import annotations
@@ -12,21 +12,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import tempfile
 from pathlib import Path
 from unittest import mock
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 # (from the fixed jaw's face, short of the fingertips), m: the shipped setting first.
 DEFAULT_SETTINGS = ["0.013,0.019", "0.011,0.019", "0.014,0.019", "0.024,0.019", "0.013,0.016", "0.013,0.022", "0.013,0.010"]
 
 
 def expert_success(face: float, clearance: float, seeds: int, folder: Path) -> dict:
-    from new_arms import scaffold_in_process
-
     import uniact_adapt.scaffold as scaffolding
+    from benchmarks.new_arms import scaffold_in_process
     from uniact_adapt.check import check_workspace
     from uniact_adapt.workspace import load_workspace
 
@@ -58,7 +55,7 @@ def main() -> None:
             print(json.dumps(rows[-1]) if args.json else rows[-1], flush=True)
     from uniact_adapt.config import write_text_atomic
 
-    command = f"python benchmarks/one_jaw_offset.py --settings {' '.join(args.settings)} --seeds {args.seeds}"
+    command = f"python -m benchmarks.one_jaw_offset --settings {' '.join(args.settings)} --seeds {args.seeds}"
     write_text_atomic(args.results, json.dumps({"command": command, "rows": rows}, indent=2) + "\n")
 
 

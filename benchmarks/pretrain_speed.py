@@ -1,6 +1,6 @@
 """Pretraining speed of the shipped uniact-mini recipe on this machine (issue 5's budget).
 
-    .venv/bin/python benchmarks/pretrain_speed.py --json      # writes benchmarks/results/pretrain_speed.json
+    .venv/bin/python -m benchmarks.pretrain_speed --json      # writes benchmarks/results/pretrain_speed.json
 
 Runs the trainer's own steps (`pretraining.trainer.training_step`: domain draw, frame-store
 gather, augmentation, soft-mode extractor + backbone + that domain's MLP head, Huber loss, the
@@ -303,7 +303,7 @@ def main() -> None:
             "load_average_before": [round(x, 2) for x in load_before],
             "load_average_after": [round(x, 2) for x in os.getloadavg()],
         },
-        "command": "python benchmarks/pretrain_speed.py " + " ".join(sys.argv[1:]),
+        "command": "python -m benchmarks.pretrain_speed " + " ".join(sys.argv[1:]),
     }
     write_text_atomic(args.out, json.dumps(result, indent=2) + "\n")
     if args.json:

@@ -1,7 +1,7 @@
 """How well can a memoryless MLP imitate the AIRBOT stack_cube expert when it sees the true state?
 
-    python benchmarks/privileged_bc.py --json         # writes benchmarks/results/privileged_bc.json
-    python benchmarks/privileged_bc.py --proprio-noise 0 0.05 --eval-episodes 20
+    python -m benchmarks.privileged_bc --json         # writes benchmarks/results/privileged_bc.json
+    python -m benchmarks.privileged_bc --proprio-noise 0 0.05 --eval-episodes 20
 
 An upper bound that separates perception from imitation: the head's input is what a perfect
 extractor could give it, the cube's and the cuboid's poses from the simulator (position, and
@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from collections import deque
 from pathlib import Path
 
@@ -30,7 +29,6 @@ from torch import nn
 from uniact_adapt.sim.task_config import TaskConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 CHUNK = 16
 EVAL_SEED = TaskConfig.model_fields["seed"].default  # a workspace's first evaluation seed, as `eval` uses it
 TRAIN_STEPS, BATCH, LR = 6000, 256, 1e-3
@@ -130,8 +128,7 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
-    from benchmark_setup import workspace_at
-
+    from benchmarks.benchmark_setup import workspace_at
     from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.data.recording import open_dataset, read_info
@@ -162,7 +159,7 @@ def main() -> None:
                 "chunk": CHUNK,
                 "train": {"steps": TRAIN_STEPS, "batch": BATCH, "lr": LR, "seed": 0, "hidden": [512, 512]},
                 "seeds": {"demos": "0..99", "eval": f"{EVAL_SEED}.."},
-                "command": "python benchmarks/privileged_bc.py --json",
+                "command": "python -m benchmarks.privileged_bc --json",
             }
             write_text_atomic(args.results, json.dumps(results, indent=2) + "\n")
             if not args.json:

@@ -2,7 +2,7 @@
 writes (robot/render_meshes.py) and with the URDF's own meshes, at the first observation of
 episode seed 0 (the arms of benchmarks/new_arms.py, each scaffolded twice, in-process):
 
-    python benchmarks/render_speed.py --arms so101 baxter_left_arm airbot --json    # writes benchmarks/results/render_speed.json
+    python -m benchmarks.render_speed --arms so101 baxter_left_arm airbot --json    # writes benchmarks/results/render_speed.json
 
 A template arm (airbot) has no light copies; its two rows are the same workspace.
 """
@@ -11,14 +11,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
 from unittest import mock
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 REPEATS = 20
 
 
@@ -48,9 +46,9 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     import torch
-    from new_arms import scaffold_in_process
 
     import uniact_adapt.robot.render_meshes as render_meshes
+    from benchmarks.new_arms import scaffold_in_process
 
     torch.set_num_threads(1)
     rows = []
@@ -62,7 +60,7 @@ def main() -> None:
             rows.append({"arm": arm, "light_meshes_ms": light, "own_meshes_ms": own})
     from uniact_adapt.config import write_text_atomic
 
-    results = {"command": "python benchmarks/render_speed.py --arms " + " ".join(args.arms), "repeats": REPEATS, "rows": rows}
+    results = {"command": "python -m benchmarks.render_speed --arms " + " ".join(args.arms), "repeats": REPEATS, "rows": rows}
     write_text_atomic(args.results, json.dumps(results, indent=2) + "\n")
     if args.json:
         print(json.dumps(results))

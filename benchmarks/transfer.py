@@ -1,14 +1,14 @@
 """Does pretraining transfer? The embedded uniact-mini on AIRBOT, a robot it never saw.
 
-    python benchmarks/transfer.py --json                  # writes benchmarks/results/transfer.json
-    python benchmarks/transfer.py --demos 100 20 --eval-episodes 50 --steps 10000 \\
+    python -m benchmarks.transfer --json                  # writes benchmarks/results/transfer.json
+    python -m benchmarks.transfer --demos 100 20 --eval-episodes 50 --steps 10000 \\
         --backbone-steps 5000 --backbone-batch-size 32 --crop-area 0.8 1             # the defaults
-    python benchmarks/transfer.py --json --settings pretrained backbone_only finetuned \\
+    python -m benchmarks.transfer --json --settings pretrained backbone_only finetuned \\
         --backbone-steps 4000   # the shipped weights' run of 2026-12-18; the random-weight rows carried over
-    python benchmarks/transfer.py --settings pretrained backbone_only finetuned --demos 100 20 --backbone-demos 100 \\
+    python -m benchmarks.transfer --settings pretrained backbone_only finetuned --demos 100 20 --backbone-demos 100 \\
         --backbone-steps 4000 --pretrain-run runs/pretrain/uniact-mini-object-positions \\
         --results benchmarks/results/transfer_object_positions.json   # an experiment, shipped for the run (research/uniact-mini-experiments.md)
-    python benchmarks/transfer.py --demos 4 --eval-episodes 1 --steps 20 --backbone-steps 3 --language-episodes 1 \\
+    python -m benchmarks.transfer --demos 4 --eval-episodes 1 --steps 20 --backbone-steps 3 --language-episodes 1 \\
         --work /tmp/transfer-quick --results /tmp/transfer-quick.json             # a quick check
 
 AIRBOT `stack_cube` easy, `abs_joint`, an MLP head trained in these settings, at each demo count
@@ -66,7 +66,6 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 TASK, VARIANT, INTERFACE = "stack_cube", "easy", "abs_joint"
 FEATURE_CROPS = 16
 SETTINGS = {
@@ -136,8 +135,7 @@ def main() -> None:
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-    from benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
-
+    from benchmarks.benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
     from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import dump_model, write_text_atomic
     from uniact_adapt.errors import UniactError

@@ -1,9 +1,9 @@
 """Which frozen vision features let the closed-loop MLP solve AIRBOT stack_cube? The perception side
 of `benchmarks/privileged_bc.py`.
 
-    python benchmarks/vision_bc.py --json        # writes benchmarks/results/vision_bc.json
-    python benchmarks/vision_bc.py --settings uniact-mini:keypoints --eval-episodes 10 --results /tmp/v.json
-    python benchmarks/vision_bc.py --settings run:objects --pretrain-run RUN --eval-episodes 20 --results R.json
+    python -m benchmarks.vision_bc --json        # writes benchmarks/results/vision_bc.json
+    python -m benchmarks.vision_bc --settings uniact-mini:keypoints --eval-episodes 10 --results /tmp/v.json
+    python -m benchmarks.vision_bc --settings run:objects --pretrain-run RUN --eval-episodes 20 --results R.json
 
 privileged_bc.py gives the MLP the true object poses; here the same MLP, training and execution
 (512-512, 16-step chunks, proprio noise 0.05, temporal ensembling) get, instead, features of the
@@ -35,7 +35,6 @@ import torch
 import torch.nn.functional as F
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 CAMERAS = ("primary", "wrist")
 KEYPOINT_STAGES = (0, 1)
 PROPRIO_NOISE = 0.05
@@ -118,9 +117,8 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
-    from benchmark_setup import reuse_or_run, workspace_at
-    from privileged_bc import CHUNK, EVAL_SEED, TRAIN_STEPS, clamped_chunks, closed_loop_success, train_mlp
-
+    from benchmarks.benchmark_setup import reuse_or_run, workspace_at
+    from benchmarks.privileged_bc import CHUNK, EVAL_SEED, TRAIN_STEPS, clamped_chunks, closed_loop_success, train_mlp
     from uniact_adapt.collect import CollectConfig, collect
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.data.recording import read_info
@@ -196,7 +194,7 @@ def main() -> None:
             "proprio_noise": PROPRIO_NOISE,
             "train": {"steps": TRAIN_STEPS, "seed": 0, "hidden": [512, 512], "as": "benchmarks/privileged_bc.py"},
             "seeds": {"demos": "0..99", "eval": f"{EVAL_SEED}.."},
-            "command": " ".join(["python", "benchmarks/vision_bc.py", *sys.argv[1:]]),
+            "command": " ".join(["python -m benchmarks.vision_bc", *sys.argv[1:]]),
             "pretrain_run": None if args.pretrain_run is None else str(args.pretrain_run),
         }
         write_text_atomic(args.results, json.dumps(results, indent=2) + "\n")

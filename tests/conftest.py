@@ -19,7 +19,7 @@ from uniact_adapt.templates import load_template, template_dir  # noqa: E402
 
 
 def load_script(path: Path, monkeypatch: pytest.MonkeyPatch) -> ModuleType:
-    """A script of tools/ or benchmarks/ loaded as a module, registered in sys.modules for the test
+    """A script of tools/ loaded as a module, registered in sys.modules for the test
     (a dataclass looks its module up there)."""
     spec = importlib.util.spec_from_file_location(path.stem, path)
     module = importlib.util.module_from_spec(spec)

@@ -42,7 +42,7 @@ def test_wheel_contains_templates_cli_and_no_top_level_cli(wheel):
     assert "uniact_adapt_templates/airbot/airbot.urdf" in names
     assert "uniact_adapt_templates/airbot_bimanual/robot.yaml" in names
     assert "uniact_adapt_cli/main.py" in names
-    assert not any(n.startswith(("cli/", "robot_templates/", "tests/")) for n in names)
+    assert not any(n.startswith(("cli/", "robot_templates/", "tests/", "benchmarks/")) for n in names)
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
     assert "uniact-adapt = uniact_adapt_cli.main:main" in zipfile.ZipFile(wheel).read(entry_points).decode()
 

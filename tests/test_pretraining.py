@@ -737,14 +737,16 @@ def test_cli_redoes_the_end_of_a_finished_run_and_ships(finished, tmp_path):
 
 
 @pytest.mark.timing
-def test_shipped_recipe_fits_the_time_budget_and_the_policy_the_latency_budget(tmp_path, monkeypatch):
+def test_shipped_recipe_fits_the_time_budget_and_the_policy_the_latency_budget(tmp_path):
     """Issue 5: training (its goal warm-up included) <= 2 h of the 3 h on 2 cores, i.e. <= 4
     core-hours of work (asserted with a margin for imperfect 2-thread scaling: <= 3); a control
     step <= 15 ms at batch 1. Timed with the benchmark's own code and measures that other load on
     a shared machine does not inflate: a step's CPU time on one thread (training and warm-up), and
     the fastest of 30 control steps on one thread (the benchmark reports the median: 10.5 ms on
     this machine when it is not loaded, benchmarks/results/pretrain_speed.json)."""
-    benchmark = load_script(REPO / "benchmarks" / "pretrain_speed.py", monkeypatch)
+    # Imported here: the benchmark sets OpenMP's spin count for its process when it loads.
+    from benchmarks import pretrain_speed as benchmark
+
     recipe = load_pretrain_config(benchmark.RECIPE)
     training, model, domain = benchmark.time_training(recipe, tmp_path, frames_per_domain=200, steps=1, untimed=1, cpu_steps=3)
     policy = benchmark.time_policy_step(model, domain, calls=30)
