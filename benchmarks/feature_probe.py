@@ -91,7 +91,8 @@ def main() -> None:
 
     from benchmarks.benchmark_setup import workspace_at
     from uniact_adapt.collect import CollectConfig, collect
-    from uniact_adapt.data.recording import episode_columns, open_dataset, read_info
+    from uniact_adapt.data.reading import episode_columns
+    from uniact_adapt.data.recording import open_dataset, read_info
     from uniact_adapt.extractors.registry import load_extractor
     from uniact_adapt.robot.urdf import quiet_c_output
 

@@ -51,7 +51,7 @@ def privileged_inputs(env, observation) -> np.ndarray:
 
 def replayed_inputs(env, dataset, info) -> tuple[np.ndarray, np.ndarray]:
     """Per demo frame: [object state, measured state] inputs and 16-step chunks of the recorded actions."""
-    from uniact_adapt.data.recording import episode_columns
+    from uniact_adapt.data.reading import episode_columns
 
     inputs, chunks = [], []
     for columns, meta in zip(episode_columns(dataset, ["action", "observation.state"]), info.episodes):

@@ -95,12 +95,12 @@ def test_damaged_dataset_is_one_line_naming_the_file_and_never_goes_online(datas
     assert network_attempts == []
 
 
-def test_pretraining_reads_a_broken_info_json_as_one_line(dataset):
-    from uniact_adapt.pretraining.frames import check_is_dataset
+def test_pretraining_reads_a_broken_info_json_as_one_line(dataset, tmp_path):
+    from uniact_adapt.pretraining.frames import open_frame_store
 
     truncate(dataset / "meta/info.json")
     with pytest.raises(UniactError, match=rf"^{dataset / 'meta/info.json'}: not valid JSON"):
-        check_is_dataset(dataset)
+        open_frame_store(dataset, tmp_path / "frames", 24, "observation.images.primary", "action", progress=False)
 
 
 def test_intact_dataset_opens_offline_with_hf_hub_offline_unset(dataset, airbot_workspace, network_attempts):

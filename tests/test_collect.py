@@ -19,7 +19,8 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from typer.testing import CliRunner
 
 from uniact_adapt.collect import CollectConfig, collect, dart_joint_stds
-from uniact_adapt.data.recording import episode_columns, open_dataset, read_info, recover
+from uniact_adapt.data.reading import episode_columns
+from uniact_adapt.data.recording import open_dataset, read_info, recover
 from uniact_adapt.data.relabel import relabel
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface

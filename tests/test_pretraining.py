@@ -20,6 +20,7 @@ from safetensors.torch import load_file
 from typer.testing import CliRunner
 
 from uniact_adapt.collect import CollectReport
+from uniact_adapt.data.reading import LocalDataset
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.extractors.mini import MiniConfig, resize_to_input
 from uniact_adapt.extractors.registry import EMBEDDED_CARD, load_embedded, load_extractor
@@ -30,7 +31,7 @@ from uniact_adapt.pretraining.card import MAX_SHIPPED_BYTES, codebook_usage, shi
 from uniact_adapt.pretraining.config import PretrainConfig, load_pretrain_config
 from uniact_adapt.pretraining.frames import open_frame_store, read_dataset, read_frame_vectors
 from uniact_adapt.pretraining.trainer import choose_domain, pretrain
-from uniact_adapt.training.demos import Demos, fingerprint_dataset, split_episodes
+from uniact_adapt.training.demos import split_episodes
 
 REPO = Path(__file__).resolve().parents[1]
 JOINT_NAMES = [f"joint{i}" for i in range(1, 7)] + ["gripper"]
@@ -395,15 +396,15 @@ def test_a_recipe_starts_from_its_base_whose_paths_stay_relative_to_the_base(tmp
 def test_frame_store_holds_resized_frames_and_resumes_an_interrupted_build(datasets, tmp_path, monkeypatch):
     source = datasets / "z1_abs_eef" / "push"
     decoded = []
-    original = Demos.episode_images
+    original = LocalDataset.episode_images
 
-    def counting(self, frames, camera):
+    def counting(self, frames, key):
         decoded.append(int(self.episode_index[frames[0]]))
         if len(decoded) == 2 and fail:
             raise KeyboardInterrupt  # killed while decoding the second episode
-        return original(self, frames, camera)
+        return original(self, frames, key)
 
-    monkeypatch.setattr(Demos, "episode_images", counting)
+    monkeypatch.setattr(LocalDataset, "episode_images", counting)
     fail = True
     with pytest.raises(KeyboardInterrupt):
         open_frame_store(source, tmp_path, 24, "observation.images.primary", "action", progress=False)
@@ -414,11 +415,11 @@ def test_frame_store_holds_resized_frames_and_resumes_an_interrupted_build(datas
     assert open_frame_store(source, tmp_path, 24, "observation.images.primary", "action", progress=False).folder == store.folder
     assert decoded == [1, 2]  # a complete store is only opened
 
-    demos, names = read_dataset(source, "observation.images.primary", "action", fingerprint_dataset(source))
-    expected = (resize_to_input(original(demos, demos.episodes[1], "primary"), 24) * 255).round().to(torch.uint8)
+    dataset, names = read_dataset(source, "observation.images.primary", "action")
+    expected = (resize_to_input(original(dataset, dataset.episodes[1], "observation.images.primary"), 24) * 255).round().to(torch.uint8)
     assert store.frames.shape == (30, 3, 24, 24) and names == EEF_NAMES == store.action_names
     torch.testing.assert_close(torch.from_numpy(np.asarray(store.frames[10:20])), expected, rtol=0, atol=0)
-    np.testing.assert_allclose(store.actions, demos.actions)
+    np.testing.assert_allclose(store.actions, dataset.vectors["action"])
     assert store.instructions == ["stack the small cube on the cuboid", "pick up the cube"]
     assert open_frame_store(source, tmp_path, 32, "observation.images.primary", "action", progress=False).folder != store.folder
 
@@ -436,9 +437,9 @@ def test_each_domain_has_its_own_head_and_normalization(finished, datasets):
         assert metadata.action_names == names and head.action_dim == len(names)
         assert metadata.robot == domain.split("_")[0] and metadata.interface == domain.split("_", 1)[1]
         # Fitted on this domain's training episodes only (numbered across its datasets).
-        actions = [read_dataset(s, "observation.images.primary", "action", "")[0] for s in sources]
-        all_actions = np.concatenate([a.actions for a in actions])
-        episode = np.concatenate([a.episode_index + 3 * i for i, a in enumerate(actions)])
+        read = [read_dataset(s, "observation.images.primary", "action")[0] for s in sources]
+        all_actions = np.concatenate([r.vectors["action"] for r in read])
+        episode = np.concatenate([r.episode_index + 3 * i for i, r in enumerate(read)])
         train_episodes, _ = split_episodes(3 * len(sources), config.held_out_fraction, config.seed)
         mean = all_actions[np.isin(episode, train_episodes)].mean(0)
         np.testing.assert_allclose(metadata.normalization.action["offset"][:-1], mean[:-1], rtol=1e-6)
@@ -595,7 +596,7 @@ def test_proprio_heads_read_the_state_normalized_on_training_episodes(datasets, 
     assert loaded.metadata.inputs.proprio_dim == 7 and loaded.metadata.head.use_proprio
     assert loaded.metadata.head.default_execution == "ensemble"  # as the recipe says, not the MLP's replan
     state = read_frame_vectors(datasets / "panda_abs_joint", "observation.state")[0]
-    episodes = read_dataset(datasets / "panda_abs_joint", "observation.images.primary", "action", "")[0].episode_index
+    episodes = read_dataset(datasets / "panda_abs_joint", "observation.images.primary", "action")[0].episode_index
     train_episodes, _ = split_episodes(3, config.held_out_fraction, config.seed)
     np.testing.assert_allclose(loaded.metadata.normalization.proprio["offset"], state[np.isin(episodes, train_episodes)].mean(0), rtol=1e-6)
     head = loaded.head.eval()

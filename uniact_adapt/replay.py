@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from uniact_adapt.data.recording import DatasetInfo, check_episode_layout, dataset_kinematics, episode_columns, open_dataset, read_info
+from uniact_adapt.data.reading import episode_columns
+from uniact_adapt.data.recording import DatasetInfo, check_episode_layout, dataset_kinematics, open_dataset, read_info
 from uniact_adapt.errors import UniactError
 from uniact_adapt.robot.urdf import quiet_c_output
 from uniact_adapt.sim.video import VideoWriter, tile

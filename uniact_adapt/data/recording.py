@@ -27,6 +27,9 @@ into a staging copy (`.<name>.staging`, beside the dataset: hard links to the fi
 never rewrites once finalized, copies of the rest, new files for the new episodes) and, on
 each commit, finalizes it and swaps it in. An interruption leaves the last committed dataset
 untouched; `recover` (run by every writer) finishes an interrupted swap or drops the copy.
+
+Reading datasets, these or any other LeRobot v3 dataset, is `uniact_adapt.data.reading`'s; here are
+only the readers of `meta/uniact.json` (`read_info`, `open_dataset`), beside its writer.
 """
 
 from __future__ import annotations
@@ -34,7 +37,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,8 +46,9 @@ from lerobot.datasets.utils import DEFAULT_FEATURES
 from lerobot.utils.utils import SuppressProgressBars
 
 from uniact_adapt.config import StrictModel, parse_model, write_text_atomic
-from uniact_adapt.data.dataset_check import check_local_dataset, hub_fallback_refused, read_info_json
+from uniact_adapt.data.dataset_check import read_info_json
 from uniact_adapt.data.features import CAMERA_KEY_PREFIX
+from uniact_adapt.data.reading import VIDEO_BACKEND, open_local
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface
 from uniact_adapt.robot.kinematics import RobotKinematics
@@ -58,14 +61,6 @@ INFO_FILE = "meta/uniact.json"
 # Read by Pinocchio for kinematics only, so mesh files it may reference need not travel with it.
 URDF_FILE = "meta/robot.urdf"
 FORMAT_VERSION = 1
-# Decoding backend for reading: torchcodec breaks in DataLoader workers forked after the parent
-# decoded a frame; PyAV does not.
-VIDEO_BACKEND = "pyav"
-# LeRobot decodes "pyav" videos through torchvision, which warns on every dataset opened that its
-# video API is deprecated: noise the user cannot act on, burying the progress bars and results.
-warnings.filterwarnings(
-    "ignore", message="The video decoding and encoding capabilities of torchvision are deprecated", category=UserWarning
-)
 TCP_POSE_NAMES = ["x", "y", "z", "qx", "qy", "qz", "qw"]
 # Paths that LeRobot writes once and never rewrites after finalize() (resuming opens new files):
 # a staging copy hard-links them and copies everything else.
@@ -223,37 +218,9 @@ def write_info(root: Path, info: DatasetInfo) -> None:
     write_text_atomic(Path(root) / INFO_FILE, json.dumps(info.model_dump(mode="json"), indent=2) + "\n")
 
 
-def open_local(repo_id: str, root: Path, **kwargs) -> LeRobotDataset:
-    """The LeRobot dataset in the local folder `root`, checked file by file first; never goes to the hub."""
-    check_local_dataset(root)
-    with hub_fallback_refused(root):
-        return LeRobotDataset(repo_id, root=Path(root), video_backend=VIDEO_BACKEND, **kwargs)
-
-
 def open_dataset(root: Path, **kwargs):
     """The dataset at `root`, recorded by `collect`."""
     return open_local(read_info(root).repo_id, root, **kwargs)
-
-
-def open_any_dataset(root: Path) -> LeRobotDataset:
-    """Any LeRobot dataset at `root` (ours or a user's, with or without our info file)."""
-    return open_local(f"local/{Path(root).name}", root)
-
-
-def table_columns(dataset: LeRobotDataset, keys: list[str]) -> dict[str, np.ndarray]:
-    """The named non-video columns of every frame, in one read of the table (iterating a column
-    formats it row by row: about 100 times slower on 13K frames)."""
-    return dataset.hf_dataset.select_columns(list(dict.fromkeys(keys))).with_format("numpy")[:]
-
-
-def episode_columns(dataset: LeRobotDataset, keys: list[str]) -> list[dict[str, np.ndarray]]:
-    """Per episode, the named non-video columns as (T, width) arrays (videos are not decoded)."""
-    table = table_columns(dataset, keys)
-    episodes = []
-    for start, stop in zip(dataset.meta.episodes["dataset_from_index"], dataset.meta.episodes["dataset_to_index"]):
-        # LeRobot stores one-element vectors as scalars: give every column a width again.
-        episodes.append({key: table[key][start:stop].reshape(stop - start, -1) for key in keys})
-    return episodes
 
 
 def dataset_kinematics(root: Path, info: DatasetInfo) -> RobotKinematics:

@@ -25,13 +25,12 @@ from lerobot.datasets.utils import write_info as write_lerobot_info
 from lerobot.utils.utils import SuppressProgressBars
 from tqdm import tqdm
 
+from uniact_adapt.data.reading import episode_columns, open_local
 from uniact_adapt.data.recording import (
     DatasetInfo,
     check_episode_layout,
     dataset_kinematics,
-    episode_columns,
     open_dataset,
-    open_local,
     read_info,
     recover,
     write_info,

@@ -32,10 +32,19 @@ from safetensors import SafetensorError
 from safetensors.numpy import load_file, save_file
 
 from uniact_adapt.config import write_text_atomic
-from uniact_adapt.data.dataset_check import INFO_JSON, read_info_json
+from uniact_adapt.data.dataset_check import read_info_json
+from uniact_adapt.data.reading import (
+    LocalDataset,
+    camera_feature,
+    feature_of,
+    fingerprint_dataset,
+    read_features,
+    read_local_dataset,
+    split_episodes_of,
+    vector_names,
+)
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.mini import resize_to_input
-from uniact_adapt.training.demos import Demos, fingerprint_dataset, split_episodes_of
 
 STORE_FORMAT = 1
 FRAMES_FILE = "frames.npy"
@@ -147,80 +156,20 @@ class DomainFrames:
         return [self.instructions[i] for i in self.instruction_index[np.asarray(index)]]
 
 
-def check_is_dataset(root: Path) -> Path:
-    """The dataset's `meta/info.json`, or an error saying the folder is not a LeRobot v3 dataset
-    or the file is broken."""
-    read_info_json(root)
-    return Path(root) / INFO_JSON
-
-
-def read_dataset(root: Path, camera_key: str, action_key: str, fingerprint: str) -> tuple[Demos, list[str]]:
-    """A LeRobot v3 dataset as Demos (one camera, no proprio), and its action names."""
-    root = Path(root)
-    features = json.loads(check_is_dataset(root).read_text())["features"]
-    available = ", ".join(k for k in features if not k.endswith("index") and k != "timestamp")
-    for key, what in [(camera_key, "camera"), (action_key, "action")]:
-        if key not in features:
-            raise UniactError(f"{root}: dataset has no {what} key {key!r} (keys: {available})")
-    if features[camera_key].get("dtype") not in ("video", "image"):
-        raise UniactError(f"{root}: {camera_key!r} is a {features[camera_key].get('dtype')} feature, not a camera")
-    names = features[action_key].get("names")
-    if isinstance(names, dict):  # lerobot allows {"axes": [...]} style
-        names = next(iter(names.values()), None)
-    width = int(np.prod(features[action_key].get("shape", (0,))))
-    action_names = list(names) if isinstance(names, list) and len(names) == width else [f"{action_key}{i}" for i in range(width)]
-
-    from uniact_adapt.data.recording import open_any_dataset, table_columns
-
-    dataset = open_any_dataset(root)
-    columns = table_columns(dataset, [action_key, "episode_index", "frame_index", "task_index"])
-    actions = np.asarray(columns[action_key], dtype=np.float64).reshape(-1, width)
-    episode_index = np.asarray(columns["episode_index"], dtype=np.int64)
-    bad = ~np.isfinite(actions).all(axis=1)
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
-        frame = int(np.asarray(columns["frame_index"])[first])
-        raise UniactError(f"{root}: action is NaN or inf in episode {episode_index[first]} frame {frame} ({int(bad.sum())} frames)")
-    task_names = dataset.meta.tasks.index.tolist()
-    instructions = [task_names[int(t)] for t in columns["task_index"]]
-    demos = Demos(
-        root=root,
-        dataset=dataset,
-        actions=actions,
-        proprio=None,
-        episode_index=episode_index,
-        instructions=instructions,
-        camera_keys={"primary": camera_key},
-        fingerprint=fingerprint,
-    )
-    return demos, action_names
+def read_dataset(root: Path, camera_key: str, action_key: str) -> tuple[LocalDataset, list[str]]:
+    """A LeRobot v3 dataset read with its actions (`vectors[action_key]`), and their names."""
+    features = read_features(root)
+    camera_feature(features, camera_key, root, "camera")
+    action_names = vector_names(feature_of(features, action_key, root, "action"), action_key)
+    return read_local_dataset(root, {action_key: "action"}), action_names
 
 
 def read_frame_vectors(root: Path, key: str) -> tuple[np.ndarray, list[str]]:
     """(N, D) float64 values of a vector feature (proprio, object pixels) for every frame, in
     dataset order (a frame store's row order), and its names. Read from the dataset's tables, not
     its videos, so a store need not be rebuilt for it."""
-    root = Path(root)
-    features = json.loads(check_is_dataset(root).read_text())["features"]
-    if key not in features:
-        available = ", ".join(k for k in features if not k.endswith("index") and k != "timestamp")
-        raise UniactError(f"{root}: dataset has no key {key!r} (keys: {available})")
-    width = int(np.prod(features[key].get("shape", (0,))))
-    names = features[key].get("names")
-    names = list(names) if isinstance(names, list) and len(names) == width else [f"{key}{i}" for i in range(width)]
-
-    from uniact_adapt.data.recording import open_any_dataset, table_columns
-
-    dataset = open_any_dataset(root)
-    columns = table_columns(dataset, [key, "episode_index", "frame_index"])
-    values = np.asarray(columns[key], dtype=np.float64).reshape(-1, width)
-    if not np.isfinite(values).all():
-        first = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
-        raise UniactError(
-            f"{root}: {key} is NaN or inf in episode {int(np.asarray(columns['episode_index'])[first])} "
-            f"frame {int(np.asarray(columns['frame_index'])[first])}"
-        )
-    return values, names
+    names = vector_names(feature_of(read_features(root), key, root), key)
+    return read_local_dataset(root, {key: key}).vectors[key], names
 
 
 def store_key(fingerprint: str, camera_key: str, action_key: str, image_size: int) -> tuple[str, dict]:
@@ -238,7 +187,7 @@ def open_frame_store(
     dataset: Path, frame_dir: Path, image_size: int, camera_key: str, action_key: str, progress: bool = True
 ) -> FrameStore:
     """The dataset's frame store, building (or finishing) it first if needed."""
-    check_is_dataset(dataset)
+    read_info_json(dataset)  # a folder that is no dataset is refused before its files are hashed
     key, description = store_key(fingerprint_dataset(dataset), camera_key, action_key, image_size)
     folder = Path(frame_dir) / key
     if not (folder / META_FILE).is_file():
@@ -249,20 +198,20 @@ def open_frame_store(
 def _build(dataset: Path, folder: Path, description: dict, progress: bool) -> None:
     from tqdm.auto import tqdm
 
-    demos, action_names = read_dataset(dataset, description["camera_key"], description["action_key"], description["dataset_fingerprint"])
+    source, action_names = read_dataset(dataset, description["camera_key"], description["action_key"])
     size = description["image_size"]
     partial = folder.with_name(folder.name + ".partial")
     done = _episodes_done(partial, description)
-    shape = (demos.num_frames, 3, size, size)
+    shape = (source.num_frames, 3, size, size)
     if done == 0:
         shutil.rmtree(partial, ignore_errors=True)
         partial.mkdir(parents=True)
         frames = np.lib.format.open_memmap(partial / FRAMES_FILE, mode="w+", dtype=np.uint8, shape=shape)
     else:
         frames = np.load(partial / FRAMES_FILE, mmap_mode="r+")
-    episodes = demos.episodes
+    episodes = source.episodes
     bar = tqdm(
-        total=demos.num_frames,
+        total=source.num_frames,
         initial=sum(len(e) for e in episodes[:done]),
         unit="frame",
         desc=f"decoding {dataset.parent.name}/{dataset.name}",
@@ -270,7 +219,7 @@ def _build(dataset: Path, folder: Path, description: dict, progress: bool) -> No
     )
     for position in range(done, len(episodes)):
         index = episodes[position]
-        images = resize_to_input(demos.episode_images(index, "primary"), size)
+        images = resize_to_input(source.episode_images(index, description["camera_key"]), size)
         frames[index[0] : index[-1] + 1] = (images * 255).round().clamp(0, 255).to(torch.uint8).numpy()
         # Frames reach the file before the progress that counts them: a kill never skips an episode.
         frames.flush()
@@ -279,15 +228,16 @@ def _build(dataset: Path, folder: Path, description: dict, progress: bool) -> No
     bar.close()
     del frames
 
-    numbering = {text: i for i, text in enumerate(dict.fromkeys(demos.instructions))}
-    instruction_index = np.array([numbering[text] for text in demos.instructions], dtype=np.int64)
+    numbering = {text: i for i, text in enumerate(dict.fromkeys(source.instructions))}
+    instruction_index = np.array([numbering[text] for text in source.instructions], dtype=np.int64)
+    actions = source.vectors[description["action_key"]]
     save_file(
-        {"actions": demos.actions, "episode_index": demos.episode_index, "instruction_index": instruction_index}, str(partial / ARRAYS_FILE)
+        {"actions": actions, "episode_index": source.episode_index, "instruction_index": instruction_index}, str(partial / ARRAYS_FILE)
     )
     meta = {
         **description,
         "dataset": str(dataset),
-        "frames": demos.num_frames,
+        "frames": source.num_frames,
         "episodes": len(episodes),
         "instructions": list(numbering),
         "action_names": action_names,

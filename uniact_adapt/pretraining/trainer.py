@@ -32,6 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from uniact_adapt.config import write_safetensors_atomic
+from uniact_adapt.data.dataset_check import read_info_json
 from uniact_adapt.data.normalization import Normalization, Normalizer, fit_normalization, normalized_proprio_noise
 from uniact_adapt.data.recording import TCP_SLOT
 from uniact_adapt.errors import ConfigError, UniactError
@@ -48,7 +49,7 @@ from uniact_adapt.interfaces.robot_interface import GRIPPER
 from uniact_adapt.pretraining import card as model_card
 from uniact_adapt.pretraining.config import DomainConfig, PretrainConfig
 from uniact_adapt.pretraining.counterfactuals import counterfactual_goals, episode_object_colours
-from uniact_adapt.pretraining.frames import DomainFrames, check_is_dataset, open_frame_store, read_frame_vectors
+from uniact_adapt.pretraining.frames import DomainFrames, open_frame_store, read_frame_vectors
 from uniact_adapt.pretraining.refinement import refine_heads
 from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.training.augment import augment_views_and_crops, positions_after_crop
@@ -152,7 +153,7 @@ def prepare_domain(config: PretrainConfig, index: int, config_path: Path, progre
     for position, dataset in enumerate(domain.datasets):
         field = f"domains[{index}].datasets[{position}]"
         try:
-            check_is_dataset(dataset)
+            read_info_json(dataset)
         except UniactError as error:
             raise ConfigError(str(config_path), field, str(error)) from None
         tasks.append(_recorded_task(domain, dataset, field, config_path))

@@ -36,11 +36,12 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file
 
 from uniact_adapt.config import write_safetensors_atomic, write_text_atomic
+from uniact_adapt.data.reading import fingerprint_dataset
 from uniact_adapt.errors import UniactError
 from uniact_adapt.heads.config import HeadConfig
 from uniact_adapt.heads.inputs import observation_features
 from uniact_adapt.training.augment import augment_views
-from uniact_adapt.training.demos import Demos, fingerprint_dataset, image_bytes
+from uniact_adapt.training.demos import Demos, image_bytes
 
 # 2: keys cover the camera → dataset key mapping and extractor_inputs.
 CACHE_FORMAT = 2
