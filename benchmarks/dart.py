@@ -1,8 +1,7 @@
 """What DART demonstrations and more of them buy: `collect --dart-noise METRES` and the demo count, same head recipe.
 
-    python -m benchmarks.dart --json                       # writes benchmarks/results/dart.json
-    python -m benchmarks.dart --noise 0 0.01 0.02 --demos 100 --eval-episodes 50 --steps 10000   # the defaults
-    python -m benchmarks.dart --noise 0.01 --demos 100 200 400 --json           # what more demos buy
+    python -m benchmarks.dart --json            # the defaults, 1 cm and 100/200/400 demos: benchmarks/results/dart.json
+    python -m benchmarks.dart --noise 0 0.01 0.02 --demos 100 --results /tmp/dart-levels.json --json   # noise levels
     python -m benchmarks.dart --noise 0 0.01 --demos 2 4 --eval-episodes 1 --steps 20 \\
         --work /tmp/dart-quick --results /tmp/dart-quick.json                    # a quick check
 
@@ -29,8 +28,8 @@ VARIANT = "easy"
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--noise", type=float, nargs="+", default=[0.0, 0.01, 0.02], help="DART noise levels (m at the TCP)")
-    parser.add_argument("--demos", type=int, nargs="+", default=[100], help="demo counts, each trained and evaluated")
+    parser.add_argument("--noise", type=float, nargs="+", default=[0.01], help="DART noise levels (m at the TCP)")
+    parser.add_argument("--demos", type=int, nargs="+", default=[100, 200, 400], help="demo counts, each trained and evaluated")
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--steps", type=int, default=10_000, help="head training steps")
     parser.add_argument("--workers", type=int, default=2, help="collection and evaluation processes")
@@ -95,7 +94,7 @@ def main() -> None:
                 "demos": count,
                 "expert_success_in_collect": collected["success_rate"],
                 "attempts": collected["attempts"],
-                "collect_seconds": collected["seconds"],
+                "seconds_to_add_demos": collected["seconds"],
                 "success_rate": report["success_rate"],
                 "ci95": report["ci95"],
                 "episodes": report["episodes"],

@@ -376,6 +376,26 @@ def test_video_writer_writes_a_complete_file_or_nothing(tmp_path, suffix):
     assert not (tmp_path / f"empty{suffix}").exists()
 
 
+QUIET_AFTER_LEROBOT = """
+import sys
+import av
+import numpy as np
+from uniact_adapt.sim.video import VideoWriter
+av.logging.restore_default_callback()  # what LeRobot's dataset encoder leaves behind
+with VideoWriter(sys.argv[1], fps=20) as video:
+    for value in range(8):
+        video.append(np.full((32, 32, 3), 30 * value, dtype=np.uint8))
+"""
+
+
+def test_video_writer_prints_nothing_even_after_lerobots_encoder(tmp_path):
+    """make demo's evaluation printed libx264's settings and statistics (some 30 lines per video)
+    once collection had run LeRobot's encoder, which restores libav's default logging."""
+    done = subprocess.run([sys.executable, "-c", QUIET_AFTER_LEROBOT, str(tmp_path / "v.mp4")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "v.mp4").is_file() and done.stdout == "" and "libx264" not in done.stderr
+
+
 def test_video_refuses_unknown_formats_and_tiles_cameras(tmp_path):
     with pytest.raises(UniactError, match=r"unknown format '\.avi'"):
         VideoWriter(tmp_path / "x.avi", fps=20)

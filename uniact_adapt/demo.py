@@ -1,6 +1,6 @@
 """The README's main job: adapt UniAct to the AIRBOT Play end to end on the embedded extractor.
 
-    new-robot airbot (abs_joint) → collect 100 scripted demos → train the MLP head on the frozen
+    new-robot airbot (abs_joint) → collect 200 scripted demos → train the MLP head on the frozen
     extractor (cached features) → eval 50 closed-loop episodes (easy) → success rate + video
 
 Every step is resumable: rerunning continues the collection and the training where they stopped.
@@ -28,7 +28,8 @@ from uniact_adapt.workspace import ROBOT_FILE, load_workspace
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("runs/demo"))
-    parser.add_argument("--episodes", type=int, default=100, help="demonstrations to collect")
+    # 200 demos: the best measured trade of success for time (benchmarks/dart.py; docs/results.md).
+    parser.add_argument("--episodes", type=int, default=200, help="demonstrations to collect")
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--steps", type=int, default=10_000, help="head training steps")
     parser.add_argument("--workers", type=int, default=2, help="processes for collection and evaluation")

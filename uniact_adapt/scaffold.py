@@ -314,7 +314,7 @@ Every file is validated when a command loads the workspace; edit them freely.
 Next steps:
 
 ```
-uniact-adapt collect {folder} --episodes 100 --out {folder}/demos
+uniact-adapt collect {folder} --episodes 200 --workers 2 --out {folder}/demos
 uniact-adapt train {folder} --dataset {folder}/demos --out {folder}/heads
 uniact-adapt eval {folder} --head {folder}/heads --episodes 50
 ```

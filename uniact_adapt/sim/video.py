@@ -55,6 +55,9 @@ class VideoWriter:
         # H.264 in yuv420p needs even sizes.
         frame = np.pad(frame, ((0, frame.shape[0] % 2), (0, frame.shape[1] % 2), (0, 0)))
         if self._container is None:
+            # libx264 reports its settings and statistics through libav's log, which LeRobot's own
+            # encoder (run by `collect`) leaves printing everything to stderr: keep it to errors.
+            av.logging.set_level(av.logging.ERROR)
             self._container = av.open(str(self._tmp), mode="w", format="mp4")
             self._stream = self._container.add_stream("libx264", rate=round(self.fps))
             self._stream.height, self._stream.width = frame.shape[:2]
