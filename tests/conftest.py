@@ -17,6 +17,12 @@ from uniact_adapt.robot.kinematics import RobotKinematics  # noqa: E402
 from uniact_adapt.robot.urdf import resolve_urdf  # noqa: E402
 from uniact_adapt.templates import load_template, template_dir  # noqa: E402
 
+# The CLI under `accelerate launch` in two CPU processes (the data-parallel path, tested on CPU).
+TWO_CPU_PROCESSES = [
+    sys.executable, "-m", "accelerate.commands.launch", "--cpu", "--num_processes", "2", "--num_machines", "1",
+    "--mixed_precision", "no", "--dynamo_backend", "no", "-m", "uniact_adapt_cli.main",
+]  # fmt: skip
+
 
 def load_script(path: Path, monkeypatch: pytest.MonkeyPatch) -> ModuleType:
     """A script of tools/ loaded as a module, registered in sys.modules for the test

@@ -8,14 +8,13 @@ import json
 import math
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 import yaml
-from conftest import load_script, write_demo_dataset
+from conftest import TWO_CPU_PROCESSES, load_script, write_demo_dataset
 from safetensors.torch import load_file
 from typer.testing import CliRunner
 
@@ -769,20 +768,7 @@ def test_two_cpu_processes_train_the_same_domains(datasets, tmp_path):
     recipe = write_recipe(tmp_path / "two", datasets, steps=6, log_every=1)
     launched = subprocess.run(
         [
-            sys.executable,
-            "-m",
-            "accelerate.commands.launch",
-            "--cpu",
-            "--num_processes",
-            "2",
-            "--num_machines",
-            "1",
-            "--mixed_precision",
-            "no",
-            "--dynamo_backend",
-            "no",
-            "-m",
-            "uniact_adapt_cli.main",
+            *TWO_CPU_PROCESSES,
             "pretrain",
             "--config",
             str(recipe),

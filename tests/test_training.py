@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import write_demo_dataset
+from conftest import TWO_CPU_PROCESSES, write_demo_dataset
 from safetensors.torch import load_file
 
 from uniact_adapt.errors import UniactError
@@ -324,20 +324,7 @@ def test_two_cpu_processes_match_one(airbot_workspace, demo_dataset, tmp_path):
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
     launched = subprocess.run(
         [
-            sys.executable,
-            "-m",
-            "accelerate.commands.launch",
-            "--cpu",
-            "--num_processes",
-            "2",
-            "--num_machines",
-            "1",
-            "--mixed_precision",
-            "no",
-            "--dynamo_backend",
-            "no",
-            "-m",
-            "uniact_adapt_cli.main",
+            *TWO_CPU_PROCESSES,
             *common,
             "--out",
             str(tmp_path / "two"),

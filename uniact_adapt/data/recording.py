@@ -48,7 +48,7 @@ from lerobot.utils.utils import SuppressProgressBars
 from uniact_adapt.config import StrictModel, parse_model, write_text_atomic
 from uniact_adapt.data.dataset_check import read_info_json
 from uniact_adapt.data.features import CAMERA_KEY_PREFIX
-from uniact_adapt.data.reading import VIDEO_BACKEND, open_local
+from uniact_adapt.data.reading import VIDEO_BACKEND, open_local, read_features
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface
 from uniact_adapt.robot.kinematics import RobotKinematics
@@ -231,18 +231,12 @@ def dataset_kinematics(root: Path, info: DatasetInfo) -> RobotKinematics:
 def _check_same_columns(root: Path, features: dict) -> None:
     """Refuse to append episodes whose columns differ from the dataset's (one recorded by another
     version of the toolkit, or with other options), before anything is simulated."""
-    recorded = set(read_info_json(root)["features"]) - set(DEFAULT_FEATURES)
+    recorded = set(read_features(root)) - set(DEFAULT_FEATURES)
     missing, extra = sorted(set(features) - recorded), sorted(recorded - set(features))
     if missing or extra:
-        differences = "; ".join(
-            part
-            for part in (
-                f"this run records {', '.join(missing)}, which it lacks" if missing else "",
-                f"it has {', '.join(extra)}, which this run does not record" if extra else "",
-            )
-            if part
-        )
-        raise UniactError(f"cannot resume {root}: its columns differ ({differences}); collect into a new folder")
+        parts = [f"this run records {', '.join(missing)}, which it lacks"] if missing else []
+        parts += [f"it has {', '.join(extra)}, which this run does not record"] if extra else []
+        raise UniactError(f"cannot resume {root}: its columns differ ({'; '.join(parts)}); collect into a new folder")
 
 
 def _staging(root: Path) -> Path:
