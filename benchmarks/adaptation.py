@@ -1,5 +1,6 @@
-"""AIRBOT fast adaptation, the paper's experiment: `stack_cube`, 100 demos, 50 eval episodes each,
-an MLP head on the frozen extractor for every control interface, `easy` and `hard`; plus
+"""AIRBOT fast adaptation, the paper's experiment: `stack_cube`, the default recipe's demos (200, with
+the DART noise `new-robot` writes into task.yaml), 50 eval episodes each, an MLP head on the frozen
+extractor for every control interface, `easy` and `hard`; plus
 LeRobot's ACTPolicy trained from scratch on the same demos for the same wall-clock budget as our
 whole adaptation run (feature caching + head training).
 
@@ -29,9 +30,10 @@ VARIANTS = ("easy", "hard")
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-adaptation")
-    parser.add_argument("--demos", type=int, default=100)
+    parser.add_argument("--demos", type=int, default=200, help="demos per variant (default: what `make demo` collects)")
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument("--workers", type=int, default=2, help="collection and evaluation processes")
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
     parser.add_argument("--skip-lerobot", action="store_true", help="leave out the LeRobot ACT baseline")
     parser.add_argument(
@@ -69,12 +71,12 @@ def main() -> None:
         collect(
             base,
             demos,
-            CollectConfig(episodes=args.demos, variant=variant, workers=2, cameras=base.head.cameras),
+            CollectConfig(episodes=args.demos, variant=variant, workers=args.workers, cameras=base.head.cameras),
             resume=demos.exists(),
             progress=not quiet,
         )
         commands.append(
-            f"uniact-adapt collect {base.root} --episodes {args.demos} --variant {variant} --workers 2 "
+            f"uniact-adapt collect {base.root} --episodes {args.demos} --variant {variant} --workers {args.workers} "
             f"--cameras {','.join(base.head.cameras)} --out {demos}"
         )
         for interface in INTERFACES:
@@ -91,7 +93,12 @@ def main() -> None:
 
             def run_eval() -> dict:
                 return evaluate(
-                    Policy.load(workspace, heads), episodes=args.eval_episodes, variant=variant, out=heads, progress=not quiet
+                    Policy.load(workspace, heads),
+                    episodes=args.eval_episodes,
+                    variant=variant,
+                    out=heads,
+                    progress=not quiet,
+                    workers=args.workers,
                 ).summary()
 
             trained = reuse_or_run(heads / "benchmark-train.json", settings, train, folder=heads)
@@ -103,7 +110,9 @@ def main() -> None:
             commands.append(
                 f"uniact-adapt train {workspace.root} --dataset {dataset} --extractor {extractor_name} --steps {args.steps} --out {heads}"
             )
-            commands.append(f"uniact-adapt eval {workspace.root} --head {heads} --episodes {args.eval_episodes} --variant {variant}")
+            commands.append(
+                f"uniact-adapt eval {workspace.root} --head {heads} --episodes {args.eval_episodes} --variant {variant} --workers {args.workers}"
+            )
 
     if not args.skip_lerobot:
         workspace = workspace_for("abs_joint", "easy")
@@ -138,6 +147,7 @@ def main() -> None:
             "budget_seconds": {k: round(v, 1) for k, v in budgets.items()},
             "extractor": extractor_name,
             "demos": args.demos,
+            "dart_noise": workspace_for("abs_joint", "easy").task.dart_noise,
             "eval_episodes": args.eval_episodes,
             "steps": args.steps,
             "seeds": {"demos": "0..", "eval": "100000.."},

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+from abc import ABC, abstractmethod
 from pathlib import Path
+from typing import ClassVar
 
 import torch
 from safetensors import SafetensorError
@@ -24,9 +26,9 @@ from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.base import Extractor
 from uniact_adapt.extractors.mini import MiniConfig, MiniExtractor
 from uniact_adapt.extractors.weights import first_line, load_strict
+from uniact_adapt.registry import Registry
 
 DEFAULT_EXTRACTOR = "uniact-mini"
-EXTRACTORS = ("uniact-mini", "uniact-0.5b", "uniact-mini-random")
 EMBEDDED_DIR = Path(__file__).parent / "embedded"
 EMBEDDED_WEIGHTS = EMBEDDED_DIR / "uniact-mini.safetensors"
 EMBEDDED_CARD = EMBEDDED_DIR / "uniact-mini.json"
@@ -88,22 +90,63 @@ def load_pretraining_run(path: Path) -> MiniExtractor:
     return model.eval()
 
 
-def load_extractor(
-    name: str = DEFAULT_EXTRACTOR, checkpoint: Path | None = None, processor: Path | None = None, device: str | torch.device = "cpu"
-) -> Extractor:
-    if name == "uniact-mini":
+class ExtractorSource(ABC):
+    """One `--extractor NAME`: how that extractor loads from the command's --checkpoint / --processor."""
+
+    name: ClassVar[str]
+
+    @staticmethod
+    @abstractmethod
+    def load(checkpoint: Path | None, processor: Path | None, device: str | torch.device) -> Extractor: ...
+
+
+# Listed in registration order: a new extractor is one more @register_extractor class below.
+_EXTRACTORS: Registry[type[ExtractorSource]] = Registry("extractor")
+register_extractor = _EXTRACTORS.register
+
+
+@register_extractor
+class EmbeddedMini(ExtractorSource):
+    name = "uniact-mini"
+
+    @staticmethod
+    def load(checkpoint: Path | None, processor: Path | None, device: str | torch.device) -> Extractor:
         return (load_embedded() if checkpoint is None else load_pretraining_run(checkpoint)).to(device)
-    if name == "uniact-mini-random":
-        model = random_mini()
-    elif name == "uniact-0.5b":
+
+
+@register_extractor
+class Official05B(ExtractorSource):
+    name = "uniact-0.5b"
+
+    @staticmethod
+    def load(checkpoint: Path | None, processor: Path | None, device: str | torch.device) -> Extractor:
         if checkpoint is None:
             raise UniactError("--extractor uniact-0.5b needs --checkpoint PATH/basemodel.pt (see the README)")
+        # Imported here: transformers takes seconds to import, and only this extractor needs it.
         from uniact_adapt.extractors.uniact_05b import load_uniact_05b
 
         dtype = torch.bfloat16 if torch.device(device).type == "cuda" else torch.float32
         return load_uniact_05b(Path(checkpoint), processor, device=device, dtype=dtype)
-    else:
-        raise UniactError(f"unknown extractor {name!r}; valid: {', '.join(EXTRACTORS)}")
-    if checkpoint is not None:
-        raise UniactError(f"--checkpoint is for --extractor uniact-0.5b or uniact-mini, not {name}")
-    return model.to(device)
+
+
+@register_extractor
+class RandomMini(ExtractorSource):
+    name = "uniact-mini-random"
+
+    @staticmethod
+    def load(checkpoint: Path | None, processor: Path | None, device: str | torch.device) -> Extractor:
+        if checkpoint is not None:
+            raise UniactError(f"--checkpoint is for --extractor uniact-0.5b or uniact-mini, not {RandomMini.name}")
+        return random_mini().to(device)
+
+
+def extractor_names() -> list[str]:
+    return _EXTRACTORS.names()
+
+
+def load_extractor(
+    name: str = DEFAULT_EXTRACTOR, checkpoint: Path | None = None, processor: Path | None = None, device: str | torch.device = "cpu"
+) -> Extractor:
+    if name not in _EXTRACTORS:
+        raise UniactError(f"unknown extractor {name!r}; valid: {', '.join(extractor_names())}")
+    return _EXTRACTORS[name].load(checkpoint, processor, device)

@@ -20,7 +20,7 @@ from torch import nn
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.codebook import CODE_DIM
 from uniact_adapt.extractors.vision_backbone import BACKBONE_DIM
-from uniact_adapt.heads.base import Head, HeadOutput
+from uniact_adapt.heads.base import Head, HeadOutput, register_head
 from uniact_adapt.heads.config import HeadConfig
 
 
@@ -34,7 +34,10 @@ def sinusoidal_positions(length: int, dim: int) -> torch.Tensor:
     return table
 
 
+@register_head
 class ACTHead(Head):
+    name = "act"
+
     def __init__(self, config: HeadConfig, action_dim: int, proprio_dim: int = 0):
         super().__init__(config, action_dim, proprio_dim)
         act = config.act

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar, get_args
 
 import torch
 from torch import nn
@@ -16,7 +17,8 @@ from torch import nn
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.codebook import CODE_DIM
 from uniact_adapt.extractors.vision_backbone import BACKBONE_DIM
-from uniact_adapt.heads.config import HeadConfig
+from uniact_adapt.heads.config import HeadConfig, HeadType
+from uniact_adapt.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -27,6 +29,8 @@ class HeadOutput:
 
 
 class Head(nn.Module, ABC):
+    name: ClassVar[str]  # head.yaml's `type`
+
     def __init__(self, config: HeadConfig, action_dim: int, proprio_dim: int):
         super().__init__()
         if action_dim < 1:
@@ -62,3 +66,19 @@ class Head(nn.Module, ABC):
         if self.proprio_dim and (proprio is None or proprio.shape != (u.shape[0], self.proprio_dim)):
             got = None if proprio is None else tuple(proprio.shape)
             raise UniactError(f"head expects proprio of shape (batch, {self.proprio_dim}), got {got}")
+
+
+# Filled by importing heads.mlp and heads.act (heads.checkpoint does), not by importing all of
+# `heads`: heads.official needs transformers, seconds to import. Listed in HeadType's order.
+_HEADS: Registry[type[Head]] = Registry("head", order=lambda cls: get_args(HeadType).index(cls.name))
+register_head = _HEADS.register
+
+
+def head_names() -> list[str]:
+    return _HEADS.names()
+
+
+def head_class(name: str) -> type[Head]:
+    if name not in _HEADS:
+        raise UniactError(f"unknown head type {name!r}; types: {', '.join(head_names())}")
+    return _HEADS[name]

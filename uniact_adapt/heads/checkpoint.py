@@ -31,10 +31,9 @@ from uniact_adapt.extractors.base import ExtractorIdentity
 from uniact_adapt.extractors.lora import ExtractorLoraSpec
 from uniact_adapt.extractors.registry import file_sha256
 from uniact_adapt.extractors.weights import first_line, load_strict
-from uniact_adapt.heads.act import ACTHead
-from uniact_adapt.heads.base import Head
+from uniact_adapt.heads import act, mlp  # noqa: F401  (registers the built-in heads)
+from uniact_adapt.heads.base import Head, head_class
 from uniact_adapt.heads.config import HeadConfig
-from uniact_adapt.heads.mlp import MLPHead
 
 FORMAT_VERSION = 1
 WEIGHTS_SUFFIX = ".safetensors"
@@ -45,8 +44,7 @@ _HEAD_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 def build_head(config: HeadConfig, action_dim: int, proprio_dim: int = 0) -> Head:
     """A freshly initialized head of the config's type for a robot with these action and proprio sizes."""
-    head_class = {"mlp": MLPHead, "act": ACTHead}[config.type]
-    return head_class(config, action_dim, proprio_dim)
+    return head_class(config.type)(config, action_dim, proprio_dim)
 
 
 class HeadInputs(StrictModel):

@@ -14,6 +14,9 @@ from uniact_adapt.config import StrictModel
 # - grid: each view's tokens as a 3×3 grid (uniact-mini's own; the official backbone's 7×7 is
 #   average-pooled to it), concatenated, so where a thing is in each view survives (views × 9 × 512).
 VisionPooling = Literal["mean", "view_mean", "grid"]
+# head.yaml's `type`: each is a Head class registered under that name (heads.mlp, heads.act), with
+# its own section below (`mlp:`, `act:`).
+HeadType = Literal["mlp", "act"]
 
 
 class MLPHeadConfig(StrictModel):
@@ -59,7 +62,7 @@ MLP_RECIPES = ("closed_loop", "paper")
 class HeadConfig(StrictModel):
     """What a head is and which inputs it uses. Cameras are names from the robot spec."""
 
-    type: Literal["mlp", "act"] = "mlp"
+    type: HeadType = "mlp"
     # Action chunk: the current action plus chunk_length - 1 future ones (official: 4).
     chunk_length: pydantic.PositiveInt = 4
     # Camera given to the extractor (the VLM sees only this one, as in the official model).

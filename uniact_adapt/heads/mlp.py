@@ -17,7 +17,7 @@ from torch import nn
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.codebook import CODE_DIM
 from uniact_adapt.extractors.vision_backbone import BACKBONE_DIM
-from uniact_adapt.heads.base import Head, HeadOutput
+from uniact_adapt.heads.base import Head, HeadOutput, register_head
 from uniact_adapt.heads.config import HeadConfig, VisionPooling
 
 GRID_SIDE = 3
@@ -43,7 +43,10 @@ def pool_vision(tokens: torch.Tensor, pooling: VisionPooling) -> torch.Tensor:
     return grid.reshape(batch, -1)
 
 
+@register_head
 class MLPHead(Head):
+    name = "mlp"
+
     def __init__(self, config: HeadConfig, action_dim: int, proprio_dim: int = 0):
         super().__init__(config, action_dim, proprio_dim)
         vision_width = pooled_width(config.mlp.vision_pooling, self.num_views)

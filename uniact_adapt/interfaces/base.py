@@ -6,8 +6,7 @@ action back into the next joint command. Relative interfaces are relative to the
 joints drift). The gripper dimension is the same for every interface (an absolute opening, 0 =
 closed, 1 = open) and is handled by `RobotInterface`, not here.
 
-New interfaces register themselves with `@register_interface` in the module that defines them;
-nothing else changes.
+A new interface is a module in this package with a `@register_interface` class; nothing else changes.
 """
 
 from __future__ import annotations
@@ -43,7 +42,10 @@ class ArmInterface(ABC):
         """One action → the joint target it asks for, and whether it was reachable (IK converged)."""
 
 
-_INTERFACES: Registry[type[ArmInterface]] = Registry("interface")
+# Listed joint space first, absolute before relative, in messages, help and docs.
+_INTERFACES: Registry[type[ArmInterface]] = Registry(
+    "interface", package="uniact_adapt.interfaces", order=lambda cls: (cls.frame != "joint space", cls.relative)
+)
 register_interface = _INTERFACES.register
 
 

@@ -13,13 +13,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from uniact_adapt.errors import NonFiniteActionError
-
-# Importing the modules registers the built-in interfaces.
-# The joint interfaces register first: messages and help list the interfaces in that order.
-from uniact_adapt.interfaces import joint  # noqa: F401
-
-# isort: split
-from uniact_adapt.interfaces import eef  # noqa: F401
 from uniact_adapt.interfaces.base import ArmInterface, arm_interface, arm_interface_names
 from uniact_adapt.interfaces.safety import SafetyEnvelope, require_finite
 from uniact_adapt.robot.kinematics import RobotKinematics

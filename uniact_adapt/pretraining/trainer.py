@@ -55,6 +55,7 @@ from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.training.augment import augment_views_and_crops, positions_after_crop
 from uniact_adapt.training.curves import write_curves
 from uniact_adapt.training.demos import action_chunks, split_episodes
+from uniact_adapt.training.loop import StepCadence, run_steps
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
 
 STATE_DIR = ".state"
@@ -752,7 +753,6 @@ def pretrain(
     """Train (or continue) the run of this recipe and finish it; the result on the main process, None on the others."""
     from accelerate import Accelerator
     from accelerate.utils import DistributedDataParallelKwargs
-    from tqdm.auto import tqdm
 
     if accelerator is None:
         on_gpu = torch.cuda.is_available()
@@ -826,11 +826,9 @@ def pretrain(
                 write_domain_curves(out, rows, names)
         accelerator.wait_for_everyone()
 
-    trained.train()
-    session_started = time.perf_counter()
-    bar = tqdm(total=total_steps, initial=step, desc="pretraining", unit="step", disable=not (progress and accelerator.is_main_process))
-    while step < total_steps:
-        if step < warmup:
+    def train_step(at_step: int) -> None:
+        nonlocal interval, temperature
+        if at_step < warmup:
             temperature = warmup_schedule.temperature
             universal, goal_loss = goal_warmup_step(trained, optimizer, accelerator, domains, probabilities, generator, config, temperature)
             warmup_schedule.step()
@@ -842,26 +840,34 @@ def pretrain(
             )
             schedule.step()
             interval.add(domain.name, loss, universal, aids)
-        step += 1
-        if step % config.log_every == 0 or step == total_steps:
-            row = interval.row(step, temperature, names)
-            if validates_after(step, config):
-                unwrapped = accelerator.unwrap_model(trained)
-                losses = {d.name: validation_loss(unwrapped, d, config.validation_frames) for d in domains}
-                row |= {f"validation_loss/{name}": value for name, value in losses.items()}
-                scored = [v for v in losses.values() if v is not None]
-                row["validation_loss"] = sum(scored) / len(scored) if scored else None
-                trained.train()
-            rows.append(row)
-            interval = IntervalStats()
-            shown = {"goal_loss": row["goal_loss"]} if row["train_loss"] is None else {"loss": row["train_loss"]}
-            bar.set_postfix(
-                {name: f"{value:.4f}" for name, value in shown.items()} | {"tau": f"{temperature:.2f}", "codes": row["batch_codes_used"]}
-            )
-        bar.update(1)
-        if step % config.checkpoint_every == 0 and step < total_steps:
-            checkpoint(step, train_seconds + time.perf_counter() - session_started)
-    bar.close()
+
+    def log(at_step: int) -> dict[str, str]:
+        nonlocal interval
+        row = interval.row(at_step, temperature, names)
+        if validates_after(at_step, config):
+            unwrapped = accelerator.unwrap_model(trained)
+            losses = {d.name: validation_loss(unwrapped, d, config.validation_frames) for d in domains}
+            row |= {f"validation_loss/{name}": value for name, value in losses.items()}
+            scored = [v for v in losses.values() if v is not None]
+            row["validation_loss"] = sum(scored) / len(scored) if scored else None
+            trained.train()
+        rows.append(row)
+        interval = IntervalStats()
+        shown = {"goal_loss": row["goal_loss"]} if row["train_loss"] is None else {"loss": row["train_loss"]}
+        return {name: f"{value:.4f}" for name, value in shown.items()} | {"tau": f"{temperature:.2f}", "codes": row["batch_codes_used"]}
+
+    trained.train()
+    temperature = config.temperature_start
+    session_started = time.perf_counter()
+    step = run_steps(
+        step,
+        StepCadence(total_steps, config.log_every, config.checkpoint_every),
+        train_step,
+        log,
+        lambda at_step: checkpoint(at_step, train_seconds + time.perf_counter() - session_started),
+        description="pretraining",
+        show_progress=progress and accelerator.is_main_process,
+    )
     train_seconds += time.perf_counter() - session_started
     checkpoint(step, train_seconds)
 

@@ -37,6 +37,7 @@ from uniact_adapt.training import feature_cache
 from uniact_adapt.training.augment import CROP_AREA, CROP_ASPECT, CropSettings, augment_views
 from uniact_adapt.training.curves import read_curves, write_curves
 from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos, split_episodes
+from uniact_adapt.training.loop import StepCadence, run_steps
 from uniact_adapt.training.optimizer import OptimizerSettings
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
 from uniact_adapt.workspace import HEAD_FILE, Workspace
@@ -292,6 +293,102 @@ def train_head(
         return _train_head(workspace, dataset, out, extractor, config, head_name, resume, rebuild_cache, progress, accelerator)
 
 
+def _refuse_overwriting(out: Path, head_name: str, state_folder: Path, resume: bool) -> None:
+    """Neither a fresh run nor a --resume may replace a finished head or another run's state."""
+    finished_files = [
+        path.name for path in (out / f"{head_name}{suffix}" for suffix in (METADATA_SUFFIX, WEIGHTS_SUFFIX, RECORD_SUFFIX)) if path.exists()
+    ]
+    if not resume and (load_state_meta(state_folder) is not None or finished_files):
+        raise UniactError(f"{out} already holds head {head_name!r}; pass --resume to continue it or choose another --out")
+    if resume and load_state_meta(state_folder) is None and finished_files:
+        # Training from scratch would overwrite a finished head with a new one.
+        raise UniactError(
+            f"--resume: {state_folder} holds no saved training state for head {head_name!r}, but {out} holds its "
+            f"trained files ({', '.join(finished_files)}); remove them or choose another --out to start afresh"
+        )
+
+
+def _training_tensors(
+    demos: Demos, cached, normalizer: Normalizer, workspace: Workspace, config: TrainConfig, device: torch.device
+) -> TrainingTensors:
+    """The whole dataset as the tensors a step indexes, on the training device."""
+    extractor_trains = config.extractor_lora_rank is not None
+    targets, past_end = action_chunks(demos.actions, demos.episode_index, workspace.head.chunk_length)
+    return TrainingTensors(
+        vision=(load_views(demos, workspace.head.backbone_cameras) if config.train_vision_backbone else cached.vision).to(device),
+        u=None if extractor_trains else (cached.u if config.universal_action else torch.zeros_like(cached.u)).to(device),
+        proprio=normalized_proprio(normalizer, demos.proprio, device) if demos.proprio is not None else None,
+        targets=torch.as_tensor(normalizer.normalize_actions(targets), dtype=torch.float32, device=device).masked_fill(
+            torch.as_tensor(past_end, device=device)[..., None], 0.0
+        ),
+        past_end=torch.as_tensor(past_end, device=device),
+        primary=load_views(demos, [workspace.head.extractor_camera])[:, 0].to(device) if extractor_trains else None,
+        instructions=demos.instructions if extractor_trains else None,
+        feature_copies=config.feature_crops > 0,
+    )
+
+
+def _augmentation_source(config: TrainConfig, proprio_noise: torch.Tensor | None, process_index: int):
+    """augmentation(step, batch_slice) -> Augmentation | None. Generators per step: augmentation never
+    shifts the shared batch stream, and a resumed run draws the same crops and noise without saving
+    any augmentation state. Proprio noise is drawn for the whole batch and sliced, so N processes
+    add exactly the noise one process adds."""
+
+    def augmentation(at_step: int, batch_slice: slice) -> Augmentation | None:
+        if not config.train_vision_backbone and proprio_noise is None and not config.feature_crops:
+            return None
+        images = None
+        if config.train_vision_backbone:
+            images = torch.Generator().manual_seed(hash((config.seed, at_step, process_index)) & 0x7FFFFFFF)
+        offset = None
+        if proprio_noise is not None:
+            noise = torch.Generator().manual_seed(hash((config.seed, at_step, -1)) & 0x7FFFFFFF)  # ints: the same in every process
+            offset = (torch.randn(config.batch_size, len(proprio_noise), generator=noise) * proprio_noise)[batch_slice]
+        which = None
+        if config.feature_crops:
+            draws = torch.Generator().manual_seed(hash((config.seed, at_step, -2)) & 0x7FFFFFFF)
+            which = torch.randint(config.feature_crops + 1, (config.batch_size,), generator=draws)[batch_slice]
+        return Augmentation(
+            images=images, proprio_offset=offset, crop_area=config.crop_area, crop_aspect=config.crop_aspect, feature_copy=which
+        )
+
+    return augmentation
+
+
+@contextlib.contextmanager
+def _step_threads(workspace: Workspace, config: TrainConfig, device: torch.device):
+    """One thread for the small steps of an MLP on cached features: a second thread gains little (the
+    closed-loop head: 7 vs 5 ms idle) and costs much when the machine is shared (the paper head: 2 ms
+    with one thread, 60 ms with two)."""
+    threads = torch.get_num_threads()
+    small_steps = workspace.head.type == "mlp" and not (config.train_vision_backbone or config.extractor_lora_rank is not None)
+    if device.type == "cpu" and small_steps:
+        torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _save_trained_head(out: Path, head_name: str, model: TrainedModel, workspace: Workspace, normalization, identity, config) -> None:
+    interface = workspace.interface()
+    metadata = HeadMetadata.for_head(
+        model.head,
+        robot=workspace.robot.name,
+        interface=interface.name,
+        action_names=interface.action_names,
+        normalization=normalization,
+        extractor=identity,
+    ).model_copy(
+        update={
+            "vision_backbone": "fine-tuned" if model.vision_backbone is not None else "extractor",
+            "universal_action": config.universal_action,
+            "extractor_lora": model.extractor_lora.spec if model.extractor_lora is not None else None,
+        }
+    )
+    save_head(out, head_name, model.head, metadata, vision_backbone=model.vision_backbone, extractor_lora=model.extractor_lora)
+
+
 def _train_head(
     workspace: Workspace,
     dataset: Path,
@@ -304,21 +401,9 @@ def _train_head(
     progress: bool,
     accelerator,
 ) -> TrainResult:
-    from tqdm.auto import tqdm
-
     interface = workspace.interface()
     state_folder = out / TRAIN_STATE_DIR / head_name
-    finished_files = [
-        path.name for path in (out / f"{head_name}{suffix}" for suffix in (METADATA_SUFFIX, WEIGHTS_SUFFIX, RECORD_SUFFIX)) if path.exists()
-    ]
-    if not resume and (load_state_meta(state_folder) is not None or finished_files):
-        raise UniactError(f"{out} already holds head {head_name!r}; pass --resume to continue it or choose another --out")
-    if resume and load_state_meta(state_folder) is None and finished_files:
-        # Training from scratch would overwrite a finished head with a new one.
-        raise UniactError(
-            f"--resume: {state_folder} holds no saved training state for head {head_name!r}, but {out} holds its "
-            f"trained files ({', '.join(finished_files)}); remove them or choose another --out to start afresh"
-        )
+    _refuse_overwriting(out, head_name, state_folder, resume)
     if config.batch_size % accelerator.num_processes:
         raise UniactError(f"batch size {config.batch_size} is not divisible by {accelerator.num_processes} processes")
 
@@ -339,22 +424,8 @@ def _train_head(
         warnings.warn(
             f"nearly constant action dimensions get the scale floor: {', '.join(interface.action_names[d] for d in floored)}", stacklevel=2
         )
-    normalizer = Normalizer(normalization)
-    targets, past_end = action_chunks(demos.actions, demos.episode_index, workspace.head.chunk_length)
     device = accelerator.device
-    extractor_trains = config.extractor_lora_rank is not None
-    tensors = TrainingTensors(
-        vision=(load_views(demos, workspace.head.backbone_cameras) if config.train_vision_backbone else cached.vision).to(device),
-        u=None if extractor_trains else (cached.u if config.universal_action else torch.zeros_like(cached.u)).to(device),
-        proprio=normalized_proprio(normalizer, demos.proprio, device) if demos.proprio is not None else None,
-        targets=torch.as_tensor(normalizer.normalize_actions(targets), dtype=torch.float32, device=device).masked_fill(
-            torch.as_tensor(past_end, device=device)[..., None], 0.0
-        ),
-        past_end=torch.as_tensor(past_end, device=device),
-        primary=load_views(demos, [workspace.head.extractor_camera])[:, 0].to(device) if extractor_trains else None,
-        instructions=demos.instructions if extractor_trains else None,
-        feature_copies=config.feature_crops > 0,
-    )
+    tensors = _training_tensors(demos, cached, Normalizer(normalization), workspace, config, device)
     train_episodes, validation_episodes = split_episodes(len(demos.episodes), config.validation_fraction, config.seed)
     train_frames = torch.as_tensor(_frames_of(demos, train_episodes), device=device)
     validation_frames = _frames_of(demos, validation_episodes)
@@ -364,33 +435,15 @@ def _train_head(
     backbone = copy.deepcopy(extractor.vision_backbone).float().train() if config.train_vision_backbone else None
     head = build_head(workspace.head, interface.action_dim, proprio_dim)
     # On a copy, so the caller's extractor stays as it was; the copy's base weights stay in eval mode.
-    extractor_lora = ExtractorLora(copy.deepcopy(extractor), lora_spec(extractor, config.extractor_lora_rank)) if extractor_trains else None
+    extractor_lora = (
+        ExtractorLora(copy.deepcopy(extractor), lora_spec(extractor, config.extractor_lora_rank))
+        if config.extractor_lora_rank is not None
+        else None
+    )
     model = TrainedModel(head, backbone, extractor_lora).to(device)
     optimizer = config.adamw(model.parameters())
     generator = torch.Generator().manual_seed(config.seed)
-
-    proprio_noise = normalized_proprio_noise(config.proprio_noise, normalization)
-
-    def augmentation(at_step: int, batch_slice: slice) -> Augmentation | None:
-        """Generators per step: augmentation never shifts the shared batch stream, and a resumed run
-        draws the same crops and noise without saving any augmentation state. Proprio noise is drawn
-        for the whole batch and sliced, so N processes add exactly the noise one process adds."""
-        if not config.train_vision_backbone and proprio_noise is None and not config.feature_crops:
-            return None
-        images = None
-        if config.train_vision_backbone:
-            images = torch.Generator().manual_seed(hash((config.seed, at_step, accelerator.process_index)) & 0x7FFFFFFF)
-        offset = None
-        if proprio_noise is not None:
-            noise = torch.Generator().manual_seed(hash((config.seed, at_step, -1)) & 0x7FFFFFFF)  # ints: the same in every process
-            offset = (torch.randn(config.batch_size, len(proprio_noise), generator=noise) * proprio_noise)[batch_slice]
-        which = None
-        if config.feature_crops:
-            draws = torch.Generator().manual_seed(hash((config.seed, at_step, -2)) & 0x7FFFFFFF)
-            which = torch.randint(config.feature_crops + 1, (config.batch_size,), generator=draws)[batch_slice]
-        return Augmentation(
-            images=images, proprio_offset=offset, crop_area=config.crop_area, crop_aspect=config.crop_aspect, feature_copy=which
-        )
+    augmentation = _augmentation_source(config, normalized_proprio_noise(config.proprio_noise, normalization), accelerator.process_index)
 
     step, rows = 0, []
     trained_head = workspace.head.trained_fields()
@@ -410,8 +463,9 @@ def _train_head(
     last_saved = step if saved is not None else None
     model, optimizer = accelerator.prepare(model, optimizer)
     local = config.batch_size // accelerator.num_processes
-    rank = accelerator.process_index
-    log_every = max(1, min(100, config.steps // 50))
+    mine = slice(accelerator.process_index * local, (accelerator.process_index + 1) * local)
+    running = []  # the losses since the last log row
+    last_loss = rows[-1]["train_loss"] if rows else math.nan
 
     def checkpoint(at_step: int) -> None:
         nonlocal last_saved
@@ -428,82 +482,57 @@ def _train_head(
         last_saved = at_step
         accelerator.wait_for_everyone()
 
-    def non_finite(loss_value: float, grad_norm: float) -> NonFiniteLoss:
-        kept = (
-            f"the last good checkpoint, step {last_saved}, is kept in {state_folder}"
-            if last_saved is not None
-            else f"no checkpoint was saved yet (every {config.checkpoint_every} steps)"
+    def train_step(at_step: int) -> None:
+        index = train_frames[torch.randint(len(train_frames), (config.batch_size,), generator=generator)]
+        loss = _loss_of(model, tensors, index[mine], workspace.head, augmentation(at_step, mine))
+        optimizer.zero_grad(set_to_none=True)
+        accelerator.backward(loss)
+        grad_norm = float(accelerator.clip_grad_norm_(model.parameters(), config.grad_clip))
+        loss_value = loss.item()
+        # The gradient norm is over the all-reduced gradient, so every process stops at the same step.
+        if not (math.isfinite(loss_value) and math.isfinite(grad_norm)):
+            kept = (
+                f"the last good checkpoint, step {last_saved}, is kept in {state_folder}"
+                if last_saved is not None
+                else f"no checkpoint was saved yet (every {config.checkpoint_every} steps)"
+            )
+            raise NonFiniteLoss(
+                f"training {head_name}: the loss is {loss_value} (gradient norm {grad_norm}) at step {at_step + 1}; stopped before it "
+                f"changed the weights, and {kept}. Lower --lr (in another --out: --resume keeps a run's settings) or check the "
+                f"dataset for outliers"
+            )
+        optimizer.step()
+        running.append(loss_value)
+
+    def log(at_step: int) -> dict[str, str]:
+        nonlocal last_loss
+        last_loss = sum(running) / len(running)
+        running.clear()
+        validation = (
+            validation_loss(accelerator.unwrap_model(model), tensors, validation_frames, workspace.head)
+            if at_step % config.validate_every == 0 or at_step == config.steps
+            else None
         )
-        return NonFiniteLoss(
-            f"training {head_name}: the loss is {loss_value} (gradient norm {grad_norm}) at step {step + 1}; stopped before it "
-            f"changed the weights, and {kept}. Lower --lr (in another --out: --resume keeps a run's settings) or check the "
-            f"dataset for outliers"
-        )
+        rows.append({"step": at_step, "train_loss": last_loss, "validation_loss": validation})
+        return {"loss": f"{last_loss:.4f}"} | ({"val": f"{validation:.4f}"} if validation is not None else {})
 
     model.train()
-    threads = torch.get_num_threads()
-    if device.type == "cpu" and workspace.head.type == "mlp" and not (config.train_vision_backbone or extractor_trains):
-        # An MLP step is small: a second thread gains little (the closed-loop head: 7 vs 5 ms idle) and
-        # costs much when the machine is shared (the paper head: 2 ms with one thread, 60 ms with two).
-        torch.set_num_threads(1)
     train_started = time.perf_counter()
-    bar = tqdm(
-        total=config.steps, initial=step, desc=f"training {head_name}", unit="step", disable=not (progress and accelerator.is_main_process)
-    )
-    running, running_count = 0.0, 0
-    last_loss = rows[-1]["train_loss"] if rows else math.nan
-    try:
-        while step < config.steps:
-            index = train_frames[torch.randint(len(train_frames), (config.batch_size,), generator=generator)]
-            mine = slice(rank * local, (rank + 1) * local)
-            loss = _loss_of(model, tensors, index[mine], workspace.head, augmentation(step, mine))
-            optimizer.zero_grad(set_to_none=True)
-            accelerator.backward(loss)
-            grad_norm = float(accelerator.clip_grad_norm_(model.parameters(), config.grad_clip))
-            loss_value = loss.item()
-            # The gradient norm is over the all-reduced gradient, so every process stops at the same step.
-            if not (math.isfinite(loss_value) and math.isfinite(grad_norm)):
-                raise non_finite(loss_value, grad_norm)
-            optimizer.step()
-            step += 1
-            running, running_count = running + loss_value, running_count + 1
-            if step % log_every == 0 or step == config.steps:
-                last_loss = running / running_count
-                validation = (
-                    validation_loss(accelerator.unwrap_model(model), tensors, validation_frames, workspace.head)
-                    if step % config.validate_every == 0 or step == config.steps
-                    else None
-                )
-                rows.append({"step": step, "train_loss": last_loss, "validation_loss": validation})
-                running, running_count = 0.0, 0
-                bar.set_postfix(loss=f"{last_loss:.4f}", **({"val": f"{validation:.4f}"} if validation is not None else {}))
-            bar.update(1)
-            if step % config.checkpoint_every == 0 and step < config.steps:
-                checkpoint(step)
-    finally:
-        bar.close()
-        torch.set_num_threads(threads)
+    with _step_threads(workspace, config, device):
+        step = run_steps(
+            step,
+            StepCadence(config.steps, log_every=max(1, min(100, config.steps // 50)), checkpoint_every=config.checkpoint_every),
+            train_step,
+            log,
+            checkpoint,
+            description=f"training {head_name}",
+            show_progress=progress and accelerator.is_main_process,
+        )
     train_seconds = time.perf_counter() - train_started
     checkpoint(step)
 
-    final_validation = next((r["validation_loss"] for r in reversed(rows) if r["validation_loss"] is not None), None)
     if accelerator.is_main_process:
-        trained = accelerator.unwrap_model(model).cpu()
-        metadata = HeadMetadata.for_head(
-            trained.head,
-            robot=workspace.robot.name,
-            interface=interface.name,
-            action_names=interface.action_names,
-            normalization=normalization,
-            extractor=identity,
-        ).model_copy(
-            update={
-                "vision_backbone": "fine-tuned" if backbone is not None else "extractor",
-                "universal_action": config.universal_action,
-                "extractor_lora": extractor_lora.spec if extractor_lora is not None else None,
-            }
-        )
-        save_head(out, head_name, trained.head, metadata, vision_backbone=trained.vision_backbone, extractor_lora=trained.extractor_lora)
+        _save_trained_head(out, head_name, accelerator.unwrap_model(model).cpu(), workspace, normalization, identity, config)
     accelerator.wait_for_everyone()
     result = TrainResult(
         head_folder=str(out),
@@ -516,7 +545,7 @@ def _train_head(
         frames=demos.num_frames,
         episodes=len(demos.episodes),
         train_loss=last_loss,
-        validation_loss=final_validation,
+        validation_loss=next((r["validation_loss"] for r in reversed(rows) if r["validation_loss"] is not None), None),
         floored_dimensions=[interface.action_names[d] for d in floored],
     )
     if accelerator.is_main_process:

@@ -133,12 +133,12 @@ class Task(ABC):
         """Spawn this episode's objects (every random choice from `rng`) and return the episode."""
 
 
-_TASKS: Registry[type[Task]] = Registry("task")
+_TASKS: Registry[type[Task]] = Registry("task", package="uniact_adapt.sim.tasks", order=lambda cls: cls.name)
 register_task = _TASKS.register
 
 
 def task_names() -> list[str]:
-    return sorted(_TASKS.names())
+    return _TASKS.names()
 
 
 def get_task(name: str, geometry: RobotGeometry | None = None, variant: str | None = None) -> Task:
