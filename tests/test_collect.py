@@ -351,3 +351,31 @@ def test_default_resolution_collection_replays_through_every_interface(tmp_path)
         relabel(out, name, tmp_path / name, progress=False)
         target = load_workspace(new_robot("airbot", interface=name, out=tmp_path / f"ws_{name}"))
         assert replay(tmp_path / name, target, progress=False).success_rate >= 0.9, name
+
+
+def test_a_relative_head_on_dart_demos_learns_chunks_that_undo_the_perturbation_once(workspaces, tmp_path):
+    """In a DART collection each recorded rel_joint action leads from the perturbed command in force
+    to the expert's command. A chunk built of those would undo the offset at every step; the
+    chunk a head trains on undoes it in its first step and then follows the expert's path, so
+    executed from the command in force it lands on the expert's commands."""
+    from uniact_adapt.training.demos import action_chunks, open_demos
+
+    workspace = workspaces["rel_joint"]
+    out = tmp_path / "dart-rel"
+    collect(workspace, out, CollectConfig(episodes=1, dart_noise=0.02), progress=False)
+    demos = open_demos(out, workspace)
+    assert demos.later_actions is not None
+    recorded = columns(out, ["commanded.joints", "expert.joints"])[0]
+    start = np.array(read_info(out).episodes[0].start_joints)
+    in_force = np.vstack([start[None], recorded["commanded.joints"][:-1]])
+    chunk = 8
+    targets, past_end = action_chunks(demos.actions, demos.episode_index, chunk, demos.later_actions)
+    naive, _ = action_chunks(demos.actions, demos.episode_index, chunk)
+    frames = np.flatnonzero(~past_end[:, -1])
+    reached = in_force[frames] + targets[frames, :, :6].sum(axis=1)
+    np.testing.assert_allclose(reached, recorded["expert.joints"][frames + chunk - 1], atol=1e-4)
+    overshoot = in_force[frames] + naive[frames, :, :6].sum(axis=1) - recorded["expert.joints"][frames + chunk - 1]
+    assert np.abs(overshoot).max() > 0.02  # what the recorded actions alone would have taught
+    # Absolute targets do not depend on the command in force: their chunks are the recorded actions.
+    relabel(out, "abs_joint", tmp_path / "dart-abs", progress=False)
+    assert open_demos(tmp_path / "dart-abs", workspaces["abs_joint"]).later_actions is None

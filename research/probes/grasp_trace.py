@@ -1,6 +1,7 @@
 """Probe: what an adapted head does around its grasp, step by step, in its workspace's task: the
-gripper command and opening (0 closed, 1 open), the first object's height and its horizontal
-distance from the TCP (how docs/your-own-robot.md saw the SO-101's cube squeezed or slipping out,
+gripper command and opening (0 closed, 1 open), the first object's height, its horizontal
+distance from the TCP and its position in the TCP frame (along the closing axis, across the
+fingers, along the approach) (how docs/your-own-robot.md saw the SO-101's cube squeezed or slipping out,
 and Baxter's head hovering when its region was 0.30 x 0.40 m).
 
     python research/probes/grasp_trace.py runs/bench-new-arms/so101/workspace runs/bench-new-arms/so101/heads --seeds 100000 100002
@@ -38,11 +39,14 @@ def main() -> None:
             result = env.step(action)
             observation = result.observation
             cube = np.asarray(env.episode.object_centres()[0])
-            tcp = np.asarray(env.robot.frame_pose(tcp_frame)[0])
+            tcp, rotation = env.robot.frame_pose(tcp_frame)
+            # The cube in the TCP frame: x the fingers' closing axis, y across the fingers, z the approach.
+            in_tcp = np.asarray(rotation).T @ (cube - np.asarray(tcp))
             if step % args.every == 0 or result.success:
                 print(
                     f"  step {step:3d}  gripper command {action[-1]:5.2f}  opening {observation.state[-1]:5.2f}  "
-                    f"cube height {cube[2]:.3f}  cube-TCP horizontal {np.linalg.norm(cube[:2] - tcp[:2]):.3f}"
+                    f"cube height {cube[2]:.3f}  cube-TCP horizontal {np.linalg.norm(cube[:2] - np.asarray(tcp)[:2]):.3f}  "
+                    f"cube in TCP frame (closing, across, approach) {in_tcp[0]:+.3f} {in_tcp[1]:+.3f} {in_tcp[2]:+.3f}"
                 )
             if result.success:
                 print("  success")

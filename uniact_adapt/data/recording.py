@@ -62,6 +62,8 @@ INFO_FILE = "meta/uniact.json"
 URDF_FILE = "meta/robot.urdf"
 FORMAT_VERSION = 1
 TCP_POSE_NAMES = ["x", "y", "z", "qx", "qy", "qz", "qw"]
+# The expert's own commands, recorded beside the executed ones in a DART collection.
+EXPERT_COLUMNS = ("expert.joints", "expert.gripper")
 # Paths that LeRobot writes once and never rewrites after finalize() (resuming opens new files):
 # a staging copy hard-links them and copies everything else.
 _WRITE_ONCE = ("data", "videos", "meta/episodes")
@@ -162,8 +164,9 @@ def dataset_features(spec: RobotSpec, interface: RobotInterface, cameras: list[s
     features["commanded.joints"] = vector(joints)
     features["commanded.gripper"] = vector(_gripper_names(spec))
     if expert:
-        features["expert.joints"] = vector(joints)
-        features["expert.gripper"] = vector(_gripper_names(spec))
+        joints_column, gripper_column = EXPERT_COLUMNS
+        features[joints_column] = vector(joints)
+        features[gripper_column] = vector(_gripper_names(spec))
     features["action"] = vector(interface.action_names)
     return features
 
@@ -179,8 +182,8 @@ def lerobot_frames(record: EpisodeRecord) -> list[dict]:
         row["commanded.joints"] = record.commanded_joints[t].astype(np.float32)
         row["commanded.gripper"] = record.commanded_gripper[t].astype(np.float32)
         if record.expert_joints is not None:
-            row["expert.joints"] = record.expert_joints[t].astype(np.float32)
-            row["expert.gripper"] = record.expert_gripper[t].astype(np.float32)
+            row[EXPERT_COLUMNS[0]] = record.expert_joints[t].astype(np.float32)
+            row[EXPERT_COLUMNS[1]] = record.expert_gripper[t].astype(np.float32)
         row["action"] = record.action[t].astype(np.float32)
         row["task"] = record.instruction
         rows.append(row)

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from uniact_adapt.data.reading import episode_columns, open_local
 from uniact_adapt.data.recording import (
+    EXPERT_COLUMNS,
     DatasetInfo,
     check_episode_layout,
     dataset_kinematics,
@@ -40,7 +41,6 @@ from uniact_adapt.interfaces import RobotInterface, interface_names
 from uniact_adapt.robot.urdf import quiet_c_output
 
 ACTION = "action"
-EXPERT_COLUMNS = ["expert.joints", "expert.gripper"]
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def relabel(source: Path, interface_name: str, out: Path, *, progress: bool = Tr
     check_episode_layout(info, dataset.meta.total_episodes, source)
     kinematics = dataset_kinematics(source, info)
     dart = info.dart_noise > 0
-    episodes = episode_columns(dataset, ["index", "commanded.joints", "commanded.gripper", *(EXPERT_COLUMNS if dart else [])])
+    episodes = episode_columns(dataset, ["index", "commanded.joints", "commanded.gripper", *(EXPERT_COLUMNS if dart else ())])
     actions = np.zeros((dataset.meta.total_frames, interface.action_dim), dtype=np.float32)
     for columns, meta in tqdm(list(zip(episodes, info.episodes)), desc="relabel", unit="episode", disable=not progress):
         rows = columns["index"][:, 0]
@@ -106,7 +106,7 @@ def expert_actions(interface: RobotInterface, kinematics, columns: dict[str, np.
     """A DART episode's actions in `interface`: each from the command that was in force (the start
     joints, then the last tick's commanded joints) to the expert's own command."""
     in_force = np.vstack([start[None], columns["commanded.joints"][:-1]])
-    targets, grippers = columns["expert.joints"], columns["expert.gripper"]
+    targets, grippers = (columns[key] for key in EXPERT_COLUMNS)
     return np.stack([interface.relabel(kinematics, targets[t : t + 1], grippers[t : t + 1], in_force[t])[0] for t in range(len(targets))])
 
 

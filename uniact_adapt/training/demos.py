@@ -24,6 +24,7 @@ from uniact_adapt.data.reading import (
     read_features,
     read_local_dataset,
 )
+from uniact_adapt.data.recording import EXPERT_COLUMNS, INFO_FILE, dataset_kinematics, read_info
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface, interface_names
 from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, Workspace
@@ -38,6 +39,8 @@ class Demos:
     proprio: np.ndarray | None  # (N, P) or None when the head does not use proprio
     camera_keys: dict[str, str]  # camera name → dataset key, for the cameras the head uses
     fingerprint: str  # content hash of the dataset files
+    # (N, A) what a chunk's later entries are, when they differ from `actions`: see expert_path_actions.
+    later_actions: np.ndarray | None = None
 
     @property
     def num_frames(self) -> int:
@@ -97,9 +100,7 @@ def proprio_gripper_columns(interface: RobotInterface) -> list[int]:
 def _action_size_fix(interface: RobotInterface, root: Path, shape: tuple, workspace_root: Path) -> str:
     """How to make a dataset's action fit the interface: `relabel` converts only datasets that
     `collect` recorded; for any other, the key or the layout must change, or the interface."""
-    from uniact_adapt.data.recording import INFO_FILE as DATASET_INFO_FILE
-
-    if (root / DATASET_INFO_FILE).is_file():
+    if (root / INFO_FILE).is_file():
         fix = f"convert the dataset with `uniact-adapt relabel {root} --interface {interface.name} --out NEW_FOLDER`"
     else:
         fix = (
@@ -163,16 +164,55 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
                 f"joint positions then gripper openings, arms in {ROBOT_FILE} order"
             )
 
-    dataset = read_local_dataset(root, {mapping.action: "action", **({mapping.state: "state"} if head.use_proprio else {})})
+    expert_path = _relative_on_dart_demos(root, workspace, interface)
+    dataset = read_local_dataset(
+        root,
+        {
+            mapping.action: "action",
+            **({mapping.state: "state"} if head.use_proprio else {}),
+            **({key: key for key in EXPERT_COLUMNS} if expert_path else {}),
+        },
+    )
     actions = _grippers_as_openings(
         dataset.vectors[mapping.action], interface.gripper_indices, f"action {mapping.action!r}", root, workspace
     )
+    later_actions = expert_path_actions(root, dataset, interface) if expert_path else None
     proprio = None
     if head.use_proprio:
         proprio = _grippers_as_openings(
             dataset.vectors[mapping.state], proprio_gripper_columns(interface), f"state {mapping.state!r}", root, workspace
         )
-    return Demos(dataset=dataset, actions=actions, proprio=proprio, camera_keys=camera_keys, fingerprint=fingerprint_dataset(root))
+    return Demos(
+        dataset=dataset,
+        actions=actions,
+        proprio=proprio,
+        camera_keys=camera_keys,
+        fingerprint=fingerprint_dataset(root),
+        later_actions=later_actions,
+    )
+
+
+def _relative_on_dart_demos(root: Path, workspace: Workspace, interface: RobotInterface) -> bool:
+    """Whether the head learns a relative interface from a DART collection of ours (its `action` column)."""
+    if not interface.arm_interface.relative or workspace.features.action != "action" or not (root / INFO_FILE).is_file():
+        return False
+    return read_info(root).dart_noise > 0
+
+
+def expert_path_actions(root: Path, dataset: LocalDataset, interface: RobotInterface) -> np.ndarray:
+    """(N, A): each frame's action along the expert's own path, from the expert's previous command.
+
+    In a DART collection the recorded action leads from the perturbed command in force back to the
+    expert's command. That is the right first action of a chunk, but a relative chunk made of
+    recorded actions would undo the perturbation at every one of its steps, although the policy,
+    executing its own chunk, only needs it undone once: its later entries follow the expert's path."""
+    info = read_info(root)
+    kinematics = dataset_kinematics(root, info)
+    joints, grippers = (dataset.vectors[key] for key in EXPERT_COLUMNS)
+    actions = np.zeros((len(joints), interface.action_dim))
+    for frames, meta in zip(dataset.episodes, info.episodes):
+        actions[frames] = interface.relabel(kinematics, joints[frames], grippers[frames], np.array(meta.start_joints))
+    return actions
 
 
 # How far outside [0, 1] a gripper opening may go (a recording's overshoot), not a mistaken scale.
@@ -197,13 +237,17 @@ def _grippers_as_openings(values: np.ndarray, columns: list[int], what: str, roo
     return values
 
 
-def action_chunks(actions: np.ndarray, episode_index: np.ndarray, chunk_length: int) -> tuple[np.ndarray, np.ndarray]:
-    """Targets (N, chunk, A) = each frame's action and the next chunk_length - 1 of its episode,
-    and the mask (N, chunk) that is True past the episode end (targets there are zero)."""
+def action_chunks(
+    actions: np.ndarray, episode_index: np.ndarray, chunk_length: int, later_actions: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Targets (N, chunk, A) = each frame's action and the next chunk_length - 1 of its episode
+    (taken from `later_actions` when given), and the mask (N, chunk) that is True past the episode
+    end (targets there are zero)."""
     n = len(actions)
     offsets = np.arange(chunk_length)
     index = np.arange(n)[:, None] + offsets[None, :]
     past_end = (index >= n) | (episode_index[np.minimum(index, n - 1)] != episode_index[:, None])
-    targets = actions[np.minimum(index, n - 1)]
+    targets = (actions if later_actions is None else later_actions)[np.minimum(index, n - 1)]
+    targets[:, 0] = actions
     targets[past_end] = 0.0
     return targets, past_end

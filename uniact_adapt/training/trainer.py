@@ -313,7 +313,7 @@ def _training_tensors(
 ) -> TrainingTensors:
     """The whole dataset as the tensors a step indexes, on the training device."""
     extractor_trains = config.extractor_lora_rank is not None
-    targets, past_end = action_chunks(demos.actions, demos.episode_index, workspace.head.chunk_length)
+    targets, past_end = action_chunks(demos.actions, demos.episode_index, workspace.head.chunk_length, demos.later_actions)
     return TrainingTensors(
         vision=(load_views(demos, workspace.head.backbone_cameras) if config.train_vision_backbone else cached.vision).to(device),
         u=None if extractor_trains else (cached.u if config.universal_action else torch.zeros_like(cached.u)).to(device),
