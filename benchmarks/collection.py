@@ -139,6 +139,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=50, help="Seeds per task x variant x robot for expert success.")
     parser.add_argument("--demos", type=int, default=100, help="Demonstrations for the timing and replay runs.")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--results", type=Path, default=RESULTS, help="where the results JSON goes")
     parser.add_argument("--json", action="store_true", help="Print one JSON object.")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
@@ -155,14 +156,14 @@ def main() -> None:
         "collection": collection,
         "replay_success": replayed,
     }
-    write_text_atomic(RESULTS, json.dumps(results, indent=2) + "\n")
+    write_text_atomic(args.results, json.dumps(results, indent=2) + "\n")
     if args.json:
         print(json.dumps(results))
     else:
         c = collection
         print(
             f"{c['demos']} demos in {c['wall_seconds']} s with {c['workers']} workers; peak memory parent "
-            f"{c['parent_peak_mb']} MB, worker {c['worker_peak_mb']} MB (results: {RESULTS})"
+            f"{c['parent_peak_mb']} MB, worker {c['worker_peak_mb']} MB (results: {args.results})"
         )
 
 

@@ -8,7 +8,7 @@ Each row runs the task's expert for seeds 0 .. N-1 through the workspace's contr
 does not depend on rendering), and counts the successes and the control steps the joint speed
 envelope had to clamp (an expert should need none). Rows run in `--workers` processes.
 
-Writes benchmarks/results/expert_success.json (atomically, or --out) when every row ran 50 seeds
+Writes benchmarks/results/expert_success.json (atomically, or --results) when every row ran 50 seeds
 or more: a run of some rows (--tasks / --robots) replaces those rows and keeps the others, and
 the file lists every command that produced its rows. With --json it prints the same object.
 """
@@ -93,7 +93,7 @@ def main() -> None:
     parser.add_argument("--robots", nargs="+", default=None, help="Template robots to run (default: all).")
     parser.add_argument("--interface", default=None, help="Control interface of every workspace (default: each template's).")
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=None, help=f"Results file (default: {RESULTS}).")
+    parser.add_argument("--results", type=Path, default=RESULTS, help="where the results JSON goes")
     parser.add_argument("--json", action="store_true", help="Print one JSON object.")
     args = parser.parse_args()
     rows = rows_to_run(args.tasks or task_names(), args.robots or template_names())
@@ -102,7 +102,7 @@ def main() -> None:
         futures = [pool.submit(run_row, *row, args.seeds, args.interface) for row in rows]
         results = [future.result() for future in futures]
     command = " ".join(["python -m benchmarks.expert_success", *sys.argv[1:]])
-    out = args.out or RESULTS
+    out = args.results
     # A run of some rows (e.g. after fixing one task) replaces those rows of the results, keeps the others.
     previous = json.loads(out.read_text()) if out.exists() and (args.tasks or args.robots) else {"rows": [], "commands": []}
     fresh = {row_key(r) for r in results}

@@ -81,6 +81,7 @@ def main() -> None:
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-head-training")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random (same architecture)")
+    parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "head_training.json")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
@@ -137,7 +138,7 @@ def main() -> None:
         },
         ROOT,
     )
-    write_text_atomic(ROOT / "benchmarks" / "results" / "head_training.json", json.dumps(result, indent=2) + "\n")
+    write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
 
 

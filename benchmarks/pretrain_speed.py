@@ -274,7 +274,7 @@ def main() -> None:
     parser.add_argument("--cpu-steps", type=int, default=10, help="steps timed in CPU time on one thread")
     parser.add_argument("--frames-per-domain", type=int, default=3000, help="synthetic frames per domain (memory-mapped)")
     parser.add_argument("--policy-calls", type=int, default=200)
-    parser.add_argument("--out", type=Path, default=RESULT, help="where the result JSON goes")
+    parser.add_argument("--results", type=Path, default=RESULT, help="where the result JSON goes")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     args = parser.parse_args()
 
@@ -305,7 +305,7 @@ def main() -> None:
         },
         "command": "python -m benchmarks.pretrain_speed " + " ".join(sys.argv[1:]),
     }
-    write_text_atomic(args.out, json.dumps(result, indent=2) + "\n")
+    write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
     if args.json:
         print(json.dumps(result))
     else:

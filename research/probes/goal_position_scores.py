@@ -1,6 +1,6 @@
 """The card's goal-position scores of a pretraining run's saved training state, mid-run.
 
-    python -m benchmarks.goal_position_scores --recipe configs/pretrain/experiments/uniact-mini-goal-warmup.yaml \\
+    python research/probes/goal_position_scores.py --recipe configs/pretrain/experiments/uniact-mini-goal-warmup.yaml \\
         --state runs/pretrain/uniact-mini-goal-warmup/.state
 
 A finished run's card has them (`goal_positions`); this reads them off a copy of the `.state`

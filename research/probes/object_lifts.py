@@ -1,8 +1,8 @@
 """Where closed-loop episodes fail: how high the policy lifted each object of the scene, how far
 it moved it, and where each hand was when it began to close, per evaluation episode.
 
-    .venv/bin/python -m benchmarks.object_lifts WORKSPACE --head HEADS [--episodes 6] [--execution open_loop] [--json]
-    .venv/bin/python -m benchmarks.object_lifts WORKSPACE --expert [--episodes 6] [--json]   # the scripted expert, for reference
+    .venv/bin/python research/probes/object_lifts.py WORKSPACE --head HEADS [--episodes 6] [--execution open_loop] [--json]
+    .venv/bin/python research/probes/object_lifts.py WORKSPACE --expert [--episodes 6] [--json]   # the scripted expert, for reference
 
 Runs the workspace's task like `uniact-adapt eval` (same seeds, the head's execution unless
 `--execution` is given; or the task's expert) and records, for every body but the robot and the
@@ -121,7 +121,7 @@ def main() -> None:
         "variant": task.variant,
         "execution": "expert" if policy is None else policy.execution_settings,
         "episodes": episodes,
-        "command": "python -m benchmarks.object_lifts " + " ".join(sys.argv[1:]),
+        "command": "python research/probes/object_lifts.py " + " ".join(sys.argv[1:]),
     }
     if args.results:
         write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")

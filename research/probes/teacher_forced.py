@@ -1,6 +1,6 @@
 """Teacher-forced error of a trained head on its own demos, from decoded video and from renders.
 
-    .venv/bin/python -m benchmarks.teacher_forced WORKSPACE --demos DEMOS --head HEADS [--episodes 1] [--json]
+    .venv/bin/python research/probes/teacher_forced.py WORKSPACE --demos DEMOS --head HEADS [--episodes 1] [--json]
 
 Replays each demo episode in simulation (its recorded seed, start joints and actions) and, at every
 frame, compares the head's first predicted action with the recorded one twice: once from the
@@ -90,7 +90,7 @@ def main() -> None:
         "mean_abs_error": {source: round(float(np.mean(e)), 5) for source, e in errors.items()},
         "mean_abs_error_per_action": {source: dict(zip(names, np.round(np.mean(e, axis=0), 4).tolist())) for source, e in errors.items()},
         "pixel_mae_0_255": {camera: round(float(np.mean(e)), 2) for camera, e in pixel_error.items()},
-        "command": "python -m benchmarks.teacher_forced " + " ".join(sys.argv[1:]),
+        "command": "python research/probes/teacher_forced.py " + " ".join(sys.argv[1:]),
     }
     if args.results:
         write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
