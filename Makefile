@@ -7,10 +7,13 @@ DEMO_DIR ?= runs/demo
 
 .PHONY: setup demo test test-slow lint format
 
-$(STAMP): pyproject.toml
+# The LeRobot policy plugin (plugins/lerobot_policy_uniact) is its own distribution: LeRobot finds
+# plugins by distribution name.
+$(STAMP): pyproject.toml plugins/lerobot_policy_uniact/pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip
 	$(PY) -m pip install -e '.[dev]'
+	$(PY) -m pip install -e plugins/lerobot_policy_uniact
 	touch $(STAMP)
 
 setup: $(STAMP)

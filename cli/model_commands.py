@@ -1,4 +1,4 @@
-"""`uniact-adapt info`: what an extractor or head checkpoint contains."""
+"""`uniact-adapt info`: what an extractor or head checkpoint contains; `uniact-adapt export`: a head as a LeRobot policy."""
 
 from __future__ import annotations
 
@@ -26,3 +26,28 @@ def info(
 
     description = describe_head_checkpoint(path) if is_head_checkpoint(path) else describe_extractor_checkpoint(path)
     typer.echo(json.dumps(description, indent=2) if as_json else yaml.safe_dump(description, sort_keys=False, width=100))
+
+
+@app.command("export")
+def export(
+    workspace: Path = typer.Argument(..., help="Robot workspace folder the head was trained for."),
+    head: Path = typer.Option(..., "--head", help="Head checkpoint folder (or one head's file)."),
+    out: Path = typer.Option(..., "--out", help="Folder to write; LeRobot loads it with --policy.path=OUT."),
+    head_name: str | None = typer.Option(None, help="Head to export when the folder holds several."),
+    instruction: str = typer.Option("", help="Instruction used when LeRobot passes no task with the observation."),
+    checkpoint: Path | None = typer.Option(None, help="The extractor's local checkpoint (uniact-0.5b: basemodel.pt), referenced by path."),
+    processor: Path | None = typer.Option(None, help="LLaVA-OneVision processor folder for uniact-0.5b, referenced by path."),
+) -> None:
+    """Write a head and its workspace as a LeRobot policy folder (type `uniact`, the lerobot_policy_uniact plugin)."""
+    from uniact_adapt.errors import UniactError
+
+    try:
+        from lerobot_policy_uniact.export import export_policy
+    except ModuleNotFoundError:
+        raise UniactError(
+            "export needs the LeRobot plugin: .venv/bin/python -m pip install -e plugins/lerobot_policy_uniact (make setup installs it)"
+        ) from None
+    folder = export_policy(
+        workspace, head, out, head_name=head_name, instruction=instruction, extractor_checkpoint=checkpoint, extractor_processor=processor
+    )
+    typer.echo(f"{folder}: LeRobot policy `uniact` (load with --policy.path={folder})")

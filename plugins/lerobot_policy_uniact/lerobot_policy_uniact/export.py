@@ -1,0 +1,96 @@
+"""`uniact-adapt export`: a head and its workspace as a folder LeRobot loads with `--policy.path`.
+
+The folder holds config.json (type `uniact`), the two processors' JSON, `workspace/` (robot.yaml,
+head.yaml, task.yaml, features.yaml and the URDF, whose kinematics the interface and the safety
+envelope need) and `heads/` (the one head). The extractor is referenced by name and weights hash,
+never copied: the embedded uniact-mini ships with uniact-adapt, the official one is a local path.
+It is written to a staging folder and renamed, so a folder at `out` is always complete.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from lerobot.configs.types import FeatureType, PolicyFeature
+
+from lerobot_policy_uniact.configuration_uniact import UniactConfig
+from lerobot_policy_uniact.modeling_uniact import HEADS_DIR, WORKSPACE_DIR, UniactPolicy
+from lerobot_policy_uniact.processor_uniact import make_uniact_pre_post_processors
+from uniact_adapt.errors import UniactError
+from uniact_adapt.heads.checkpoint import METADATA_SUFFIX, WEIGHTS_SUFFIX
+from uniact_adapt.policy import Policy
+from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, TASK_FILE
+
+
+def _copy_workspace(policy: Policy, into: Path) -> None:
+    """The workspace's configs and its URDF; a URDF in a subfolder travels with that subfolder (its meshes)."""
+    workspace = policy.workspace
+    into.mkdir(parents=True)
+    for name in (ROBOT_FILE, HEAD_FILE, TASK_FILE, FEATURES_FILE):
+        shutil.copy2(workspace.root / name, into / name)
+    urdf = Path(workspace.urdf_path).resolve()
+    root = workspace.root.resolve()
+    if not urdf.is_relative_to(root):
+        raise UniactError(f"{workspace.root / ROBOT_FILE}: the URDF {urdf} lies outside the workspace; copy it in before exporting")
+    relative = urdf.relative_to(root)
+    if len(relative.parts) == 1:
+        shutil.copy2(urdf, into / relative)
+    else:
+        shutil.copytree(root / relative.parts[0], into / relative.parts[0])
+
+
+def export_policy(
+    workspace: Path,
+    head: Path,
+    out: Path,
+    *,
+    head_name: str | None = None,
+    instruction: str = "",
+    extractor_checkpoint: Path | None = None,
+    extractor_processor: Path | None = None,
+) -> Path:
+    out = Path(out)
+    if out.exists():
+        raise UniactError(f"{out} already exists; choose another --out")
+    policy = Policy.load(workspace, head, head_name=head_name, checkpoint=extractor_checkpoint, processor=extractor_processor)
+    workspace_config, metadata = policy.workspace, policy.metadata
+    spec = workspace_config.robot
+    cameras = {camera: spec.camera(camera) for camera in metadata.head.cameras}
+    dof = sum(arm.dof for arm in spec.arms)
+    identity = policy.extractor.identity()
+    config = UniactConfig(
+        device="cpu",
+        head_name=policy.head_name,
+        extractor=identity.name,
+        extractor_weights_sha256=identity.weights_sha256,
+        extractor_checkpoint=str(Path(extractor_checkpoint).resolve()) if extractor_checkpoint else None,
+        extractor_processor=str(Path(extractor_processor).resolve()) if extractor_processor else None,
+        instruction=instruction,
+        execution=policy.execution,
+        chunk_size=policy.chunk_length,
+        input_features={
+            **{
+                workspace_config.features.cameras[name]: PolicyFeature(type=FeatureType.VISUAL, shape=(3, camera.height, camera.width))
+                for name, camera in cameras.items()
+            },
+            workspace_config.features.state: PolicyFeature(type=FeatureType.STATE, shape=(dof + len(spec.arms),)),
+        },
+        output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(dof + len(spec.arms),))},
+    )
+    staging = out.with_name(f".{out.name}.staging")
+    shutil.rmtree(staging, ignore_errors=True)
+    try:
+        _copy_workspace(policy, staging / WORKSPACE_DIR)
+        (staging / HEADS_DIR).mkdir()
+        for suffix in (WEIGHTS_SUFFIX, METADATA_SUFFIX):
+            shutil.copy2(Path(policy.head_folder) / f"{policy.head_name}{suffix}", staging / HEADS_DIR / f"{policy.head_name}{suffix}")
+        config._save_pretrained(staging)
+        for pipeline in make_uniact_pre_post_processors(config):
+            pipeline.save_pretrained(staging)
+        UniactPolicy.from_pretrained(staging)  # a folder that does not load must not appear at `out`
+        out.parent.mkdir(parents=True, exist_ok=True)
+        staging.rename(out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return out

@@ -1,0 +1,115 @@
+"""The `uniact` policy: uniact-adapt's `Policy` (frozen extractor → u*, vision features, head, the
+head's execution mode) followed by the workspace's interface and safety envelope, so what LeRobot
+sends to the robot is a joint command: arm joint positions (rad) then one gripper opening per arm
+(0 closed, 1 open), the layout of the workspace's proprio.
+
+Every action passes the envelope of robot.yaml (joint limits, per-step limit); a non-finite
+prediction is refused and the last safe command held, as in `uniact-adapt eval`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.policies.pretrained import PreTrainedPolicy
+
+from lerobot_policy_uniact.configuration_uniact import UniactConfig
+from uniact_adapt.interfaces import InterfaceExecutor
+from uniact_adapt.policy import Policy
+
+# An exported folder: config.json and the processors' JSON for LeRobot, and these two for us.
+WORKSPACE_DIR, HEADS_DIR = "workspace", "heads"
+
+
+def _image_bytes(image: torch.Tensor) -> np.ndarray:
+    """A LeRobot camera frame, float (3, H, W) in [0, 1], as the (H, W, 3) uint8 image it was made from."""
+    return (image.detach().float().cpu().clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).numpy()
+
+
+class UniactPolicy(PreTrainedPolicy):
+    config_class = UniactConfig
+    name = "uniact"
+
+    def __init__(self, config: UniactConfig, folder: str | Path | None = None, **kwargs):
+        super().__init__(config)
+        if folder is None:
+            raise ValueError(
+                "a uniact policy is loaded from a folder written by `uniact-adapt export` (--policy.path=FOLDER); "
+                "its heads train with `uniact-adapt train`, not lerobot-train"
+            )
+        self.folder = Path(folder)
+        self.policy = Policy.load(
+            self.folder / WORKSPACE_DIR,
+            self.folder / HEADS_DIR,
+            head_name=config.head_name,
+            extractor=config.extractor,
+            checkpoint=config.extractor_checkpoint,
+            processor=config.extractor_processor,
+            device=config.device or "cpu",
+        )
+        self.head = self.policy.head  # a submodule, so LeRobot's .to() and .eval() reach it
+        workspace = self.policy.workspace
+        self.interface = workspace.interface()
+        self.kinematics = workspace.kinematics()
+        self.camera_keys = {camera: workspace.features.cameras[camera] for camera in self.policy.metadata.head.cameras}
+        self.state_key = workspace.features.state
+        self.executor: InterfaceExecutor | None = None
+
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config: PreTrainedConfig | None = None, **kwargs) -> UniactPolicy:
+        folder = Path(pretrained_name_or_path)
+        if not folder.is_dir():
+            raise FileNotFoundError(f"{folder}: not a folder; a uniact policy loads from the local folder `uniact-adapt export` wrote")
+        config = config or PreTrainedConfig.from_pretrained(folder)
+        return cls(config, folder=folder).eval()
+
+    def _save_pretrained(self, save_directory: Path) -> None:
+        import shutil
+
+        self.config._save_pretrained(save_directory)
+        for name in (WORKSPACE_DIR, HEADS_DIR):
+            if Path(save_directory).resolve() != self.folder.resolve():
+                shutil.copytree(self.folder / name, Path(save_directory) / name, dirs_exist_ok=True)
+
+    def reset(self) -> None:
+        """At the start of every episode: forget the chunks, and take the next state as the command in force."""
+        self.policy.reset()
+        self.executor = None
+
+    def _observation(self, batch: dict) -> dict:
+        state = batch[self.state_key]
+        if state.ndim != 2 or state.shape[0] != 1:
+            raise ValueError(f"a uniact policy acts on one observation at a time; {self.state_key} has shape {tuple(state.shape)}")
+        task = batch.get("task") or self.config.instruction
+        return {
+            "images": {camera: _image_bytes(batch[key][0]) for camera, key in self.camera_keys.items()},
+            "proprio": state[0].detach().double().cpu().numpy(),
+            "instruction": task[0] if isinstance(task, list | tuple) else task,
+        }
+
+    @torch.no_grad()
+    def select_action(self, batch: dict, **kwargs) -> torch.Tensor:
+        """(1, joints + grippers): the joint command for this step, after the safety envelope."""
+        observation = self._observation(batch)
+        if self.executor is None:
+            dof = sum(arm.dof for arm in self.interface.spec.arms)
+            self.executor = InterfaceExecutor(
+                self.interface, self.kinematics, observation["proprio"][:dof], gripper_start=observation["proprio"][dof:]
+            )
+        command = self.executor.step(self.policy.act(observation))
+        return torch.as_tensor(np.concatenate([command.q, command.gripper]), dtype=torch.float32)[None]
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict, **kwargs) -> torch.Tensor:
+        """(1, chunk, A): the head's chunk for this observation in the workspace interface's actions
+        (not joint commands: a relative chunk is a joint command only once executed in order)."""
+        return torch.as_tensor(self.policy.predict_chunk(self._observation(batch)), dtype=torch.float32)[None]
+
+    def forward(self, batch: dict) -> tuple[torch.Tensor, dict | None]:
+        raise NotImplementedError("uniact heads train with `uniact-adapt train` on the frozen extractor, not through LeRobot")
+
+    def get_optim_params(self) -> dict:
+        return {"params": list(self.head.parameters())}
