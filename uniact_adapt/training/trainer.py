@@ -106,9 +106,9 @@ class TrainConfig(OptimizerSettings, CropSettings):
 
     @classmethod
     def defaults_for(cls, head_type: str, **overrides) -> TrainConfig:
-        """ACT: sized for head.yaml's CPU size (`new-robot --act-size cpu`, 2.8M parameters), whose
-        5000 steps of batch 64 take about 20 minutes on 2 CPU cores (benchmarks/act_speed.py); the
-        paper size (21M) on a GPU may want more steps and a smaller lr (--steps, --lr)."""
+        """ACT: sized for head.yaml's CPU size (`new-robot --act-size cpu`, 2.8M parameters), which
+        trains in well under an hour on 2 CPU cores (docs/results.md#act-training-step); the paper
+        size (21M) on a GPU may want more steps and a smaller lr (--steps, --lr)."""
         base = {"batch_size": 64, "lr": 3e-4, "steps": 5_000} if head_type == "act" else {}
         return parse_model(cls, {**base, **{k: v for k, v in overrides.items() if v is not None}}, "train options")
 
