@@ -150,6 +150,26 @@ def write_demo_dataset(
     return root
 
 
+SMALL_CAMERA_SIZE = 32
+
+
+def small_workspace(folder, interface: str = "abs_joint", size: int = SMALL_CAMERA_SIZE):
+    """The AIRBOT template with its cameras at size x size (same fields of view): fast to render."""
+    import yaml
+
+    from uniact_adapt.scaffold import new_robot
+    from uniact_adapt.workspace import load_workspace
+
+    new_robot("airbot", interface=interface, out=folder)
+    spec = yaml.safe_load((folder / "robot.yaml").read_text())
+    for camera in spec["cameras"]:
+        scale = size / camera["width"]
+        camera["width"] = camera["height"] = size
+        camera["intrinsics"] = {key: value * scale for key, value in camera["intrinsics"].items()}
+    (folder / "robot.yaml").write_text(yaml.safe_dump(spec, sort_keys=False))
+    return load_workspace(folder)
+
+
 @pytest.fixture()
 def airbot_workspace(tmp_path):
     from uniact_adapt.scaffold import new_robot

@@ -14,7 +14,8 @@ from pathlib import Path
 import av
 import numpy as np
 import pytest
-import yaml
+from conftest import SMALL_CAMERA_SIZE as SIZE
+from conftest import small_workspace
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from typer.testing import CliRunner
 
@@ -31,19 +32,6 @@ from uniact_adapt_cli import sim_commands  # noqa: F401  (registers the commands
 from uniact_adapt_cli.app import app
 
 INTERFACES = ["abs_joint", "rel_joint", "abs_eef", "rel_eef"]
-SIZE = 32
-
-
-def small_workspace(folder: Path, interface: str = "abs_joint"):
-    """The AIRBOT template with its cameras at 32 x 32 (same fields of view): fast to render."""
-    new_robot("airbot", interface=interface, out=folder)
-    spec = yaml.safe_load((folder / "robot.yaml").read_text())
-    for camera in spec["cameras"]:
-        scale = SIZE / camera["width"]
-        camera["width"] = camera["height"] = SIZE
-        camera["intrinsics"] = {key: value * scale for key, value in camera["intrinsics"].items()}
-    (folder / "robot.yaml").write_text(yaml.safe_dump(spec, sort_keys=False))
-    return load_workspace(folder)
 
 
 def columns(root: Path, keys=("action", "commanded.joints")) -> list[dict[str, np.ndarray]]:

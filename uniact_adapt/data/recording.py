@@ -142,6 +142,11 @@ def pixel_names(tcp_slots: list[str]) -> list[str]:
     return [f"{slot}.{field}" for slot in slots for field in ("x", "y", "present")]
 
 
+def state_names(spec: RobotSpec) -> list[str]:
+    """The proprio layout's names: arm joints, arms in spec order, then one gripper opening per arm."""
+    return [j for arm in spec.arms for j in arm.joints] + _gripper_names(spec)
+
+
 def dataset_features(spec: RobotSpec, interface: RobotInterface, cameras: list[str], expert: bool = False) -> dict:
     """The LeRobot feature dictionary of a recording; `expert`: with the expert.* columns (DART)."""
     joints = [j for arm in spec.arms for j in arm.joints]
@@ -157,7 +162,7 @@ def dataset_features(spec: RobotSpec, interface: RobotInterface, cameras: list[s
         }
         for name in cameras
     }
-    features["observation.state"] = vector(joints + _gripper_names(spec))
+    features["observation.state"] = vector(state_names(spec))
     for name in cameras:
         features[f"observation.pixels.{name}"] = vector(pixel_names(_per_arm(spec, [TCP_SLOT])))
     features["observation.tcp_pose"] = vector(_per_arm(spec, TCP_POSE_NAMES))

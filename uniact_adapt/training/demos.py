@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from uniact_adapt.data.features import DEGREES
 from uniact_adapt.data.reading import (
     LocalDataset,
     camera_feature,
@@ -24,7 +25,7 @@ from uniact_adapt.data.reading import (
     read_features,
     read_local_dataset,
 )
-from uniact_adapt.data.recording import EXPERT_COLUMNS, INFO_FILE, dataset_kinematics, read_info
+from uniact_adapt.data.recording import EXPERT_COLUMNS, INFO_FILE, dataset_kinematics, read_info, state_names
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface, interface_names
 from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, Workspace
@@ -142,7 +143,13 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
     mapping, head = workspace.features, workspace.head
     fix = f"edit {workspace.root / FEATURES_FILE}"
 
-    check_action_feature(feature_of(features, mapping.action, root, "action", fix), interface, root, mapping.action, workspace.root)
+    action_feature = feature_of(features, mapping.action, root, "action", fix)
+    if mapping.action_dimensions is None:
+        check_action_feature(action_feature, interface, root, mapping.action, workspace.root)
+    else:
+        _check_dimension_mapping(
+            mapping.action_dimensions, action_feature, interface.action_names, "action", mapping.action, root, workspace
+        )
     cameras = head.cameras
     # A missing camera usually means the demos were recorded with fewer cameras than head.yaml reads.
     camera_fix = (
@@ -157,7 +164,9 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
         camera_keys[camera] = mapping.cameras[camera]
     if head.use_proprio:
         state = feature_of(features, mapping.state, root, "state", fix)
-        if tuple(state.get("shape", ())) != (proprio_size(interface),):
+        if mapping.state_dimensions is not None:
+            _check_dimension_mapping(mapping.state_dimensions, state, state_names(interface.spec), "state", mapping.state, root, workspace)
+        elif tuple(state.get("shape", ())) != (proprio_size(interface),):
             raise UniactError(
                 f"{root}: state {mapping.state!r} has shape {tuple(state.get('shape', ()))}, the {head.type.upper()} head of "
                 f"{workspace.robot.name} ({len(workspace.robot.arms)} arm(s)) expects ({proprio_size(interface)},): "
@@ -174,14 +183,26 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
         },
     )
     actions = _grippers_as_openings(
-        dataset.vectors[mapping.action], interface.gripper_indices, f"action {mapping.action!r}", root, workspace
+        _ours(dataset.vectors[mapping.action], mapping.action_dimensions, action_feature),
+        interface.gripper_indices,
+        f"action {mapping.action!r}",
+        root,
+        workspace,
     )
+    if mapping.action_dimensions is not None and interface.arm_interface.frame == "joint space" and not interface.arm_interface.relative:
+        _check_joint_limits(actions, interface, "action", root, workspace)
     later_actions = expert_path_actions(root, dataset, interface) if expert_path else None
     proprio = None
     if head.use_proprio:
         proprio = _grippers_as_openings(
-            dataset.vectors[mapping.state], proprio_gripper_columns(interface), f"state {mapping.state!r}", root, workspace
+            _ours(dataset.vectors[mapping.state], mapping.state_dimensions, state),
+            proprio_gripper_columns(interface),
+            f"state {mapping.state!r}",
+            root,
+            workspace,
         )
+        if mapping.state_dimensions is not None:
+            _check_joint_limits(proprio, interface, "state", root, workspace)
     return Demos(
         dataset=dataset,
         actions=actions,
@@ -192,9 +213,54 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
     )
 
 
+def _check_dimension_mapping(dimensions, feature: dict, ours: list[str], what: str, key: str, root: Path, workspace: Workspace) -> None:
+    """features.yaml's `<what>_dimensions` has one entry per dimension of ours, each naming one of the dataset's."""
+    field = f"{workspace.root / FEATURES_FILE}: {what}_dimensions"
+    if len(dimensions) != len(ours):
+        raise UniactError(f"{field} has {len(dimensions)} entries; {workspace.robot.name}'s {what} has {len(ours)}: {', '.join(ours)}")
+    names = listed_names(feature)
+    if names is None:
+        raise UniactError(f"{root}: {what} {key!r} lists no dimension names, so {field} cannot name them")
+    for index, dimension in enumerate(dimensions):
+        if dimension.name not in names:
+            raise UniactError(
+                f"{field}[{index}] ({ours[index]}): the dataset's {what} {key!r} has no dimension {dimension.name!r}; "
+                f"it has {', '.join(map(str, names))}"
+            )
+
+
+def _ours(values: np.ndarray, dimensions, feature: dict) -> np.ndarray:
+    """The dataset's vectors in our layout and units (unchanged without a dimension mapping)."""
+    if dimensions is None:
+        return values
+    names = listed_names(feature)
+    columns = [names.index(d.name) for d in dimensions]
+    return values[:, columns] * np.array([d.scale for d in dimensions]) + np.array([d.offset for d in dimensions])
+
+
+# How far past a URDF joint limit a converted value may lie (a calibration's offset), not a wrong scale.
+JOINT_LIMIT_TOLERANCE = 0.05  # rad (m for a prismatic joint)
+
+
+def _check_joint_limits(values: np.ndarray, interface: RobotInterface, what: str, root: Path, workspace: Workspace) -> None:
+    """Converted joint positions lie within the URDF limits, else the mapping's scale or offset is wrong."""
+    column = 0
+    for arm in interface.spec.arms:
+        for joint, lower, upper in zip(arm.joints, arm.lower, arm.upper):
+            low, high = float(values[:, column].min()), float(values[:, column].max())
+            if low < lower - JOINT_LIMIT_TOLERANCE or high > upper + JOINT_LIMIT_TOLERANCE:
+                raise UniactError(
+                    f"{root}: {what} dimension {column} ({joint}) converted by {workspace.root / FEATURES_FILE} "
+                    f"{what}_dimensions[{column}] goes from {low:.3g} to {high:.3g}, outside the joint's limits "
+                    f"[{lower:.3g}, {upper:.3g}] (rad); check its scale and offset (degrees to radians: scale {DEGREES:.7f})"
+                )
+            column += 1
+
+
 def _relative_on_dart_demos(root: Path, workspace: Workspace, interface: RobotInterface) -> bool:
     """Whether the head learns a relative interface from a DART collection of ours (its `action` column)."""
-    if not interface.arm_interface.relative or workspace.features.action != "action" or not (root / INFO_FILE).is_file():
+    ours = workspace.features.action == "action" and workspace.features.action_dimensions is None
+    if not interface.arm_interface.relative or not ours or not (root / INFO_FILE).is_file():
         return False
     return read_info(root).dart_noise > 0
 
