@@ -1,4 +1,4 @@
-"""`uniact-adapt info`: what an extractor or head checkpoint contains; `uniact-adapt export`: a head as a LeRobot policy."""
+"""Checkpoint commands: `info` (what an extractor or head checkpoint holds), `export` (a head as a LeRobot policy), `codes` (the universal actions an extractor picks on datasets)."""
 
 from __future__ import annotations
 
@@ -51,3 +51,28 @@ def export(
         workspace, head, out, head_name=head_name, instruction=instruction, extractor_checkpoint=checkpoint, extractor_processor=processor
     )
     typer.echo(f"{folder}: LeRobot policy `uniact` (load with --policy.path={folder})")
+
+
+@app.command("codes")
+def codes(
+    datasets: list[Path] = typer.Argument(..., help="LeRobot dataset folders (ours, or recorded elsewhere)."),
+    extractor: str = typer.Option("uniact-mini", help="uniact-mini (embedded), uniact-0.5b (with --checkpoint) or uniact-mini-random."),
+    checkpoint: Path | None = typer.Option(None, help="basemodel.pt for uniact-0.5b, or a `pretrain` run folder for uniact-mini."),
+    processor: Path | None = typer.Option(None, help="LLaVA-OneVision processor folder for uniact-0.5b."),
+    camera: str = typer.Option("observation.images.primary", help="The dataset key of the camera the extractor sees."),
+    out: Path | None = typer.Option(None, help="Also write codes.json and the JS heat map codes-js.png here."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Which universal actions the frozen extractor picks per dataset and task: code histograms,
+    perplexity, most used codes, and the JS divergence between every two (robot, task) groups."""
+    from uniact_adapt.extractors.registry import load_extractor
+    from uniact_adapt.universal_actions import code_report, write_report
+
+    report = code_report(load_extractor(extractor, checkpoint, processor), datasets, camera)
+    written = write_report(report, out) if out is not None else []
+    if as_json:
+        typer.echo(json.dumps(report.to_json() | {"files": [str(p) for p in written]}))
+        return
+    typer.echo(report.table())
+    for path in written:
+        typer.echo(f"wrote {path}")

@@ -42,6 +42,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "uniact_adapt.describe",
             "uniact_adapt.scaffold",
             "uniact_adapt.demo",
+            "uniact_adapt.universal_actions",
             "uniact_adapt",
         ),
     ),
