@@ -1,10 +1,11 @@
-"""Checkpoint commands: `info` (what an extractor or head checkpoint holds), `export` (a head as a LeRobot policy), `codes` (the universal actions an extractor picks on datasets)."""
+"""Checkpoint commands: `info` (what a checkpoint holds), `export` (a head as a LeRobot policy), `codes` (the universal actions an extractor picks on datasets), `play` (steer a head by codes)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+import numpy as np
 import typer
 import yaml
 
@@ -76,3 +77,31 @@ def codes(
     typer.echo(report.table())
     for path in written:
         typer.echo(f"wrote {path}")
+
+
+@app.command("play")
+def play(
+    workspace: Path = typer.Argument(..., help="Robot workspace folder."),
+    codes: str = typer.Option(..., "--codes", help="Universal actions to execute in order, comma-separated (0-255), e.g. 17,17,42."),
+    head: Path = typer.Option(..., "--head", help="Head checkpoint folder (or one head's file) that decodes them."),
+    head_name: str | None = typer.Option(None, help="Which head of the folder (default ROBOT_INTERFACE)."),
+    steps_per_code: int = typer.Option(1, min=1, help="Control steps each code is held for."),
+    seed: int | None = typer.Option(None, min=0, help="Scene seed (default: task.yaml's)."),
+    video: Path | None = typer.Option(None, help="Write the cameras the head reads to this .mp4 or .gif."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Execute a chosen sequence of universal actions with a head in the PyBullet scene, bypassing
+    the extractor's choice; prints where the TCP went per code."""
+    from uniact_adapt.play import parse_codes, play_codes
+    from uniact_adapt.policy import Policy
+
+    chosen = parse_codes(codes)  # before anything loads: a typo fails fast
+    report = play_codes(Policy.load(workspace, head, head_name=head_name), chosen, seed=seed, steps_per_code=steps_per_code, video=video)
+    if as_json:
+        typer.echo(json.dumps(report.to_json()))
+        return
+    for step in report.codes:
+        moved = np.subtract(step.tcp_end, step.tcp_start)
+        typer.echo(f"code {step.code:3d}: TCP moved {np.round(moved, 3).tolist()} m (base frame), gripper {step.gripper_end:.2f}")
+    if report.video:
+        typer.echo(f"video: {report.video}")

@@ -43,6 +43,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "uniact_adapt.scaffold",
             "uniact_adapt.demo",
             "uniact_adapt.universal_actions",
+            "uniact_adapt.play",
             "uniact_adapt",
         ),
     ),

@@ -212,9 +212,10 @@ class Policy:
                 raise NonFiniteObservationError(f"proprio is not finite at index {', '.join(map(str, bad))} ({proprio[bad].tolist()})")
 
     @torch.no_grad()
-    def predict_chunk(self, observation: dict) -> np.ndarray:
+    def predict_chunk(self, observation: dict, code: int | None = None) -> np.ndarray:
         """(chunk, A) de-normalized actions for this observation, as the head predicted them: a
-        non-finite value is logged (once per episode), and `act` never executes it."""
+        non-finite value is logged (once per episode), and `act` never executes it. `code`: decode
+        this universal action instead of the one the extractor picks (`uniact-adapt play`)."""
         self.check_observation(observation)
         # (H, W, 3) camera images → a batch of one (1, 3, H, W) image each.
         images = {
@@ -228,6 +229,7 @@ class Policy:
             [observation["instruction"]],
             vision_backbone=self.vision_backbone,
             universal_action=self.metadata.universal_action,
+            chosen_codes=None if code is None else torch.tensor([code]),
         )
         proprio = None
         if self.metadata.inputs.proprio_dim:
@@ -242,31 +244,32 @@ class Policy:
             self._warned_non_finite = True
         return actions
 
-    def _finite_prediction(self, observation: dict) -> ChunkPrediction | None:
+    def _finite_prediction(self, observation: dict, code: int | None) -> ChunkPrediction | None:
         """This step's chunk, or None when it holds a non-finite value (never kept)."""
-        actions = self.predict_chunk(observation)
+        actions = self.predict_chunk(observation, code)
         return ChunkPrediction(actions, self._step) if np.isfinite(actions).all() else None
 
-    def act(self, observation: dict) -> np.ndarray:
+    def act(self, observation: dict, code: int | None = None) -> np.ndarray:
         """The action to execute now, per the execution mode; all NaN when the head predicted a
-        non-finite one (see the module docstring: the safety envelope then holds)."""
+        non-finite one (see the module docstring: the safety envelope then holds). `code`: as in
+        predict_chunk."""
         started = time.perf_counter()
         self.check_observation(observation)  # every step: an open-loop step predicts nothing
         step = self._step
         action = None
         if self.execution == "replan":
-            prediction = self._finite_prediction(observation)
+            prediction = self._finite_prediction(observation, code)
             action = None if prediction is None else prediction.actions[0]
         elif self.execution == "open_loop":
             if not self._predictions or step - self._predictions[-1].made_at >= self.open_loop_steps:
-                prediction = self._finite_prediction(observation)
+                prediction = self._finite_prediction(observation, code)
                 if prediction is not None:
                     self._predictions.append(prediction)
             latest = self._predictions[-1] if self._predictions else None
             if latest is not None and step - latest.made_at < self.open_loop_steps:
                 action = latest.actions[step - latest.made_at]
         else:
-            prediction = self._finite_prediction(observation)
+            prediction = self._finite_prediction(observation, code)
             if prediction is not None:
                 self._predictions.append(prediction)
             action = ensembled_action(self._predictions, step, self.ensemble_decay)

@@ -35,12 +35,17 @@ def observation_features(
     *,
     vision_backbone: nn.Module | None,
     universal_action: bool = True,
+    chosen_codes: torch.Tensor | None = None,
 ) -> ObservationFeatures:
     """u* and vision tokens of a batch of observations. `vision_backbone`: the extractor's, a head's
     fine-tuned copy, or None when a backbone trained with the head encodes the views itself.
-    Without `universal_action` (`train --no-universal-action`) u* is zeros and the extractor never runs."""
+    Without `universal_action` (`train --no-universal-action`) u* is zeros and the extractor never runs.
+    `chosen_codes` (B,): u* is these codes' codebook entries, not what the extractor picks (`play`)."""
     primary = images[head.extractor_camera]
-    if universal_action:
+    if chosen_codes is not None:
+        codes = chosen_codes.to(primary.device)
+        u = extractor.codebook.embed(codes)
+    elif universal_action:
         universal = extractor(primary, instructions, mode="hard")
         u, codes = universal.u, universal.code_index
     else:
