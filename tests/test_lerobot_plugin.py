@@ -90,7 +90,7 @@ def test_the_exported_policy_holds_the_last_safe_command_when_the_head_predicts_
     policy.reset()
     first, second = list(observations(workspace, 2))
     moved = policy.select_action(preprocessor(as_lerobot_frame(first)))[0].numpy()
-    monkeypatch.setattr(policy.policy, "predict_chunk", lambda observation: np.full((policy.policy.chunk_length, 7), np.nan))
+    monkeypatch.setattr(policy.policy, "predict_chunk", lambda observation, code=None: np.full((policy.policy.chunk_length, 7), np.nan))
     policy.policy.reset()  # no earlier chunk left to ensemble: only the NaN one
     held = policy.select_action(preprocessor(as_lerobot_frame(second)))[0].numpy()
     assert np.isfinite(held).all()

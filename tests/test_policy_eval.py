@@ -76,7 +76,7 @@ def scripted_chunks(policy, chunks):
     """Make predict_chunk return the given chunks in turn, counting calls."""
     calls = []
 
-    def predict(observation):
+    def predict(observation, code=None):
         calls.append(len(calls))
         return chunks[len(calls) - 1]
 
