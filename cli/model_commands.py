@@ -1,4 +1,4 @@
-"""Checkpoint commands: `info` (what a checkpoint holds), `export` (a head as a LeRobot policy), `codes` (the universal actions an extractor picks on datasets), `play` (steer a head by codes)."""
+"""Checkpoint commands: `info` (what a checkpoint holds), `export` (a head as a LeRobot policy), and the universal-action tools `codes`, `play` and `explore`."""
 
 from __future__ import annotations
 
@@ -105,3 +105,56 @@ def play(
         typer.echo(f"code {step.code:3d}: TCP moved {np.round(moved, 3).tolist()} m (base frame), gripper {step.gripper_end:.2f}")
     if report.video:
         typer.echo(f"video: {report.video}")
+
+
+@app.command("explore")
+def explore(
+    robots: str = typer.Option(
+        ..., "--robots", help="Robots whose heads decode the codes, comma-separated (at least two), e.g. panda,ur5,xarm6."
+    ),
+    codes: str = typer.Option("all", "--codes", help="all, or the codes to play, comma-separated (0-255)."),
+    heads: Path | None = typer.Option(
+        None, "--heads", help="Head folder holding ROBOT_INTERFACE heads (default: uniact-mini's pretraining heads)."
+    ),
+    out: Path = typer.Option(..., "--out", help="Folder for the robots' workspaces, explore.json and contact-sheet.png."),
+    steps_per_code: int = typer.Option(10, min=1, help="Control steps each code is held for, from the same start."),
+    seed: int | None = typer.Option(None, min=0, help="Scene seed of every robot (default: the first workspace's task.yaml)."),
+    angle: float = typer.Option(
+        45.0, min=0.0, max=180.0, help="A code is consistent when every two robots' TCP directions lie within this (degrees)."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Play each code from the same start on several robots and compare where their TCPs go: the
+    fraction of codes whose directions agree (the paper's consistency claim) and a contact sheet."""
+    from uniact_adapt.config import write_text_atomic
+    from uniact_adapt.errors import UniactError
+    from uniact_adapt.extractors.registry import EMBEDDED_HEADS
+    from uniact_adapt.heads.checkpoint import list_heads
+    from uniact_adapt.play import explore_codes, parse_codes
+    from uniact_adapt.policy import Policy
+    from uniact_adapt.scaffold import new_robot
+    from uniact_adapt.workspace import ROBOT_FILE
+
+    chosen = parse_codes(codes, allow_all=True)
+    folder = heads or EMBEDDED_HEADS
+    available = list_heads(folder)
+    policies = []
+    for robot in [r.strip() for r in robots.split(",") if r.strip()]:
+        names = [name for name in available if name.startswith(f"{robot}_")]
+        if not names:
+            raise UniactError(f"--robots: {folder} holds no head of robot {robot!r}; it holds {', '.join(available) or 'none'}")
+        name = names[0]
+        workspace = out / "workspaces" / name
+        if not (workspace / ROBOT_FILE).is_file():
+            new_robot(robot, interface=name.removeprefix(f"{robot}_"), out=workspace)
+        policies.append(Policy.load(workspace, folder, head_name=name))
+    report = explore_codes(policies, chosen, steps_per_code=steps_per_code, seed=seed, angle_deg=angle, out=out)
+    write_text_atomic(out / "explore.json", json.dumps(report.to_json(), indent=2) + "\n")
+    if as_json:
+        typer.echo(json.dumps(report.to_json()))
+        return
+    typer.echo(
+        f"{sum(report.consistent.values())} of {len(report.codes)} codes consistent across {', '.join(report.robots)} "
+        f"({report.consistent_fraction:.0%}; directions within {report.angle_deg:g} degrees)"
+    )
+    typer.echo(f"contact sheet: {report.contact_sheet}; details: {out / 'explore.json'}")

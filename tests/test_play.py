@@ -85,3 +85,36 @@ def test_play_refuses_an_unknown_code_a_head_without_u_and_a_head_of_another_ext
     finally:
         metadata.write_text(original)
     assert code == 1 and len(err.strip().splitlines()) == 1 and "was trained on extractor uniact-mini-random (000000000000)" in err
+
+
+def test_direction_angles_compare_displacements_and_ignore_ones_that_barely_moved():
+    from uniact_adapt.play import direction_angle_deg
+
+    assert direction_angle_deg([0.02, 0, 0], [0.05, 0.0, 0.0]) == pytest.approx(0.0)
+    assert direction_angle_deg([0.02, 0, 0], [0, 0.03, 0]) == pytest.approx(90.0)
+    assert direction_angle_deg([0.02, 0, 0], [0.001, 0, 0]) is None
+
+
+def test_explore_plays_each_code_on_every_robot_from_the_same_start(tmp_path, monkeypatch, capsys):
+    """Two of uniact-mini's pretraining heads (Panda, Z1), two codes, two steps each."""
+    from PIL import Image
+
+    from uniact_adapt.play import direction_angle_deg
+
+    out = tmp_path / "explore"
+    args = ["explore", "--robots", "panda,z1", "--codes", "3,100", "--steps-per-code", "2", "--out", out, "--json"]
+    code, stdout, err = run_cli(monkeypatch, capsys, *args)
+    assert code == 0, err
+    report = json.loads(stdout)
+    assert report["robots"] == ["panda_abs_joint", "z1_abs_joint"] and report["codes"] == [3, 100]
+    for played in ("3", "100"):
+        moved = report["displacement"][played]
+        angle = direction_angle_deg(moved["panda_abs_joint"], moved["z1_abs_joint"])
+        assert report["consistent"][played] == (angle is not None and angle <= 45.0)
+    assert report["consistent_fraction"] == sum(report["consistent"].values()) / 2
+    sheet = np.asarray(Image.open(report["contact_sheet"]))
+    assert sheet.shape[0] % 2 == 0 and sheet.shape[1] % 2 == 0 and sheet.any()
+    code, _, err = run_cli(monkeypatch, capsys, "explore", "--robots", "panda,airbot", "--codes", "3", "--out", tmp_path / "x")
+    assert code == 1 and "holds no head of robot 'airbot'; it holds kuka_iiwa_abs_eef" in err
+    code, _, err = run_cli(monkeypatch, capsys, "explore", "--robots", "panda", "--codes", "3", "--out", tmp_path / "y")
+    assert code == 1 and "at least two" in err

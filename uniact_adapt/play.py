@@ -21,8 +21,10 @@ from uniact_adapt.policy import Policy
 from uniact_adapt.sim.video import VideoWriter, tile
 
 
-def parse_codes(text: str) -> list[int]:
-    """'17,17,42' → [17, 17, 42], refusing what is not a code of the 256."""
+def parse_codes(text: str, allow_all: bool = False) -> list[int]:
+    """'17,17,42' → [17, 17, 42] (with `allow_all`, 'all' → every code), refusing what is not a code of the 256."""
+    if allow_all and text.strip() == "all":
+        return list(range(NUM_CODES))
     codes = []
     for part in (p.strip() for p in text.split(",")):
         if not part.isdigit() or not 0 <= int(part) < NUM_CODES:
@@ -53,37 +55,135 @@ class PlayReport:
         return asdict(self)
 
 
-def play_codes(
-    policy: Policy, codes: list[int], *, seed: int | None = None, steps_per_code: int = 1, video: Path | None = None
-) -> PlayReport:
+def _check_steerable(policy: Policy, steps_per_code: int) -> None:
     if not policy.metadata.universal_action:
         raise UniactError(f"head {policy.head_name!r} was trained with --no-universal-action: it ignores u*, so codes cannot steer it")
     if steps_per_code < 1:
         raise UniactError(f"--steps-per-code must be at least 1, got {steps_per_code}")
-    workspace = policy.workspace
-    env = workspace.sim_env(cameras=policy.metadata.head.cameras)
-    seed = workspace.task.seed if seed is None else seed
+
+
+def _run_codes(
+    policy: Policy, env, codes: list[int], seed: int, steps_per_code: int, writer: VideoWriter | None
+) -> tuple[list[CodeStep], dict]:
+    """The codes in order from one reset at `seed`; the steps and the last observation's images."""
     arm = env.spec.arms[0]
     first_gripper = sum(a.dof for a in env.spec.arms)  # proprio: every arm's joints, then the openings
+    observation = env.reset(seed)
+    policy.reset()
+
+    def tcp_in_base() -> list[float]:
+        base_position, base_rotation = env.robot.frame_pose(arm.base_frame)
+        tcp = env.robot.frame_pose(arm.tcp_frame)[0]
+        return [round(float(v), 4) for v in np.asarray(base_rotation).T @ (np.asarray(tcp) - np.asarray(base_position))]
+
+    steps = []
+    for code in codes:
+        start = tcp_in_base()
+        for _ in range(steps_per_code):
+            if writer is not None:
+                writer.append(tile(list(observation.images.values())))
+            action = policy.act({"images": observation.images, "proprio": observation.state, "instruction": env.instruction}, code)
+            observation = env.step(action).observation
+        steps.append(CodeStep(code, start, tcp_in_base(), round(float(observation.state[first_gripper]), 4)))
+    return steps, observation.images
+
+
+def play_codes(
+    policy: Policy, codes: list[int], *, seed: int | None = None, steps_per_code: int = 1, video: Path | None = None
+) -> PlayReport:
+    _check_steerable(policy, steps_per_code)
+    workspace = policy.workspace
+    seed = workspace.task.seed if seed is None else seed
+    env = workspace.sim_env(cameras=policy.metadata.head.cameras)
     try:
-        observation = env.reset(seed)
-        policy.reset()
-
-        def tcp_in_base() -> list[float]:
-            base_position, base_rotation = env.robot.frame_pose(arm.base_frame)
-            tcp = env.robot.frame_pose(arm.tcp_frame)[0]
-            return [round(float(v), 4) for v in np.asarray(base_rotation).T @ (np.asarray(tcp) - np.asarray(base_position))]
-
-        steps, writer = [], VideoWriter(video, workspace.robot.control_rate_hz) if video is not None else None
+        writer = VideoWriter(video, workspace.robot.control_rate_hz) if video is not None else None
         with writer if writer is not None else contextlib.nullcontext():
-            for code in codes:
-                start = tcp_in_base()
-                for _ in range(steps_per_code):
-                    if writer is not None:
-                        writer.append(tile(list(observation.images.values())))
-                    action = policy.act({"images": observation.images, "proprio": observation.state, "instruction": env.instruction}, code)
-                    observation = env.step(action).observation
-                steps.append(CodeStep(code, start, tcp_in_base(), round(float(observation.state[first_gripper]), 4)))
+            steps, _ = _run_codes(policy, env, codes, seed, steps_per_code, writer)
     finally:
         env.close()
     return PlayReport(policy.head_name or "", seed, len(codes) * steps_per_code, str(video) if video is not None else None, steps)
+
+
+# A displacement shorter than this (m) has no direction to compare.
+MIN_DISPLACEMENT = 0.005
+
+
+def direction_angle_deg(a: np.ndarray, b: np.ndarray) -> float | None:
+    """The angle between two displacements; None when either barely moved (no direction)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if np.linalg.norm(a) < MIN_DISPLACEMENT or np.linalg.norm(b) < MIN_DISPLACEMENT:
+        return None
+    cosine = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return float(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))))
+
+
+@dataclass(frozen=True)
+class ExploreReport:
+    robots: list[str]  # the heads, one column each
+    codes: list[int]
+    steps_per_code: int
+    seed: int
+    angle_deg: float
+    displacement: dict[str, dict[str, list[float]]]  # code → head → TCP displacement in the head's arm base frame (m)
+    consistent: dict[str, bool]  # code → every two robots' directions within angle_deg (all moved)
+    consistent_fraction: float
+    contact_sheet: str | None
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def explore_codes(
+    policies: list[Policy],
+    codes: list[int],
+    *,
+    steps_per_code: int = 10,
+    seed: int | None = None,
+    angle_deg: float = 45.0,
+    out: Path | None = None,
+) -> ExploreReport:
+    """Each code held for `steps_per_code` steps from the same start (each robot's scene at `seed`),
+    on every policy's robot: where each TCP went, whether the directions agree, and a contact sheet
+    (`out/contact-sheet.png`: one row per code, one column per robot, the last frame's first camera)."""
+    if len(policies) < 2:
+        raise UniactError("explore compares codes across robots: give at least two")
+    for policy in policies:
+        _check_steerable(policy, steps_per_code)
+    seed = policies[0].workspace.task.seed if seed is None else seed
+    displacement: dict[str, dict[str, list[float]]] = {str(code): {} for code in codes}
+    frames: dict[tuple[int, str], np.ndarray] = {}
+    names = [policy.head_name or policy.workspace.robot.name for policy in policies]
+    for name, policy in zip(names, policies):
+        env = policy.workspace.sim_env(cameras=policy.metadata.head.cameras)
+        try:
+            for code in codes:
+                (step,), images = _run_codes(policy, env, [code], seed, steps_per_code, None)
+                displacement[str(code)][name] = [round(e - s, 4) for s, e in zip(step.tcp_start, step.tcp_end)]
+                frames[(code, name)] = next(iter(images.values()))
+        finally:
+            env.close()
+    consistent = {}
+    for code, moved in displacement.items():
+        vectors = list(moved.values())
+        angles = [direction_angle_deg(a, b) for i, a in enumerate(vectors) for b in vectors[i + 1 :]]
+        consistent[code] = all(angle is not None and angle <= angle_deg for angle in angles)
+    sheet = _contact_sheet(frames, codes, names, Path(out) / "contact-sheet.png") if out is not None else None
+    fraction = sum(consistent.values()) / len(consistent)
+    return ExploreReport(names, codes, steps_per_code, seed, angle_deg, displacement, consistent, fraction, sheet)
+
+
+def _contact_sheet(frames: dict[tuple[int, str], np.ndarray], codes: list[int], names: list[str], path: Path) -> str:
+    from PIL import Image
+
+    from uniact_adapt.config import write_file_atomic
+
+    height = max(frame.shape[0] for frame in frames.values())
+    width = max(frame.shape[1] for frame in frames.values())
+    sheet = np.zeros((height * len(codes), width * len(names), 3), dtype=np.uint8)
+    for row, code in enumerate(codes):
+        for column, name in enumerate(names):
+            frame = frames[(code, name)]
+            sheet[row * height : row * height + frame.shape[0], column * width : column * width + frame.shape[1]] = frame
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_file_atomic(path, lambda tmp: Image.fromarray(sheet).save(tmp, format="PNG"))
+    return str(path)
