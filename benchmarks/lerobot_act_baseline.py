@@ -60,6 +60,8 @@ class ACTAdapter:
     """Makes a LeRobot ACTPolicy look like uniact_adapt.Policy to `evaluate()`."""
 
     execution = "lerobot-act"
+    # What evaluate() records of how chunks are executed: LeRobot's ACT runs its own queue.
+    execution_settings = {"execution": "lerobot-act"}
 
     def __init__(self, workspace, policy, pre, post):
         self.workspace = workspace
