@@ -12,9 +12,9 @@ domain is an (arm, control interface) pair and lists one dataset folder per task
 layout under `--out`), so the recipe trains on what it generates:
 
 - `--frames` (200K) over the datasets, each sized in episodes from the expert's episode length
-  for that arm and task (from `benchmarks/results/expert_success.json`, else two headless seeds
-  now): an even split when it fits the time budget `--minutes` (60), else fewer frames for the
-  domains that cost more per frame (`frame_shares`), the total unchanged;
+  for that arm and task (two headless seeds, measured now): an even split when it fits the time
+  budget `--minutes` (60), else fewer frames for the domains that cost more per frame
+  (`frame_shares`), the total unchanged;
 - on top of them, the datasets a domain lists under `fixed_datasets`: that many episodes of that
   task from that seed (scaled by `--scale`), outside the split's budget, so that adding one
   leaves the split as it was;
@@ -58,7 +58,6 @@ from uniact_adapt.workspace import load_workspace
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_RECIPE = REPO / "configs" / "pretrain" / "uniact-mini.yaml"
-EXPERT_RESULTS = REPO / "benchmarks" / "results" / "expert_success.json"
 # Table colour and light drawn per episode; the camera moves up to 3 cm (about 2 degrees of view).
 SCENE = SceneConfig(randomize_table_colour=True, randomize_light=True, camera_jitter=0.03)
 # Dataset k collects seeds k * SEED_STRIDE, ...: its own layouts, all below the eval seeds (100000).
@@ -96,11 +95,7 @@ class Dataset:
 
 
 def expert_steps(arm: str, task: str, variant: str, workspace: Path) -> float:
-    """Mean expert episode length: from the expert benchmark when it has the row, else two seeds now."""
-    if EXPERT_RESULTS.exists():
-        for row in json.loads(EXPERT_RESULTS.read_text())["rows"]:
-            if (row["robot"], row["task"], row["variant"]) == (arm, task, variant):
-                return float(row["mean_steps"])
+    """Mean expert episode length of two seeds, measured now (a tool never reads committed benchmark results)."""
     env = load_workspace(workspace).sim_env(task=task, variant=variant, cameras=[])
     try:
         return sum(rollout_expert(env, seed).length for seed in (0, 1)) / 2
