@@ -97,3 +97,26 @@ def test_a_mapping_that_names_a_missing_dimension_or_miscounts_is_refused(record
         open_demos(theirs, with_mapping(workspace, joints, state_dimensions=[{"name": f"{j}.pos"} for j in joints]))
     with pytest.raises(ConfigError, match="not gripper_range"):
         with_mapping(workspace, joints, gripper_range=[0, 100])
+
+
+def test_joint_limits_are_checked_per_arm_in_each_layout(tmp_path):
+    """A bimanual action holds [arm 0 joints, arm 0 gripper, arm 1 joints, arm 1 gripper]; the state
+    holds every arm's joints, then the grippers: each joint is checked against its own limits."""
+    from uniact_adapt.scaffold import new_robot
+    from uniact_adapt.training.demos import _check_joint_limits
+
+    workspace = load_workspace(new_robot("airbot_bimanual", interface="bimanual_abs_joint", out=tmp_path / "bimanual"))
+    interface = workspace.interface()
+    arms = workspace.robot.arms
+    # Each arm at a posture near joint1's upper limit, which lies outside joint2's range.
+    posture = [np.array(arm.home) for arm in arms]
+    for q, arm in zip(posture, arms):
+        q[0] = arm.upper[0] - 0.01
+        assert q[0] > arm.upper[1] + 0.05
+    action = np.concatenate([posture[0], [1.0], posture[1], [1.0]])[None]
+    state = np.concatenate([posture[0], posture[1], [1.0, 1.0]])[None]
+    _check_joint_limits(action, interface, "action", tmp_path, workspace)
+    _check_joint_limits(state, interface, "state", tmp_path, workspace)
+    action[0, 7] = arms[1].upper[0] + 1.0  # arm 1's first joint, after arm 0's gripper
+    with pytest.raises(UniactError, match=rf"action dimension 7 \({arms[1].joints[0]}\)"):
+        _check_joint_limits(action, interface, "action", tmp_path, workspace)

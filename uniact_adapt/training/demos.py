@@ -25,7 +25,7 @@ from uniact_adapt.data.reading import (
     read_features,
     read_local_dataset,
 )
-from uniact_adapt.data.recording import EXPERT_COLUMNS, INFO_FILE, dataset_kinematics, read_info, state_names
+from uniact_adapt.data.recording import EXPERT_COLUMNS, INFO_FILE, DatasetInfo, dataset_kinematics, read_info, state_names
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import RobotInterface, interface_names
 from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, Workspace
@@ -173,13 +173,13 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
                 f"joint positions then gripper openings, arms in {ROBOT_FILE} order"
             )
 
-    expert_path = _relative_on_dart_demos(root, workspace, interface)
+    dart_info = _dart_collection_for_relative(root, workspace, interface)
     dataset = read_local_dataset(
         root,
         {
             mapping.action: "action",
             **({mapping.state: "state"} if head.use_proprio else {}),
-            **({key: key for key in EXPERT_COLUMNS} if expert_path else {}),
+            **({key: key for key in EXPERT_COLUMNS} if dart_info is not None else {}),
         },
     )
     actions = _grippers_as_openings(
@@ -191,7 +191,7 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
     )
     if mapping.action_dimensions is not None and interface.arm_interface.frame == "joint space" and not interface.arm_interface.relative:
         _check_joint_limits(actions, interface, "action", root, workspace)
-    later_actions = expert_path_actions(root, dataset, interface) if expert_path else None
+    later_actions = expert_path_actions(root, dart_info, dataset, interface) if dart_info is not None else None
     proprio = None
     if head.use_proprio:
         proprio = _grippers_as_openings(
@@ -243,10 +243,11 @@ JOINT_LIMIT_TOLERANCE = 0.05  # rad (m for a prismatic joint)
 
 
 def _check_joint_limits(values: np.ndarray, interface: RobotInterface, what: str, root: Path, workspace: Workspace) -> None:
-    """Converted joint positions lie within the URDF limits, else the mapping's scale or offset is wrong."""
-    column = 0
-    for arm in interface.spec.arms:
-        for joint, lower, upper in zip(arm.joints, arm.lower, arm.upper):
+    """Converted joint positions lie within the URDF limits, else the mapping's scale or offset is wrong.
+    The state holds every arm's joints first; an action holds each arm's joints in its own slice."""
+    for arm, layout in zip(interface.spec.arms, interface.layout):
+        columns = range(layout.joints.start, layout.joints.stop) if what == "state" else range(layout.dims.start, layout.dims.stop)
+        for column, joint, lower, upper in zip(columns, arm.joints, arm.lower, arm.upper):
             low, high = float(values[:, column].min()), float(values[:, column].max())
             if low < lower - JOINT_LIMIT_TOLERANCE or high > upper + JOINT_LIMIT_TOLERANCE:
                 raise UniactError(
@@ -254,25 +255,25 @@ def _check_joint_limits(values: np.ndarray, interface: RobotInterface, what: str
                     f"{what}_dimensions[{column}] goes from {low:.3g} to {high:.3g}, outside the joint's limits "
                     f"[{lower:.3g}, {upper:.3g}] (rad); check its scale and offset (degrees to radians: scale {DEGREES:.7f})"
                 )
-            column += 1
 
 
-def _relative_on_dart_demos(root: Path, workspace: Workspace, interface: RobotInterface) -> bool:
-    """Whether the head learns a relative interface from a DART collection of ours (its `action` column)."""
+def _dart_collection_for_relative(root: Path, workspace: Workspace, interface: RobotInterface) -> DatasetInfo | None:
+    """The dataset's info when the head learns a relative interface from a DART collection of ours
+    (its `action` column), else None."""
     ours = workspace.features.action == "action" and workspace.features.action_dimensions is None
     if not interface.arm_interface.relative or not ours or not (root / INFO_FILE).is_file():
-        return False
-    return read_info(root).dart_noise > 0
+        return None
+    info = read_info(root)
+    return info if info.dart_noise > 0 else None
 
 
-def expert_path_actions(root: Path, dataset: LocalDataset, interface: RobotInterface) -> np.ndarray:
+def expert_path_actions(root: Path, info: DatasetInfo, dataset: LocalDataset, interface: RobotInterface) -> np.ndarray:
     """(N, A): each frame's action along the expert's own path, from the expert's previous command.
 
     In a DART collection the recorded action leads from the perturbed command in force back to the
     expert's command. That is the right first action of a chunk, but a relative chunk made of
     recorded actions would undo the perturbation at every one of its steps, although the policy,
     executing its own chunk, only needs it undone once: its later entries follow the expert's path."""
-    info = read_info(root)
     kinematics = dataset_kinematics(root, info)
     joints, grippers = (dataset.vectors[key] for key in EXPERT_COLUMNS)
     actions = np.zeros((len(joints), interface.action_dim))
