@@ -52,12 +52,8 @@ def main() -> None:
     from uniact_adapt.config import write_text_atomic
     from uniact_adapt.extractors.codebook import NUM_CODES
     from uniact_adapt.extractors.registry import EMBEDDED_HEADS, load_extractor
-    from uniact_adapt.heads.checkpoint import list_heads
-    from uniact_adapt.play import explore_codes
-    from uniact_adapt.policy import Policy
-    from uniact_adapt.scaffold import new_robot
+    from uniact_adapt.play import explore_codes, robot_policies
     from uniact_adapt.universal_actions import dataset_code_groups, js_divergence
-    from uniact_adapt.workspace import ROBOT_FILE
 
     extractor = load_extractor("uniact-mini")
     commands, pairs, datasets = [], [], []
@@ -90,14 +86,7 @@ def main() -> None:
     same_task = [matrix[i][j] for i, a in enumerate(pairs) for j, b in enumerate(pairs) if i < j and a["task"] == b["task"]]
     same_robot = [matrix[i][j] for i, a in enumerate(pairs) for j, b in enumerate(pairs) if i < j and a["robot"] == b["robot"]]
 
-    available = list_heads(EMBEDDED_HEADS)
-    policies = []
-    for robot in args.robots:
-        name = next(name for name in available if name.startswith(f"{robot}_"))
-        workspace = args.work / "explore" / "workspaces" / name
-        if not (workspace / ROBOT_FILE).is_file():
-            new_robot(robot, interface=name.removeprefix(f"{robot}_"), out=workspace)
-        policies.append(Policy.load(workspace, EMBEDDED_HEADS, head_name=name))
+    policies = robot_policies(args.robots, EMBEDDED_HEADS, args.work / "explore" / "workspaces")
     codes = args.codes or list(range(NUM_CODES))
     explored = explore_codes(policies, codes, steps_per_code=args.steps_per_code, angle_deg=args.angle, out=args.work / "explore")
     codes_arg = "all" if args.codes is None else ",".join(map(str, codes))

@@ -127,27 +127,11 @@ def explore(
     """Play each code from the same start on several robots and compare where their TCPs go: the
     fraction of codes whose directions agree (the paper's consistency claim) and a contact sheet."""
     from uniact_adapt.config import write_text_atomic
-    from uniact_adapt.errors import UniactError
     from uniact_adapt.extractors.registry import EMBEDDED_HEADS
-    from uniact_adapt.heads.checkpoint import list_heads
-    from uniact_adapt.play import explore_codes, parse_codes
-    from uniact_adapt.policy import Policy
-    from uniact_adapt.scaffold import new_robot
-    from uniact_adapt.workspace import ROBOT_FILE
+    from uniact_adapt.play import explore_codes, parse_codes, robot_policies
 
     chosen = parse_codes(codes, allow_all=True)
-    folder = heads or EMBEDDED_HEADS
-    available = list_heads(folder)
-    policies = []
-    for robot in [r.strip() for r in robots.split(",") if r.strip()]:
-        names = [name for name in available if name.startswith(f"{robot}_")]
-        if not names:
-            raise UniactError(f"--robots: {folder} holds no head of robot {robot!r}; it holds {', '.join(available) or 'none'}")
-        name = names[0]
-        workspace = out / "workspaces" / name
-        if not (workspace / ROBOT_FILE).is_file():
-            new_robot(robot, interface=name.removeprefix(f"{robot}_"), out=workspace)
-        policies.append(Policy.load(workspace, folder, head_name=name))
+    policies = robot_policies([r.strip() for r in robots.split(",") if r.strip()], heads or EMBEDDED_HEADS, out / "workspaces")
     report = explore_codes(policies, chosen, steps_per_code=steps_per_code, seed=seed, angle_deg=angle, out=out)
     write_text_atomic(out / "explore.json", json.dumps(report.to_json(), indent=2) + "\n")
     if as_json:

@@ -17,8 +17,11 @@ import numpy as np
 
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.codebook import NUM_CODES
+from uniact_adapt.heads.checkpoint import list_heads
 from uniact_adapt.policy import Policy
+from uniact_adapt.scaffold import new_robot
 from uniact_adapt.sim.video import VideoWriter, tile
+from uniact_adapt.workspace import ROBOT_FILE
 
 
 def parse_codes(text: str, allow_all: bool = False) -> list[int]:
@@ -102,6 +105,22 @@ def play_codes(
     finally:
         env.close()
     return PlayReport(policy.head_name or "", seed, len(codes) * steps_per_code, str(video) if video is not None else None, steps)
+
+
+def robot_policies(robots: list[str], heads: Path, workspaces: Path) -> list[Policy]:
+    """A policy per template robot from the first `ROBOT_INTERFACE` head of `heads` (uniact-mini's
+    pretraining heads, say), its workspace written by `new-robot` under `workspaces` once."""
+    available = list_heads(heads)
+    policies = []
+    for robot in robots:
+        names = [name for name in available if name.startswith(f"{robot}_")]
+        if not names:
+            raise UniactError(f"--robots: {heads} holds no head of robot {robot!r}; it holds {', '.join(available) or 'none'}")
+        workspace = Path(workspaces) / names[0]
+        if not (workspace / ROBOT_FILE).is_file():
+            new_robot(robot, interface=names[0].removeprefix(f"{robot}_"), out=workspace)
+        policies.append(Policy.load(workspace, heads, head_name=names[0]))
+    return policies
 
 
 # A displacement shorter than this (m) has no direction to compare.

@@ -370,8 +370,9 @@ def _step_threads(workspace: Workspace, config: TrainConfig, device: torch.devic
         torch.set_num_threads(threads)
 
 
-def _save_trained_head(out: Path, head_name: str, model: TrainedModel, workspace: Workspace, normalization, identity, config) -> None:
-    interface = workspace.interface()
+def _save_trained_head(
+    out: Path, head_name: str, model: TrainedModel, workspace: Workspace, interface, normalization, identity, config
+) -> None:
     metadata = HeadMetadata.for_head(
         model.head,
         robot=workspace.robot.name,
@@ -532,7 +533,7 @@ def _train_head(
     checkpoint(step)
 
     if accelerator.is_main_process:
-        _save_trained_head(out, head_name, accelerator.unwrap_model(model).cpu(), workspace, normalization, identity, config)
+        _save_trained_head(out, head_name, accelerator.unwrap_model(model).cpu(), workspace, interface, normalization, identity, config)
     accelerator.wait_for_everyone()
     result = TrainResult(
         head_folder=str(out),
