@@ -82,21 +82,39 @@ def codes(
 @app.command("play")
 def play(
     workspace: Path = typer.Argument(..., help="Robot workspace folder."),
-    codes: str = typer.Option(..., "--codes", help="Universal actions to execute in order, comma-separated (0-255), e.g. 17,17,42."),
+    codes: str | None = typer.Option(
+        None, "--codes", help="Universal actions to execute in order, comma-separated (0-255), e.g. 17,17,42."
+    ),
+    interactive: bool = typer.Option(False, "--interactive", help="Choose each next code at the keyboard instead of --codes."),
     head: Path = typer.Option(..., "--head", help="Head checkpoint folder (or one head's file) that decodes them."),
     head_name: str | None = typer.Option(None, help="Which head of the folder (default ROBOT_INTERFACE)."),
     steps_per_code: int = typer.Option(1, min=1, help="Control steps each code is held for."),
     seed: int | None = typer.Option(None, min=0, help="Scene seed (default: task.yaml's)."),
     video: Path | None = typer.Option(None, help="Write the cameras the head reads to this .mp4 or .gif."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    out: Path | None = typer.Option(
+        None, help="With --interactive, the folder for play-current.png, the cameras' view after each code (default: WORKSPACE/play)."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object (with --interactive, as the last line)."),
 ) -> None:
-    """Execute a chosen sequence of universal actions with a head in the PyBullet scene, bypassing
-    the extractor's choice; prints where the TCP went per code."""
+    """Execute chosen universal actions with a head in the PyBullet scene, bypassing the
+    extractor's choice: a listed sequence (--codes) or one code at a time from the keyboard
+    (--interactive); prints where the TCP went per code."""
+    import sys
+
+    from uniact_adapt.errors import UniactError
     from uniact_adapt.play import parse_codes, play_codes
+    from uniact_adapt.play_interactive import play_interactive
     from uniact_adapt.policy import Policy
 
-    chosen = parse_codes(codes)  # before anything loads: a typo fails fast
-    report = play_codes(Policy.load(workspace, head, head_name=head_name), chosen, seed=seed, steps_per_code=steps_per_code, video=video)
+    if interactive == (codes is not None):
+        raise UniactError("play: give exactly one of --codes CODES and --interactive")
+    chosen = None if interactive else parse_codes(codes)  # before anything loads: a typo fails fast
+    policy = Policy.load(workspace, head, head_name=head_name)
+    if chosen is None:
+        out = out or workspace / "play"
+        report = play_interactive(policy, sys.stdin, sys.stdout, out, seed=seed, steps_per_code=steps_per_code, video=video)
+    else:
+        report = play_codes(policy, chosen, seed=seed, steps_per_code=steps_per_code, video=video)
     if as_json:
         typer.echo(json.dumps(report.to_json()))
         return

@@ -44,6 +44,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "uniact_adapt.demo",
             "uniact_adapt.universal_actions",
             "uniact_adapt.play",
+            "uniact_adapt.play_interactive",
             "uniact_adapt",
         ),
     ),

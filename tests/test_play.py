@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import io
 import json
+import re
 import sys
 
 import av
 import numpy as np
 import pytest
-from conftest import small_workspace
+from conftest import SMALL_CAMERA_SIZE, small_workspace
 
 from uniact_adapt.training.trainer import TrainConfig, train_head
 from uniact_adapt_cli.main import main as cli_main
@@ -85,6 +87,64 @@ def test_play_refuses_an_unknown_code_a_head_without_u_and_a_head_of_another_ext
     finally:
         metadata.write_text(original)
     assert code == 1 and len(err.strip().splitlines()) == 1 and "was trained on extractor uniact-mini-random (000000000000)" in err
+
+
+def test_play_interactive_plays_the_typed_codes_repeats_on_enter_and_complains_about_bad_entries(heads, tmp_path, monkeypatch, capsys):
+    from PIL import Image
+
+    workspace, root = heads
+    video, out = tmp_path / "play.mp4", tmp_path / "view"
+    monkeypatch.setattr(sys, "stdin", io.StringIO("17\n\n42\nbogus\n300\nq\n"))
+    args = ["play", workspace.root, "--head", root / "with_u", "--interactive", "--steps-per-code", "2", "--out", out]
+    code, stdout, err = run_cli(monkeypatch, capsys, *args, "--video", video, "--json")
+    assert code == 0, err
+    *screen, last = stdout.splitlines()
+    report = json.loads(last)
+    assert [step["code"] for step in report["codes"]] == [17, 17, 42] and report["steps"] == 6
+    assert report["video"] == str(video)
+    with av.open(str(video)) as container:
+        assert container.streams.video[0].frames == 6
+    complaints = [line for line in screen if "is not a code" in line]
+    assert len(complaints) == 2 and "'bogus'" in complaints[0] and "'300'" in complaints[1]
+    # One pose line at the start and after each code, with the pose the report recorded.
+    shown = [line for line in screen if re.search(r"(start|code +\d+): TCP", line)]
+    assert len(shown) == 4 and all(f"view {out / 'play-current.png'}" in line for line in shown)
+    for line, step in zip(shown[1:], report["codes"]):
+        position, gripper = re.search(r"TCP \[(.*)\] m, gripper ([\d.]+)", line).groups()
+        assert np.allclose([float(v) for v in position.split(",")], step["tcp_end"], atol=6e-4)
+        assert float(gripper) == pytest.approx(step["gripper_end"], abs=6e-3)
+    view = np.asarray(Image.open(out / "play-current.png"))
+    assert view.shape == (SMALL_CAMERA_SIZE, SMALL_CAMERA_SIZE * len(workspace.head.cameras), 3) and view.any()
+
+
+def test_play_interactive_ends_at_q_or_the_end_of_the_stream_and_plays_as_codes_does(heads, tmp_path):
+    from PIL import Image
+
+    from uniact_adapt.play import play_codes
+    from uniact_adapt.play_interactive import play_interactive
+    from uniact_adapt.policy import Policy
+
+    workspace, root = heads
+    policy = Policy.load(workspace.root, root / "with_u")
+    view = tmp_path / "play-current.png"
+    untouched = play_interactive(policy, io.StringIO("q\n"), io.StringIO(), tmp_path, video=tmp_path / "none.mp4")
+    assert untouched.codes == [] and untouched.video is None and not (tmp_path / "none.mp4").exists()
+    start_view = np.asarray(Image.open(view))
+    screen = io.StringIO()
+    typed = play_interactive(policy, io.StringIO("\n17\n42"), screen, tmp_path, steps_per_code=2)
+    lines = screen.getvalue().splitlines(keepends=True)
+    assert lines[-2].startswith("code  42: TCP") and lines[-1] == "code> \n"  # Ctrl-D leaves the terminal on a fresh line
+    assert sum("no code to repeat yet" in line for line in lines) == 1
+    assert not np.array_equal(np.asarray(Image.open(view)), start_view)  # the view after the last code
+    listed = play_codes(policy, [17, 42], steps_per_code=2)
+    assert typed.codes == listed.codes and typed.steps == 4 and typed.video is None
+
+
+def test_play_takes_exactly_one_of_codes_and_interactive(heads, monkeypatch, capsys):
+    workspace, root = heads
+    for choice in (["--codes", "17", "--interactive"], []):
+        code, _, err = run_cli(monkeypatch, capsys, "play", workspace.root, "--head", root / "with_u", *choice)
+        assert code == 1 and err == "error: play: give exactly one of --codes CODES and --interactive\n"
 
 
 def test_direction_angles_compare_displacements_and_ignore_ones_that_barely_moved():

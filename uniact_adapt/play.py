@@ -1,15 +1,17 @@
 """`uniact-adapt play`: steer a robot in simulation by choosing its universal actions.
 
-Each listed code is decoded by the head for `steps_per_code` control steps in the workspace's
-scene (from task.yaml's seed, or --seed), in place of the code the extractor would pick: the
-paper's claim that a person can control a robot through universal actions, without kinematics.
-The head still reads its vision features and proprio. Writes a video of the cameras the head
-reads and returns, per code, where the TCP went in the robot's base frame.
+Each code, listed or typed (play_interactive), is decoded by the head for `steps_per_code`
+control steps in the workspace's scene (from task.yaml's seed, or --seed), in place of the code
+the extractor would pick: the paper's claim that a person can control a robot through universal
+actions, without kinematics. The head still reads its vision features and proprio. Writes a
+video of the cameras the head reads and returns, per code, where the TCP went in the robot's base
+frame.
 """
 
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -30,7 +32,7 @@ def parse_codes(text: str, allow_all: bool = False) -> list[int]:
         return list(range(NUM_CODES))
     codes = []
     for part in (p.strip() for p in text.split(",")):
-        if not part.isdigit() or not 0 <= int(part) < NUM_CODES:
+        if not part.isdecimal() or not 0 <= int(part) < NUM_CODES:
             raise UniactError(f"--codes: {part!r} is not a universal action; codes are 0 to {NUM_CODES - 1}, comma-separated")
         codes.append(int(part))
     if not codes:
@@ -65,46 +67,76 @@ def _check_steerable(policy: Policy, steps_per_code: int) -> None:
         raise UniactError(f"--steps-per-code must be at least 1, got {steps_per_code}")
 
 
-def _run_codes(
-    policy: Policy, env, codes: list[int], seed: int, steps_per_code: int, writer: VideoWriter | None
-) -> tuple[list[CodeStep], dict]:
-    """The codes in order from one reset at `seed`; the steps and the last observation's images."""
-    arm = env.spec.arms[0]
-    first_gripper = sum(a.dof for a in env.spec.arms)  # proprio: every arm's joints, then the openings
-    observation = env.reset(seed)
-    policy.reset()
+class CodePlayer:
+    """One scene, reset at `seed`, played code by code: each code is decoded by the head for
+    `steps_per_code` control steps. The loop that `--codes`, `--interactive` and `explore` share."""
 
-    def tcp_in_base() -> list[float]:
-        base_position, base_rotation = env.robot.frame_pose(arm.base_frame)
-        tcp = env.robot.frame_pose(arm.tcp_frame)[0]
+    def __init__(self, policy: Policy, env, seed: int, steps_per_code: int, writer: VideoWriter | None = None):
+        self.policy, self.env, self.seed, self.steps_per_code, self.writer = policy, env, seed, steps_per_code, writer
+        self.steps: list[CodeStep] = []
+        self._arm = env.spec.arms[0]
+        self._first_gripper = sum(a.dof for a in env.spec.arms)  # proprio: every arm's joints, then the openings
+        self.observation = env.reset(seed)
+        policy.reset()
+
+    def tcp_in_base(self) -> list[float]:
+        base_position, base_rotation = self.env.robot.frame_pose(self._arm.base_frame)
+        tcp = self.env.robot.frame_pose(self._arm.tcp_frame)[0]
         return [round(float(v), 4) for v in np.asarray(base_rotation).T @ (np.asarray(tcp) - np.asarray(base_position))]
 
-    steps = []
-    for code in codes:
-        start = tcp_in_base()
-        for _ in range(steps_per_code):
-            if writer is not None:
-                writer.append(tile(list(observation.images.values())))
-            action = policy.act({"images": observation.images, "proprio": observation.state, "instruction": env.instruction}, code)
-            observation = env.step(action).observation
-        steps.append(CodeStep(code, start, tcp_in_base(), round(float(observation.state[first_gripper]), 4)))
-    return steps, observation.images
+    def gripper(self) -> float:
+        return round(float(self.observation.state[self._first_gripper]), 4)
+
+    def view(self) -> np.ndarray:
+        """The cameras the head reads, side by side."""
+        return tile(list(self.observation.images.values()))
+
+    def play(self, code: int) -> CodeStep:
+        start = self.tcp_in_base()
+        for _ in range(self.steps_per_code):
+            if self.writer is not None:
+                self.writer.append(self.view())
+            inputs = {"images": self.observation.images, "proprio": self.observation.state, "instruction": self.env.instruction}
+            self.observation = self.env.step(self.policy.act(inputs, code)).observation
+        self.steps.append(CodeStep(code, start, self.tcp_in_base(), self.gripper()))
+        return self.steps[-1]
+
+    def report(self) -> PlayReport:
+        video = str(self.writer.path) if self.writer is not None and self.writer.frames else None  # no frame, no file
+        return PlayReport(self.policy.head_name or "", self.seed, len(self.steps) * self.steps_per_code, video, list(self.steps))
+
+
+@contextlib.contextmanager
+def playing(policy: Policy, *, seed: int | None = None, steps_per_code: int = 1, video: Path | None = None) -> Iterator[CodePlayer]:
+    """A CodePlayer in the head's scene (task.yaml's seed unless `seed`) writing `video`; the video
+    is in place once the block ends without an error."""
+    _check_steerable(policy, steps_per_code)
+    workspace = policy.workspace
+    env = workspace.sim_env(cameras=policy.metadata.head.cameras)
+    try:
+        writer = VideoWriter(video, workspace.robot.control_rate_hz) if video is not None else None
+        with writer if writer is not None else contextlib.nullcontext():
+            yield CodePlayer(policy, env, workspace.task.seed if seed is None else seed, steps_per_code, writer)
+    finally:
+        env.close()
 
 
 def play_codes(
     policy: Policy, codes: list[int], *, seed: int | None = None, steps_per_code: int = 1, video: Path | None = None
 ) -> PlayReport:
-    _check_steerable(policy, steps_per_code)
-    workspace = policy.workspace
-    seed = workspace.task.seed if seed is None else seed
-    env = workspace.sim_env(cameras=policy.metadata.head.cameras)
-    try:
-        writer = VideoWriter(video, workspace.robot.control_rate_hz) if video is not None else None
-        with writer if writer is not None else contextlib.nullcontext():
-            steps, _ = _run_codes(policy, env, codes, seed, steps_per_code, writer)
-    finally:
-        env.close()
-    return PlayReport(policy.head_name or "", seed, len(codes) * steps_per_code, str(video) if video is not None else None, steps)
+    with playing(policy, seed=seed, steps_per_code=steps_per_code, video=video) as player:
+        for code in codes:
+            player.play(code)
+    return player.report()
+
+
+def write_png(image: np.ndarray, path: Path) -> str:
+    from PIL import Image
+
+    from uniact_adapt.config import write_file_atomic
+
+    write_file_atomic(path, lambda tmp: Image.fromarray(image).save(tmp, format="PNG"))
+    return str(path)
 
 
 def robot_policies(robots: list[str], heads: Path, workspaces: Path) -> list[Policy]:
@@ -176,9 +208,10 @@ def explore_codes(
         env = policy.workspace.sim_env(cameras=policy.metadata.head.cameras)
         try:
             for code in codes:
-                (step,), images = _run_codes(policy, env, [code], seed, steps_per_code, None)
+                player = CodePlayer(policy, env, seed, steps_per_code)
+                step = player.play(code)
                 displacement[str(code)][name] = [round(e - s, 4) for s, e in zip(step.tcp_start, step.tcp_end)]
-                frames[(code, name)] = next(iter(images.values()))
+                frames[(code, name)] = next(iter(player.observation.images.values()))
         finally:
             env.close()
     consistent = {}
@@ -192,10 +225,6 @@ def explore_codes(
 
 
 def _contact_sheet(frames: dict[tuple[int, str], np.ndarray], codes: list[int], names: list[str], path: Path) -> str:
-    from PIL import Image
-
-    from uniact_adapt.config import write_file_atomic
-
     height = max(frame.shape[0] for frame in frames.values())
     width = max(frame.shape[1] for frame in frames.values())
     sheet = np.zeros((height * len(codes), width * len(names), 3), dtype=np.uint8)
@@ -203,6 +232,4 @@ def _contact_sheet(frames: dict[tuple[int, str], np.ndarray], codes: list[int], 
         for column, name in enumerate(names):
             frame = frames[(code, name)]
             sheet[row * height : row * height + frame.shape[0], column * width : column * width + frame.shape[1]] = frame
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_file_atomic(path, lambda tmp: Image.fromarray(sheet).save(tmp, format="PNG"))
-    return str(path)
+    return write_png(sheet, path)
