@@ -7,13 +7,13 @@ DEMO_DIR ?= runs/demo
 
 .PHONY: setup demo test test-slow lint format
 
-# The LeRobot policy plugin (plugins/lerobot_policy_uniact) is its own distribution: LeRobot finds
-# plugins by distribution name.
-$(STAMP): pyproject.toml plugins/lerobot_policy_uniact/pyproject.toml
+# The LeRobot plugins (plugins/lerobot_policy_uniact, plugins/lerobot_robot_uniact_sim) are their own
+# distributions: LeRobot finds plugins by distribution name.
+$(STAMP): pyproject.toml plugins/lerobot_policy_uniact/pyproject.toml plugins/lerobot_robot_uniact_sim/pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip
 	$(PY) -m pip install -e '.[dev]'
-	$(PY) -m pip install -e plugins/lerobot_policy_uniact
+	$(PY) -m pip install -e plugins/lerobot_policy_uniact -e plugins/lerobot_robot_uniact_sim
 	touch $(STAMP)
 
 setup: $(STAMP)

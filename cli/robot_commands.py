@@ -19,7 +19,9 @@ def _names(text: str | None) -> list[str]:
 @app.command("new-robot")
 def new_robot_command(
     name: str = typer.Argument(..., help="Robot name; a template name (see `uniact-adapt robots`) uses that template."),
-    interface: str | None = typer.Option(None, help="Control interface (see `uniact-adapt interfaces`); default: the template's."),
+    interface: str | None = typer.Option(
+        None, help="Control interface (see `uniact-adapt interfaces`), or raw with --dataset; default: the template's."
+    ),
     template: str | None = typer.Option(None, help="Start from this template."),
     urdf: Path | None = typer.Option(None, help="Declare the robot from a URDF file instead of a template."),
     tcp_frame: str | None = typer.Option(None, help="With --urdf: the tool centre point link/frame."),
@@ -35,6 +37,9 @@ def new_robot_command(
     ),
     out: Path | None = typer.Option(None, help="Workspace folder (default: ./NAME)."),
     force: bool = typer.Option(False, "--force", help="Rewrite the workspace files of an existing folder."),
+    dataset: Path | None = typer.Option(
+        None, help="With --interface raw: the LeRobot dataset whose cameras, state and action (as they stand) the robot has."
+    ),
 ) -> None:
     """Write a validated robot workspace (robot spec, head, task and feature configs, README)."""
     urdf_arm = None
@@ -55,6 +60,7 @@ def new_robot_command(
         mlp_recipe=mlp_recipe,
         out=out,
         force=force,
+        dataset=dataset,
     )
     typer.echo(f"wrote robot workspace {folder} (next steps: {folder / 'README.md'})")
 

@@ -170,6 +170,71 @@ def small_workspace(folder, interface: str = "abs_joint", size: int = SMALL_CAME
     return load_workspace(folder)
 
 
+def as_follower(vectors: np.ndarray) -> np.ndarray:
+    """AIRBOT states or absolute joint actions of ours (..., 7) in a LeRobot follower's layout:
+    `<joint>.pos` in degrees in reverse order, then `gripper.pos` from 0 (closed) to 100 (open)."""
+    return np.concatenate([np.degrees(vectors[..., 5::-1]), vectors[..., 6:] * 100], axis=-1)
+
+
+def from_follower(vectors: np.ndarray) -> np.ndarray:
+    """The inverse of as_follower."""
+    return np.concatenate([np.radians(vectors[..., 5::-1]), vectors[..., 6:] / 100], axis=-1)
+
+
+def follower_like_dataset(root, size: int = SMALL_CAMERA_SIZE):
+    """Two AIRBOT expert episodes of ours (collected into root/ours), and the same states and actions
+    written through LeRobot's own API in a follower's layout (as_follower) into root/theirs, with
+    cameras `front` and `hand`. Returns (workspace, our episodes' columns, theirs, joint names)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from uniact_adapt.collect import CollectConfig, collect
+    from uniact_adapt.data.reading import episode_columns
+    from uniact_adapt.data.recording import open_dataset
+
+    workspace = small_workspace(root / "airbot", size=size)
+    ours = root / "ours"
+    collect(workspace, ours, CollectConfig(episodes=2, cameras=["primary", "wrist"], dart_noise=0.0), progress=False)
+    episodes = episode_columns(open_dataset(ours), ["observation.state", "action"])
+    joints = workspace.robot.arms[0].joints
+    names = [f"{joint}.pos" for joint in reversed(joints)] + ["gripper.pos"]
+    vector = {"dtype": "float32", "shape": (7,), "names": names}
+    image = {"dtype": "video", "shape": (size, size, 3), "names": ["height", "width", "channels"]}
+    features = {"observation.images.front": image, "observation.images.hand": image, "observation.state": vector, "action": vector}
+    dataset = LeRobotDataset.create("someone/so_follower_like", fps=20, root=root / "theirs", features=features, use_videos=True)
+    rng = np.random.default_rng(0)
+    for columns in episodes:
+        states, actions = (as_follower(columns[key]).astype(np.float32) for key in ("observation.state", "action"))
+        for state, action in zip(states, actions):
+            frame = {
+                key: rng.integers(0, 255, (size, size, 3), dtype=np.uint8)
+                for key in ("observation.images.front", "observation.images.hand")
+            }
+            dataset.add_frame({**frame, "observation.state": state, "action": action, "task": "stack the small cube on the cuboid"})
+        dataset.save_episode()
+    dataset.finalize()
+    return workspace, episodes, root / "theirs", joints
+
+
+def map_follower_like(workspace, joints, joint_scale=None, **changes):
+    """The workspace with features.yaml mapping the follower-like dataset onto ours (joints from
+    degrees unless joint_scale says otherwise, the gripper from 0-100); `changes` replace fields."""
+    import yaml
+
+    from uniact_adapt.data.features import DEGREES
+    from uniact_adapt.workspace import FEATURES_FILE, load_workspace
+
+    scale = DEGREES if joint_scale is None else joint_scale
+    dimensions = [{"name": f"{joint}.pos", "scale": scale} for joint in joints] + [{"name": "gripper.pos", "scale": 0.01}]
+    mapping = {
+        "cameras": {"primary": "observation.images.front", "wrist": "observation.images.hand"},
+        "state_dimensions": dimensions,
+        "action_dimensions": dimensions,
+        **changes,
+    }
+    (workspace.root / FEATURES_FILE).write_text(yaml.safe_dump(mapping, sort_keys=False))
+    return load_workspace(workspace.root)
+
+
 @pytest.fixture()
 def airbot_workspace(tmp_path):
     from uniact_adapt.scaffold import new_robot
@@ -189,6 +254,21 @@ def feature_cache_dir(tmp_path, monkeypatch):
     """Every test gets its own feature cache, never the user's."""
     monkeypatch.setenv("UNIACT_ADAPT_CACHE", str(tmp_path / "feature-cache"))
     return tmp_path / "feature-cache"
+
+
+def lerobot_policy(folder):
+    """What `--policy.path=FOLDER` gives a LeRobot script: the plugin found among the installed
+    distributions, the type resolved by name, the policy and its processors loaded from the folder."""
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+    from lerobot.utils.import_utils import register_third_party_plugins
+
+    register_third_party_plugins()
+    config = PreTrainedConfig.from_pretrained(folder)
+    assert config.type == "uniact"
+    policy = get_policy_class(config.type).from_pretrained(folder, config=config)
+    preprocessor, postprocessor = make_pre_post_processors(config, pretrained_path=str(folder))
+    return policy, preprocessor, postprocessor
 
 
 @pytest.fixture(scope="session")

@@ -5,18 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import yaml
-from conftest import small_workspace
+from conftest import follower_like_dataset, map_follower_like
 
-from uniact_adapt.collect import CollectConfig, collect
 from uniact_adapt.config import ConfigError
 from uniact_adapt.data.features import DEGREES
-from uniact_adapt.data.reading import episode_columns
-from uniact_adapt.data.recording import open_dataset
 from uniact_adapt.errors import UniactError
 from uniact_adapt.training.demos import open_demos
 from uniact_adapt.training.trainer import TrainConfig, train_head
-from uniact_adapt.workspace import FEATURES_FILE, load_workspace
+from uniact_adapt.workspace import load_workspace
 
 SIZE = 32
 
@@ -26,53 +22,19 @@ def recorded(tmp_path_factory):
     """Two AIRBOT expert episodes of ours, and the same states and actions written through
     LeRobot's own API in a follower's layout: `<joint>.pos` in degrees in reverse order, then
     `gripper.pos` from 0 (closed) to 100 (open)."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    root = tmp_path_factory.mktemp("foreign")
-    workspace = small_workspace(root / "airbot")
-    ours = root / "ours"
-    collect(workspace, ours, CollectConfig(episodes=2, cameras=["primary", "wrist"], dart_noise=0.0), progress=False)
-    episodes = episode_columns(open_dataset(ours), ["observation.state", "action"])
-    joints = workspace.robot.arms[0].joints
-    names = [f"{joint}.pos" for joint in reversed(joints)] + ["gripper.pos"]
-
-    def foreign(vectors: np.ndarray) -> np.ndarray:
-        return np.concatenate([np.degrees(vectors[:, 5::-1]), vectors[:, 6:] * 100], axis=1).astype(np.float32)
-
-    vector = {"dtype": "float32", "shape": (7,), "names": names}
-    image = {"dtype": "video", "shape": (SIZE, SIZE, 3), "names": ["height", "width", "channels"]}
-    features = {"observation.images.front": image, "observation.images.hand": image, "observation.state": vector, "action": vector}
-    dataset = LeRobotDataset.create("someone/so_follower_like", fps=20, root=root / "theirs", features=features, use_videos=True)
-    rng = np.random.default_rng(0)
-    for columns in episodes:
-        for state, action in zip(foreign(columns["observation.state"]), foreign(columns["action"])):
-            frame = {
-                key: rng.integers(0, 255, (SIZE, SIZE, 3), dtype=np.uint8)
-                for key in ("observation.images.front", "observation.images.hand")
-            }
-            dataset.add_frame({**frame, "observation.state": state, "action": action, "task": "stack the small cube on the cuboid"})
-        dataset.save_episode()
-    dataset.finalize()
-    return workspace, episodes, root / "theirs", joints
+    return follower_like_dataset(tmp_path_factory.mktemp("foreign"), size=SIZE)
 
 
 def with_mapping(workspace, joints, joint_scale=DEGREES, **changes):
     """The workspace with features.yaml mapping the follower-like dataset onto ours."""
-    dimensions = [{"name": f"{joint}.pos", "scale": joint_scale} for joint in joints] + [{"name": "gripper.pos", "scale": 0.01}]
-    mapping = {
-        "cameras": {"primary": "observation.images.front", "wrist": "observation.images.hand"},
-        "state_dimensions": dimensions,
-        "action_dimensions": dimensions,
-        **changes,
-    }
-    (workspace.root / FEATURES_FILE).write_text(yaml.safe_dump(mapping, sort_keys=False))
-    return load_workspace(workspace.root)
+    return map_follower_like(workspace, joints, joint_scale, **changes)
 
 
 def test_a_dataset_in_its_own_names_order_and_units_trains_a_head(recorded, tmp_path, random_extractor):
     workspace, episodes, theirs, joints = recorded
     mapped = with_mapping(workspace, joints)
     demos = open_demos(theirs, mapped)
+    assert demos.recorded_state_names == [f"{joint}.pos" for joint in reversed(joints)] + ["gripper.pos"]
     np.testing.assert_allclose(demos.actions, np.concatenate([e["action"] for e in episodes]), atol=1e-5)
     np.testing.assert_allclose(demos.proprio, np.concatenate([e["observation.state"] for e in episodes]), atol=1e-5)
     result = train_head(mapped, theirs, tmp_path / "heads", random_extractor, TrainConfig(steps=5, batch_size=8), progress=False)

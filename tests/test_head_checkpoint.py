@@ -172,6 +172,19 @@ def test_metadata_must_agree_with_itself():
         HeadMetadata.model_validate(data)
 
 
+def test_recorded_state_names_are_optional_and_validated(tmp_path):
+    head, metadata = mlp_head()
+    assert metadata.recorded_state_names is None and "recorded_state_names" in metadata.model_dump()
+    names = ["joint6.pos", "joint5.pos", "gripper.pos"]
+    named = HeadMetadata.model_validate({**metadata.model_dump(), "recorded_state_names": names})
+    save_head(tmp_path, "h", head, named)
+    assert load_head(tmp_path, "h").metadata.recorded_state_names == names
+    with pytest.raises(ValueError, match="recorded_state_names: a name is listed twice"):
+        HeadMetadata.model_validate({**metadata.model_dump(), "recorded_state_names": ["a", "a"]})
+    with pytest.raises(ValueError, match="recorded_state_names: a list of non-empty names"):
+        HeadMetadata.model_validate({**metadata.model_dump(), "recorded_state_names": []})
+
+
 def test_metadata_of_another_head_is_refused_when_saving(tmp_path):
     head, _ = mlp_head()
     _, other = act_head()

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 import torch
+from conftest import lerobot_policy
 from typer.testing import CliRunner
 
 from uniact_adapt.errors import NonFiniteObservationError
@@ -33,21 +34,6 @@ def exported(demo_dataset, random_extractor, tmp_path_factory):
     result = CliRunner().invoke(app, ["export", str(workspace.root), "--head", str(root / "heads"), "--out", str(root / "exported")])
     assert result.exit_code == 0, result.output
     return workspace, root / "heads", root / "exported"
-
-
-def lerobot_policy(folder):
-    """What `--policy.path=FOLDER` gives a LeRobot script: the plugin found among the installed
-    distributions, the type resolved by name, the policy and its processors loaded from the folder."""
-    from lerobot.configs.policies import PreTrainedConfig
-    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
-    from lerobot.utils.import_utils import register_third_party_plugins
-
-    register_third_party_plugins()
-    config = PreTrainedConfig.from_pretrained(folder)
-    assert config.type == "uniact"
-    policy = get_policy_class(config.type).from_pretrained(folder, config=config)
-    preprocessor, postprocessor = make_pre_post_processors(config, pretrained_path=str(folder))
-    return policy, preprocessor, postprocessor
 
 
 def observations(workspace, steps):

@@ -19,7 +19,7 @@ from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.robot.tcp_convention import FINGERTIP_CLEARANCE, convention_rotation, fingertip_depth, needs_new_frame
 from uniact_adapt.robot.urdf import read_urdf, resolve_urdf
-from uniact_adapt.robot.urdf_import import bound_continuous_joints
+from uniact_adapt.robot.urdf_import import borrow_missing_efforts, bound_continuous_joints
 from uniact_adapt.scaffold import UrdfArm, new_robot
 from uniact_adapt.sim.env import robot_geometry
 from uniact_adapt.sim.task_config import RegionConfig
@@ -248,6 +248,30 @@ def test_continuous_joints_are_bounded_and_unaligned_hinges_are_revolute(tmp_pat
     after = read_urdf(urdf).joints["roll"]
     assert after.kind == "revolute" and (after.lower, after.upper) == (pytest.approx(-2 * math.pi), pytest.approx(2 * math.pi))
     assert after.velocity == pytest.approx(2.0)  # the URDF's own limits kept
-    # No <limit> at all: no effort is made up (SimRobot refuses a joint with effort 0 by name).
-    spin = next(j for j in ET.parse(urdf).getroot().iter("joint") if j.get("name") == "spin").find("limit")
-    assert (spin.get("effort"), spin.get("velocity")) == ("0", "0")
+
+    # No <limit> at all: bounding makes up no effort (SimRobot refuses a joint with effort 0 by name) ...
+    def limit_of(name):
+        return next(j for j in ET.parse(urdf).getroot().iter("joint") if j.get("name") == name).find("limit")
+
+    assert (limit_of("spin").get("effort"), limit_of("spin").get("velocity")) == ("0", "0")
+    # ... new-robot then gives it the strongest named joint's effort, and says so in robot.yaml.
+    tree = ET.parse(urdf)
+    next(j for j in tree.getroot().iter("joint") if j.get("name") == "roll").find("limit").set("effort", "7")
+    tree.write(urdf)
+    assert borrow_missing_efforts(urdf, ["roll", "jaw", "spin"]) == (["spin"], 7.0)
+    assert limit_of("spin").get("effort") == "7"
+    assert borrow_missing_efforts(urdf, ["spin"]) == ([], None)  # nothing missing any more
+
+
+def test_an_arm_with_no_effort_anywhere_borrows_none(tmp_path):
+    urdf = tmp_path / "arm.urdf"
+    link = (
+        '<link name="{}"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
+    )
+    urdf.write_text(
+        f"""<robot name="arm">{link.format("base")}{link.format("a")}
+        <joint name="spin" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
+          <limit lower="-1" upper="1" effort="0" velocity="1"/></joint></robot>"""
+    )
+    assert borrow_missing_efforts(urdf, ["spin"]) == ([], None)
+    assert ET.parse(urdf).getroot().find("joint/limit").get("effort") == "0"

@@ -160,6 +160,22 @@ def test_force_replaces_the_copied_urdf_and_keeps_user_data(tmp_path):
     assert (folder / "demos").is_dir() and sorted(p.name for p in tmp_path.iterdir()) == ["arm", "tiny"]
 
 
+def test_an_arm_that_cannot_point_down_is_placed_without_an_ik_search(tmp_path, monkeypatch):
+    """The two-joint arm's TCP never points down: new-robot says the task cannot run yet, and
+    finds that out from its posture samples, not by running the top-down IK from every start."""
+    from uniact_adapt.sim.tasks import reach
+
+    def no_ik(*args, **kwargs):
+        raise AssertionError("the top-down IK ran for an arm that cannot point down")
+
+    monkeypatch.setattr(reach._TopDownSolver, "solve", no_ik)
+    source = tmp_path / "tiny.urdf"
+    source.write_text(two_joint_urdf("base.stl", "base.stl", "base.stl"))
+    (tmp_path / "base.stl").write_text(TRIANGLE_STL)
+    folder = new_robot("tiny", urdf=UrdfArm(source, "tool", ["j1", "j2"], []), out=tmp_path / "tiny")
+    assert yaml.safe_load((folder / "robot.yaml").read_text())["arms"][0]["home"] == [0.0, 0.0]  # the zero posture kept
+
+
 URDF_HEAD = '<?xml version="1.0"?>\n<robot name="r">\n'
 LIMIT = '<limit lower="-1" upper="1" effort="1" velocity="1"/>'
 

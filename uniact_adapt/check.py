@@ -374,6 +374,7 @@ def _advice(workspace: Workspace, arms: list[ArmCheck], verdict: str, verdicts: 
 def check_workspace(workspace: Workspace, *, seeds: int = 10, out: Path, progress: bool = False) -> CheckReport:
     """Measure the workspace's robot against every task and its own task's expert (module docstring);
     writes the camera PNGs to `out`."""
+    workspace.require_kinematics("`uniact-adapt check`")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     kinematics = workspace.kinematics()

@@ -305,6 +305,7 @@ def collect(
     progress: bool = True,
 ) -> CollectReport:
     """Collect until the dataset at `out` holds `config.episodes` episodes."""
+    workspace.require_kinematics("`uniact-adapt collect` (the scripted expert in the simulator)")
     out = Path(out)
     with exclusive(out.with_name(f".{out.name}.lock"), f"dataset {out}"):
         return _collect(workspace, out, config, resume, video, progress)

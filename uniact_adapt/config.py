@@ -90,9 +90,10 @@ def _represent_list(dumper: yaml.SafeDumper, data: list) -> yaml.Node:
 _ReadableDumper.add_representer(list, _represent_list)
 
 
-def dump_model(model: StrictModel, header: str = "") -> str:
-    """YAML text of a config, in field order, with an optional comment header."""
-    body = yaml.dump(model.model_dump(mode="json"), Dumper=_ReadableDumper, sort_keys=False, width=100)
+def dump_model(model: StrictModel, header: str = "", only_set: bool = False) -> str:
+    """YAML text of a config, in field order, with an optional comment header; `only_set`: only
+    the fields the model was given (the others keep their defaults when it is loaded)."""
+    body = yaml.dump(model.model_dump(mode="json", exclude_unset=only_set), Dumper=_ReadableDumper, sort_keys=False, width=100)
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
     return comment + body
 

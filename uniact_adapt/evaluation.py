@@ -212,6 +212,7 @@ def evaluate(
     from tqdm.auto import tqdm
 
     workspace = policy.workspace
+    workspace.require_kinematics("`uniact-adapt eval` (closed-loop rollouts in the simulator)")
     task = workspace.task
     episodes = task.episodes if episodes is None else episodes
     variant = variant or task.variant

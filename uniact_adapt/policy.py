@@ -9,7 +9,9 @@
 `act` runs extractor → u* → vision backbone → head → de-normalization, and returns the action in
 the workspace interface's layout (`policy.action_names`). Turn it into a joint command with
 `uniact_adapt.interfaces.InterfaceExecutor`, which applies the safety envelope of `robot.yaml`;
-on a real robot, send that command to your joint position controller.
+on a real robot, send that command to your joint position controller. A raw head's action is the
+dataset's own vector: `policy.interface.safe_action(action)` applies its envelope (finite, within
+the bounds measured on the training actions).
 
 Execution modes: `replan` (as the official code: predict a chunk every step, execute its first
 action), `open_loop` (execute `open_loop_steps` actions of a chunk before predicting again),
@@ -44,9 +46,10 @@ from uniact_adapt.errors import NonFiniteObservationError, UniactError
 from uniact_adapt.extractors.lora import ExtractorLora
 from uniact_adapt.extractors.registry import load_extractor
 from uniact_adapt.extractors.weights import load_strict
-from uniact_adapt.heads.checkpoint import list_heads, load_extractor_lora_state, load_head
+from uniact_adapt.heads.checkpoint import HeadMetadata, list_heads, load_extractor_lora_state, load_head
 from uniact_adapt.heads.config import ExecutionMode
 from uniact_adapt.heads.inputs import normalized_proprio, observation_features
+from uniact_adapt.interfaces import RAW_INTERFACE, RawInterface, RobotInterface
 from uniact_adapt.workspace import Workspace, load_workspace
 
 EXECUTION_MODES = get_args(ExecutionMode)
@@ -83,6 +86,22 @@ def resolve_head(path: Path, name: str | None, workspace: Workspace) -> tuple[Pa
     raise UniactError(f"{path} holds several heads ({', '.join(available)}); choose one with --head-name")
 
 
+def head_interface(workspace: Workspace, metadata: HeadMetadata) -> RobotInterface | RawInterface:
+    """The interface a head's actions are in: the workspace's, checked against the head's action
+    names; for a raw head, the one its checkpoint defines (names and bounds from its dataset)."""
+    if metadata.robot != workspace.robot.name or metadata.interface != workspace.robot.interface:
+        raise UniactError(
+            f"head was trained for robot {metadata.robot!r} with interface {metadata.interface!r}, but the workspace is "
+            f"robot {workspace.robot.name!r} with interface {workspace.robot.interface!r}"
+        )
+    if metadata.interface == RAW_INTERFACE:
+        return RawInterface(metadata.action_names, metadata.action_bounds)
+    interface = workspace.interface(metadata.interface)
+    if metadata.action_names != interface.action_names:
+        raise UniactError(f"head action names {metadata.action_names} differ from interface {interface.name}: {interface.action_names}")
+    return interface
+
+
 class Policy:
     def __init__(
         self,
@@ -102,14 +121,7 @@ class Policy:
         evaluation results)."""
         if execution not in EXECUTION_MODES:
             raise UniactError(f"unknown execution mode {execution!r}; valid: {', '.join(EXECUTION_MODES)}")
-        interface = workspace.interface(metadata.interface)
-        if metadata.robot != workspace.robot.name or metadata.interface != workspace.robot.interface:
-            raise UniactError(
-                f"head was trained for robot {metadata.robot!r} with interface {metadata.interface!r}, but the workspace is "
-                f"robot {workspace.robot.name!r} with interface {workspace.robot.interface!r}"
-            )
-        if metadata.action_names != interface.action_names:
-            raise UniactError(f"head action names {metadata.action_names} differ from interface {interface.name}: {interface.action_names}")
+        self.interface = head_interface(workspace, metadata)
         self.workspace = workspace
         self.head_name, self.head_folder = head_name, head_folder
         self.head = head.to(device).eval()

@@ -1,4 +1,5 @@
-"""`uniact-adapt new-robot`: write a validated robot workspace from a template or a URDF.
+"""`uniact-adapt new-robot`: write a validated robot workspace from a template, a URDF, or (interface
+`raw`) a LeRobot dataset's cameras, state and action.
 
 Everything is validated before anything is written; the workspace is assembled in a temporary
 sibling folder and renamed into place, so a failure leaves no files behind.
@@ -10,21 +11,25 @@ import logging
 import math
 import shutil
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from uniact_adapt.config import dump_model, parse_model, umask, write_text_atomic
-from uniact_adapt.data.features import FeatureMapping
+from uniact_adapt.data.dataset_check import INFO_JSON
+from uniact_adapt.data.features import CAMERA_KEY_PREFIX, FeatureMapping
+from uniact_adapt.data.reading import CAMERA_DTYPES, feature_of, read_features
 from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.heads.config import ACTHeadConfig, HeadConfig
-from uniact_adapt.interfaces import interface_names
+from uniact_adapt.interfaces import RAW_INTERFACE, interface_names
 from uniact_adapt.robot.collision_parts import split_gripper_collisions
 from uniact_adapt.robot.gripper import gripper_kind
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.render_meshes import MAX_TRIANGLES, RENDER_SUFFIX, simplify_visual_meshes
-from uniact_adapt.robot.spec import CameraSpec, Intrinsics, RobotSpec
+from uniact_adapt.robot.spec import CameraSpec, Intrinsics, RawRobotSpec, RobotSpec
 from uniact_adapt.robot.tcp_convention import (
     CLEARANCE_TOLERANCE,
     FINGERTIP_CLEARANCE,
@@ -37,7 +42,7 @@ from uniact_adapt.robot.tcp_convention import (
     set_fixed_frame,
 )
 from uniact_adapt.robot.urdf import UrdfInfo, parse_urdf_xml, read_urdf
-from uniact_adapt.robot.urdf_import import bound_continuous_joints, copy_urdf_with_files
+from uniact_adapt.robot.urdf_import import borrow_missing_efforts, bound_continuous_joints, copy_urdf_with_files
 from uniact_adapt.sim.task_config import RegionConfig, TaskConfig
 from uniact_adapt.sim.tasks import get_task
 from uniact_adapt.sim.tasks.placement import place_arm
@@ -99,6 +104,8 @@ class _ImportNotes:
 
     bounded_joints: list[str]
     light_meshes: list[str]
+    # Joints the URDF gives no effort limit, and the effort they were given (the strongest arm joint's).
+    borrowed_efforts: tuple[list[str], float | None]
 
 
 def _imported(arm: UrdfArm, name: str, scratch: Path) -> tuple[UrdfArm, _ToolFrame | None, _ImportNotes]:
@@ -109,7 +116,8 @@ def _imported(arm: UrdfArm, name: str, scratch: Path) -> tuple[UrdfArm, _ToolFra
     read_urdf(arm.urdf)
     copy = scratch / f"{name}.urdf"
     copy_urdf_with_files(arm.urdf, copy)
-    notes = _ImportNotes(bound_continuous_joints(copy, arm.arm_joints + arm.gripper_joints), simplify_visual_meshes(copy))
+    bounded = bound_continuous_joints(copy, arm.arm_joints + arm.gripper_joints)
+    notes = _ImportNotes(bounded, simplify_visual_meshes(copy), borrow_missing_efforts(copy, arm.arm_joints))
     split_gripper_collisions(copy, arm.gripper_joints)
     urdf = read_urdf(copy)
     tcp_link = _link_of(copy, arm.tcp_frame)
@@ -334,8 +342,18 @@ def new_robot(
     mlp_recipe: str = "closed_loop",
     out: Path | None = None,
     force: bool = False,
+    dataset: Path | None = None,
 ) -> Path:
-    """Validate and write a robot workspace; returns its folder."""
+    """Validate and write a robot workspace; returns its folder. `dataset`: with interface raw, the
+    LeRobot dataset whose cameras, state and action the workspace reads (and only then)."""
+    if interface == RAW_INTERFACE and dataset is None:
+        raise UniactError("--interface raw takes the robot's cameras, state and action from a LeRobot dataset: give --dataset FOLDER")
+    if dataset is not None and interface != RAW_INTERFACE:
+        raise UniactError("--dataset goes with --interface raw (the other interfaces take their layout from the URDF)")
+    if dataset is not None:
+        if template is not None or urdf is not None:
+            raise UniactError("--interface raw has no URDF or kinematic model: give --dataset without --template or --urdf")
+        return _new_raw_robot(name, Path(dataset), head=head, act_size=act_size, mlp_recipe=mlp_recipe, out=out, force=force)
     # A URDF given with --urdf is imported (copied with its meshes, the TCP convention added)
     # into a scratch folder first: everything is checked on that copy before the workspace gets it.
     with tempfile.TemporaryDirectory(prefix="uniact-urdf-") as scratch:
@@ -367,11 +385,8 @@ def _new_robot(
     scratch: Path,
 ) -> Path:
     if interface is not None and interface not in interface_names():
-        raise ConfigError("--interface", "", f"unknown interface {interface!r}; valid: {', '.join(interface_names())}")
-    if head not in ("mlp", "act"):
-        raise ConfigError("--head", "", f"unknown head {head!r}; valid: mlp, act")
-    if act_size not in ACT_SIZES:
-        raise ConfigError("--act-size", "", f"unknown ACT size {act_size!r}; valid: {', '.join(ACT_SIZES)}")
+        raise ConfigError("--interface", "", f"unknown interface {interface!r}; valid: {', '.join(interface_names())}, raw")
+    _check_head_options(head, act_size)
     if template and urdf:
         raise UniactError("give either --template or --urdf, not both")
     if template is None and urdf is None:
@@ -404,24 +419,11 @@ def _new_robot(
         if task.object_region is not None:
             spec = parse_model(RobotSpec, {**spec.model_dump(), "cameras": cameras_for_region(spec, task.object_region)}, source)
 
-    try:
-        head_config = HeadConfig.default_for(head, spec.camera_names, primary=spec.cameras[0].name, mlp_recipe=mlp_recipe)
-    except ValueError as error:  # an unknown recipe: nothing is written yet
-        raise ConfigError("--mlp-recipe", "", str(error)) from None
-    head_config = head_config.model_copy(update={"act": ACT_SIZES[act_size]})
+    head_config = _head_config(head, act_size, mlp_recipe, spec.camera_names)
     features = FeatureMapping.default_for(spec.camera_names)
     folder = Path(out) if out is not None else Path(name)
     check_cameras(spec, head_config, features, folder)
-    if folder.exists() and not force:
-        raise UniactError(f"{folder} already exists; pass --force to replace it")
-
-    try:
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
-    except OSError as error:
-        raise _unwritable(folder, error) from None
-    staging.chmod(0o777 & ~umask())  # mkdtemp makes it private; a workspace is an ordinary folder
-    try:
+    with _staging(folder, force) as staging:
         robot_header = f"Robot spec of {name}. Units: m, rad, rad/s. See README.md."
         if local_urdf:
             shutil.copy2(urdf_info.path, staging / urdf_info.path.name)
@@ -436,6 +438,12 @@ def _new_robot(
                     f"\nContinuous joints {', '.join(notes.bounded_joints)} are revolute in that copy, limited to a turn "
                     f"either way (-2pi..2pi)."
                 )
+            borrowed, effort = notes.borrowed_efforts
+            if borrowed:
+                robot_header += (
+                    f"\nJoints {', '.join(borrowed)} have no effort limit in the URDF; that copy gives them {effort:g}, "
+                    "the strongest arm joint's (the simulator's position control needs one): edit it to the real motors'."
+                )
             if notes.light_meshes:
                 robot_header += (
                     f"\nVisual meshes of more than {MAX_TRIANGLES} triangles are drawn from light copies "
@@ -448,8 +456,7 @@ def _new_robot(
                     f"added to that copy."
                 )
         write_text_atomic(staging / ROBOT_FILE, dump_model(spec, robot_header))
-        head_header = f"Head config: which head decodes universal actions, and what it sees.\n{ACT_SIZE_NOTES[act_size]}"
-        write_text_atomic(staging / HEAD_FILE, dump_model(head_config, head_header))
+        write_text_atomic(staging / HEAD_FILE, dump_model(head_config, _head_header(act_size)))
         task_header = "Task run by `uniact-adapt collect` and `uniact-adapt eval`."
         if task_problem is not None:
             task_header += f"\nNot yet runnable: {task.task} {task_problem}.\nEdit robot.yaml (home, tcp_frame) until `uniact-adapt collect` accepts it."
@@ -464,13 +471,110 @@ def _new_robot(
             staging / FEATURES_FILE, dump_model(features, "LeRobot dataset keys for each input (defaults: what `collect` writes).")
         )
         write_text_atomic(staging / "README.md", _workspace_readme(spec, head_config, task, folder))
+    return folder
+
+
+def _check_head_options(head: str, act_size: str) -> None:
+    if head not in ("mlp", "act"):
+        raise ConfigError("--head", "", f"unknown head {head!r}; valid: mlp, act")
+    if act_size not in ACT_SIZES:
+        raise ConfigError("--act-size", "", f"unknown ACT size {act_size!r}; valid: {', '.join(ACT_SIZES)}")
+
+
+def _head_config(head: str, act_size: str, mlp_recipe: str, cameras: list[str]) -> HeadConfig:
+    """head.yaml for these cameras (the first for the extractor), as --head, --act-size and --mlp-recipe say."""
+    try:
+        config = HeadConfig.default_for(head, cameras, primary=cameras[0], mlp_recipe=mlp_recipe)
+    except ValueError as error:  # an unknown recipe: nothing is written yet
+        raise ConfigError("--mlp-recipe", "", str(error)) from None
+    return config.model_copy(update={"act": ACT_SIZES[act_size]})
+
+
+def _head_header(act_size: str) -> str:
+    return f"Head config: which head decodes universal actions, and what it sees.\n{ACT_SIZE_NOTES[act_size]}"
+
+
+@contextmanager
+def _staging(folder: Path, force: bool) -> Iterator[Path]:
+    """A staging folder beside `folder` for the workspace files, moved into place when the block
+    ends, removed when it fails; an existing `folder` is refused unless `force`."""
+    if folder.exists() and not force:
+        raise UniactError(f"{folder} already exists; pass --force to replace it")
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
+    except OSError as error:
+        raise _unwritable(folder, error) from None
+    staging.chmod(0o777 & ~umask())  # mkdtemp makes it private; a workspace is an ordinary folder
+    try:
+        yield staging
         _replace_folder(staging, folder)
     except BaseException as error:
         shutil.rmtree(staging, ignore_errors=True)
         if isinstance(error, OSError):
             raise _unwritable(folder, error) from None
         raise
+
+
+def _camera_size(feature: dict) -> tuple[int, int]:
+    """(width, height) of a LeRobot camera feature: by its listed axis names, else (height, width, channels)."""
+    shape, names = list(feature["shape"]), feature.get("names")
+    if isinstance(names, list) and {"height", "width"} <= set(names) and len(names) == len(shape):
+        return shape[names.index("width")], shape[names.index("height")]
+    return shape[1], shape[0]
+
+
+def _new_raw_robot(name: str, dataset: Path, *, head: str, act_size: str, mlp_recipe: str, out: Path | None, force: bool) -> Path:
+    """A raw workspace for `dataset`: its cameras (name: the key after `observation.images.`) with their
+    sizes in robot.yaml, every camera (the first for the extractor) and, when it has one, its state in
+    head.yaml, their keys in features.yaml."""
+    _check_head_options(head, act_size)
+    features = read_features(dataset)
+    defaults = FeatureMapping.default_for([])
+    feature_of(features, defaults.action, dataset, "action", "a raw workspace learns the dataset's `action` vector")
+    keys = {key.removeprefix(CAMERA_KEY_PREFIX): key for key, feature in features.items() if feature["dtype"] in CAMERA_DTYPES}
+    if not keys:
+        raise UniactError(f"{dataset / INFO_JSON}: no camera (a video or image feature); the extractor needs one")
+    source = f"{dataset / INFO_JSON}"
+    cameras = [dict(zip(("name", "width", "height"), (camera, *_camera_size(features[key])))) for camera, key in keys.items()]
+    spec = parse_model(RawRobotSpec, {"name": name, "interface": RAW_INTERFACE, "cameras": cameras}, source)
+    head_config = _head_config(head, act_size, mlp_recipe, spec.camera_names)
+    head_config = head_config.model_copy(update={"use_proprio": head_config.use_proprio and defaults.state in features})
+    mapping = FeatureMapping(cameras=keys, state=defaults.state, action=defaults.action)
+    folder = Path(out) if out is not None else Path(name)
+    with _staging(folder, force) as staging:
+        header = f"Robot spec of {name}: interface raw, no URDF or kinematic model.\nCameras and image sizes from {dataset.resolve() / INFO_JSON}."
+        write_text_atomic(staging / ROBOT_FILE, dump_model(spec, header))
+        write_text_atomic(staging / HEAD_FILE, dump_model(head_config, _head_header(act_size)))
+        raw_header = "LeRobot dataset keys for each input; interface raw trains on the state and action as they stand."
+        write_text_atomic(staging / FEATURES_FILE, dump_model(mapping, raw_header, only_set=True))
+        write_text_atomic(staging / "README.md", _raw_workspace_readme(spec, head_config, folder, dataset))
     return folder
+
+
+def _raw_workspace_readme(spec: RawRobotSpec, head: HeadConfig, folder: Path, dataset: Path) -> str:
+    return f"""# Robot workspace: {spec.name}
+
+Interface `raw` (the dataset's own action vector, no URDF or kinematic model), head `{head.type}`.
+
+| file | what it holds |
+|---|---|
+| `{ROBOT_FILE}` | name, interface, cameras and their image sizes |
+| `{HEAD_FILE}` | head config: type, sizes, chunk length, cameras, proprio |
+| `{FEATURES_FILE}` | the dataset keys of each camera, the state and the action |
+
+The head learns the dataset's action and state as they stand, their names from its
+`meta/info.json`; the safety envelope refuses a non-finite action and clips each dimension to
+the range of the training actions. `collect`, `check` and `eval` need a simulated robot and
+refuse this workspace.
+
+Next steps:
+
+```
+uniact-adapt train {folder} --dataset {dataset} --out {folder}/heads
+uniact-adapt export {folder} --head {folder}/heads --out {folder}/lerobot-policy
+```
+"""
 
 
 def _unwritable(folder: Path, error: OSError) -> UniactError:

@@ -34,6 +34,7 @@ from uniact_adapt.extractors.weights import first_line, load_strict
 from uniact_adapt.heads import act, mlp  # noqa: F401  (registers the built-in heads)
 from uniact_adapt.heads.base import Head, head_class
 from uniact_adapt.heads.config import HeadConfig
+from uniact_adapt.interfaces.raw import RAW_INTERFACE, ActionBounds
 
 FORMAT_VERSION = 1
 WEIGHTS_SUFFIX = ".safetensors"
@@ -71,6 +72,13 @@ class HeadMetadata(StrictModel):
     universal_action: bool = True
     # Set when the head was trained with LoRA adapters on the extractor: u* comes from the adapted extractor.
     extractor_lora: ExtractorLoraSpec | None = None
+    # Interface raw only: the per-dimension limits the safety envelope clips its actions to, measured
+    # on the training actions (uniact_adapt.interfaces.raw).
+    action_bounds: ActionBounds | None = None
+    # Set when features.yaml mapped the dataset's state (`state_dimensions`): the training dataset's
+    # state dimension names, in its order. An exported policy reads the robot's state in them and
+    # writes its joint command back in them (uniact_adapt.data.features).
+    recorded_state_names: list[str] | None = None
 
     @classmethod
     def for_head(
@@ -82,6 +90,8 @@ class HeadMetadata(StrictModel):
         action_names: list[str],
         normalization: Normalization,
         extractor: ExtractorIdentity,
+        action_bounds: ActionBounds | None = None,
+        recorded_state_names: list[str] | None = None,
     ) -> HeadMetadata:
         """Metadata whose shapes and config are read off the head itself."""
         return cls(
@@ -93,6 +103,8 @@ class HeadMetadata(StrictModel):
             head=head.config,
             normalization=normalization,
             extractor=extractor,
+            action_bounds=action_bounds,
+            recorded_state_names=recorded_state_names,
         )
 
     @pydantic.model_validator(mode="after")
@@ -107,6 +119,18 @@ class HeadMetadata(StrictModel):
             )
         if (self.inputs.proprio_dim > 0) != self.head.use_proprio:
             raise ValueError(f"inputs.proprio_dim {self.inputs.proprio_dim} does not fit head.use_proprio {self.head.use_proprio}")
+        if (self.interface == RAW_INTERFACE) != (self.action_bounds is not None):
+            raise ValueError("action_bounds are stored with interface raw, and only with it")
+        if self.action_bounds is not None and len(self.action_bounds.lower) != len(self.action_names):
+            raise ValueError(f"action_bounds has {len(self.action_bounds.lower)} values for {len(self.action_names)} action dimensions")
+        if self.recorded_state_names is not None:
+            names = self.recorded_state_names
+            if not names or not all(names):
+                raise ValueError("recorded_state_names: a list of non-empty names")
+            if len(set(names)) != len(names):
+                raise ValueError("recorded_state_names: a name is listed twice")
+            if self.interface == RAW_INTERFACE:
+                raise ValueError("recorded_state_names: interface raw reads the state as recorded, it maps no names")
         for group, stats, size in [
             ("action", self.normalization.action, len(self.action_names)),
             ("proprio", self.normalization.proprio, self.inputs.proprio_dim),
@@ -273,6 +297,8 @@ def describe_head_checkpoint(path: Path) -> dict:
                 "parameters": sum(parameter.numel() for parameter in head.parameters()),
                 "normalization": metadata.normalization.mode,
                 "extractor": metadata.extractor.model_dump(),
+                **({"action_bounds": metadata.action_bounds.model_dump()} if metadata.action_bounds is not None else {}),
+                **({"recorded_state_names": metadata.recorded_state_names} if metadata.recorded_state_names is not None else {}),
             }
         )
     return {"kind": "head checkpoint", "folder": str(folder), "heads": heads}

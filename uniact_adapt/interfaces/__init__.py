@@ -1,5 +1,6 @@
 """Control interfaces: action layouts and exact conversions to and from joint commands."""
 
+from uniact_adapt.interfaces.raw import RAW_INTERFACE, ActionBounds, RawInterface
 from uniact_adapt.interfaces.robot_interface import (
     InterfaceExecutor,
     JointCommand,
@@ -9,4 +10,14 @@ from uniact_adapt.interfaces.robot_interface import (
 )
 from uniact_adapt.interfaces.safety import SafetyEnvelope
 
-__all__ = ["InterfaceExecutor", "JointCommand", "RobotInterface", "SafetyEnvelope", "interface_names", "split_interface_name"]
+__all__ = [
+    "RAW_INTERFACE",
+    "ActionBounds",
+    "InterfaceExecutor",
+    "JointCommand",
+    "RawInterface",
+    "RobotInterface",
+    "SafetyEnvelope",
+    "interface_names",
+    "split_interface_name",
+]

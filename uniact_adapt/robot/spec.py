@@ -152,7 +152,23 @@ class CameraSpec(StrictModel):
         return self
 
 
-class RobotSpec(StrictModel):
+class _Cameras:
+    """Looking a robot's cameras up by name (robot specs of either kind)."""
+
+    cameras: list
+
+    def camera(self, name: str):
+        for camera in self.cameras:
+            if camera.name == name:
+                return camera
+        raise KeyError(name)
+
+    @property
+    def camera_names(self) -> list[str]:
+        return [c.name for c in self.cameras]
+
+
+class RobotSpec(_Cameras, StrictModel):
     name: Name
     # A path relative to the workspace folder, an absolute path, or `pybullet_data://...` /
     # `example-robot-data://...` for URDFs shipped by those packages.
@@ -175,12 +191,41 @@ class RobotSpec(StrictModel):
             raise ValueError("a joint belongs to two arms or grippers")
         return self
 
-    def camera(self, name: str) -> CameraSpec:
-        for camera in self.cameras:
-            if camera.name == name:
-                return camera
-        raise KeyError(name)
 
-    @property
-    def camera_names(self) -> list[str]:
-        return [c.name for c in self.cameras]
+# The interface of a robot we have no kinematic model of (uniact_adapt.interfaces.raw).
+RAW_INTERFACE = "raw"
+
+
+class RawCamera(StrictModel):
+    """A camera of a raw robot: its name and the image size the dataset records."""
+
+    name: Name
+    width: int = pydantic.Field(gt=0, le=4096)
+    height: int = pydantic.Field(gt=0, le=4096)
+
+
+class RawRobotSpec(_Cameras, StrictModel):
+    """`robot.yaml` of a robot whose actions have no kinematic conversion here (`interface: raw`):
+    no URDF, arms or limits; a head learns the dataset's action vector as it stands."""
+
+    name: Name
+    interface: Literal["raw"]
+    cameras: list[RawCamera] = pydantic.Field(min_length=1)
+
+    @pydantic.model_validator(mode="before")
+    @classmethod
+    def _no_kinematics(cls, data: object) -> object:
+        if isinstance(data, dict):
+            kinematic = [field for field in RobotSpec.model_fields if field in data and field not in cls.model_fields]
+            if kinematic:
+                raise ValueError(
+                    f"interface raw has no kinematic model, so {', '.join(kinematic)} do not apply; a raw robot.yaml holds "
+                    f"name, interface and cameras (or choose a kinematic interface: `uniact-adapt interfaces`)"
+                )
+        return data
+
+    @pydantic.model_validator(mode="after")
+    def _cameras_unique(self) -> RawRobotSpec:
+        if len(set(self.camera_names)) != len(self.cameras):
+            raise ValueError(f"two cameras share a name: {self.camera_names}")
+        return self

@@ -79,7 +79,7 @@ def bound_continuous_joints(urdf_path: Path, names: list[str]) -> list[str]:
     commands joint angles within limits (home margins, IK clamping); a turn either way keeps every
     orientation away from them (one turn, [-pi, pi], would put the Bravo 7's home, which faces
     its base's -x, on a limit). The URDF's effort and velocity limits are kept; a joint without
-    them gets 0 for both (new-robot then uses a default speed, and the simulator asks for an effort)."""
+    them gets 0 for both (new-robot then uses a default speed, and `borrow_missing_efforts` an effort)."""
     robot = parse_urdf_xml(Path(urdf_path))
     bounded = []
     for joint in robot.findall("joint"):
@@ -95,6 +95,38 @@ def bound_continuous_joints(urdf_path: Path, names: list[str]) -> list[str]:
     if bounded:
         write_urdf_xml(urdf_path, robot)
     return bounded
+
+
+def borrow_missing_efforts(urdf_path: Path, names: list[str]) -> tuple[list[str], float | None]:
+    """Give the joints among `names` whose URDF effort limit is missing or 0 the largest effort of
+    the others, in the URDF file (rewritten in place); returns their names and that effort.
+
+    Position control in the simulator needs a force limit per joint, and URDFs often leave it off
+    continuous joints (the Bravo 7's three wrist and base rolls). The arm's strongest listed joint
+    is the nearest thing the file says; with no effort anywhere there is nothing to borrow, and
+    the simulator's refusal names the joint."""
+    robot = parse_urdf_xml(Path(urdf_path))
+    joints = [j for j in robot.findall("joint") if j.get("name") in names and j.get("type") != "fixed"]
+
+    def effort_of(joint: ET.Element) -> float:
+        limit = joint.find("limit")
+        try:
+            return float(limit.get("effort", 0)) if limit is not None else 0.0
+        except ValueError:
+            return 0.0
+
+    known = [effort_of(j) for j in joints if effort_of(j) > 0]
+    missing = [j for j in joints if effort_of(j) <= 0]
+    if not missing or not known:
+        return [], None
+    borrowed = max(known)
+    for joint in missing:
+        limit = joint.find("limit")
+        if limit is None:
+            limit = ET.SubElement(joint, "limit", velocity="0")
+        limit.set("effort", f"{borrowed:g}")
+    write_urdf_xml(urdf_path, robot)
+    return [j.get("name") for j in missing], borrowed
 
 
 def point_meshes_at_derived(

@@ -2,9 +2,11 @@
 
 Any LeRobot v3 dataset works: ours from `uniact-adapt collect`, or one recorded elsewhere, whose
 keys the workspace's `features.yaml` names. Here the dataset is checked against the workspace and
-its gripper values mapped onto the interface's openings; `uniact_adapt.data.reading` reads it:
-everything a head trains on except images into memory (actions, proprio, episode boundaries,
-instructions), images per episode, in order, when the feature cache is built.
+its gripper values mapped onto the interface's openings (a raw workspace takes the dataset's
+action and state as they stand, and its interface, action names and bounds, from the dataset);
+`uniact_adapt.data.reading` reads it: everything a head trains on except images into memory
+(actions, proprio, episode boundaries, instructions), images per episode, in order, when the
+feature cache is built.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from uniact_adapt.data.features import DEGREES
+from uniact_adapt.data.dataset_check import INFO_JSON
+from uniact_adapt.data.features import DEGREES, dimensions_as_ours
 from uniact_adapt.data.reading import (
     LocalDataset,
     camera_feature,
@@ -24,10 +27,11 @@ from uniact_adapt.data.reading import (
     listed_names,
     read_features,
     read_local_dataset,
+    vector_names,
 )
 from uniact_adapt.data.recording import EXPERT_COLUMNS, INFO_FILE, DatasetInfo, dataset_kinematics, read_info, state_names
 from uniact_adapt.errors import UniactError
-from uniact_adapt.interfaces import RobotInterface, interface_names
+from uniact_adapt.interfaces import ActionBounds, RawInterface, RobotInterface, interface_names
 from uniact_adapt.workspace import FEATURES_FILE, HEAD_FILE, ROBOT_FILE, Workspace
 
 
@@ -36,12 +40,16 @@ class Demos:
     """What a head trains on: the dataset as read, with its actions and proprio in the workspace's layout."""
 
     dataset: LocalDataset  # episodes, instructions and the images, as the dataset holds them
-    actions: np.ndarray  # (N, A) in the workspace interface
+    interface: RobotInterface | RawInterface  # the interface the actions are in
+    actions: np.ndarray  # (N, A) in that interface
     proprio: np.ndarray | None  # (N, P) or None when the head does not use proprio
     camera_keys: dict[str, str]  # camera name → dataset key, for the cameras the head uses
     fingerprint: str  # content hash of the dataset files
     # (N, A) what a chunk's later entries are, when they differ from `actions`: see expert_path_actions.
     later_actions: np.ndarray | None = None
+    # With features.yaml's state_dimensions: the dataset's state dimension names, in its order (the
+    # head records them, so an exported policy reads the robot's state and writes its command in them).
+    recorded_state_names: list[str] | None = None
 
     @property
     def num_frames(self) -> int:
@@ -92,8 +100,11 @@ def proprio_size(interface: RobotInterface) -> int:
     return sum(arm.dof for arm in spec.arms) + len(spec.arms)
 
 
-def proprio_gripper_columns(interface: RobotInterface) -> list[int]:
-    """Where the proprio vector holds the gripper openings: its last entry per arm."""
+def proprio_gripper_columns(interface: RobotInterface | RawInterface) -> list[int]:
+    """Where the proprio vector holds the gripper openings: its last entry per arm (none for raw,
+    whose state is the dataset's as it stands)."""
+    if isinstance(interface, RawInterface):
+        return []
     size = proprio_size(interface)
     return list(range(size - len(interface.spec.arms), size))
 
@@ -135,16 +146,35 @@ def check_action_feature(feature: dict, interface: RobotInterface, root: Path, k
         raise UniactError(f"{root}: action names differ from interface {interface.name} at {'; '.join(differing[:4])}")
 
 
+def _raw_vector_names(feature: dict, what: str, key: str, root: Path) -> list[str]:
+    """A raw workspace's action or state, one vector of numbers per frame: its entries' names
+    (those meta/info.json lists, else `<key>0`, `<key>1`, ...), each given once."""
+    shape = tuple(feature.get("shape", ()))
+    if len(shape) != 1 or shape[0] < 1 or not str(feature.get("dtype", "")).startswith(("float", "int")):
+        raise UniactError(
+            f"{root}: {what} {key!r} is a {feature.get('dtype')} feature of shape {shape}; interface raw needs a vector of numbers"
+        )
+    names = [str(name) for name in vector_names(feature, key)]
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise UniactError(f"{root / INFO_JSON}: features.{key}.names lists {', '.join(repeated)} twice; a raw head needs distinct names")
+    return names
+
+
 def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | None = None) -> Demos:
-    """Open and check a dataset for training a head of this workspace."""
+    """Open and check a dataset for training a head of this workspace; a raw workspace's interface
+    is made here, from the dataset."""
     root = Path(root)
     features = read_features(root)
-    interface = interface or workspace.interface()
+    raw = workspace.raw
+    interface = None if raw else interface or workspace.interface()
     mapping, head = workspace.features, workspace.head
     fix = f"edit {workspace.root / FEATURES_FILE}"
 
     action_feature = feature_of(features, mapping.action, root, "action", fix)
-    if mapping.action_dimensions is None:
+    if raw:
+        raw_names = _raw_vector_names(action_feature, "action", mapping.action, root)
+    elif mapping.action_dimensions is None:
         check_action_feature(action_feature, interface, root, mapping.action, workspace.root)
     else:
         _check_dimension_mapping(
@@ -162,18 +192,24 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
             raise UniactError(f"{workspace.root / FEATURES_FILE}: cameras: no dataset key for camera {camera!r} used by head.yaml")
         camera_feature(features, mapping.cameras[camera], root, f"camera {camera!r}", camera_fix)
         camera_keys[camera] = mapping.cameras[camera]
+    recorded_state_names = None
+    if not raw and mapping.state_dimensions is not None:
+        # Checked even for a head without proprio: an exported policy still reads the state, to start from.
+        state = feature_of(features, mapping.state, root, "state", fix)
+        _check_dimension_mapping(mapping.state_dimensions, state, state_names(interface.spec), "state", mapping.state, root, workspace)
+        recorded_state_names = [str(name) for name in listed_names(state)]
     if head.use_proprio:
         state = feature_of(features, mapping.state, root, "state", fix)
-        if mapping.state_dimensions is not None:
-            _check_dimension_mapping(mapping.state_dimensions, state, state_names(interface.spec), "state", mapping.state, root, workspace)
-        elif tuple(state.get("shape", ())) != (proprio_size(interface),):
+        if raw:
+            _raw_vector_names(state, "state", mapping.state, root)
+        elif mapping.state_dimensions is None and tuple(state.get("shape", ())) != (proprio_size(interface),):
             raise UniactError(
                 f"{root}: state {mapping.state!r} has shape {tuple(state.get('shape', ()))}, the {head.type.upper()} head of "
                 f"{workspace.robot.name} ({len(workspace.robot.arms)} arm(s)) expects ({proprio_size(interface)},): "
                 f"joint positions then gripper openings, arms in {ROBOT_FILE} order"
             )
 
-    dart_info = _dart_collection_for_relative(root, workspace, interface)
+    dart_info = None if raw else _dart_collection_for_relative(root, workspace, interface)
     dataset = read_local_dataset(
         root,
         {
@@ -182,18 +218,28 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
             **({key: key for key in EXPERT_COLUMNS} if dart_info is not None else {}),
         },
     )
-    actions = _grippers_as_openings(
-        _ours(dataset.vectors[mapping.action], mapping.action_dimensions, action_feature),
-        interface.gripper_indices,
-        f"action {mapping.action!r}",
-        root,
-        workspace,
-    )
-    if mapping.action_dimensions is not None and interface.arm_interface.frame == "joint space" and not interface.arm_interface.relative:
-        _check_joint_limits(actions, interface, "action", root, workspace)
+    if raw:
+        actions = dataset.vectors[mapping.action]
+        interface = RawInterface(raw_names, ActionBounds.measured(actions))
+    else:
+        actions = _grippers_as_openings(
+            _ours(dataset.vectors[mapping.action], mapping.action_dimensions, action_feature),
+            interface.gripper_indices,
+            f"action {mapping.action!r}",
+            root,
+            workspace,
+        )
+        if (
+            mapping.action_dimensions is not None
+            and interface.arm_interface.frame == "joint space"
+            and not interface.arm_interface.relative
+        ):
+            _check_joint_limits(actions, interface, "action", root, workspace)
     later_actions = expert_path_actions(root, dart_info, dataset, interface) if dart_info is not None else None
     proprio = None
-    if head.use_proprio:
+    if head.use_proprio and raw:
+        proprio = dataset.vectors[mapping.state]
+    elif head.use_proprio:
         proprio = _grippers_as_openings(
             _ours(dataset.vectors[mapping.state], mapping.state_dimensions, state),
             proprio_gripper_columns(interface),
@@ -205,11 +251,13 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
             _check_joint_limits(proprio, interface, "state", root, workspace)
     return Demos(
         dataset=dataset,
+        interface=interface,
         actions=actions,
         proprio=proprio,
         camera_keys=camera_keys,
         fingerprint=fingerprint_dataset(root),
         later_actions=later_actions,
+        recorded_state_names=recorded_state_names,
     )
 
 
@@ -221,6 +269,9 @@ def _check_dimension_mapping(dimensions, feature: dict, ours: list[str], what: s
     names = listed_names(feature)
     if names is None:
         raise UniactError(f"{root}: {what} {key!r} lists no dimension names, so {field} cannot name them")
+    repeated = sorted({str(name) for name in names if names.count(name) > 1})
+    if repeated:
+        raise UniactError(f"{root / INFO_JSON}: features.{key}.names lists {', '.join(repeated)} twice, so {field} cannot name it")
     for index, dimension in enumerate(dimensions):
         if dimension.name not in names:
             raise UniactError(
@@ -233,9 +284,7 @@ def _ours(values: np.ndarray, dimensions, feature: dict) -> np.ndarray:
     """The dataset's vectors in our layout and units (unchanged without a dimension mapping)."""
     if dimensions is None:
         return values
-    names = listed_names(feature)
-    columns = [names.index(d.name) for d in dimensions]
-    return values[:, columns] * np.array([d.scale for d in dimensions]) + np.array([d.offset for d in dimensions])
+    return dimensions_as_ours(values, dimensions, listed_names(feature))
 
 
 # How far past a URDF joint limit a converted value may lie (a calibration's offset), not a wrong scale.

@@ -32,11 +32,12 @@ from uniact_adapt.extractors.lora import ExtractorLora, lora_spec
 from uniact_adapt.heads.checkpoint import METADATA_SUFFIX, WEIGHTS_SUFFIX, HeadMetadata, build_head, save_head
 from uniact_adapt.heads.inputs import normalized_proprio
 from uniact_adapt.heads.loss import head_loss
+from uniact_adapt.interfaces import RawInterface
 from uniact_adapt.locking import exclusive
 from uniact_adapt.training import feature_cache
 from uniact_adapt.training.augment import CROP_AREA, CROP_ASPECT, CropSettings, augment_views
 from uniact_adapt.training.curves import read_curves, write_curves
-from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos, split_episodes
+from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos, proprio_gripper_columns, split_episodes
 from uniact_adapt.training.loop import StepCadence, run_steps
 from uniact_adapt.training.optimizer import OptimizerSettings
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
@@ -371,7 +372,7 @@ def _step_threads(workspace: Workspace, config: TrainConfig, device: torch.devic
 
 
 def _save_trained_head(
-    out: Path, head_name: str, model: TrainedModel, workspace: Workspace, interface, normalization, identity, config
+    out: Path, head_name: str, model: TrainedModel, workspace: Workspace, interface, normalization, identity, config, state_names
 ) -> None:
     metadata = HeadMetadata.for_head(
         model.head,
@@ -380,6 +381,8 @@ def _save_trained_head(
         action_names=interface.action_names,
         normalization=normalization,
         extractor=identity,
+        action_bounds=interface.bounds if isinstance(interface, RawInterface) else None,
+        recorded_state_names=state_names,
     ).model_copy(
         update={
             "vision_backbone": "fine-tuned" if model.vision_backbone is not None else "extractor",
@@ -402,13 +405,13 @@ def _train_head(
     progress: bool,
     accelerator,
 ) -> TrainResult:
-    interface = workspace.interface()
     state_folder = out / TRAIN_STATE_DIR / head_name
     _refuse_overwriting(out, head_name, state_folder, resume)
     if config.batch_size % accelerator.num_processes:
         raise UniactError(f"batch size {config.batch_size} is not divisible by {accelerator.num_processes} processes")
 
-    demos = open_demos(dataset, workspace, interface)
+    demos = open_demos(dataset, workspace)
+    interface = demos.interface
     extractor = extractor.to(accelerator.device).eval()
     identity = extractor.identity()
     started = time.perf_counter()
@@ -419,7 +422,7 @@ def _train_head(
     cache_seconds = time.perf_counter() - started
 
     gripper_dims = interface.gripper_indices
-    proprio_grippers = list(range(sum(a.dof for a in workspace.robot.arms), demos.proprio.shape[1])) if demos.proprio is not None else None
+    proprio_grippers = proprio_gripper_columns(interface) if demos.proprio is not None else None
     normalization, floored = fit_normalization(config.normalization, demos.actions, gripper_dims, demos.proprio, proprio_grippers)
     if floored:
         warnings.warn(
@@ -533,7 +536,17 @@ def _train_head(
     checkpoint(step)
 
     if accelerator.is_main_process:
-        _save_trained_head(out, head_name, accelerator.unwrap_model(model).cpu(), workspace, interface, normalization, identity, config)
+        _save_trained_head(
+            out,
+            head_name,
+            accelerator.unwrap_model(model).cpu(),
+            workspace,
+            interface,
+            normalization,
+            identity,
+            config,
+            demos.recorded_state_names,
+        )
     accelerator.wait_for_everyone()
     result = TrainResult(
         head_folder=str(out),

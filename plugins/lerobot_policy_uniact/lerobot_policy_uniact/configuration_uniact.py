@@ -28,6 +28,11 @@ class UniactConfig(PreTrainedConfig):
     # own settings say (`replan`, `open_loop` or `ensemble`).
     execution: str = "replan"
     chunk_size: int = 1
+    # When features.yaml maps the robot's state (`state_dimensions`): the names, in order, of the
+    # `observation.state` the policy reads and of the `action` it returns, in the robot's own units
+    # (those of the training dataset); check them against the robot's observation_features. None:
+    # our layout (arm joints in rad, then gripper openings).
+    state_names: list[str] | None = None
 
     @property
     def observation_delta_indices(self) -> None:

@@ -2,8 +2,12 @@
 
 The folder holds config.json (type `uniact`), the two processors' JSON, `workspace/` (robot.yaml,
 head.yaml, task.yaml, features.yaml and the URDF, whose kinematics the interface and the safety
-envelope need) and `heads/` (the one head). The extractor is referenced by name and weights hash,
-never copied: the embedded uniact-mini ships with uniact-adapt, the official one is a local path.
+envelope need; a raw workspace has neither task.yaml nor URDF) and `heads/` (the one head). The
+extractor is referenced by name and weights hash, never copied: the embedded uniact-mini ships
+with uniact-adapt, the official one is a local path.
+Where features.yaml maps the training dataset's state (`state_dimensions`), the policy reads the
+state and writes its joint command in the names the head recorded (config.json's `state_names`),
+so a mapping that cannot write every one of them back is refused here.
 It is written to a staging folder and renamed, so a folder at `out` is always complete.
 """
 
@@ -27,8 +31,10 @@ def _copy_workspace(policy: Policy, into: Path) -> None:
     """The workspace's configs and its URDF; a URDF in a subfolder travels with that subfolder (its meshes)."""
     workspace = policy.workspace
     into.mkdir(parents=True)
-    for name in (ROBOT_FILE, HEAD_FILE, TASK_FILE, FEATURES_FILE):
+    for name in (ROBOT_FILE, HEAD_FILE, FEATURES_FILE) + (() if workspace.raw else (TASK_FILE,)):
         shutil.copy2(workspace.root / name, into / name)
+    if workspace.raw:
+        return
     urdf = Path(workspace.urdf_path).resolve()
     root = workspace.root.resolve()
     if not urdf.is_relative_to(root):
@@ -57,7 +63,19 @@ def export_policy(
     workspace_config, metadata = policy.workspace, policy.metadata
     spec = workspace_config.robot
     cameras = {camera: spec.camera(camera) for camera in metadata.head.cameras}
-    dof = sum(arm.dof for arm in spec.arms)
+    # What select_action returns: a raw head's own action; else the joint command (joints, then
+    # grippers), in the layout of the state, which the executor starts from: ours, or the recorded
+    # state's names where features.yaml maps them.
+    state_names = None if workspace_config.raw else metadata.recorded_state_names
+    if not workspace_config.raw:
+        problem = workspace_config.features.state_write_back_problem(state_names)
+        if problem is not None:
+            raise UniactError(f"{workspace_config.root / FEATURES_FILE}: {problem}")
+    if workspace_config.raw:
+        command = len(metadata.action_names)
+    else:
+        command = len(state_names) if state_names is not None else sum(arm.dof for arm in spec.arms) + len(spec.arms)
+    state = metadata.inputs.proprio_dim if workspace_config.raw else command
     identity = policy.extractor.identity()
     config = UniactConfig(
         device="cpu",
@@ -69,14 +87,15 @@ def export_policy(
         instruction=instruction,
         execution=policy.execution,
         chunk_size=policy.chunk_length,
+        state_names=state_names,
         input_features={
             **{
                 workspace_config.features.cameras[name]: PolicyFeature(type=FeatureType.VISUAL, shape=(3, camera.height, camera.width))
                 for name, camera in cameras.items()
             },
-            workspace_config.features.state: PolicyFeature(type=FeatureType.STATE, shape=(dof + len(spec.arms),)),
+            **({workspace_config.features.state: PolicyFeature(type=FeatureType.STATE, shape=(state,))} if state else {}),
         },
-        output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(dof + len(spec.arms),))},
+        output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(command,))},
     )
     staging = out.with_name(f".{out.name}.staging")
     shutil.rmtree(staging, ignore_errors=True)

@@ -73,9 +73,9 @@ def top_down_home(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int =
     return None
 
 
-def down_pointing_side(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int = 0) -> float | None:
-    """The direction (world yaw, rad) in which the arm, with its base as the spec has it, reaches
-    with its TCP pointing down: the circular mean over random postures; None when too few do."""
+def _down_pointing_directions(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int) -> list[float]:
+    """The world yaws (rad) at which random postures of the arm, its base as the spec has it, hold
+    the TCP pointing down (within DOWN_WITHIN), one per such posture."""
     solver = _TopDownSolver(spec, kinematics, arm_index)
     arm = solver.arm
     rng = np.random.default_rng(0)
@@ -86,15 +86,25 @@ def down_pointing_side(spec: RobotSpec, kinematics: RobotKinematics, arm_index: 
         if approach[2] < -math.cos(DOWN_WITHIN):
             offset = solver.base_rotation @ position
             directions.append(math.atan2(offset[1], offset[0]))
+    return directions
+
+
+def down_pointing_side(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int = 0) -> float | None:
+    """The direction (world yaw, rad) in which the arm, with its base as the spec has it, reaches
+    with its TCP pointing down: the circular mean over random postures; None when too few do."""
+    return _side_of(_down_pointing_directions(spec, kinematics, arm_index))
+
+
+def _side_of(directions: list[float]) -> float | None:
     if len(directions) < SIDE_SAMPLES // 100:
         return None
     return math.atan2(float(np.mean(np.sin(directions))), float(np.mean(np.cos(directions))))
 
 
-def _base_turns(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int) -> list[float]:
+def _base_turns(spec: RobotSpec, kinematics: RobotKinematics, arm_index: int, directions: list[float] | None = None) -> list[float]:
     """Base yaws to try: the spec's, then the one that turns the arm's down-pointing side to +x."""
     given = spec.base_pose.rpy[2]
-    side = down_pointing_side(spec, kinematics, arm_index)
+    side = _side_of(_down_pointing_directions(spec, kinematics, arm_index) if directions is None else directions)
     if side is None:
         return [given]
     turned = given + round(-side / TURN_STEP) * TURN_STEP
@@ -108,9 +118,14 @@ def place_arm(
     home of a one-arm robot; None when no turn and height in `BASE_HEIGHTS` give a top-down home
     from which the arm serves an object region, with at least `region_sides` (m, the shorter
     first, either way round) where given."""
+    directions = _down_pointing_directions(spec, kinematics, arm_index)
+    if not directions:
+        # Not one of SIDE_SAMPLES random postures points the TCP down: an arm (or a TCP frame) that
+        # cannot, for which the IK search below would run to its end on every start.
+        return None
     x, y, _ = spec.base_pose.xyz
     roll, pitch, _ = spec.base_pose.rpy
-    for yaw in _base_turns(spec, kinematics, arm_index):
+    for yaw in _base_turns(spec, kinematics, arm_index, directions):
         for height in BASE_HEIGHTS:
             pose = spec.base_pose.model_copy(update={"xyz": [x, y, height], "rpy": [roll, pitch, yaw]})
             placed = spec.model_copy(update={"base_pose": pose})
