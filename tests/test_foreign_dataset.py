@@ -25,14 +25,9 @@ def recorded(tmp_path_factory):
     return follower_like_dataset(tmp_path_factory.mktemp("foreign"), size=SIZE)
 
 
-def with_mapping(workspace, joints, joint_scale=DEGREES, **changes):
-    """The workspace with features.yaml mapping the follower-like dataset onto ours."""
-    return map_follower_like(workspace, joints, joint_scale, **changes)
-
-
 def test_a_dataset_in_its_own_names_order_and_units_trains_a_head(recorded, tmp_path, random_extractor):
     workspace, episodes, theirs, joints = recorded
-    mapped = with_mapping(workspace, joints)
+    mapped = map_follower_like(workspace, joints)
     demos = open_demos(theirs, mapped)
     assert demos.recorded_state_names == [f"{joint}.pos" for joint in reversed(joints)] + ["gripper.pos"]
     np.testing.assert_allclose(demos.actions, np.concatenate([e["action"] for e in episodes]), atol=1e-5)
@@ -44,7 +39,7 @@ def test_a_dataset_in_its_own_names_order_and_units_trains_a_head(recorded, tmp_
 def test_a_joint_left_in_degrees_is_refused_by_the_urdf_limits(recorded):
     workspace, _, theirs, joints = recorded
     with pytest.raises(UniactError, match=r"outside the joint's limits .* \(rad\); check its scale and offset \(degrees to radians"):
-        open_demos(theirs, with_mapping(workspace, joints, joint_scale=1.0))
+        open_demos(theirs, map_follower_like(workspace, joints, joint_scale=1.0))
 
 
 def test_a_mapping_that_names_a_missing_dimension_or_miscounts_is_refused(recorded):
@@ -54,11 +49,11 @@ def test_a_mapping_that_names_a_missing_dimension_or_miscounts_is_refused(record
         UniactError,
         match=r"action_dimensions\[0\] \(joint1\): the dataset's action 'action' has no dimension 'shoulder_pan.pos'; it has joint6.pos",
     ):
-        open_demos(theirs, with_mapping(workspace, joints, action_dimensions=wrong_name))
+        open_demos(theirs, map_follower_like(workspace, joints, action_dimensions=wrong_name))
     with pytest.raises(UniactError, match=r"state_dimensions has 6 entries; airbot's state has 7: joint1, .*gripper"):
-        open_demos(theirs, with_mapping(workspace, joints, state_dimensions=[{"name": f"{j}.pos"} for j in joints]))
+        open_demos(theirs, map_follower_like(workspace, joints, state_dimensions=[{"name": f"{j}.pos"} for j in joints]))
     with pytest.raises(ConfigError, match="not gripper_range"):
-        with_mapping(workspace, joints, gripper_range=[0, 100])
+        map_follower_like(workspace, joints, gripper_range=[0, 100])
 
 
 def test_joint_limits_are_checked_per_arm_in_each_layout(tmp_path):

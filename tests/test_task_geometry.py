@@ -223,23 +223,24 @@ def test_an_arm_that_works_to_its_side_is_turned_to_face_the_table():
     assert given == 0.0 and turned == pytest.approx(-math.pi / 2, abs=math.radians(20))
 
 
+# A link with mass, `LINK.format(name)`, for the hand-written URDFs below.
+LINK = '<link name="{}"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
+
+
 def test_continuous_joints_are_bounded_and_unaligned_hinges_are_revolute(tmp_path):
     """Pinocchio stores a continuous joint as (cos, sin); the toolkit needs limits, so new-robot
     bounds the named ones to a turn either way in its URDF copy. A hinge about 0 0 -1 (Pinocchio's
     JointModelRevoluteUnaligned, like the Bravo 7's first finger) is an ordinary revolute joint."""
     urdf = tmp_path / "arm.urdf"
-    link = (
-        '<link name="{}"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
-    )
     urdf.write_text(
         textwrap.dedent(f"""\
         <robot name="arm">
-          {link.format("base")}{link.format("a")}{link.format("b")}
+          {LINK.format("base")}{LINK.format("a")}{LINK.format("b")}
           <joint name="roll" type="continuous"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
             <limit effort="5" velocity="2"/></joint>
           <joint name="jaw" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 0 0.1"/><axis xyz="0 0 -1"/>
             <limit lower="0" upper="1" effort="5" velocity="2"/></joint>
-          {link.format("c")}<joint name="spin" type="continuous"><parent link="b"/><child link="c"/><axis xyz="0 0 1"/></joint>
+          {LINK.format("c")}<joint name="spin" type="continuous"><parent link="b"/><child link="c"/><axis xyz="0 0 1"/></joint>
         </robot>""")
     )
     before = read_urdf(urdf).joints
@@ -254,22 +255,19 @@ def test_continuous_joints_are_bounded_and_unaligned_hinges_are_revolute(tmp_pat
         return next(j for j in ET.parse(urdf).getroot().iter("joint") if j.get("name") == name).find("limit")
 
     assert (limit_of("spin").get("effort"), limit_of("spin").get("velocity")) == ("0", "0")
-    # ... new-robot then gives it the strongest named joint's effort, and says so in robot.yaml.
+    # ... new-robot then gives it the strongest named joint's effort (its robot.yaml note: test_urdf_import).
     tree = ET.parse(urdf)
     next(j for j in tree.getroot().iter("joint") if j.get("name") == "roll").find("limit").set("effort", "7")
     tree.write(urdf)
     assert borrow_missing_efforts(urdf, ["roll", "jaw", "spin"]) == (["spin"], 7.0)
     assert limit_of("spin").get("effort") == "7"
-    assert borrow_missing_efforts(urdf, ["spin"]) == ([], None)  # nothing missing any more
+    assert borrow_missing_efforts(urdf, ["roll", "jaw", "spin"]) == ([], None)  # nothing missing any more
 
 
 def test_an_arm_with_no_effort_anywhere_borrows_none(tmp_path):
     urdf = tmp_path / "arm.urdf"
-    link = (
-        '<link name="{}"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
-    )
     urdf.write_text(
-        f"""<robot name="arm">{link.format("base")}{link.format("a")}
+        f"""<robot name="arm">{LINK.format("base")}{LINK.format("a")}
         <joint name="spin" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
           <limit lower="-1" upper="1" effort="0" velocity="1"/></joint></robot>"""
     )

@@ -176,6 +176,20 @@ def test_an_arm_that_cannot_point_down_is_placed_without_an_ik_search(tmp_path, 
     assert yaml.safe_load((folder / "robot.yaml").read_text())["arms"][0]["home"] == [0.0, 0.0]  # the zero posture kept
 
 
+def test_a_joint_without_an_effort_limit_borrows_the_strongest_and_robot_yaml_says_so(tmp_path):
+    source = tmp_path / "tiny.urdf"
+    j1 = '<joint name="j1" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>\n    <limit lower="-1.5" upper="1.5" effort="10" velocity="1"/></joint>'
+    assert j1 in two_joint_urdf("base.stl", "base.stl", "base.stl")
+    no_limit = '<joint name="j1" type="continuous"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/></joint>'
+    source.write_text(two_joint_urdf("base.stl", "base.stl", "base.stl").replace(j1, no_limit))
+    (tmp_path / "base.stl").write_text(TRIANGLE_STL)
+    folder = new_robot("tiny", urdf=UrdfArm(source, "tool", ["j1", "j2"], []), out=tmp_path / "tiny")
+    header = (folder / "robot.yaml").read_text()
+    assert "# Joints j1 have no effort limit in the URDF; that copy gives them 10, the strongest arm joint's" in header
+    copied = next(j for j in ET.parse(folder / "urdf" / "tiny.urdf").getroot().iter("joint") if j.get("name") == "j1")
+    assert copied.find("limit").get("effort") == "10"
+
+
 URDF_HEAD = '<?xml version="1.0"?>\n<robot name="r">\n'
 LIMIT = '<limit lower="-1" upper="1" effort="1" velocity="1"/>'
 

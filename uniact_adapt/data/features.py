@@ -47,6 +47,12 @@ def dimensions_as_ours(values, dimensions: list[DimensionMapping], names: list[s
     return np.asarray(values, dtype=np.float64)[..., columns] * scale + offset
 
 
+def repeated_names(names) -> list[str]:
+    """The names listed more than once, sorted."""
+    names = [str(name) for name in names]
+    return sorted({name for name in names if names.count(name) > 1})
+
+
 def write_back_problem(dimensions: list[DimensionMapping], names: list[str]) -> str | None:
     """Why vectors of ours cannot be written back as `names` through these entries (each recorded
     dimension needs exactly one entry mapping it), or None when they can."""
@@ -54,7 +60,7 @@ def write_back_problem(dimensions: list[DimensionMapping], names: list[str]) -> 
     unmapped = [name for name in map(str, names) if name not in mapped]
     if unmapped:
         return f"no entry maps the recorded dimension(s) {', '.join(unmapped)}"
-    twice = sorted({name for name in mapped if mapped.count(name) > 1})
+    twice = repeated_names(mapped)
     if twice:
         return f"more than one entry maps {', '.join(twice)}"
     return None

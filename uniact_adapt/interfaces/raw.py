@@ -56,6 +56,7 @@ class RawInterface:
     name = RAW_INTERFACE
     relative = False
     gripper_indices: list[int] = []  # no dimension is known to be a gripper opening
+    proprio_gripper_columns: list[int] = []  # the state is the dataset's as it stands
 
     def __init__(self, action_names: list[str], bounds: ActionBounds):
         if len(bounds.lower) != len(action_names):

@@ -86,6 +86,16 @@ class RobotInterface:
     def gripper_indices(self) -> list[int]:
         return [arm.gripper for arm in self.layout]
 
+    @property
+    def proprio_size(self) -> int:
+        """Proprio layout of every robot: arm joint positions, arms concatenated, then one gripper opening per arm."""
+        return sum(arm.dof for arm in self.spec.arms) + len(self.spec.arms)
+
+    @property
+    def proprio_gripper_columns(self) -> list[int]:
+        """Where the proprio vector holds the gripper openings: its last entry per arm."""
+        return list(range(self.proprio_size - len(self.spec.arms), self.proprio_size))
+
     def relabel(self, kinematics: RobotKinematics, q_commanded: np.ndarray, gripper: np.ndarray, q_start: np.ndarray) -> np.ndarray:
         """Recorded commands → actions of this interface.
 

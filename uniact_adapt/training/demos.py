@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from uniact_adapt.data.dataset_check import INFO_JSON
-from uniact_adapt.data.features import DEGREES, dimensions_as_ours
+from uniact_adapt.data.features import DEGREES, dimensions_as_ours, repeated_names
 from uniact_adapt.data.reading import (
     LocalDataset,
     camera_feature,
@@ -94,21 +94,6 @@ def load_views(demos: Demos, cameras: list[str]) -> torch.Tensor:
     return torch.cat(episodes)
 
 
-def proprio_size(interface: RobotInterface) -> int:
-    """Proprio layout of every robot: arm joint positions, then one gripper opening per arm."""
-    spec = interface.spec
-    return sum(arm.dof for arm in spec.arms) + len(spec.arms)
-
-
-def proprio_gripper_columns(interface: RobotInterface | RawInterface) -> list[int]:
-    """Where the proprio vector holds the gripper openings: its last entry per arm (none for raw,
-    whose state is the dataset's as it stands)."""
-    if isinstance(interface, RawInterface):
-        return []
-    size = proprio_size(interface)
-    return list(range(size - len(interface.spec.arms), size))
-
-
 def _action_size_fix(interface: RobotInterface, root: Path, shape: tuple, workspace_root: Path) -> str:
     """How to make a dataset's action fit the interface: `relabel` converts only datasets that
     `collect` recorded; for any other, the key or the layout must change, or the interface."""
@@ -155,7 +140,7 @@ def _raw_vector_names(feature: dict, what: str, key: str, root: Path) -> list[st
             f"{root}: {what} {key!r} is a {feature.get('dtype')} feature of shape {shape}; interface raw needs a vector of numbers"
         )
     names = [str(name) for name in vector_names(feature, key)]
-    repeated = sorted({name for name in names if names.count(name) > 1})
+    repeated = repeated_names(names)
     if repeated:
         raise UniactError(f"{root / INFO_JSON}: features.{key}.names lists {', '.join(repeated)} twice; a raw head needs distinct names")
     return names
@@ -202,10 +187,10 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
         state = feature_of(features, mapping.state, root, "state", fix)
         if raw:
             _raw_vector_names(state, "state", mapping.state, root)
-        elif mapping.state_dimensions is None and tuple(state.get("shape", ())) != (proprio_size(interface),):
+        elif mapping.state_dimensions is None and tuple(state.get("shape", ())) != (interface.proprio_size,):
             raise UniactError(
                 f"{root}: state {mapping.state!r} has shape {tuple(state.get('shape', ()))}, the {head.type.upper()} head of "
-                f"{workspace.robot.name} ({len(workspace.robot.arms)} arm(s)) expects ({proprio_size(interface)},): "
+                f"{workspace.robot.name} ({len(workspace.robot.arms)} arm(s)) expects ({interface.proprio_size},): "
                 f"joint positions then gripper openings, arms in {ROBOT_FILE} order"
             )
 
@@ -242,7 +227,7 @@ def open_demos(root: Path, workspace: Workspace, interface: RobotInterface | Non
     elif head.use_proprio:
         proprio = _grippers_as_openings(
             _ours(dataset.vectors[mapping.state], mapping.state_dimensions, state),
-            proprio_gripper_columns(interface),
+            interface.proprio_gripper_columns,
             f"state {mapping.state!r}",
             root,
             workspace,
@@ -269,7 +254,7 @@ def _check_dimension_mapping(dimensions, feature: dict, ours: list[str], what: s
     names = listed_names(feature)
     if names is None:
         raise UniactError(f"{root}: {what} {key!r} lists no dimension names, so {field} cannot name them")
-    repeated = sorted({str(name) for name in names if names.count(name) > 1})
+    repeated = repeated_names(names)
     if repeated:
         raise UniactError(f"{root / INFO_JSON}: features.{key}.names lists {', '.join(repeated)} twice, so {field} cannot name it")
     for index, dimension in enumerate(dimensions):

@@ -37,7 +37,7 @@ from uniact_adapt.locking import exclusive
 from uniact_adapt.training import feature_cache
 from uniact_adapt.training.augment import CROP_AREA, CROP_ASPECT, CropSettings, augment_views
 from uniact_adapt.training.curves import read_curves, write_curves
-from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos, proprio_gripper_columns, split_episodes
+from uniact_adapt.training.demos import Demos, action_chunks, load_views, open_demos, split_episodes
 from uniact_adapt.training.loop import StepCadence, run_steps
 from uniact_adapt.training.optimizer import OptimizerSettings
 from uniact_adapt.training.state import load_state_meta, restore_state, save_state
@@ -422,7 +422,7 @@ def _train_head(
     cache_seconds = time.perf_counter() - started
 
     gripper_dims = interface.gripper_indices
-    proprio_grippers = proprio_gripper_columns(interface) if demos.proprio is not None else None
+    proprio_grippers = interface.proprio_gripper_columns if demos.proprio is not None else None
     normalization, floored = fit_normalization(config.normalization, demos.actions, gripper_dims, demos.proprio, proprio_grippers)
     if floored:
         warnings.warn(

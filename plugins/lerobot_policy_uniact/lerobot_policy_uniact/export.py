@@ -65,17 +65,15 @@ def export_policy(
     cameras = {camera: spec.camera(camera) for camera in metadata.head.cameras}
     # What select_action returns: a raw head's own action; else the joint command (joints, then
     # grippers), in the layout of the state, which the executor starts from: ours, or the recorded
-    # state's names where features.yaml maps them.
-    state_names = None if workspace_config.raw else metadata.recorded_state_names
-    if not workspace_config.raw:
-        problem = workspace_config.features.state_write_back_problem(state_names)
-        if problem is not None:
-            raise UniactError(f"{workspace_config.root / FEATURES_FILE}: {problem}")
+    # state's names where features.yaml maps them (a raw head records none and maps nothing).
+    state_names = metadata.recorded_state_names
+    problem = workspace_config.features.state_write_back_problem(state_names)
+    if problem is not None:
+        raise UniactError(f"{workspace_config.root / FEATURES_FILE}: {problem}")
     if workspace_config.raw:
-        command = len(metadata.action_names)
+        command, state = len(metadata.action_names), metadata.inputs.proprio_dim
     else:
-        command = len(state_names) if state_names is not None else sum(arm.dof for arm in spec.arms) + len(spec.arms)
-    state = metadata.inputs.proprio_dim if workspace_config.raw else command
+        command = state = len(state_names) if state_names is not None else policy.interface.proprio_size
     identity = policy.extractor.identity()
     config = UniactConfig(
         device="cpu",

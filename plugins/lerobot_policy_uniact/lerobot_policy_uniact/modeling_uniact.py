@@ -27,7 +27,6 @@ from lerobot_policy_uniact.configuration_uniact import UniactConfig
 from uniact_adapt.errors import UniactError
 from uniact_adapt.interfaces import InterfaceExecutor, RawInterface
 from uniact_adapt.policy import Policy
-from uniact_adapt.training.demos import proprio_gripper_columns
 from uniact_adapt.workspace import FEATURES_FILE
 
 # An exported folder: config.json and the processors' JSON for LeRobot, and these two for us.
@@ -68,12 +67,10 @@ class UniactPolicy(PreTrainedPolicy):
         self.state_key = workspace.features.state
         # The robot's state and command as the training dataset recorded them: its names (None: ours) and units.
         self.features = workspace.features
-        self.state_names = None if workspace.raw else self.policy.metadata.recorded_state_names
-        self.gripper_columns = proprio_gripper_columns(self.interface)
-        if not workspace.raw:
-            problem = self.features.state_write_back_problem(self.state_names)
-            if problem is not None:
-                raise UniactError(f"{self.folder / WORKSPACE_DIR / FEATURES_FILE}: {problem}")
+        self.state_names = self.policy.metadata.recorded_state_names  # None for a raw head, whose state is as recorded
+        problem = self.features.state_write_back_problem(self.state_names)
+        if problem is not None:
+            raise UniactError(f"{self.folder / WORKSPACE_DIR / FEATURES_FILE}: {problem}")
         if config.state_names != self.state_names:
             raise ValueError(f"config.json's state_names {config.state_names} differ from the head's recorded state {self.state_names}")
         self.executor: InterfaceExecutor | None = None
@@ -106,9 +103,11 @@ class UniactPolicy(PreTrainedPolicy):
             raise ValueError(f"a uniact policy acts on one observation at a time; {self.state_key} has shape {tuple(state.shape)}")
         if state is not None and self.state_names is not None and state.shape[1] != len(self.state_names):
             raise ValueError(f"{self.state_key} has {state.shape[1]} values; the policy reads {len(self.state_names)}: {self.state_names}")
-        proprio = None if state is None else state[0].detach().double().cpu().numpy()
-        if proprio is not None and not isinstance(self.interface, RawInterface):
-            proprio = self.features.state_as_ours(proprio, self.state_names, self.gripper_columns)
+        proprio = None
+        if state is not None:  # a raw head's state converts to itself: no mapping, no gripper columns
+            proprio = self.features.state_as_ours(
+                state[0].detach().double().cpu().numpy(), self.state_names, self.interface.proprio_gripper_columns
+            )
         task = batch.get("task") or self.config.instruction
         return {
             "images": {camera: _image_bytes(batch[key][0]) for camera, key in self.camera_keys.items()},
@@ -130,7 +129,8 @@ class UniactPolicy(PreTrainedPolicy):
                 self.interface, self.kinematics, observation["proprio"][:dof], gripper_start=observation["proprio"][dof:]
             )
         command = self.executor.step(self.policy.act(observation))
-        recorded = self.features.state_as_recorded(np.concatenate([command.q, command.gripper]), self.state_names, self.gripper_columns)
+        command_ours = np.concatenate([command.q, command.gripper])
+        recorded = self.features.state_as_recorded(command_ours, self.state_names, self.interface.proprio_gripper_columns)
         return torch.as_tensor(recorded, dtype=torch.float32)[None]
 
     @torch.no_grad()

@@ -36,6 +36,7 @@ from lerobot.robots.robot import Robot
 from lerobot_robot_uniact_sim.config_uniact_sim import UniactSimConfig
 from uniact_adapt.data.recording import state_names
 from uniact_adapt.errors import UniactError
+from uniact_adapt.interfaces.joint import AbsoluteJoint
 from uniact_adapt.interfaces.robot_interface import BIMANUAL_PREFIX
 from uniact_adapt.sim.env import SimEnv
 from uniact_adapt.workspace import Workspace, load_workspace
@@ -114,7 +115,7 @@ class UniactSim(Robot):
         if self.env is not None:
             raise UniactError("uniact_sim: already connected")
         arms = len(self.workspace.robot.arms)
-        joint_command = (BIMANUAL_PREFIX if arms > 1 else "") + "abs_joint"
+        joint_command = (BIMANUAL_PREFIX if arms > 1 else "") + AbsoluteJoint.name
         self.env = self.workspace.sim_env(variant=self.variant, interface=joint_command)
         rate = self.workspace.robot.control_rate_hz
         logger.info(
@@ -140,14 +141,14 @@ class UniactSim(Robot):
         self._observation = self.env.reset(self._seed)
         self._steps = self._refused = 0
         self._success_step = self._episode_started_at = None
+        self._latencies_ms = []
 
     def get_observation(self) -> dict:
         self._require_connected()
         now = time.perf_counter()
-        if self._episode_started_at is None:
-            self._episode_started_at = now
-        elif now - self._episode_started_at >= self.episode_time_s + SCENE_SWITCH_SLACK_S:
+        if self._episode_started_at is not None and now - self._episode_started_at >= self.episode_time_s + SCENE_SWITCH_SLACK_S:
             self.reset()
+        if self._episode_started_at is None:
             self._episode_started_at = now
         observation = self._observation
         values = dict(zip(self._names, (float(v) for v in observation.state)))
@@ -186,8 +187,7 @@ class UniactSim(Robot):
         latency = round(float(np.mean(self._latencies_ms)), 3) if self._latencies_ms else None
         outcome = EpisodeOutcome(self._seed, self._success_step is not None, self._success_step, self._steps, self._refused, latency)
         self.outcomes.append(outcome)
-        self._steps = 0
-        self._latencies_ms = []
+        self._steps = 0  # recorded: a reconnect's reset does not record it again
         if self.config.results:
             with open(self.config.results, "a") as file:
                 file.write(json.dumps(asdict(outcome)) + "\n")
