@@ -16,6 +16,22 @@ def _names(text: str | None) -> list[str]:
     return [n.strip() for n in text.split(",") if n.strip()] if text else []
 
 
+def _joint_values(text: str | None) -> dict[str, float]:
+    """`JOINT=VALUE,JOINT=VALUE` as a mapping; a malformed entry is a bad parameter."""
+    values = {}
+    for entry in _names(text):
+        name, _, value = (part.strip() for part in entry.partition("="))
+        try:
+            if not name:
+                raise ValueError(entry)
+            values[name] = float(value)  # float("") fails too: an entry without "="
+        except ValueError:
+            raise typer.BadParameter(
+                f"--rest-posture entry {entry!r} is not JOINT=VALUE (radians, or metres for a sliding joint)"
+            ) from None
+    return values
+
+
 @app.command("new-robot")
 def new_robot_command(
     name: str = typer.Argument(..., help="Robot name; a template name (see `uniact-adapt robots`) uses that template."),
@@ -27,6 +43,9 @@ def new_robot_command(
     tcp_frame: str | None = typer.Option(None, help="With --urdf: the tool centre point link/frame."),
     arm_joints: str | None = typer.Option(None, help="With --urdf: arm joints, comma-separated, base to tip."),
     gripper_joints: str | None = typer.Option(None, help="With --urdf: finger joints, comma-separated."),
+    rest_posture: str | None = typer.Option(
+        None, help="With --urdf: where joints no arm commands are held, JOINT=VALUE,... (the others at 0)."
+    ),
     head: str = typer.Option("mlp", help="Head type: mlp or act."),
     act_size: str = typer.Option(
         "cpu", help="Sizes of head.yaml's act: block: cpu (trains on a laptop CPU) or paper (UniAct's, for a GPU)."
@@ -47,9 +66,15 @@ def new_robot_command(
         missing = [flag for flag, value in (("--tcp-frame", tcp_frame), ("--arm-joints", arm_joints)) if not value]
         if missing:
             raise typer.BadParameter(f"--urdf needs {' and '.join(missing)}")
-        urdf_arm = UrdfArm(urdf=urdf, tcp_frame=tcp_frame, arm_joints=_names(arm_joints), gripper_joints=_names(gripper_joints))
-    elif tcp_frame or arm_joints or gripper_joints:
-        raise typer.BadParameter("--tcp-frame, --arm-joints and --gripper-joints go with --urdf")
+        urdf_arm = UrdfArm(
+            urdf=urdf,
+            tcp_frame=tcp_frame,
+            arm_joints=_names(arm_joints),
+            gripper_joints=_names(gripper_joints),
+            rest_posture=_joint_values(rest_posture),
+        )
+    elif tcp_frame or arm_joints or gripper_joints or rest_posture:
+        raise typer.BadParameter("--tcp-frame, --arm-joints, --gripper-joints and --rest-posture go with --urdf")
     folder = new_robot(
         name,
         interface=interface,

@@ -48,7 +48,7 @@ def test_check_reports_a_ready_workspace(tmp_path):
     assert arm["ik_success"] == 1.0 and arm["ik_tried"] == 75
     # Two fingers of 36 mm stroke each: 72 mm between the fingertips when open.
     assert arm["gripper"]["kind"] == "prismatic_fingers" and abs(arm["gripper"]["opening_mm"] - 72.0) < 1.0
-    assert report["advice"] == []
+    assert report["advice"] == [] and report["touching_at_home"] == []
 
     spec = load_template("airbot")[0]
     assert set(report["images"]) == set(spec.camera_names)
@@ -102,3 +102,18 @@ def test_check_of_a_refused_task_still_renders_the_views_and_names_the_tasks_tha
     assert any("cannot run" in line and "stack_cube" in line and "task.yaml task" in line for line in report.advice), report.advice
     pixels = np.asarray(Image.open(report.images["primary"]).convert("RGB"))
     assert (pixels == REGION_COLOURS[0]).all(axis=-1).sum() > 20
+
+
+def test_check_names_the_links_that_rest_on_the_table_at_home(tmp_path):
+    # The AIRBOT sunk 13 cm into its table: its first links, moved by joints, go through the top.
+    workspace = new_robot("airbot", out=tmp_path / "airbot")
+    robot_file = workspace / "robot.yaml"
+    robot = yaml.safe_load(robot_file.read_text())
+    robot["base_pose"] = {"xyz": [0.0, 0.0, -0.13], "rpy": [0.0, 0.0, 0.0]}
+    robot_file.write_text(yaml.safe_dump(robot))
+
+    report = check_workspace(load_workspace(workspace), seeds=1, out=tmp_path / "views")
+    assert {"link1", "link2"} <= set(report.touching_at_home), report.touching_at_home
+    assert "base_link" not in report.touching_at_home  # the base stands on the table by design
+    assert any(line.startswith("at home, ") and "rest_posture" in line and "base_pose" in line for line in report.advice), report.advice
+    assert "touching the table or an object at home: " in report.summary()

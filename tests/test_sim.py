@@ -12,6 +12,7 @@ import pytest
 from PIL import Image
 
 from uniact_adapt.errors import UniactError
+from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import CameraSpec, Intrinsics
 from uniact_adapt.scaffold import new_robot
 from uniact_adapt.sim.env import SimEnv
@@ -152,6 +153,55 @@ def test_robot_tracks_commands_within_effort_limits_and_reports_the_tcp(env):
     assert pose[:3] == pytest.approx(position, abs=1e-5)
     measured = np.array(p.getMatrixFromQuaternion(pose[3:].tolist())).reshape(3, 3)
     assert np.abs(measured - rotation).max() < 1e-5 and pose[6] >= 0
+
+
+def test_joints_no_arm_commands_hold_their_rest_posture_as_the_kinematic_model_does(workspace):
+    # The AIRBOT as if only its base joint were an arm joint and the rest were the uncommanded
+    # part of a whole-robot URDF, pushed off their posture (as a hand resting on the table pushes a
+    # torso): PyBullet's default motors would keep them where the push left them.
+    arm = workspace.robot.arms[0]
+    base_only = arm.model_copy(
+        update={
+            "joints": arm.joints[:1],
+            "lower": arm.lower[:1],
+            "upper": arm.upper[:1],
+            "home": arm.home[:1],
+            "max_speed": arm.max_speed[:1],
+            "gripper": None,
+        }
+    )
+    wrist, bent = arm.joints[4], 0.8  # the upright arm's wrist bent, clear of the table
+    spec = workspace.robot.model_copy(update={"arms": [base_only], "rest_posture": {wrist: bent}})
+    scene = Scene(SceneConfig(), 20.0)
+    try:
+        scene.reset(np.random.default_rng(0))
+        robot = SimRobot(scene, spec, workspace.urdf_path)
+        robot.reset(np.array([0.3]), np.array([1.0]))
+        client = scene.client
+        names = {
+            p.getJointInfo(robot.body, j, physicsClientId=client)[1].decode(): j
+            for j in range(p.getNumJoints(robot.body, physicsClientId=client))
+        }
+        others = {
+            name: j
+            for name, j in names.items()
+            if j not in robot.arm_joints and p.getJointInfo(robot.body, j, physicsClientId=client)[2] != p.JOINT_FIXED
+        }
+        assert set(others) == set(arm.joints[1:] + arm.gripper.joints)
+        for joint in others.values():
+            p.resetJointState(
+                robot.body, joint, p.getJointState(robot.body, joint, physicsClientId=client)[0] + 0.01, physicsClientId=client
+            )
+        for _ in range(20):
+            scene.step()
+        held = {name: p.getJointState(robot.body, j, physicsClientId=client)[0] for name, j in others.items()}
+        assert held == pytest.approx({name: bent if name == wrist else 0.0 for name in others}, abs=2e-3)
+        assert robot.joint_positions() == pytest.approx([0.3], abs=2e-3)
+        # The simulated TCP is where the kinematic model, with the same rest posture, puts it.
+        position, _ = RobotKinematics(spec, model=workspace.kinematics().model).arms[0].fk(robot.joint_positions())
+        assert robot.frame_pose(arm.tcp_frame)[0] == pytest.approx(position, abs=2e-3)
+    finally:
+        scene.close()
 
 
 def test_a_joint_the_urdf_lacks_is_refused(workspace):

@@ -14,7 +14,7 @@ import yaml
 from conftest import template_kinematics
 
 from uniact_adapt.errors import ConfigError, UniactError
-from uniact_adapt.robot.gripper import gripper_opening
+from uniact_adapt.robot.gripper import closed_and_open, gripper_opening
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.robot.tcp_convention import FINGERTIP_CLEARANCE, convention_rotation, fingertip_depth, needs_new_frame
@@ -111,6 +111,33 @@ def test_gripper_kind_is_inferred_from_the_urdf_and_checked(tmp_path):
         ConfigError, match=r"arms\[0\].gripper.kind.*'prismatic_fingers' does not match the URDF's joints, which make it 'revolute_jaws'"
     ):
         load_workspace(folder)
+
+
+def finger_pair_urdf(tmp_path, inward: bool, fingers: int = 2):
+    """A hand with sliding fingers 4 cm either side of its centre, each a 20 g body, moving 3 cm
+    toward the centre (`inward`) or away from it as their joints go from 0 to 0.03."""
+    inertial = '<inertial><origin xyz="0 0 0.02"/><mass value="0.02"/><inertia ixx="1e-6" ixy="0" ixz="0" iyy="1e-6" iyz="0" izz="1e-6"/></inertial>'
+    joints = []
+    for index, side in enumerate((1, -1)[:fingers]):
+        axis = -side if inward else side
+        joints.append(
+            f'<link name="finger{index}">{inertial}</link>'
+            f'<joint name="finger{index}_joint" type="prismatic"><parent link="hand"/><child link="finger{index}"/>'
+            f'<origin xyz="0 {0.04 * side} 0"/><axis xyz="0 {axis} 0"/><limit lower="0" upper="0.03" effort="10" velocity="0.1"/></joint>'
+        )
+    path = tmp_path / f"hand_{inward}_{fingers}.urdf"
+    path.write_text(f'<?xml version="1.0"?><robot name="hand"><link name="hand">{inertial}</link>{"".join(joints)}</robot>')
+    return path
+
+
+@pytest.mark.parametrize(("inward", "fingers", "closed"), [(True, 2, 0.03), (False, 2, 0.0), (True, 1, 0.0)])
+def test_closed_is_where_the_fingers_meet_else_the_limit_nearer_zero(tmp_path, inward, fingers, closed):
+    path = finger_pair_urdf(tmp_path, inward, fingers)
+    urdf = read_urdf(path)
+    names = [f"finger{index}_joint" for index in range(fingers)]
+    got_closed, got_open = closed_and_open(path, [urdf.joints[name] for name in names])
+    # Fingers that close as their joints grow (a four-bar gripper is 0 when open) are closed at the upper limit.
+    assert got_closed == [closed] * fingers and got_open == [0.03 - closed] * fingers
 
 
 def so101_kinematics() -> RobotKinematics:

@@ -3,11 +3,14 @@ self-contained workspace, and a URDF that does not parse refused with its parser
 
 from __future__ import annotations
 
+import math
 import os
+import re
 import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
@@ -188,6 +191,34 @@ def test_a_joint_without_an_effort_limit_borrows_the_strongest_and_robot_yaml_sa
     assert "# Joints j1 have no effort limit in the URDF; that copy gives them 10, the strongest arm joint's" in header
     copied = next(j for j in ET.parse(folder / "urdf" / "tiny.urdf").getroot().iter("joint") if j.get("name") == "j1")
     assert copied.find("limit").get("effort") == "10"
+
+
+def test_rest_posture_holds_joints_no_arm_commands_and_is_checked_against_the_urdf(tmp_path):
+    source = tmp_path / "tiny.urdf"
+    source.write_text(two_joint_urdf("base.stl", "base.stl", "base.stl"))
+    (tmp_path / "base.stl").write_text(TRIANGLE_STL)
+    folder = new_robot("tiny", urdf=UrdfArm(source, "tool", ["j1"], [], rest_posture={"j2": 0.5}), out=tmp_path / "tiny")
+    workspace = load_workspace(folder)
+    assert workspace.robot.rest_posture == {"j2": 0.5}
+    # The kinematic model holds j2 there too: the tool turns by 0.5 rad against j2 at 0.
+    kinematics = workspace.kinematics()
+    at_zero = kinematics.with_spec(workspace.robot.model_copy(update={"rest_posture": {}}))
+    turn = kinematics.arms[0].fk([0.0])[1] @ at_zero.arms[0].fk([0.0])[1].T
+    assert math.acos((np.trace(turn) - 1) / 2) == pytest.approx(0.5, abs=1e-6)
+
+    for posture, words in (
+        ({"j2": 3.0}, "rest_posture.j2: 3.0 is outside j2's limits [-1.5, 1.5]"),
+        ({"j1": 0.1}, "rest_posture holds 'j1', which an arm or gripper commands"),
+        ({"elbow": 0.1}, "rest_posture.elbow: no joint 'elbow' in tiny.urdf; movable joints: j1, j2"),
+    ):
+        with pytest.raises(UniactError, match=re.escape(words)):
+            new_robot("tiny", urdf=UrdfArm(source, "tool", ["j1"], [], rest_posture=posture), out=tmp_path / "refused")
+        assert not (tmp_path / "refused").exists()
+
+    result = run_cli(
+        "new-robot", "tiny", "--urdf", str(source), "--tcp-frame", "tool", "--arm-joints", "j1", "--rest-posture", "j2", cwd=tmp_path
+    )
+    assert result.returncode != 0 and "--rest-posture entry 'j2' is not JOINT=VALUE" in " ".join(result.stderr.split())
 
 
 URDF_HEAD = '<?xml version="1.0"?>\n<robot name="r">\n'

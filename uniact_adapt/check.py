@@ -132,6 +132,8 @@ class CheckReport:
     task_verdict: str  # the workspace's task: "ok" or why it cannot run (also an unknown name or variant)
     expert: ExpertCheck | None  # None when the workspace's task cannot run
     images: dict[str, Path]  # camera → PNG
+    # Links of the robot that touch the table or an object with every arm at home (SimRobot.moved_links_touching).
+    touching_at_home: list[str] = field(default_factory=list)
     advice: list[str] = field(default_factory=list)
 
     @property
@@ -150,6 +152,7 @@ class CheckReport:
             "arms": [arm.to_json() for arm in self.arms],
             "tasks": self.tasks,
             "images": {name: str(path) for name, path in self.images.items()},
+            "touching_at_home": self.touching_at_home,
             "advice": self.advice,
         }
 
@@ -184,6 +187,8 @@ class CheckReport:
         else:
             lines.append(f"expert on {self.task}: not run ({self.task_verdict})")
         lines += [f"camera {name}: {path}" for name, path in self.images.items()]
+        if self.touching_at_home:
+            lines.append(f"touching the table or an object at home: {', '.join(self.touching_at_home)}")
         lines.append(f"verdict: {'ok' if self.ok else 'NOT ready'}")
         lines += [f"advice: {line}" for line in self.advice]
         return "\n".join(lines)
@@ -276,6 +281,13 @@ def _draw_regions(image: np.ndarray, camera: Camera, pose, regions: list[Region 
     return np.asarray(canvas)
 
 
+def _touching_at_home(scene: Scene, robot: SimRobot) -> list[str]:
+    """Robot links touching something after a quarter second at home (contacts need a step)."""
+    for _ in range(max(1, round(0.25 * robot.spec.control_rate_hz))):
+        scene.step()
+    return robot.moved_links_touching()
+
+
 def _render_views(scene: Scene, robot: SimRobot, workspace: Workspace, regions: list[Region | None], out: Path) -> dict[str, Path]:
     images = {}
     for spec in workspace.robot.cameras:
@@ -288,15 +300,16 @@ def _render_views(scene: Scene, robot: SimRobot, workspace: Workspace, regions: 
     return images
 
 
-def _render_without_task(workspace: Workspace, regions: list[Region | None], out: Path) -> dict[str, Path]:
-    """The views of the table and the robot at home, for a workspace whose task cannot be built."""
+def _render_without_task(workspace: Workspace, regions: list[Region | None], out: Path) -> tuple[dict[str, Path], list[str]]:
+    """The views of the table and the robot at home, for a workspace whose task cannot be built,
+    and the links touching the table there."""
     spec = workspace.robot
     scene = Scene(SceneConfig(), spec.control_rate_hz)
     try:
         scene.reset(np.random.default_rng(0))
         robot = SimRobot(scene, spec, workspace.urdf_path)
         robot.reset(np.concatenate([arm.home for arm in spec.arms]), np.ones(len(spec.arms)))
-        return _render_views(scene, robot, workspace, regions, out)
+        return _render_views(scene, robot, workspace, regions, out), _touching_at_home(scene, robot)
     finally:
         scene.close()
 
@@ -316,9 +329,17 @@ def _run_expert(env: SimEnv, seeds: int, dart_noise: float, progress: bool) -> E
     return ExpertCheck(env.task.name, env.variant, seeds, failed, dart_noise, dart_failed)
 
 
-def _advice(workspace: Workspace, arms: list[ArmCheck], verdict: str, verdicts: dict[str, str], expert: ExpertCheck | None) -> list[str]:
+def _advice(
+    workspace: Workspace, arms: list[ArmCheck], verdict: str, verdicts: dict[str, str], expert: ExpertCheck | None, touching: list[str]
+) -> list[str]:
     robot_file, task_file = workspace.root / ROBOT_FILE, workspace.root / TASK_FILE
     advice = []
+    if touching:
+        advice.append(
+            f"at home, {', '.join(touching)} touch the table or an object and push on the robot: if they belong to joints no arm "
+            f"commands (another arm, a torso), hold those clear with {robot_file} rest_posture (JOINT: VALUE, rad; the others stay at 0); "
+            f"else raise {robot_file} base_pose or change the arms' home"
+        )
     for index, arm in enumerate(arms):
         if arm.computed_region is None:
             advice.append(
@@ -397,11 +418,12 @@ def check_workspace(workspace: Workspace, *, seeds: int = 10, out: Path, progres
         try:
             env.reset(0)
             images = _render_views(env.scene, env.robot, workspace, regions, out)
+            touching = _touching_at_home(env.scene, env.robot)
             expert = _run_expert(env, seeds, workspace.task.dart_noise, progress)
         finally:
             env.close()
     else:
-        images = _render_without_task(workspace, regions, out)
+        images, touching = _render_without_task(workspace, regions, out)
     return CheckReport(
         workspace=workspace.root,
         robot=workspace.robot.name,
@@ -411,5 +433,6 @@ def check_workspace(workspace: Workspace, *, seeds: int = 10, out: Path, progres
         task_verdict=verdict,
         expert=expert,
         images=images,
-        advice=_advice(workspace, arms, verdict, verdicts, expert),
+        touching_at_home=touching,
+        advice=_advice(workspace, arms, verdict, verdicts, expert, touching),
     )

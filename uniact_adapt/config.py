@@ -46,7 +46,7 @@ def validation_error(source: str, error: pydantic.ValidationError) -> ConfigErro
     message = first["msg"].removeprefix("Value error, ")
     if first["type"] == "extra_forbidden":
         message = "unknown field"
-    elif first["type"] != "missing" and "input" in first:
+    elif first["type"] != "missing" and "input" in first and not isinstance(first["input"], dict):  # a whole section: its message says it
         message = f"{_short(first['input'])} is not allowed: {message}"
     return ConfigError(source, _field_path(first["loc"]), message)
 

@@ -13,7 +13,7 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +26,7 @@ from uniact_adapt.errors import ConfigError, UniactError
 from uniact_adapt.heads.config import ACTHeadConfig, HeadConfig
 from uniact_adapt.interfaces import RAW_INTERFACE, interface_names
 from uniact_adapt.robot.collision_parts import split_gripper_collisions
-from uniact_adapt.robot.gripper import gripper_kind
+from uniact_adapt.robot.gripper import closed_and_open, gripper_kind
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.render_meshes import MAX_TRIANGLES, RENDER_SUFFIX, simplify_visual_meshes
 from uniact_adapt.robot.spec import CameraSpec, Intrinsics, RawRobotSpec, RobotSpec
@@ -41,7 +41,7 @@ from uniact_adapt.robot.tcp_convention import (
     needs_new_frame,
     set_fixed_frame,
 )
-from uniact_adapt.robot.urdf import UrdfInfo, parse_urdf_xml, read_urdf
+from uniact_adapt.robot.urdf import UrdfInfo, check_spec_against_urdf, parse_urdf_xml, read_urdf
 from uniact_adapt.robot.urdf_import import borrow_missing_efforts, bound_continuous_joints, copy_urdf_with_files
 from uniact_adapt.sim.task_config import RegionConfig, TaskConfig
 from uniact_adapt.sim.tasks import get_task
@@ -86,6 +86,8 @@ class UrdfArm:
     tcp_frame: str
     arm_joints: list[str]
     gripper_joints: list[str]
+    # Joints no arm commands, held there instead of at 0 (robot.yaml `rest_posture`).
+    rest_posture: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -125,19 +127,13 @@ def _imported(arm: UrdfArm, name: str, scratch: Path) -> tuple[UrdfArm, _ToolFra
     if tcp_link is None or any(j not in joints for j in arm.arm_joints + arm.gripper_joints):
         return replace(arm, urdf=copy), None, notes  # _spec_from_urdf names what is missing
     gripper = [joints[j] for j in arm.gripper_joints]
-    closed, opened = _gripper_limits(gripper)
+    closed, opened = closed_and_open(copy, gripper)
     rotation = convention_rotation(copy, tcp_link, arm.arm_joints, arm.gripper_joints, opened, closed)
     tool = _ToolFrame(tcp_link, f"{tcp_link}_uniact_tcp", rotation)
     if not needs_new_frame(rotation):
         return replace(arm, urdf=copy), tool, notes
     set_fixed_frame(copy, tool.parent, tool.name, rotation)
     return replace(arm, urdf=copy, tcp_frame=tool.name), tool, notes
-
-
-def _gripper_limits(joints) -> tuple[list[float], list[float]]:
-    """Closed and open positions: closed is the limit nearer zero (the usual URDF rest pose)."""
-    closed = [j.lower if abs(j.lower) <= abs(j.upper) else j.upper for j in joints]
-    return closed, [j.upper if c == j.lower else j.lower for j, c in zip(joints, closed)]
 
 
 def _link_of(urdf_path: Path, frame: str) -> str | None:
@@ -199,7 +195,7 @@ def _spec_with_home(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
     home = [min(max(0.0, lo), hi) for lo, hi in zip(lower, upper)]
     gripper = None
     if gripper_joints:
-        closed, opened = _gripper_limits(gripper_joints)
+        closed, opened = closed_and_open(arm.urdf, gripper_joints)
         try:
             kind = gripper_kind([j.kind for j in gripper_joints])
         except ValueError as error:
@@ -224,8 +220,11 @@ def _spec_with_home(name: str, arm: UrdfArm, interface: str) -> RobotSpec:
         "cameras": [],
         "interface": interface,
     }
+    if arm.rest_posture:
+        data["rest_posture"] = dict(arm.rest_posture)
     # A spec without cameras cannot parse; place the default camera once the arm's reach is known.
     draft = parse_model(RobotSpec, {**data, "cameras": [_camera_looking_at(1.0)]}, source)
+    check_spec_against_urdf(draft, urdf, "--rest-posture")  # the rest of the draft comes from the URDF
     placement = place_arm(draft, RobotKinematics(draft, arm.urdf), region_sides=get_task(DEFAULT_TASK).needs.region)
     if placement is not None:  # else the zero posture stays, and the task says why it cannot run yet
         data["arms"][0]["home"] = [round(float(v), 6) for v in placement.home]

@@ -15,16 +15,20 @@ be at the TCP) sweeps. With the jaws touching when closed, that is the widest ob
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import get_args
 
 import numpy as np
 import pinocchio as pin
 
 from uniact_adapt.errors import ConfigError
-from uniact_adapt.robot.kinematics import RobotKinematics, frame_id
+from uniact_adapt.robot.kinematics import RobotKinematics, frame_id, rest_configuration
 from uniact_adapt.robot.spec import GripperKind, RobotSpec
+from uniact_adapt.robot.urdf import UrdfJoint
 
 GRIPPER_KINDS = get_args(GripperKind)
+# Jaws whose spread differs by less than this (m) at the two limits give no sign which is closed.
+SPREAD_TOLERANCE = 1e-3
 
 
 def gripper_kind(joint_kinds: list[str]) -> str:
@@ -34,6 +38,42 @@ def gripper_kind(joint_kinds: list[str]) -> str:
     if all(kind in ("revolute", "continuous") for kind in joint_kinds):
         return "revolute_jaws"
     raise ValueError(f"gripper joints mix types {sorted(set(joint_kinds))}; use only prismatic or only revolute joints")
+
+
+def closed_and_open(urdf_path: Path, joints: list[UrdfJoint]) -> tuple[list[float], list[float]]:
+    """Closed and open joint positions from the joints' limits. Closed is where the jaws are
+    nearest each other: the mean distance between the centres of mass of the gripper's outermost
+    bodies (those no other gripper joint carries), by forward kinematics at either set of limits.
+    With one moving jaw that distance does not exist; closed is then the limit nearer zero, the
+    usual URDF rest pose (a four-bar gripper such as the TIAGo Pro's is 0 when open)."""
+    nearer_zero = [j.lower if abs(j.lower) <= abs(j.upper) else j.upper for j in joints]
+    farther = [j.upper if near == j.lower else j.lower for j, near in zip(joints, nearer_zero)]
+    model = pin.buildModelFromUrdf(str(urdf_path))
+    ids = [model.getJointId(j.name) for j in joints]
+
+    def carries(joint: int, other: int) -> bool:
+        while other > 0:
+            other = model.parents[other]
+            if other == joint:
+                return True
+        return False
+
+    outermost = [i for i in ids if not any(carries(i, other) for other in ids if other != i)]
+    if len(outermost) < 2:
+        return nearer_zero, farther
+    data = model.createData()
+
+    def spread(positions: list[float]) -> float:
+        q = pin.neutral(model)
+        for joint, value in zip(ids, positions):
+            q[model.joints[joint].idx_q] = value
+        pin.forwardKinematics(model, data, q)
+        centres = [data.oMi[i].act(model.inertias[i].lever) for i in outermost]
+        return float(np.mean([np.linalg.norm(a - b) for k, a in enumerate(centres) for b in centres[k + 1 :]]))
+
+    if spread(farther) < spread(nearer_zero) - SPREAD_TOLERANCE:
+        return farther, nearer_zero
+    return nearer_zero, farther
 
 
 def gripper_opening(kinematics: RobotKinematics, arm_index: int) -> float | None:
@@ -46,7 +86,7 @@ def gripper_opening(kinematics: RobotKinematics, arm_index: int) -> float | None
     tcp = frame_id(model, arm.tcp_frame)
 
     def placements(positions: list[float]) -> tuple[pin.SE3, list[pin.SE3]]:
-        q = pin.neutral(model)
+        q = rest_configuration(model, kinematics.spec)
         for name, value in zip(arm.joints + arm.gripper.joints, list(arm.home) + positions):
             q[model.joints[model.getJointId(name)].idx_q] = value
         pin.forwardKinematics(model, data, q)

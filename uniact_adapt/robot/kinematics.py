@@ -49,12 +49,21 @@ def frame_id(model: pin.Model, name: str) -> int:
     return model.getFrameId(name)
 
 
+def rest_configuration(model: pin.Model, spec: RobotSpec) -> np.ndarray:
+    """The model's configuration with every joint at the spec's `rest_posture` (0 where it names
+    none): what the arms' own joints are set on top of."""
+    q = pin.neutral(model)
+    for name, value in spec.rest_posture.items():
+        q[model.joints[model.getJointId(name)].idx_q] = value
+    return q
+
+
 class ArmKinematics:
-    def __init__(self, model: pin.Model, arm: ArmSpec):
+    def __init__(self, model: pin.Model, arm: ArmSpec, rest: np.ndarray | None = None):
         self.arm = arm
         self.model = model
         self.data = model.createData()
-        self._q_full = pin.neutral(model)
+        self._q_full = pin.neutral(model) if rest is None else rest.copy()
         self._q_index = np.array([model.joints[model.getJointId(j)].idx_q for j in arm.joints])
         self._v_index = np.array([model.joints[model.getJointId(j)].idx_v for j in arm.joints])
         self._tcp_id = frame_id(model, arm.tcp_frame)
@@ -208,7 +217,8 @@ class RobotKinematics:
         """From the URDF, or sharing an already built `model` of it."""
         self.spec = spec
         self.model = model if model is not None else pin.buildModelFromUrdf(str(urdf_path))
-        self.arms = [ArmKinematics(self.model, arm) for arm in spec.arms]
+        rest = rest_configuration(self.model, spec)
+        self.arms = [ArmKinematics(self.model, arm, rest) for arm in spec.arms]
 
     def with_spec(self, spec: RobotSpec) -> RobotKinematics:
         """The same robot with the arms (home, limits) as `spec` has them, without parsing the URDF again."""

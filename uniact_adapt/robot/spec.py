@@ -180,6 +180,10 @@ class RobotSpec(_Cameras, StrictModel):
     cameras: list[CameraSpec] = pydantic.Field(min_length=1)
     # The control interface actions are expressed in (see `uniact-adapt interfaces`).
     interface: Name
+    # Where joints that no arm or gripper commands are held (rad, or m for a sliding joint), in the
+    # simulator and in the kinematic model alike: the rest of a whole-robot URDF (the other arm, a
+    # torso, a head). A joint left out is held at 0.
+    rest_posture: dict[Name, float] = {}
 
     @pydantic.model_validator(mode="after")
     def _names_unique(self) -> RobotSpec:
@@ -189,6 +193,10 @@ class RobotSpec(_Cameras, StrictModel):
         joints = [j for arm in self.arms for j in arm.joints + (arm.gripper.joints if arm.gripper else [])]
         if len(set(joints)) != len(joints):
             raise ValueError("a joint belongs to two arms or grippers")
+        _finite(list(self.rest_posture.values()), "rest_posture")
+        commanded = sorted(set(self.rest_posture) & set(joints))
+        if commanded:
+            raise ValueError(f"rest_posture holds {commanded[0]!r}, which an arm or gripper commands; list only the other joints")
         return self
 
 

@@ -396,6 +396,12 @@ def check_spec_against_urdf(spec: RobotSpec, urdf: UrdfInfo, source: str = "robo
                         raise ConfigError(
                             source, f"{where}.gripper.{field}[{j}]", f"{value} is outside {name}'s limits [{joint.lower}, {joint.upper}]"
                         )
+    for name, value in spec.rest_posture.items():
+        joint = urdf.joints.get(name)
+        if joint is None or joint.kind not in ("revolute", "prismatic"):
+            raise joint_error(f"rest_posture.{name}", name)
+        if not joint.lower - tolerance <= value <= joint.upper + tolerance:
+            raise ConfigError(source, f"rest_posture.{name}", f"{value} is outside {name}'s limits [{joint.lower}, {joint.upper}]")
     for c, camera in enumerate(spec.cameras):
         if camera.frame != "world" and camera.frame not in urdf.frames:
             raise ConfigError(source, f"cameras[{c}].frame", f"no link or frame {camera.frame!r} in {urdf.path.name} (or use 'world')")

@@ -3,7 +3,13 @@
 Joints are found by name (PyBullet's link index equals its joint index, fixed joints included).
 Every motor command passes explicit forces, the URDF's effort limits: without them PyBullet's
 position control ignores the limits. Fingers are commanded one by one (PyBullet ignores
-`<mimic>`), their positions always from `GripperSpec.joint_positions`.
+`<mimic>`), their positions always from `GripperSpec.joint_positions`. Every other moving joint
+(the rest of a whole-robot URDF: a torso, the other arm, a head) is held where robot.yaml's
+`rest_posture` puts it (0 by default), as the kinematic model has it, so that the simulated TCP
+is where the IK put it.
+PyBullet's default motors only damp such joints, leaving them wherever gravity or a contact
+pushes them: on example-robot-data's Alex, the right hand resting on the table turned the spine
+by half a radian and the left TCP missed the cube by 8 cm.
 """
 
 from __future__ import annotations
@@ -65,6 +71,7 @@ class SimRobot:
         weak = [name for name, index in joints.items() if index in self.arm_joints + self._all_fingers and effort[index] <= 0]
         if weak:
             raise ConfigError(str(urdf_path), "", f"joint {weak[0]!r} has no effort limit; position control needs one (<limit effort=...>)")
+        self._hold_other_joints(joints, effort)
         self._gains = [ARM_POSITION_GAIN] * len(self.arm_joints) + [FINGER_POSITION_GAIN] * len(self._all_fingers)
         self._tcp_frames = [arm.tcp_frame for arm in spec.arms]
         self._base_frames = [arm.base_frame for arm in spec.arms]
@@ -74,6 +81,43 @@ class SimRobot:
         for name in self._tcp_frames + self._base_frames + [c.frame for c in spec.cameras if c.frame != "world"]:
             if name not in self._frames:
                 raise ConfigError(str(urdf_path), "", f"PyBullet finds no link or joint {name!r}")
+
+    def _hold_other_joints(self, joints: dict[str, int], effort: dict[int, float]) -> None:
+        commanded = set(self.arm_joints + self._all_fingers)
+        rest = {
+            index: self.spec.rest_posture.get(name, 0.0)
+            for name, index in joints.items()
+            if index not in commanded and p.getJointInfo(self.body, index, physicsClientId=self._client)[2] != p.JOINT_FIXED
+        }
+        if not rest:
+            return
+        for index, value in rest.items():
+            p.resetJointState(self.body, index, value, targetVelocity=0.0, physicsClientId=self._client)
+        # A joint the URDF gives no effort is held as hard as the strongest joint.
+        strongest = max(effort.values())
+        p.setJointMotorControlArray(
+            self.body,
+            list(rest),
+            p.POSITION_CONTROL,
+            targetPositions=list(rest.values()),
+            forces=[effort[index] if effort[index] > 0 else strongest for index in rest],
+            positionGains=[ARM_POSITION_GAIN] * len(rest),
+            physicsClientId=self._client,
+        )
+
+    def moved_links_touching(self) -> list[str]:
+        """Links that some joint moves (not the base nor what is bolted to it) and that touch
+        another body (the table, an object): at home, a sign that part of the robot rests on the
+        table and pushes on the rest."""
+        client = self._client
+        moved = {}
+        for index in range(p.getNumJoints(self.body, physicsClientId=client)):
+            info = p.getJointInfo(self.body, index, physicsClientId=client)
+            parent = info[16]
+            if info[2] != p.JOINT_FIXED or (parent >= 0 and parent in moved):
+                moved[index] = info[12].decode()
+        touching = {contact[3] for contact in p.getContactPoints(bodyA=self.body, physicsClientId=client) if contact[2] != self.body}
+        return sorted(moved[index] for index in touching if index in moved)
 
     def _finger_targets(self, gripper: np.ndarray) -> list[float]:
         targets = []

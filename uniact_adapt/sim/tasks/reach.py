@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from uniact_adapt.robot.gripper import gripper_opening
-from uniact_adapt.robot.kinematics import ArmKinematics, RobotKinematics
+from uniact_adapt.robot.kinematics import ArmKinematics, RobotKinematics, rest_configuration
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.sim.tasks.tabletop import Region
 from uniact_adapt.sim.tasks.top_down import GRASP_HEIGHT, TRANSFER_HEIGHT
@@ -227,7 +227,7 @@ def _chain_bound(spec: RobotSpec, solver: _TopDownSolver) -> tuple[np.ndarray, f
     sliding joint's stroke (and the gripper's, should the TCP ride on a finger)."""
     arm = solver.arm
     model, data = arm.model, arm.model.createData()
-    q = pin.neutral(model)
+    q = rest_configuration(model, spec)
     joints = [model.getJointId(name) for name in arm.arm.joints]
     for joint, value in zip(joints, arm.home):
         q[model.joints[joint].idx_q] = value
