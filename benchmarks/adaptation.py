@@ -1,6 +1,8 @@
 """AIRBOT fast adaptation, the paper's experiment: `stack_cube`, the default recipe's demos (200, with
 the DART noise `new-robot` writes into task.yaml), 50 eval episodes each, an MLP head on the frozen
-extractor for every control interface, `easy` and `hard`; plus
+extractor for every control interface, `easy` and `hard`; the same head with its vision backbone
+trained with it (`train --train-vision-backbone`, the official recipe) for the rows `--trained-backbone`
+names, keyed `trained_backbone/<interface>/<variant>`; plus
 LeRobot's ACTPolicy trained from scratch on the same demos for the same wall-clock budget as our
 whole adaptation run (feature caching + head training).
 
@@ -25,6 +27,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 INTERFACES = ("abs_joint", "rel_joint", "abs_eef", "rel_eef")
 VARIANTS = ("easy", "hard")
+# The trained-backbone recipe, as benchmarks/transfer.py's `finetuned` rows: a backbone step costs
+# about 14x a cached-feature step on 2 cores, so fewer, smaller batches.
+TRAINED_BACKBONE = {"steps": 4000, "batch_size": 32, "train_vision_backbone": True, "crop_area": (0.8, 1.0)}
 
 
 def main() -> None:
@@ -36,6 +41,11 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2, help="collection and evaluation processes")
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
     parser.add_argument("--skip-lerobot", action="store_true", help="leave out the LeRobot ACT baseline")
+    parser.add_argument(
+        "--trained-backbone",
+        default="abs_joint/easy,abs_joint/hard",
+        help="INTERFACE/VARIANT rows, comma-separated, also run with the vision backbone trained (empty: none)",
+    )
     parser.add_argument(
         "--results",
         type=Path,
@@ -59,6 +69,10 @@ def main() -> None:
 
     extractor_name = default_extractor_name(args.extractor)
     extractor = load_extractor(extractor_name)
+    trained_backbone_rows = set(_names(args.trained_backbone))
+    unknown = sorted(trained_backbone_rows - {f"{i}/{v}" for i in INTERFACES for v in VARIANTS})
+    if unknown:
+        parser.error(f"--trained-backbone: no row {unknown[0]!r}; rows are INTERFACE/VARIANT of {INTERFACES} and {VARIANTS}")
     quiet = args.json
 
     def workspace_for(interface: str, variant: str):
@@ -79,13 +93,16 @@ def main() -> None:
             f"uniact-adapt collect {base.root} --episodes {args.demos} --variant {variant} --workers {args.workers} "
             f"--cameras {','.join(base.head.cameras)} --out {demos}"
         )
-        for interface in INTERFACES:
+        for interface, recipe in [(i, "frozen") for i in INTERFACES] + [
+            (i, "trained_backbone") for i in INTERFACES if f"{i}/{variant}" in trained_backbone_rows
+        ]:
             workspace = workspace_for(interface, variant)
             dataset = demos if interface == "abs_joint" else args.work / f"demos_{variant}_{interface}"
             if not dataset.exists():
                 relabel(demos, interface, dataset, progress=not quiet)
-            heads = workspace.root / "heads"
-            config = TrainConfig(steps=args.steps)
+            row = f"{interface}/{variant}" if recipe == "frozen" else f"trained_backbone/{interface}/{variant}"
+            heads = workspace.root / ("heads" if recipe == "frozen" else "heads-trained-backbone")
+            config = TrainConfig(steps=args.steps) if recipe == "frozen" else TrainConfig(**TRAINED_BACKBONE)
             settings = {"demos": args.demos, "extractor": extractor_name, "train": config.model_dump(mode="json")}
 
             def train() -> dict:
@@ -103,13 +120,16 @@ def main() -> None:
 
             trained = reuse_or_run(heads / "benchmark-train.json", settings, train, folder=heads)
             # Our adaptation run's wall time: feature caching + head training, as first measured.
-            budgets[f"{interface}/{variant}"] = trained["cache_seconds"] + trained["train_seconds"]
+            budgets[row] = trained["cache_seconds"] + trained["train_seconds"]
             report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
-            success[f"{interface}/{variant}"] = report["success_rate"]
-            ci95[f"{interface}/{variant}"] = report["ci95"]
-            commands.append(
-                f"uniact-adapt train {workspace.root} --dataset {dataset} --extractor {extractor_name} --steps {args.steps} --out {heads}"
+            success[row] = report["success_rate"]
+            ci95[row] = report["ci95"]
+            options = (
+                f"--steps {args.steps}"
+                if recipe == "frozen"
+                else f"--steps {config.steps} --batch-size {config.batch_size} --train-vision-backbone --crop-area 0.8 1.0"
             )
+            commands.append(f"uniact-adapt train {workspace.root} --dataset {dataset} --extractor {extractor_name} {options} --out {heads}")
             commands.append(
                 f"uniact-adapt eval {workspace.root} --head {heads} --episodes {args.eval_episodes} --variant {variant} --workers {args.workers}"
             )
@@ -157,6 +177,10 @@ def main() -> None:
     )
     write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
+
+
+def _names(text: str) -> list[str]:
+    return [name.strip() for name in text.split(",") if name.strip()]
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ import yaml
 from conftest import template_kinematics
 
 from uniact_adapt.errors import ConfigError, UniactError
-from uniact_adapt.robot.gripper import closed_and_open, gripper_opening
+from uniact_adapt.robot.gripper import closed_and_open, gripper_opening, jaw_joints
 from uniact_adapt.robot.kinematics import RobotKinematics
 from uniact_adapt.robot.spec import RobotSpec
 from uniact_adapt.robot.tcp_convention import FINGERTIP_CLEARANCE, convention_rotation, fingertip_depth, needs_new_frame
@@ -138,6 +138,27 @@ def test_closed_is_where_the_fingers_meet_else_the_limit_nearer_zero(tmp_path, i
     got_closed, got_open = closed_and_open(path, [urdf.joints[name] for name in names])
     # Fingers that close as their joints grow (a four-bar gripper is 0 when open) are closed at the upper limit.
     assert got_closed == [closed] * fingers and got_open == [0.03 - closed] * fingers
+
+
+def test_a_four_bar_grippers_jaws_are_its_fingertips_not_its_linkage(tmp_path):
+    # Each side as the TIAGo Pro's: a driven link and a parallel link on the hand, the fingertip on the driven one.
+    inertial = '<inertial><mass value="0.02"/><inertia ixx="1e-6" ixy="0" ixz="0" iyy="1e-6" iyz="0" izz="1e-6"/></inertial>'
+    limit = '<limit lower="0" upper="0.8" effort="1" velocity="1"/>'
+    parts = []
+    for side in (0, 1):
+        for link, parent in ((f"driven{side}", "hand"), (f"parallel{side}", "hand"), (f"tip{side}", f"driven{side}")):
+            parts.append(
+                f'<link name="{link}">{inertial}</link><joint name="{link}_joint" type="revolute"><parent link="{parent}"/>'
+                f'<child link="{link}"/><origin xyz="0 0 0.05"/><axis xyz="1 0 0"/>{limit}</joint>'
+            )
+    path = tmp_path / "four_bar.urdf"
+    path.write_text(f'<?xml version="1.0"?><robot name="g"><link name="hand">{inertial}</link>{"".join(parts)}</robot>')
+    model = pin.buildModelFromUrdf(str(path))
+    names = [f"{link}{side}_joint" for side in (0, 1) for link in ("driven", "parallel", "tip")]
+    assert [model.names[joint] for joint in jaw_joints(model, names)] == ["tip0_joint", "tip1_joint"]
+    # A plain two-finger gripper: both fingers.
+    plain = finger_pair_urdf(tmp_path, inward=True)
+    assert len(jaw_joints(pin.buildModelFromUrdf(str(plain)), ["finger0_joint", "finger1_joint"])) == 2
 
 
 def so101_kinematics() -> RobotKinematics:

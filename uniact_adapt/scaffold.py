@@ -326,6 +326,15 @@ uniact-adapt train {folder} --dataset {folder}/demos --out {folder}/heads
 uniact-adapt eval {folder} --head {folder}/heads --episodes 50
 ```
 
+The `train` above reads the frozen extractor's cached features (minutes on a laptop CPU). Training
+the vision backbone with the head takes several times longer and succeeds more often, above all
+in cluttered scenes (AIRBOT `stack_cube`: 94% against 84% easy, 90% against 10% with clutter, in
+the toolkit's `benchmarks/results/adaptation.json`):
+
+```
+uniact-adapt train {folder} --dataset {folder}/demos --out {folder}/heads --train-vision-backbone --steps 4000 --batch-size 32 --crop-area 0.8 1.0
+```
+
 `uniact-adapt interfaces` explains the action layout of every interface.
 """
 

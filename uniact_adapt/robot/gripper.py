@@ -7,8 +7,9 @@ Kinds (`GripperSpec.kind` in robot.yaml):
   or two turning jaws;
 - an arm without a gripper has no `gripper:` at all (push-only tasks).
 
-The opening is measured by forward kinematics: the TCP point is carried rigidly by each jaw from
-its closed position to its open one, and the opening is the sum of how far those points move.
+The opening is measured by forward kinematics: the TCP point is carried rigidly by each jaw
+(`jaw_joints`: a four-bar gripper's fingertips, not its linkage) from its closed position to its
+open one, and the opening is the sum of how far those points move.
 For a sliding finger that is the finger's stroke; for a turning jaw, the chord its tip (taken to
 be at the TCP) sweeps. With the jaws touching when closed, that is the widest object they take.
 """
@@ -40,27 +41,36 @@ def gripper_kind(joint_kinds: list[str]) -> str:
     raise ValueError(f"gripper joints mix types {sorted(set(joint_kinds))}; use only prismatic or only revolute joints")
 
 
+def jaw_joints(model: pin.Model, names: list[str]) -> list[int]:
+    """The gripper joints that carry the jaws' tips: those with the most other gripper joints above
+    them. Every finger of a plain gripper; of a four-bar one (each side a driven link, a parallel
+    link and a fingertip on them, as the TIAGo Pro's), the fingertips."""
+    ids = [model.getJointId(name) for name in names]
+
+    def depth(joint: int) -> int:
+        count = 0
+        while joint > 0:
+            joint = model.parents[joint]
+            count += joint in ids
+        return count
+
+    deepest = max((depth(i) for i in ids), default=0)
+    return [i for i in ids if depth(i) == deepest]
+
+
 def closed_and_open(urdf_path: Path, joints: list[UrdfJoint]) -> tuple[list[float], list[float]]:
     """Closed and open joint positions from the joints' limits. Closed is where the jaws are
-    nearest each other: the mean distance between the centres of mass of the gripper's outermost
-    bodies (those no other gripper joint carries), by forward kinematics at either set of limits.
-    With one moving jaw that distance does not exist; closed is then the limit nearer zero, the
-    usual URDF rest pose (a four-bar gripper such as the TIAGo Pro's is 0 when open)."""
+    nearest each other: the mean distance between the centres of mass of the jaws' bodies
+    (`jaw_joints`), by forward kinematics at either set of limits. With one moving jaw that
+    distance does not exist; closed is then the limit nearer zero, the usual URDF rest pose (a
+    four-bar gripper such as the TIAGo Pro's is 0 when open)."""
     nearer_zero = [j.lower if abs(j.lower) <= abs(j.upper) else j.upper for j in joints]
     farther = [j.upper if near == j.lower else j.lower for j, near in zip(joints, nearer_zero)]
     model = pin.buildModelFromUrdf(str(urdf_path))
-    ids = [model.getJointId(j.name) for j in joints]
-
-    def carries(joint: int, other: int) -> bool:
-        while other > 0:
-            other = model.parents[other]
-            if other == joint:
-                return True
-        return False
-
-    outermost = [i for i in ids if not any(carries(i, other) for other in ids if other != i)]
-    if len(outermost) < 2:
+    jaws = jaw_joints(model, [j.name for j in joints])
+    if len(jaws) < 2:
         return nearer_zero, farther
+    ids = [model.getJointId(j.name) for j in joints]
     data = model.createData()
 
     def spread(positions: list[float]) -> float:
@@ -68,7 +78,7 @@ def closed_and_open(urdf_path: Path, joints: list[UrdfJoint]) -> tuple[list[floa
         for joint, value in zip(ids, positions):
             q[model.joints[joint].idx_q] = value
         pin.forwardKinematics(model, data, q)
-        centres = [data.oMi[i].act(model.inertias[i].lever) for i in outermost]
+        centres = [data.oMi[i].act(model.inertias[i].lever) for i in jaws]
         return float(np.mean([np.linalg.norm(a - b) for k, a in enumerate(centres) for b in centres[k + 1 :]]))
 
     if spread(farther) < spread(nearer_zero) - SPREAD_TOLERANCE:
@@ -84,6 +94,7 @@ def gripper_opening(kinematics: RobotKinematics, arm_index: int) -> float | None
     model = kinematics.model
     data = model.createData()
     tcp = frame_id(model, arm.tcp_frame)
+    jaws = jaw_joints(model, arm.gripper.joints)
 
     def placements(positions: list[float]) -> tuple[pin.SE3, list[pin.SE3]]:
         q = rest_configuration(model, kinematics.spec)
@@ -91,7 +102,7 @@ def gripper_opening(kinematics: RobotKinematics, arm_index: int) -> float | None
             q[model.joints[model.getJointId(name)].idx_q] = value
         pin.forwardKinematics(model, data, q)
         pin.updateFramePlacements(model, data)
-        return data.oMf[tcp].copy(), [data.oMi[model.getJointId(name)].copy() for name in arm.gripper.joints]
+        return data.oMf[tcp].copy(), [data.oMi[jaw].copy() for jaw in jaws]
 
     tcp_closed, jaws_closed = placements(arm.gripper.closed)
     _, jaws_open = placements(arm.gripper.open)
