@@ -127,7 +127,8 @@ def main() -> None:
             options = (
                 f"--steps {args.steps}"
                 if recipe == "frozen"
-                else f"--steps {config.steps} --batch-size {config.batch_size} --train-vision-backbone --crop-area 0.8 1.0"
+                else f"--steps {config.steps} --batch-size {config.batch_size} --train-vision-backbone "
+                f"--crop-area {config.crop_area[0]} {config.crop_area[1]}"
             )
             commands.append(f"uniact-adapt train {workspace.root} --dataset {dataset} --extractor {extractor_name} {options} --out {heads}")
             commands.append(

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from uniact_adapt.config import load_yaml, parse_model
 from uniact_adapt.errors import ConfigError
-from uniact_adapt.interfaces import RAW_INTERFACE, RobotInterface, interface_names, split_interface_name
-from uniact_adapt.robot.spec import RobotSpec
+from uniact_adapt.interfaces import RobotInterface, interface_names, split_interface_name
+from uniact_adapt.robot.spec import RawRobotSpec, RobotSpec
 from uniact_adapt.templates import load_template, template_names
-from uniact_adapt.workspace import ROBOT_FILE
+from uniact_adapt.workspace import ROBOT_FILE, load_robot_spec
 
 CONVENTIONS = """Conventions (all interfaces):
 - Poses are in each arm's base frame (robot.yaml: arms[].base_frame), metres and radians.
@@ -42,14 +41,14 @@ def describe_templates() -> list[dict]:
 def _robot_spec(robot: str) -> RobotSpec:
     folder = Path(robot)
     if (folder / ROBOT_FILE).is_file():
-        data = load_yaml(folder / ROBOT_FILE)
-        if isinstance(data, dict) and data.get("interface") == RAW_INTERFACE:
+        spec = load_robot_spec(folder / ROBOT_FILE)
+        if isinstance(spec, RawRobotSpec):
             raise ConfigError(
                 str(folder / ROBOT_FILE),
                 "interface",
                 "raw: its action names are its dataset's (meta/info.json), no interface's; `uniact-adapt info HEADS` lists a trained head's",
             )
-        return parse_model(RobotSpec, data, str(folder / ROBOT_FILE))
+        return spec
     if robot in template_names():
         return load_template(robot)[0]
     raise ConfigError("--robot", "", f"{robot!r} is neither a template ({', '.join(template_names())}) nor a workspace folder")

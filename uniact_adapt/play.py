@@ -75,7 +75,7 @@ class CodePlayer:
         self.policy, self.env, self.seed, self.steps_per_code, self.writer = policy, env, seed, steps_per_code, writer
         self.steps: list[CodeStep] = []
         self._arm = env.spec.arms[0]
-        self._first_gripper = sum(a.dof for a in env.spec.arms)  # proprio: every arm's joints, then the openings
+        self._first_gripper = env.interface.proprio_gripper_columns[0]
         self.observation = env.reset(seed)
         policy.reset()
 

@@ -142,13 +142,19 @@ def check_raw_features(features: FeatureMapping, root: Path) -> None:
             )
 
 
+def load_robot_spec(path: Path) -> RobotSpec | RawRobotSpec:
+    """A robot.yaml as the spec its interface calls for: RawRobotSpec for `interface: raw`."""
+    data = load_yaml(path)
+    raw = isinstance(data, dict) and data.get("interface") == RAW_INTERFACE
+    return parse_model(RawRobotSpec if raw else RobotSpec, data, str(path))
+
+
 def load_workspace(root: Path) -> Workspace:
     root = Path(root)
     if not root.is_dir():
         raise ConfigError(str(root), "", "workspace folder not found (create one with `uniact-adapt new-robot`)")
-    data = load_yaml(root / ROBOT_FILE)
-    raw = isinstance(data, dict) and data.get("interface") == RAW_INTERFACE
-    robot = parse_model(RawRobotSpec if raw else RobotSpec, data, str(root / ROBOT_FILE))
+    robot = load_robot_spec(root / ROBOT_FILE)
+    raw = robot.interface == RAW_INTERFACE
     urdf_path = None if raw else validate_robot(robot, root, str(root / ROBOT_FILE)).path
     head = load_model(HeadConfig, root / HEAD_FILE)
     task = None if raw else load_model(TaskConfig, root / TASK_FILE)
