@@ -86,7 +86,7 @@ def time_steps(
 ) -> dict:
     torch.manual_seed(0)
     head = build_head(head_config, action_dim, proprio_dim).train()
-    train = TrainConfig.defaults_for("act")
+    train = TrainConfig.defaults_for(head_config)
     optimizer = torch.optim.AdamW(head.parameters(), lr=train.lr, betas=train.betas)
     views, chunk = len(head_config.backbone_cameras), head_config.chunk_length
     vision = torch.randn(batch, views, tokens_per_view, BACKBONE_DIM)

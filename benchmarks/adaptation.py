@@ -1,10 +1,11 @@
 """AIRBOT fast adaptation, the paper's experiment: `stack_cube`, the default recipe's demos (200, with
-the DART noise `new-robot` writes into task.yaml), 50 eval episodes each, an MLP head on the frozen
-extractor for every control interface, `easy` and `hard`; the same head with its vision backbone
-trained with it (`train --train-vision-backbone`, the official recipe) for the rows `--trained-backbone`
-names, keyed `trained_backbone/<interface>/<variant>`; plus
-LeRobot's ACTPolicy trained from scratch on the same demos for the same wall-clock budget as our
-whole adaptation run (feature caching + head training).
+the DART noise `new-robot` writes into task.yaml), 50 eval episodes each, for every control
+interface, `easy` and `hard`: the MLP head `new-robot` writes with the training recipe it gets by
+default (head.yaml's `vision_backbone: trained`: the vision backbone trains with the head, rows
+`<interface>/<variant>`), the same head on the frozen backbone's cached features
+(`train --frozen-vision-backbone`, rows `frozen/<interface>/<variant>`), and LeRobot's ACTPolicy
+trained from scratch on the same demos for the same wall-clock budget as our default adaptation run
+(u* caching + head training).
 
     python -m benchmarks.adaptation --json                 # writes benchmarks/results/adaptation.json
     python -m benchmarks.adaptation --demos 4 --eval-episodes 1 --steps 50 --work /tmp/quick --results /tmp/quick.json  # a quick check
@@ -27,9 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 INTERFACES = ("abs_joint", "rel_joint", "abs_eef", "rel_eef")
 VARIANTS = ("easy", "hard")
-# The trained-backbone recipe, as benchmarks/transfer.py's `finetuned` rows: a backbone step costs
-# about 14x a cached-feature step on 2 cores, so fewer, smaller batches.
-TRAINED_BACKBONE = {"steps": 4000, "batch_size": 32, "train_vision_backbone": True, "crop_area": (0.8, 1.0)}
+RECIPES = ("default", "frozen")
 
 
 def main() -> None:
@@ -37,15 +36,10 @@ def main() -> None:
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-adaptation")
     parser.add_argument("--demos", type=int, default=200, help="demos per variant (default: what `make demo` collects)")
     parser.add_argument("--eval-episodes", type=int, default=50)
-    parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument("--steps", type=int, default=None, help="training steps of every head (default: each recipe's)")
     parser.add_argument("--workers", type=int, default=2, help="collection and evaluation processes")
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
     parser.add_argument("--skip-lerobot", action="store_true", help="leave out the LeRobot ACT baseline")
-    parser.add_argument(
-        "--trained-backbone",
-        default="abs_joint/easy,abs_joint/hard",
-        help="INTERFACE/VARIANT rows, comma-separated, also run with the vision backbone trained (empty: none)",
-    )
     parser.add_argument(
         "--results",
         type=Path,
@@ -69,11 +63,11 @@ def main() -> None:
 
     extractor_name = default_extractor_name(args.extractor)
     extractor = load_extractor(extractor_name)
-    trained_backbone_rows = set(_names(args.trained_backbone))
-    unknown = sorted(trained_backbone_rows - {f"{i}/{v}" for i in INTERFACES for v in VARIANTS})
-    if unknown:
-        parser.error(f"--trained-backbone: no row {unknown[0]!r}; rows are INTERFACE/VARIANT of {INTERFACES} and {VARIANTS}")
     quiet = args.json
+
+    def recipe_config(head, recipe: str) -> TrainConfig:
+        """`default`: what `train` does with head.yaml as `new-robot` wrote it; `frozen`: with --frozen-vision-backbone."""
+        return TrainConfig.defaults_for(head, steps=args.steps, train_vision_backbone=None if recipe == "default" else False)
 
     def workspace_for(interface: str, variant: str):
         return workspace_at(args.work / f"airbot_{interface}_{variant}", "airbot", interface=interface)
@@ -93,16 +87,14 @@ def main() -> None:
             f"uniact-adapt collect {base.root} --episodes {args.demos} --variant {variant} --workers {args.workers} "
             f"--cameras {','.join(base.head.cameras)} --out {demos}"
         )
-        for interface, recipe in [(i, "frozen") for i in INTERFACES] + [
-            (i, "trained_backbone") for i in INTERFACES if f"{i}/{variant}" in trained_backbone_rows
-        ]:
+        for interface, recipe in [(i, r) for r in RECIPES for i in INTERFACES]:
             workspace = workspace_for(interface, variant)
             dataset = demos if interface == "abs_joint" else args.work / f"demos_{variant}_{interface}"
             if not dataset.exists():
                 relabel(demos, interface, dataset, progress=not quiet)
-            row = f"{interface}/{variant}" if recipe == "frozen" else f"trained_backbone/{interface}/{variant}"
-            heads = workspace.root / ("heads" if recipe == "frozen" else "heads-trained-backbone")
-            config = TrainConfig(steps=args.steps) if recipe == "frozen" else TrainConfig(**TRAINED_BACKBONE)
+            row = f"{interface}/{variant}" if recipe == "default" else f"frozen/{interface}/{variant}"
+            heads = workspace.root / ("heads-default" if recipe == "default" else "heads")
+            config = recipe_config(workspace.head, recipe)
             settings = {"demos": args.demos, "extractor": extractor_name, "train": config.model_dump(mode="json")}
 
             def train() -> dict:
@@ -124,13 +116,9 @@ def main() -> None:
             report = reuse_or_run(heads / "benchmark-eval.json", {**settings, "eval_episodes": args.eval_episodes}, run_eval)
             success[row] = report["success_rate"]
             ci95[row] = report["ci95"]
-            options = (
-                f"--steps {args.steps}"
-                if recipe == "frozen"
-                else f"--steps {config.steps} --batch-size {config.batch_size} --train-vision-backbone "
-                f"--crop-area {config.crop_area[0]} {config.crop_area[1]}"
-            )
-            commands.append(f"uniact-adapt train {workspace.root} --dataset {dataset} --extractor {extractor_name} {options} --out {heads}")
+            options = " --frozen-vision-backbone" if recipe == "frozen" else ""
+            options += f" --steps {args.steps}" if args.steps else ""
+            commands.append(f"uniact-adapt train {workspace.root} --dataset {dataset} --extractor {extractor_name}{options} --out {heads}")
             commands.append(
                 f"uniact-adapt eval {workspace.root} --head {heads} --episodes {args.eval_episodes} --variant {variant} --workers {args.workers}"
             )
@@ -170,7 +158,12 @@ def main() -> None:
             "demos": args.demos,
             "dart_noise": workspace_for("abs_joint", "easy").task.dart_noise,
             "eval_episodes": args.eval_episodes,
-            "steps": args.steps,
+            "train": {
+                recipe: recipe_config(workspace_for("abs_joint", "easy").head, recipe).model_dump(
+                    mode="json", include={"train_vision_backbone", "steps", "batch_size", "crop_area"}
+                )
+                for recipe in RECIPES
+            },
             "seeds": {"demos": "0..", "eval": "100000.."},
             "commands": commands,
         },
@@ -178,10 +171,6 @@ def main() -> None:
     )
     write_text_atomic(args.results, json.dumps(result, indent=2) + "\n")
     print(json.dumps(result) if args.json else json.dumps(result, indent=2))
-
-
-def _names(text: str) -> list[str]:
-    return [name.strip() for name in text.split(",") if name.strip()]
 
 
 if __name__ == "__main__":

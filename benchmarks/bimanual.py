@@ -92,6 +92,7 @@ def main() -> None:
     from uniact_adapt.errors import UniactError
     from uniact_adapt.evaluation import evaluate
     from uniact_adapt.extractors.registry import load_extractor
+    from uniact_adapt.heads.config import HeadConfig
     from uniact_adapt.policy import Policy
     from uniact_adapt.scaffold import ACT_SIZES
     from uniact_adapt.training.trainer import TrainConfig, train_head
@@ -131,7 +132,7 @@ def main() -> None:
         """Train the workspace's head on the demos, then evaluate it with head.yaml's execution (or its default)."""
         heads = workspace.root / "heads"
         head_name = f"{workspace.robot.name}_{workspace.robot.interface}"
-        config = TrainConfig.defaults_for(workspace.head.type, steps=steps)
+        config = TrainConfig.defaults_for(workspace.head, steps=steps)
         # Execution is evaluation's: changing it (or its default) re-runs only the evaluation.
         execution = workspace.head.default_execution
         settings = {
@@ -211,7 +212,7 @@ def main() -> None:
             "act_size": args.act_size,
             **ACT_SIZES[args.act_size].model_dump(mode="json"),
             "chunk_length": sorted(chunk_lengths),
-            **TrainConfig.defaults_for("act").model_dump(mode="json", include={"batch_size", "lr"}),
+            **TrainConfig.defaults_for(HeadConfig(type="act")).model_dump(mode="json", include={"batch_size", "lr"}),
         },
         "extractor": extractor_name,
         "demos": {**{task: recipes[task][0] for task in BIMANUAL_TASKS}, comparison: comparison_demos},

@@ -123,7 +123,7 @@ def main() -> None:
         workspace = load_workspace(folder)
         if workspace.head.trained_fields() != head.trained_fields():
             raise UniactError(f"{folder}/{HEAD_FILE} differs from the --set asked for; remove {folder} or choose another --label")
-        config = TrainConfig.defaults_for("act", **assignments(args.train_set, "--train-set"))
+        config = TrainConfig.defaults_for(head, **assignments(args.train_set, "--train-set"))
     except UniactError as error:
         raise SystemExit(f"error: {error}") from None
 

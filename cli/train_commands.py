@@ -20,8 +20,8 @@ def train_command(
         None, help="basemodel.pt of the official UniAct-0.5B, or a `pretrain` run folder for uniact-mini."
     ),
     processor: Path | None = typer.Option(None, help="Folder of the LLaVA-OneVision processor files (uniact-0.5b)."),
-    steps: int | None = typer.Option(None, help="Training steps (MLP default 10000)."),
-    batch_size: int | None = typer.Option(None, help="Batch size (MLP default 128)."),
+    steps: int | None = typer.Option(None, help="Training steps (MLP default 2000 with the backbone trained, 10000 frozen)."),
+    batch_size: int | None = typer.Option(None, help="Batch size (MLP default 32 with the backbone trained, 128 frozen)."),
     lr: float | None = typer.Option(None, help="Learning rate (MLP default 3e-4)."),
     normalization: str | None = typer.Option(None, help="mean_std (default), min_max or quantile."),
     checkpoint_every: int | None = typer.Option(None, help="Save resumable state every N steps (default 1000)."),
@@ -29,10 +29,11 @@ def train_command(
     name: str | None = typer.Option(None, help="Head name inside the folder (default ROBOT_INTERFACE)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the saved run of this head exactly."),
     rebuild_cache: bool = typer.Option(False, "--rebuild-cache", help="Recompute the feature cache."),
-    train_vision_backbone: bool = typer.Option(
-        False,
-        "--train-vision-backbone",
-        help="Official recipe: train a copy of the vision backbone with the head, on augmented images (no vision cache).",
+    train_vision_backbone: bool | None = typer.Option(
+        None,
+        "--train-vision-backbone/--frozen-vision-backbone",
+        help="Train a copy of the vision backbone with the head on augmented images (the official recipe; no vision cache), "
+        "or read the frozen backbone's cached features (faster). Default: head.yaml's vision_backbone.",
     ),
     no_universal_action: bool = typer.Option(
         False, "--no-universal-action", help="Ablation: feed the head zeros instead of u* (vision features only)."
@@ -40,12 +41,12 @@ def train_command(
     crop_area: tuple[float, float] | None = typer.Option(
         None,
         metavar="LOW HIGH",
-        help="With --train-vision-backbone or --feature-crops: fraction of each image's area its random crop keeps (default 0.5 1).",
+        help="With a trained backbone or --feature-crops: fraction of each image's area its random crop keeps (default 0.8 1 trained, 0.5 1 feature crops).",
     ),
     crop_aspect: tuple[float, float] | None = typer.Option(
         None,
         metavar="LOW HIGH",
-        help="With --train-vision-backbone or --feature-crops: the crops' width/height ratio (default 0.75 1.333).",
+        help="With a trained backbone or --feature-crops: the crops' width/height ratio (default 0.75 1.333).",
     ),
     extractor_lora: int | None = typer.Option(
         None,
@@ -59,25 +60,25 @@ def train_command(
     feature_crops: int | None = typer.Option(
         None,
         metavar="K",
-        help="Frozen backbone: cache K random crops (--crop-area, --crop-aspect; colour jitter) of every frame besides the frame, and train on them (default 0).",
+        help="Frozen backbone (implied): cache K random crops (--crop-area, --crop-aspect; colour jitter) of every frame besides the frame, and train on them (default 0).",
     ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
-    """Train a new head on the frozen extractor and codebook, from cached features."""
+    """Train a new head on the frozen extractor and codebook (u* cached), with its vision backbone trained or frozen."""
     from uniact_adapt.extractors.registry import load_extractor
     from uniact_adapt.training.trainer import TrainConfig, train_head
     from uniact_adapt.workspace import load_workspace
 
     loaded = load_workspace(workspace)
     config = TrainConfig.defaults_for(
-        loaded.head.type,
+        loaded.head,
         steps=steps,
         batch_size=batch_size,
         lr=lr,
         normalization=normalization,
         checkpoint_every=checkpoint_every,
         seed=seed,
-        train_vision_backbone=train_vision_backbone or None,
+        train_vision_backbone=train_vision_backbone,
         universal_action=False if no_universal_action else None,
         extractor_lora_rank=extractor_lora,
         proprio_noise=proprio_noise,

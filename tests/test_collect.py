@@ -74,6 +74,12 @@ def test_dataset_loads_offline_with_stats_and_named_features(dataset, workspaces
     assert features["action"]["names"] == RobotInterface("abs_joint", spec).action_names
     for key in ("observation.images.primary", "observation.state", "commanded.joints", "action"):
         assert {"mean", "std", "min", "max", "q01", "q99"} <= set(loaded.meta.stats[key])
+    for camera in ("primary", "wrist"):  # every frame encoded: the streaming encoder dropped none
+        encoded = 0
+        for video in (dataset / "videos" / f"observation.images.{camera}").rglob("*.mp4"):
+            with av.open(str(video)) as container:
+                encoded += container.streams.video[0].frames
+        assert encoded == loaded.num_frames
     frame = loaded[0]
     assert frame["observation.images.wrist"].shape == (3, SIZE, SIZE)
     assert frame["task"] == "stack the small cube on the cuboid"
@@ -367,3 +373,23 @@ def test_a_relative_head_on_dart_demos_learns_chunks_that_undo_the_perturbation_
     # Absolute targets do not depend on the command in force: their chunks are the recorded actions.
     relabel(out, "abs_joint", tmp_path / "dart-abs", progress=False)
     assert open_demos(tmp_path / "dart-abs", workspaces["abs_joint"]).later_actions is None
+
+
+def test_image_embedding_is_skipped_only_for_datasets_without_image_features():
+    """lerobot embeds image bytes into every row it saves; a dataset of videos has none to embed, so
+    the writer skips that pass, but a dataset with an image feature keeps it (its rows would lose
+    their images otherwise)."""
+    from types import SimpleNamespace
+
+    from lerobot.datasets import lerobot_dataset
+
+    from uniact_adapt.data.recording import _no_image_embedding
+
+    original = lerobot_dataset.embed_images
+    videos = SimpleNamespace(features={"observation.images.primary": {"dtype": "video"}, "action": {"dtype": "float32"}})
+    images = SimpleNamespace(features={"observation.images.primary": {"dtype": "image"}})
+    with _no_image_embedding(videos):
+        assert lerobot_dataset.embed_images is not original and lerobot_dataset.embed_images("episode") == "episode"
+    with _no_image_embedding(images):
+        assert lerobot_dataset.embed_images is original
+    assert lerobot_dataset.embed_images is original

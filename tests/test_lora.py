@@ -20,6 +20,7 @@ from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.lora import ExtractorLora, lora_spec
 from uniact_adapt.extractors.mini import MiniExtractor
 from uniact_adapt.heads.checkpoint import EXTRACTOR_LORA_PREFIX, build_head, load_head
+from uniact_adapt.heads.config import HeadConfig
 from uniact_adapt.policy import Policy
 from uniact_adapt.training.trainer import TrainConfig, TrainedModel, train_head
 
@@ -142,11 +143,11 @@ def test_adapters_train_together_with_the_vision_backbone(airbot_workspace, demo
 
 def test_bad_rank_is_refused_in_one_line(airbot_workspace, demo_dataset):
     with pytest.raises(UniactError, match="train options: extractor_lora_rank: 0 is not allowed"):
-        TrainConfig.defaults_for("mlp", extractor_lora_rank=0)
+        TrainConfig.defaults_for(HeadConfig(), extractor_lora_rank=0)
     with pytest.raises(pydantic.ValidationError):
         TrainConfig(extractor_lora_rank=-1)
     with pytest.raises(UniactError, match="--extractor-lora adapts u\\*, which --no-universal-action replaces"):
-        TrainConfig.defaults_for("mlp", extractor_lora_rank=4, universal_action=False)
+        TrainConfig.defaults_for(HeadConfig(), extractor_lora_rank=4, universal_action=False)
     run = subprocess.run(
         [
             sys.executable,

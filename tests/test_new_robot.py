@@ -41,6 +41,7 @@ def test_airbot_workspace_for_each_interface(tmp_path, interface):
     head = workspace.head  # the closed-loop MLP recipe
     assert head.type == "mlp" and head.backbone_cameras == ["primary", "wrist"] and head.use_proprio
     assert head.chunk_length == 16 and head.mlp.hidden_sizes == [512, 512] and head.default_execution == "ensemble"
+    assert head.vision_backbone == "trained"  # what measured best (benchmarks/results/adaptation.json)
     assert workspace.task.task == "stack_cube"
     assert workspace.features.cameras == {"primary": "observation.images.primary", "wrist": "observation.images.wrist"}
 
@@ -49,6 +50,7 @@ def test_paper_mlp_recipe_is_the_official_head(tmp_path):
     head = load_workspace(new_robot("airbot", mlp_recipe="paper", out=tmp_path / "airbot")).head
     assert head.backbone_cameras == ["primary"] and not head.use_proprio
     assert head.chunk_length == 4 and head.mlp.hidden_sizes == [112] and head.default_execution == "replan"
+    assert head.vision_backbone == "frozen"
     with pytest.raises(UniactError, match="--mlp-recipe.*closed_loop, paper"):
         new_robot("airbot", mlp_recipe="official", out=tmp_path / "other")
     assert not (tmp_path / "other").exists()
@@ -59,6 +61,7 @@ def test_bimanual_workspace_with_act_head(tmp_path, interface):
     workspace = load_workspace(new_robot("airbot_bimanual", interface=interface, head="act", out=tmp_path / "bi"))
     assert workspace.head.type == "act" and workspace.head.use_proprio
     assert workspace.head.chunk_length == 16 and workspace.head.default_execution == "open_loop"
+    assert workspace.head.vision_backbone == "frozen"  # the ACT head with a trained backbone is unmeasured
     assert workspace.head.extractor_camera == "top"
     assert workspace.head.backbone_cameras == ["top", "left_wrist", "right_wrist"]
     assert len(workspace.interface().action_names) in (14, 20)

@@ -200,6 +200,48 @@ def test_feature_crops_train_on_the_copies_and_validate_on_the_frames():
     assert not validation_vision.float().any() and not validation_u.any()
 
 
+def test_views_for_a_trained_backbone_are_every_frame_in_dataset_order(airbot_workspace, demo_dataset):
+    from uniact_adapt.training.demos import image_bytes, load_views, open_demos
+
+    demos = open_demos(demo_dataset, airbot_workspace)
+    views = load_views(demos, ["wrist", "primary"])
+    assert views.dtype == torch.uint8 and len(views) == demos.num_frames and len(demos.episodes) > 1
+    for frames in demos.episodes:
+        for position, camera in enumerate(["wrist", "primary"]):
+            assert torch.equal(views[frames, position], image_bytes(demos.episode_images(frames, camera)))
+
+
+def test_head_yaml_chooses_the_default_recipe():
+    from uniact_adapt.heads.config import HeadConfig
+
+    trained, frozen = HeadConfig(vision_backbone="trained"), HeadConfig()
+    recipe = TrainConfig.defaults_for(trained)
+    assert recipe.train_vision_backbone and (recipe.steps, recipe.batch_size, recipe.crop_area) == (2000, 32, (0.8, 1.0))
+    assert TrainConfig.defaults_for(frozen) == TrainConfig()  # steps 10000, batch 128
+    assert TrainConfig.defaults_for(trained, train_vision_backbone=False) == TrainConfig()
+    assert TrainConfig.defaults_for(frozen, train_vision_backbone=True).steps == 2000
+    assert TrainConfig.defaults_for(trained, steps=7, crop_area=None).model_dump() == recipe.model_copy(update={"steps": 7}).model_dump()
+    # Feature crops augment cached features: asking for them is asking for the frozen backbone.
+    assert TrainConfig.defaults_for(trained, feature_crops=2) == TrainConfig(feature_crops=2)
+    act = TrainConfig.defaults_for(HeadConfig(type="act", vision_backbone="trained"))
+    assert act.train_vision_backbone and (act.steps, act.batch_size) == (5000, 64)
+
+
+def test_train_command_takes_the_backbone_from_head_yaml_unless_told(airbot_workspace, demo_dataset, tmp_path):
+    from typer.testing import CliRunner
+
+    from uniact_adapt_cli import train_commands  # noqa: F401  (registers the commands on `app`)
+    from uniact_adapt_cli.app import app
+
+    assert airbot_workspace.head.vision_backbone == "trained"
+    for flags, backbone in [([], "fine-tuned"), (["--frozen-vision-backbone"], "extractor")]:
+        out = tmp_path / backbone
+        args = ["train", str(airbot_workspace.root), "--dataset", str(demo_dataset), "--extractor", "uniact-mini-random"]
+        result = CliRunner().invoke(app, [*args, "--steps", "2", "--batch-size", "4", "--out", str(out), *flags])
+        assert result.exit_code == 0, result.output
+        assert json.loads((out / "airbot_abs_joint.json").read_text())["vision_backbone"] == backbone
+
+
 def test_feature_crops_need_cached_features():
     with pytest.raises(ValueError, match="--feature-crops augments cached features"):
         TrainConfig(feature_crops=4, train_vision_backbone=True)
@@ -209,10 +251,14 @@ def test_feature_crops_need_cached_features():
     assert (crops.count, crops.crop_area, crops.seed) == (4, (0.8, 1.0), 3) and TrainConfig().crops() is None
 
 
-@pytest.mark.parametrize("edit, refused", [({"chunk_length": 8}, True), ({"huber_delta": 1.0}, True), ({"execution": "replan"}, False)])
+@pytest.mark.parametrize(
+    "edit, refused",
+    [({"chunk_length": 8}, True), ({"huber_delta": 1.0}, True), ({"execution": "replan"}, False), ({"vision_backbone": "frozen"}, False)],
+)
 def test_resume_refuses_a_run_of_another_head_config(airbot_workspace, demo_dataset, random_extractor, tmp_path, edit, refused):
     """Another chunk gives tensors of other shapes, another loss the same shapes trained otherwise: both are
-    refused before anything loads. The execution mode is the policy's and may change."""
+    refused before anything loads. The execution mode is the policy's and may change, and the backbone
+    default is `train`'s: the run's own setting is what a resume compares."""
     out, config = tmp_path / "h", TrainConfig(steps=2, batch_size=8)
     train_head(airbot_workspace, demo_dataset, out, random_extractor, config, progress=False)
     edited = dataclasses.replace(airbot_workspace, head=airbot_workspace.head.model_copy(update=edit))

@@ -1,7 +1,8 @@
 """The README's main job: adapt UniAct to the AIRBOT Play end to end on the embedded extractor.
 
-    new-robot airbot (abs_joint) → collect 200 scripted demos → train the MLP head on the frozen
-    extractor (cached features) → eval 50 closed-loop episodes (easy) → success rate + video
+    new-robot airbot (abs_joint) → collect 200 scripted demos → train the MLP head and its vision
+    backbone (head.yaml's default) on the frozen extractor and codebook (u* cached) → eval 50
+    closed-loop episodes (easy) → success rate + video
 
 Every step is resumable: rerunning continues the collection and the training where they stopped.
 Heads are kept per extractor (`heads/<extractor>`), so a rerun with another extractor trains anew.
@@ -31,7 +32,7 @@ def main() -> None:
     # 200 demos: the best measured trade of success for time (benchmarks/dart.py; docs/results.md).
     parser.add_argument("--episodes", type=int, default=200, help="demonstrations to collect")
     parser.add_argument("--eval-episodes", type=int, default=50)
-    parser.add_argument("--steps", type=int, default=10_000, help="head training steps")
+    parser.add_argument("--steps", type=int, default=None, help="head training steps (default: the workspace recipe's)")
     parser.add_argument("--workers", type=int, default=2, help="processes for collection and evaluation")
     parser.add_argument(
         "--extractor", default=None, help="default: uniact-mini (embedded), or its untrained stand-in when the weights are missing"
@@ -56,7 +57,9 @@ def main() -> None:
 
     heads = folder / "heads" / extractor_name
     extractor = load_extractor(extractor_name)
-    trained = train_head(workspace, demos, heads, extractor, TrainConfig(steps=args.steps), resume=heads.exists())
+    trained = train_head(
+        workspace, demos, heads, extractor, TrainConfig.defaults_for(workspace.head, steps=args.steps), resume=heads.exists()
+    )
     print(
         f"[3/4] head {trained.head_name} trained in {trained.train_seconds:.0f} s "
         f"(features {'from cache' if trained.cache_hit else f'cached in {trained.cache_seconds:.0f} s'})"

@@ -326,14 +326,12 @@ uniact-adapt train {folder} --dataset {folder}/demos --out {folder}/heads
 uniact-adapt eval {folder} --head {folder}/heads --episodes 50
 ```
 
-The `train` above reads the frozen extractor's cached features (minutes on a laptop CPU). Training
-the vision backbone with the head takes several times longer and succeeds more often, above all
-in cluttered scenes (AIRBOT `stack_cube`: 94% against 84% easy, 90% against 10% with clutter, in
-the toolkit's `benchmarks/results/adaptation.json`):
-
-```
-uniact-adapt train {folder} --dataset {folder}/demos --out {folder}/heads --train-vision-backbone --steps 4000 --batch-size 32 --crop-area 0.8 1.0
-```
+The `train` above does what `{HEAD_FILE}`'s `vision_backbone` says. `trained` (what `new-robot` writes
+for the MLP head) trains a copy of the vision backbone with the head on augmented images: 5-7
+minutes on a 2-core laptop CPU for 200 demos, and it holds up in cluttered scenes (AIRBOT
+`stack_cube`: 86% easy, 72% with clutter). `--frozen-vision-backbone` reads the frozen backbone's
+cached features instead: about 2 minutes, 84% easy but 10% with clutter. Numbers from the toolkit's
+`benchmarks/results/adaptation.json`.
 
 `uniact-adapt interfaces` explains the action layout of every interface.
 """

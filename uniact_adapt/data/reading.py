@@ -153,6 +153,12 @@ class LocalDataset:
         task_names = self.lerobot.meta.tasks.index.tolist()
         return [task_names[int(t)] for t in self.task_index]
 
+    @cached_property
+    def timestamps(self) -> np.ndarray:
+        """(N,) each frame's timestamp in its episode, in seconds (read once: per-episode reads of the
+        table were a fifth of loading a dataset's images)."""
+        return np.asarray(table_columns(self.lerobot, ["timestamp"])["timestamp"], dtype=np.float64)
+
     def episode_images(self, frames: np.ndarray, key: str) -> torch.Tensor:
         """(T, 3, H, W) float images in [0, 1] of camera feature `key` for consecutive frames of one episode."""
         dataset = self.lerobot
@@ -162,7 +168,7 @@ class LocalDataset:
 
         episode = int(self.episode_index[frames[0]])
         start = dataset.meta.episodes[episode][f"videos/{key}/from_timestamp"]
-        timestamps = [start + float(t) for t in dataset.hf_dataset.select(frames.tolist())["timestamp"]]
+        timestamps = (start + self.timestamps[frames]).tolist()
         video = dataset.root / dataset.meta.get_video_file_path(episode, key)
         return decode_video_frames(video, timestamps, dataset.tolerance_s, VIDEO_BACKEND)
 

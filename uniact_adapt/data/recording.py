@@ -37,10 +37,13 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from lerobot.datasets import lerobot_dataset
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.datasets.utils import DEFAULT_FEATURES
 from lerobot.utils.utils import SuppressProgressBars
@@ -295,6 +298,28 @@ def _swap_in(staging: Path, root: Path) -> None:
     shutil.rmtree(previous)
 
 
+# Frames go straight to encoder threads instead of a PNG per frame that is read back for the
+# statistics and again for the encoding: about a third of collection's time. The queue is unbounded
+# (0) because lerobot drops a frame, with only a log line, when a bounded queue stays full.
+_STREAMING = {"streaming_encoding": True, "encoder_queue_maxsize": 0}
+
+
+@contextmanager
+def _no_image_embedding(dataset: LeRobotDataset) -> Iterator[None]:
+    """lerobot's save_episode passes every row of the episode through a `datasets` map that embeds
+    image bytes, also when the dataset has no image feature: 0.4-0.7 s of writing each episode, for
+    nothing, since our cameras are videos. Skipped only then, so what is written is the same."""
+    if any(feature["dtype"] == "image" for feature in dataset.features.values()):
+        yield
+        return
+    original = lerobot_dataset.embed_images
+    lerobot_dataset.embed_images = lambda episode: episode
+    try:
+        yield
+    finally:
+        lerobot_dataset.embed_images = original
+
+
 class DatasetWriter:
     """Appends episodes to a dataset folder: `add` writes into the staging copy, `commit` makes
     what was added durable and visible at once."""
@@ -337,7 +362,7 @@ class DatasetWriter:
             shutil.rmtree(staging)
         if self.root.exists():
             _clone(self.root, staging)
-            return open_local(self.info.repo_id, staging)
+            return open_local(self.info.repo_id, staging, **_STREAMING)
         dataset = LeRobotDataset.create(
             self.info.repo_id,
             fps=fps_of(self.info.robot),
@@ -346,6 +371,7 @@ class DatasetWriter:
             robot_type=self.info.robot.name,
             use_videos=True,
             video_backend=VIDEO_BACKEND,
+            **_STREAMING,
         )
         shutil.copyfile(self._urdf_path, staging / URDF_FILE)
         return dataset
@@ -358,7 +384,8 @@ class DatasetWriter:
                 self._staged = self._open_staging()
             for row in lerobot_frames(record):
                 self._staged.add_frame(row)
-            self._staged.save_episode()
+            with _no_image_embedding(self._staged):
+                self._staged.save_episode()
         self._staged_episodes.append(EpisodeMeta(seed=record.seed, start_joints=record.start_joints.tolist(), success=record.success))
 
     def commit(self) -> None:

@@ -50,10 +50,17 @@ class ACTHeadConfig(StrictModel):
 
 ExecutionMode = Literal["replan", "open_loop", "ensemble"]
 EXECUTION_FIELDS = ("execution", "ensemble_decay")
+# head.yaml's `vision_backbone`, what `train` does unless told otherwise (--train-vision-backbone,
+# --frozen-vision-backbone): `frozen` reads the extractor's backbone features, cached once; `trained`
+# trains a copy of the backbone with the head, on augmented images (the official recipe: slower,
+# and on AIRBOT stack_cube 72% against 10% with clutter, docs/results.md). The checkpoint records
+# which one a head was trained with, so this is a training default, not part of what a head is.
+VisionBackbone = Literal["frozen", "trained"]
+TRAINING_DEFAULT_FIELDS = ("vision_backbone",)
 # `new-robot --mlp-recipe`: which MLP head head.yaml starts from.
 # - closed_loop (default): what measured best in closed loop on AIRBOT stack_cube
 #   (docs/training.md, head recipes): every camera and proprio in, a 512-512 MLP, 16-step chunks
-#   executed with temporal ensembling.
+#   executed with temporal ensembling, and its vision backbone trained with it.
 # - paper: the official UniAct MLP head (primary camera only, no proprio, one hidden layer of 112,
 #   4-step chunks, re-plan every step), the layout of the released heads.
 MLP_RECIPES = ("closed_loop", "paper")
@@ -81,11 +88,12 @@ class HeadConfig(StrictModel):
     # covers the step. ACT's 0.01 averages a 16-step chunk's predictions almost uniformly; larger
     # values trust the older predictions more.
     ensemble_decay: float = pydantic.Field(0.01, ge=0.0)
+    vision_backbone: VisionBackbone = "frozen"
 
     def trained_fields(self) -> dict:
-        """head.yaml as training sees it: the execution fields are the policy's, so changing them
-        needs no new training."""
-        return self.model_dump(mode="json", exclude=set(EXECUTION_FIELDS))
+        """head.yaml as a trained head depends on it: the execution fields are the policy's, so
+        changing them needs no new training, and the backbone default is recorded as a training setting."""
+        return self.model_dump(mode="json", exclude={*EXECUTION_FIELDS, *TRAINING_DEFAULT_FIELDS})
 
     @property
     def cameras(self) -> list[str]:
@@ -133,4 +141,5 @@ class HeadConfig(StrictModel):
             use_proprio=True,
             mlp=MLPHeadConfig(hidden_sizes=[512, 512]),
             execution="ensemble",
+            vision_backbone="trained",
         )

@@ -11,6 +11,8 @@ feature cache is built.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -85,13 +87,30 @@ def split_episodes(num_episodes: int, fraction: float, seed: int) -> tuple[np.nd
 
 def image_bytes(images: torch.Tensor) -> torch.Tensor:
     """[0, 1] float images as the uint8 images the augmentation takes."""
-    return (images * 255).round().to(torch.uint8)
+    return images.mul(255).round_().to(torch.uint8)
 
 
 def load_views(demos: Demos, cameras: list[str]) -> torch.Tensor:
-    """Every frame of the given cameras as uint8 (N, V, 3, H, W), for training a backbone on images."""
-    episodes = [torch.stack([image_bytes(demos.episode_images(frames, camera)) for camera in cameras], dim=1) for frames in demos.episodes]
-    return torch.cat(episodes)
+    """Every frame of the given cameras as uint8 (N, V, 3, H, W), for training a backbone on images.
+    Episodes decode in threads (the decoder releases the GIL: about twice as fast on 2 cores) into
+    one tensor allocated up front (concatenating them would hold the images twice: 2.5 GB more for
+    200 AIRBOT demos)."""
+    starts = np.cumsum([0, *(len(frames) for frames in demos.episodes)])
+
+    def episode_views(episode: int) -> torch.Tensor:
+        frames = demos.episodes[episode]
+        return torch.stack([image_bytes(demos.episode_images(frames, camera)) for camera in cameras], dim=1)
+
+    first = episode_views(0)
+    views = torch.empty((int(starts[-1]), *first.shape[1:]), dtype=torch.uint8)
+    views[: len(first)] = first
+
+    def fill(episode: int) -> None:
+        views[starts[episode] : starts[episode + 1]] = episode_views(episode)
+
+    with ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as pool:
+        list(pool.map(fill, range(1, len(demos.episodes))))
+    return views
 
 
 def _action_size_fix(interface: RobotInterface, root: Path, shape: tuple, workspace_root: Path) -> str:

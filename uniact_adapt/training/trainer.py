@@ -30,6 +30,7 @@ from uniact_adapt.data.normalization import ModeField, Normalizer, fit_normaliza
 from uniact_adapt.errors import UniactError
 from uniact_adapt.extractors.lora import ExtractorLora, lora_spec
 from uniact_adapt.heads.checkpoint import METADATA_SUFFIX, WEIGHTS_SUFFIX, HeadMetadata, build_head, save_head
+from uniact_adapt.heads.config import HeadConfig
 from uniact_adapt.heads.inputs import normalized_proprio
 from uniact_adapt.heads.loss import head_loss
 from uniact_adapt.interfaces import RawInterface
@@ -50,6 +51,12 @@ CURVES_SUFFIX = ".curves"  # <head>.curves.csv and <head>.curves.png: each head 
 
 class NonFiniteLoss(UniactError):
     """Training met a NaN or infinite loss or gradient; the weights were not updated by it."""
+
+
+# A backbone step costs about 14x a cached-feature step on 2 cores, so fewer, smaller batches, and
+# crops that keep most of the image. On AIRBOT stack_cube, 200 demos: 86% easy, 72% hard (4000
+# steps: 94% and 90%, about twice the time; research/log.md, issue 40).
+TRAINED_BACKBONE_MLP = {"steps": 2_000, "batch_size": 32, "crop_area": (0.8, 1.0)}
 
 
 class TrainConfig(OptimizerSettings, CropSettings):
@@ -106,12 +113,20 @@ class TrainConfig(OptimizerSettings, CropSettings):
         return self.model_dump(mode="json", exclude={"steps", "checkpoint_every", "validate_every"})
 
     @classmethod
-    def defaults_for(cls, head_type: str, **overrides) -> TrainConfig:
-        """ACT: sized for head.yaml's CPU size (`new-robot --act-size cpu`, 2.8M parameters), which
-        trains in well under an hour on 2 CPU cores (docs/results.md#act-training-step); the paper
-        size (21M) on a GPU may want more steps and a smaller lr (--steps, --lr)."""
-        base = {"batch_size": 64, "lr": 3e-4, "steps": 5_000} if head_type == "act" else {}
-        return parse_model(cls, {**base, **{k: v for k, v in overrides.items() if v is not None}}, "train options")
+    def defaults_for(cls, head: HeadConfig, **overrides) -> TrainConfig:
+        """The recipe for this head.yaml, with the options given (None: not given). The backbone trains
+        when `train_vision_backbone` says so, else as head.yaml's `vision_backbone` says; asking for
+        `feature_crops`, which augment cached features, implies the frozen one. ACT: sized for
+        head.yaml's CPU size (`new-robot --act-size cpu`, 2.8M parameters), which trains in well under
+        an hour on 2 CPU cores (docs/results.md#act-training-step); the paper size (21M) on a GPU may
+        want more steps and a smaller lr (--steps, --lr)."""
+        given = {k: v for k, v in overrides.items() if v is not None}
+        given.setdefault("train_vision_backbone", head.vision_backbone == "trained" and not given.get("feature_crops"))
+        if head.type == "act":
+            base = {"batch_size": 64, "lr": 3e-4, "steps": 5_000}
+        else:
+            base = TRAINED_BACKBONE_MLP if given["train_vision_backbone"] else {}
+        return parse_model(cls, {**base, **given}, "train options")
 
 
 @dataclass(frozen=True)
