@@ -299,7 +299,7 @@ def _swap_in(staging: Path, root: Path) -> None:
 
 
 # Frames go straight to encoder threads instead of a PNG per frame that is read back for the
-# statistics and again for the encoding: about a third of collection's time. The queue is unbounded
+# statistics and again for the encoding: a quarter of a one-worker collection's time (25 s → 19 s for 6 episodes). The queue is unbounded
 # (0) because lerobot drops a frame, with only a log line, when a bounded queue stays full.
 _STREAMING = {"streaming_encoding": True, "encoder_queue_maxsize": 0}
 
