@@ -7,8 +7,11 @@ robot, end to end), against the AIRBOT template with the same recipe and demo co
     python -m benchmarks.new_arms --demos 2 --eval-episodes 1 --steps 20 --work /tmp/arms-quick --results /tmp/arms-quick.json
 
 An arm stops at the first stage that refuses it, and its row says which and why (the command's
-one-line error). Every stage's output is kept in `<work>/<arm>/`; a rerun makes the workspace
-again and reuses each finished stage whose workspace files (hashed) and settings are unchanged.
+one-line error). `train` runs each workspace's own recipe (head.yaml's `vision_backbone`) unless
+`--steps` is given. Every stage's output is kept in `<work>/<arm>/`; a rerun makes the workspace
+again and reuses each finished stage whose workspace files (hashed) and settings are unchanged:
+the demos are keyed on the files `collect` reads (not head.yaml or README.md), a head on all of
+them and on the training recipe.
 Seeds: demos 0..N-1, training 0, eval 100000.. (task.yaml).
 """
 
@@ -99,7 +102,7 @@ def scaffold_in_process(arm: str, folder: Path) -> Path:
 
 
 def run_arm(
-    name: str, folder: Path, demos: int, eval_episodes: int, steps: int, extractor: str, workers: int, dart_noise: float | None
+    name: str, folder: Path, demos: int, eval_episodes: int, steps: int | None, extractor: str, workers: int, dart_noise: float | None
 ) -> dict:
     """Every stage for one arm; stops at the first that fails, saying why."""
     from benchmarks.benchmark_setup import reuse_or_run
@@ -132,6 +135,9 @@ def run_arm(
     if stage("new_robot", ["new-robot", *resolved(ARMS[name]), "--out", str(workspace), "--force"], {}, fresh=True) is None:
         return row
     made = {"workspace_sha256": _workspace_digest(workspace)}
+    # Demos depend on the robot, task and features, not on the head that will read them, so a
+    # change of head recipe reuses them.
+    scene = {"workspace_sha256": _workspace_digest(workspace, skip=HEAD_ONLY_FILES)}
     # check exits 1 unless the task runs and its expert succeeds on 90% of the seeds: the issue's bar.
     if stage("check", ["check", str(workspace), "--seeds", "10", "--json"], {**made, "seeds": 10}) is None:
         return row
@@ -155,13 +161,15 @@ def run_arm(
                 *dart,
                 "--json",
             ],
-            {**made, "demos": demos, **noise},
+            {**scene, "demos": demos, **noise},
             dataset,
         )
         is None
     ):
         return row
     heads = folder / "heads"
+    recipe = {"train": _train_recipe(workspace, steps)}
+    row["train_recipe"] = recipe["train"]
     if (
         stage(
             "train",
@@ -174,13 +182,12 @@ def run_arm(
                 str(heads),
                 "--extractor",
                 extractor,
-                "--steps",
-                str(steps),
+                *(["--steps", str(steps)] if steps is not None else []),
                 "--seed",
                 "0",
                 "--json",
             ],
-            {**made, "demos": demos, "steps": steps, **noise},
+            {**made, "demos": demos, **recipe, **noise},
             heads,
         )
         is None
@@ -189,15 +196,33 @@ def run_arm(
     stage(
         "eval",
         ["eval", str(workspace), "--head", str(heads), "--episodes", str(eval_episodes), "--workers", str(workers), "--json"],
-        {**made, "demos": demos, "steps": steps, "eval_episodes": eval_episodes, **noise},
+        {**made, "demos": demos, **recipe, "eval_episodes": eval_episodes, **noise},
     )
     return row
 
 
-def _workspace_digest(workspace: Path) -> str:
-    """SHA-256 over a workspace's files (its YAML files and its URDF copy with meshes)."""
+def _train_recipe(workspace: Path, steps: int | None) -> dict:
+    """What `train` will do with this workspace: part of the key of a trained head, so that a change
+    of the default recipe retrains."""
+    from uniact_adapt.training.trainer import TrainConfig
+    from uniact_adapt.workspace import load_workspace
+
+    config = TrainConfig.defaults_for(load_workspace(workspace).head, steps=steps)
+    return config.model_dump(mode="json", include={"train_vision_backbone", "steps", "batch_size", "crop_area"})
+
+
+# What `collect` does not read: the head's config and the workspace's own instructions.
+HEAD_ONLY_FILES = ("head.yaml", "README.md")
+
+
+def _workspace_digest(workspace: Path, skip: tuple[str, ...] = ()) -> str:
+    """SHA-256 over a workspace's files (its YAML files and its URDF copy with meshes), less `skip`."""
     digest = hashlib.sha256()
-    for file in sorted(f for f in workspace.rglob("*") if f.is_file() and "check" not in f.relative_to(workspace).parts):
+    for file in sorted(
+        f
+        for f in workspace.rglob("*")
+        if f.is_file() and "check" not in f.relative_to(workspace).parts and f.relative_to(workspace).as_posix() not in skip
+    ):
         digest.update(file.relative_to(workspace).as_posix().encode() + b"\0" + file.read_bytes())
     return digest.hexdigest()
 
@@ -208,7 +233,7 @@ def main() -> None:
     parser.add_argument("--arms", nargs="+", default=list(ARMS), choices=list(ARMS))
     parser.add_argument("--demos", type=int, default=100)
     parser.add_argument("--eval-episodes", type=int, default=50)
-    parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument("--steps", type=int, default=None, help="train --steps (default: each workspace's recipe)")
     parser.add_argument("--extractor", default=None, help="default: uniact-mini if shipped, else uniact-mini-random")
     parser.add_argument("--workers", type=int, default=2, help="collect and eval processes")
     parser.add_argument(
@@ -243,7 +268,6 @@ def main() -> None:
             "extractor": extractor,
             "demos": args.demos,
             "eval_episodes": args.eval_episodes,
-            "steps": args.steps,
             "dart_noise": args.dart_noise,
             "target": f"each arm within {TARGET_GAP * 100:.0f} points of the AIRBOT's success",
             "rows": rows,

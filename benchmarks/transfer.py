@@ -2,7 +2,7 @@
 
     python -m benchmarks.transfer --json                  # writes benchmarks/results/transfer.json
     python -m benchmarks.transfer --demos 100 20 --eval-episodes 50 --steps 10000 \\
-        --backbone-steps 5000 --backbone-batch-size 32 --crop-area 0.8 1             # the defaults
+        --backbone-steps 2000 --backbone-batch-size 32 --crop-area 0.8 1             # the defaults
     python -m benchmarks.transfer --json --settings pretrained backbone_only finetuned \\
         --backbone-steps 4000   # the shipped weights' run of 2026-12-18; the random-weight rows carried over
     python -m benchmarks.transfer --settings pretrained backbone_only finetuned --demos 100 20 --backbone-demos 100 \\
@@ -12,16 +12,17 @@
         --work /tmp/transfer-quick --results /tmp/transfer-quick.json             # a quick check
 
 AIRBOT `stack_cube` easy, `abs_joint`, an MLP head trained in these settings, at each demo count
-(the first N episodes of one seeded collection):
+(the first N episodes of one seeded collection, with the workspace's DART noise: 1 cm since
+2026-12-23, plain before; rows carried over from earlier runs keep the demos they had):
 
-- `pretrained`: frozen uniact-mini, u* and its frozen vision backbone (the toolkit's default);
+- `pretrained`: frozen uniact-mini, u* and its frozen vision backbone (`--frozen-vision-backbone`);
 - `backbone_only`: the same frozen vision backbone, u* replaced by zeros (`--no-universal-action`):
   what the universal action adds;
 - `random_frozen`: the same networks with random weights, frozen (`--extractor uniact-mini-random`):
   what pretraining adds at all, at the cost of a frozen run;
-- `finetuned`: the official fast-adaptation recipe: extractor and codebook frozen (u* as in
-  `pretrained`), a copy of the pretrained vision backbone trained with the head on augmented
-  images (`--train-vision-backbone`);
+- `finetuned`: the official fast-adaptation recipe and the toolkit's default (head.yaml
+  `vision_backbone: trained`): extractor and codebook frozen (u* as in `pretrained`), a copy of
+  the pretrained vision backbone trained with the head on augmented images;
 - `scratch`: the same backbone architecture randomly initialized and trained with the head on
   augmented images (`--extractor uniact-mini-random --train-vision-backbone --no-universal-action`):
   no pretraining at all;
@@ -32,8 +33,9 @@ AIRBOT `stack_cube` easy, `abs_joint`, an MLP head trained in these settings, at
   head reading each view's mean token instead of the mean of both views (`mlp.vision_pooling:
   view_mean` in the head.yaml of a copy of the AIRBOT workspace, `airbot_view_mean`).
 
-The two settings that train a backbone share their own budget (`--backbone-steps`,
-`--backbone-batch-size`: a backbone step costs about 100 cached-feature steps on CPU) and crops
+The two settings that train a backbone share their own budget, by default the one `train` gives
+a trained backbone (`--backbone-steps`, `--backbone-batch-size`: a backbone step costs about 100
+cached-feature steps on CPU) and crops
 that keep at least 80% of the image (`--crop-area`, the `_crops` settings' crops too), since the
 camera is fixed and the targets are absolute joint positions.
 
@@ -96,13 +98,18 @@ LANGUAGE_TASK = "lift"
 
 
 def main() -> None:
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")  # before anything imports huggingface_hub
+    from uniact_adapt.training.trainer import TRAINED_BACKBONE_MLP
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "bench-transfer")
     parser.add_argument("--demos", type=int, nargs="+", default=[100, 20])
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--steps", type=int, default=10_000)
-    parser.add_argument("--backbone-steps", type=int, default=5_000, help="steps of the settings that train a backbone")
-    parser.add_argument("--backbone-batch-size", type=int, default=32)
+    parser.add_argument(
+        "--backbone-steps", type=int, default=TRAINED_BACKBONE_MLP["steps"], help="steps of the settings that train a backbone"
+    )
+    parser.add_argument("--backbone-batch-size", type=int, default=TRAINED_BACKBONE_MLP["batch_size"])
     parser.add_argument(
         "--backbone-demos", type=int, nargs="+", help="demo counts of the settings that train a backbone (default: --demos)"
     )
@@ -110,7 +117,7 @@ def main() -> None:
         "--crop-area",
         type=float,
         nargs=2,
-        default=(0.8, 1.0),
+        default=TRAINED_BACKBONE_MLP["crop_area"],
         help="crops of the settings that train a backbone, and of the cached crops of the _crops settings",
     )
     parser.add_argument("--settings", nargs="+", default=list(SETTINGS), choices=list(SETTINGS))
@@ -133,7 +140,6 @@ def main() -> None:
     parser.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "transfer.json")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
     from benchmarks.benchmark_setup import instruction_result, repo_relative, reuse_or_run, workspace_for_task
     from uniact_adapt.collect import CollectConfig, collect

@@ -1,4 +1,4 @@
-"""The language scoring the benchmarks share: which cube an evaluation's episodes went for."""
+"""What the benchmarks share: the language scoring (which cube an evaluation's episodes went for) and the reuse of finished stages."""
 
 import json
 
@@ -45,3 +45,16 @@ def test_a_benchmark_reuses_a_run_of_the_same_settings_and_starts_afresh_on_othe
     assert reuse_or_run(record, {"weights": "b"}, train("b"), folder=heads) == {"weights": "b"}
     assert seen == [[], []] and (heads / "state").read_text() == "b"
     assert json.loads(record.read_text())["settings"] == {"weights": "b"}
+
+
+def test_new_arms_keys_demos_on_what_collect_reads_and_heads_on_everything(tmp_path):
+    from benchmarks.new_arms import HEAD_ONLY_FILES, _workspace_digest
+
+    for name, text in {"robot.yaml": "name: arm\n", "head.yaml": "type: mlp\n", "README.md": "# arm\n"}.items():
+        (tmp_path / name).write_text(text)
+    demos_key, head_key = _workspace_digest(tmp_path, skip=HEAD_ONLY_FILES), _workspace_digest(tmp_path)
+    (tmp_path / "head.yaml").write_text("type: act\n")
+    assert _workspace_digest(tmp_path, skip=HEAD_ONLY_FILES) == demos_key
+    assert _workspace_digest(tmp_path) != head_key
+    (tmp_path / "robot.yaml").write_text("name: other\n")
+    assert _workspace_digest(tmp_path, skip=HEAD_ONLY_FILES) != demos_key

@@ -42,7 +42,7 @@ def main() -> None:
     view.add_argument("--wrist-mount", type=float, nargs=2, metavar=("BACK", "SIDE"))
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--demos", type=int, default=100, help="recollected with --wrist-mount")
-    parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument("--steps", type=int, default=None, help="train --steps (default: the workspace's recipe)")
     parser.add_argument("--episodes", type=int, default=50)
     args = parser.parse_args()
     workspace, demos = args.out / "workspace", args.arm / "demos"
@@ -60,7 +60,8 @@ def main() -> None:
         demos = args.out / "demos"
         run("collect", str(workspace), "--episodes", str(args.demos), "--workers", "2", "--out", str(demos))
     heads = args.out / "heads"
-    run("train", str(workspace), "--dataset", str(demos), "--out", str(heads), "--steps", str(args.steps), "--seed", "0")
+    steps = ["--steps", str(args.steps)] if args.steps is not None else []
+    run("train", str(workspace), "--dataset", str(demos), "--out", str(heads), *steps, "--seed", "0")
     report = run("eval", str(workspace), "--head", str(heads), "--episodes", str(args.episodes), "--workers", "2")
     print(
         json.dumps(

@@ -8,6 +8,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from uniact_adapt.training.memory import retain_freed_memory
+
 
 @dataclass(frozen=True)
 class StepCadence:
@@ -38,6 +40,8 @@ def run_steps(
     checkpoint step. Returns the step reached; an exception from a callback ends the loop there."""
     from tqdm.auto import tqdm
 
+    # Every step frees and allocates the same activations again: keep them mapped.
+    retain_freed_memory()
     bar = tqdm(total=cadence.total_steps, initial=step, desc=description, unit="step", disable=not show_progress)
     try:
         while step < cadence.total_steps:
