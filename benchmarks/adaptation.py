@@ -158,12 +158,7 @@ def main() -> None:
             "demos": args.demos,
             "dart_noise": workspace_for("abs_joint", "easy").task.dart_noise,
             "eval_episodes": args.eval_episodes,
-            "train": {
-                recipe: recipe_config(workspace_for("abs_joint", "easy").head, recipe).model_dump(
-                    mode="json", include={"train_vision_backbone", "steps", "batch_size", "crop_area"}
-                )
-                for recipe in RECIPES
-            },
+            "train": {recipe: recipe_config(workspace_for("abs_joint", "easy").head, recipe).recipe() for recipe in RECIPES},
             "seeds": {"demos": "0..", "eval": "100000.."},
             "commands": commands,
         },

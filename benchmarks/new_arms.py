@@ -207,8 +207,7 @@ def _train_recipe(workspace: Path, steps: int | None) -> dict:
     from uniact_adapt.training.trainer import TrainConfig
     from uniact_adapt.workspace import load_workspace
 
-    config = TrainConfig.defaults_for(load_workspace(workspace).head, steps=steps)
-    return config.model_dump(mode="json", include={"train_vision_backbone", "steps", "batch_size", "crop_area"})
+    return TrainConfig.defaults_for(load_workspace(workspace).head, steps=steps).recipe()
 
 
 # What `collect` does not read: the head's config and the workspace's own instructions.

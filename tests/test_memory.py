@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from uniact_adapt.training.memory import retain_freed_memory
+from uniact_adapt.training.memory import uses_glibc
 
 # Page faults per step of a small conv net's forward and backward, in a fresh process, once warm.
 STEP_FAULTS = """
@@ -32,7 +32,7 @@ def _faults_per_step(mode: str) -> float:
     return float(done.stdout.split()[-1])
 
 
-@pytest.mark.skipif(not retain_freed_memory(), reason="the C library is not glibc")
+@pytest.mark.skipif(not uses_glibc(), reason="the C library is not glibc")
 def test_freed_activations_are_reused_instead_of_faulted_in_again():
     default, retained = _faults_per_step("default"), _faults_per_step("retain")
     assert default > 5_000, "the control should page-fault its activations in every step"

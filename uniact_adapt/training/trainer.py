@@ -112,6 +112,10 @@ class TrainConfig(OptimizerSettings, CropSettings):
         intervals may change: extending a finished run is a resume too)."""
         return self.model_dump(mode="json", exclude={"steps", "checkpoint_every", "validate_every"})
 
+    def recipe(self) -> dict:
+        """What tells the default recipes apart (backbone, budget, crops), as results files record it."""
+        return self.model_dump(mode="json", include={"train_vision_backbone", "steps", "batch_size", "crop_area"})
+
     @classmethod
     def defaults_for(cls, head: HeadConfig, **overrides) -> TrainConfig:
         """The recipe for this head.yaml, with the options given (None: not given). The backbone trains
