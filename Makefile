@@ -4,6 +4,8 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 DEMO_DIR ?= runs/demo
+# Test processes: one per core of the 2-core machine the suite is sized for (`make test TEST_WORKERS=0` runs it in this process).
+TEST_WORKERS ?= 2
 
 .PHONY: setup demo test test-slow lint format
 
@@ -21,8 +23,10 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m uniact_adapt.demo --out $(DEMO_DIR)
 
+# --dist worksteal: an idle process takes tests queued for the busy one (8 min 30 s on 2 cores,
+# against 9 min 17 s with each file's tests kept in one process).
 test: $(STAMP)
-	HF_HUB_OFFLINE=1 $(PY) -m pytest
+	HF_HUB_OFFLINE=1 $(PY) -m pytest -n $(TEST_WORKERS) --dist worksteal
 
 test-slow: $(STAMP)
 	HF_HUB_OFFLINE=1 $(PY) -m pytest -m slow

@@ -13,11 +13,15 @@
 
 AIRBOT `stack_cube` easy, `abs_joint`, an MLP head trained in these settings, at each demo count
 (the first N episodes of one seeded collection, with the workspace's DART noise: 1 cm since
-2026-12-23, plain before; rows carried over from earlier runs keep the demos they had):
+2026-12-23, plain before; rows carried over from earlier runs keep the demos they had, and each
+row records its demos' noise as `demos_dart_noise`, null for rows from before that field, made
+on plain demos):
 
 - `pretrained`: frozen uniact-mini, u* and its frozen vision backbone (`--frozen-vision-backbone`);
 - `backbone_only`: the same frozen vision backbone, u* replaced by zeros (`--no-universal-action`):
   what the universal action adds;
+- `pretrained_u_dropout`: `pretrained` with the u* of a random `U_DROPOUT` of each training batch
+  zeroed (`--universal-action-dropout`), so the head cannot learn the demos through u* alone;
 - `random_frozen`: the same networks with random weights, frozen (`--extractor uniact-mini-random`):
   what pretraining adds at all, at the cost of a frozen run;
 - `finetuned`: the official fast-adaptation recipe and the toolkit's default (head.yaml
@@ -50,8 +54,9 @@ counts as following the instruction when the named cube is lifted and the other 
 Universal action (`universal_action`): the same question on the held-out AIRBOT, with a new head.
 On `stack_cube` a head can read the phase from proprio, so u* is redundant there; on `lift` easy
 (two cubes of different colours at random places) only the instruction says which cube to lift.
-100 demos (seeds 0-99), the workspace's default head trained with u* and with
-`--no-universal-action` at the `pretrained` budget, 50 episodes each, scored as following the
+100 demos (seeds 0-99), the workspace's default head trained with u* (`with_u`), with u*
+dropout as `pretrained_u_dropout` (`with_u_dropout`) and with `--no-universal-action`
+(`without_u`) at the `pretrained` budget, 50 episodes each, scored as following the
 instruction (the named cube lifted, the other left down). `--universal-action-only` runs just this
 test, the other rows carried over; `--universal-action-episodes 0` leaves it out (carried over).
 
@@ -70,9 +75,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TASK, VARIANT, INTERFACE = "stack_cube", "easy", "abs_joint"
 FEATURE_CROPS = 16
+# The fraction of training samples whose u* the `_u_dropout` settings zero (`--universal-action-dropout`).
+U_DROPOUT = 0.5
 SETTINGS = {
     "pretrained": {"extractor": "uniact-mini", "train": {}, "flags": ""},
     "backbone_only": {"extractor": "uniact-mini", "train": {"universal_action": False}, "flags": " --no-universal-action"},
+    "pretrained_u_dropout": {
+        "extractor": "uniact-mini",
+        "train": {"universal_action_dropout": U_DROPOUT},
+        "flags": f" --universal-action-dropout {U_DROPOUT}",
+    },
     "random_frozen": {"extractor": "uniact-mini-random", "train": {}, "flags": ""},
     "finetuned": {"extractor": "uniact-mini", "train": {"train_vision_backbone": True}, "flags": " --train-vision-backbone"},
     "scratch": {
@@ -256,6 +268,7 @@ def main() -> None:
             "results_file": report["results_file"],
             "steps": config.steps,
             "batch_size": config.batch_size,
+            "demos_dart_noise": airbot.task.dart_noise,
             "commands": [
                 collect_command(count),
                 *([f"cp -r {airbot.root} {target.root}  # then in head.yaml, mlp: {head_changes}"] if head_changes else []),
@@ -284,7 +297,7 @@ def main() -> None:
                 f"--cameras {','.join(target.head.cameras)} --out {demos}  # seeds 0..{args.universal_action_demos - 1}"
             ],
         )
-        for key, setting in (("with_u", "pretrained"), ("without_u", "backbone_only")):
+        for key, setting in (("with_u", "pretrained"), ("with_u_dropout", "pretrained_u_dropout"), ("without_u", "backbone_only")):
             spec, heads = SETTINGS[setting], args.work / "universal_action_heads" / key
             config = TrainConfig(steps=args.steps, **spec["train"])
             settings = {
@@ -397,6 +410,8 @@ def main() -> None:
         setting = key.split("/")[0]
         if setting not in SETTINGS or not same_task:
             return None
+        # Rows from before their demos' DART noise was recorded say None: those runs collected plain demos.
+        row = {**row, "demos_dart_noise": row.get("demos_dart_noise")}
         if same_weights:
             return {**row, "carried_over": row.get("carried_over", carried_label)}
         if SETTINGS[setting]["extractor"] == "uniact-mini-random":

@@ -38,6 +38,11 @@ def train_command(
     no_universal_action: bool = typer.Option(
         False, "--no-universal-action", help="Ablation: feed the head zeros instead of u* (vision features only)."
     ),
+    universal_action_dropout: float | None = typer.Option(
+        None,
+        metavar="P",
+        help="Replace each training sample's u* by zeros with probability P, so the head cannot lean on it where vision says the same (default 0).",
+    ),
     crop_area: tuple[float, float] | None = typer.Option(
         None,
         metavar="LOW HIGH",
@@ -80,6 +85,7 @@ def train_command(
         seed=seed,
         train_vision_backbone=train_vision_backbone,
         universal_action=False if no_universal_action else None,
+        universal_action_dropout=universal_action_dropout,
         extractor_lora_rank=extractor_lora,
         proprio_noise=proprio_noise,
         crop_area=crop_area,

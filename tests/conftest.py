@@ -12,6 +12,11 @@ import numpy as np
 import pytest
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
+# One thread per process, subprocesses included, when the suite runs in one process per core
+# (`make test`): torch's threads spin while they wait, so two processes of two threads on two
+# cores slowed the kill -9 test from 40 s to 185 s (beside a two-thread load) and 461 s (in the suite).
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    os.environ["OMP_NUM_THREADS"] = "1"
 
 from uniact_adapt.robot.kinematics import RobotKinematics  # noqa: E402
 from uniact_adapt.robot.urdf import resolve_urdf  # noqa: E402

@@ -82,7 +82,9 @@ def test_damaged_cache_is_refused_with_the_way_out(airbot_workspace, demo_datase
     assert not result.cache_hit
 
 
-@pytest.mark.parametrize("augmentation", [{"proprio_noise": 0.0}, {"proprio_noise": 0.05}, {"feature_crops": 2}])
+@pytest.mark.parametrize(
+    "augmentation", [{"proprio_noise": 0.0}, {"proprio_noise": 0.05}, {"feature_crops": 2}, {"universal_action_dropout": 0.5}]
+)
 def test_resume_continues_exactly(airbot_workspace, demo_dataset, random_extractor, tmp_path, augmentation):
     workspace = airbot_workspace
     assert workspace.head.use_proprio  # the default MLP recipe reads proprio, so the noise applies
@@ -130,6 +132,61 @@ def test_proprio_noise_perturbs_training_batches_only():
     _loss_of(Recorder(), tensors, index, head)  # validation batches are never perturbed
     torch.testing.assert_close(seen[0], tensors.proprio + offset)
     assert torch.equal(seen[1], tensors.proprio)
+
+
+def test_universal_action_dropout_zeroes_u_of_training_samples_only(airbot_workspace, demo_dataset, random_extractor, tmp_path):
+    """Dropout 1 zeroes every sample's u*, so it trains the very head --no-universal-action trains
+    (same batches, noise and weights); dropout 0.5 trains another one; validation reads u* whole."""
+
+    def trained(name: str, **options) -> tuple[dict[str, torch.Tensor], float]:
+        config = TrainConfig(**{**QUICK, "proprio_noise": 0.05, **options})
+        result = train_head(airbot_workspace, demo_dataset, tmp_path / name, random_extractor, config, progress=False)
+        return weights(tmp_path / name), result.train_loss
+
+    without_u, loss_without_u = trained("without", universal_action=False)
+    all_dropped, loss_all_dropped = trained("all", universal_action_dropout=1.0)
+    half_dropped, _ = trained("half", universal_action_dropout=0.5)
+    for key, value in without_u.items():
+        torch.testing.assert_close(all_dropped[key], value, rtol=0, atol=0)
+    assert loss_all_dropped == loss_without_u
+    assert any(not torch.equal(half_dropped[key], value) for key, value in without_u.items())
+
+    from uniact_adapt.heads.base import HeadOutput
+    from uniact_adapt.heads.config import HeadConfig
+    from uniact_adapt.training.trainer import Augmentation, TrainingTensors, _loss_of
+
+    seen = []
+
+    class Recorder(torch.nn.Module):
+        def forward(self, vision, u, proprio, targets, past_end):
+            seen.append(u)
+            return HeadOutput(actions=targets)
+
+    tensors = TrainingTensors(
+        vision=torch.zeros(4, 1, 1, 4),
+        u=torch.ones(4, 8),
+        proprio=None,
+        targets=torch.zeros(4, 4, 3),
+        past_end=torch.zeros(4, 4, dtype=torch.bool),
+    )
+    keep = torch.tensor([True, False, True, False])
+    index = torch.arange(4)
+    _loss_of(Recorder(), tensors, index, HeadConfig(), Augmentation(images=None, proprio_offset=None, keep_u=keep))
+    _loss_of(Recorder(), tensors, index, HeadConfig())  # validation
+    assert torch.equal(seen[0].sum(dim=1), keep.float() * 8) and torch.equal(seen[1], tensors.u)
+
+
+def test_universal_action_dropout_needs_cached_u():
+    for conflicting in ({"universal_action": False}, {"extractor_lora_rank": 2}):
+        with pytest.raises(ValueError, match="--universal-action-dropout zeroes cached u\\* of some samples"):
+            TrainConfig(universal_action_dropout=0.5, **conflicting)
+    with pytest.raises(ValueError, match="less than or equal to 1"):
+        TrainConfig(universal_action_dropout=1.5)
+    # Records of runs made before the option (benchmark keys, saved training states) hold no such field.
+    assert (
+        "universal_action_dropout" not in TrainConfig().model_dump() and "universal_action_dropout" not in TrainConfig().resume_relevant()
+    )
+    assert TrainConfig.model_validate(TrainConfig(universal_action_dropout=0.5).model_dump()).universal_action_dropout == 0.5
 
 
 def test_feature_crops_cache_each_frame_and_crops_of_it(airbot_workspace, demo_dataset, random_extractor):

@@ -77,6 +77,12 @@ class TrainConfig(OptimizerSettings, CropSettings):
     # An ablation (`--no-universal-action`): the head sees zeros in place of u*, which measures
     # what the universal action adds over the vision features alone.
     universal_action: bool = True
+    # `--universal-action-dropout P`: each training sample's u* is replaced by the zeros of
+    # --no-universal-action with probability P, so the head cannot lean on u* where vision and
+    # proprio say the same (on stack_cube the frozen heads without u* scored 16-20 points higher).
+    # Left out of dumps when 0, so the records of runs made before it (benchmark keys, saved
+    # training states) still match.
+    universal_action_dropout: float = pydantic.Field(0.0, ge=0.0, le=1.0, exclude_if=lambda p: p == 0.0)
     # `--extractor-lora R`: PEFT LoRA adapters of rank R on the extractor's feature network train
     # with the head, so u* is recomputed every step (never cached). The codebook stays frozen.
     extractor_lora_rank: pydantic.PositiveInt | None = None
@@ -94,6 +100,11 @@ class TrainConfig(OptimizerSettings, CropSettings):
     def _compatible_options(self) -> TrainConfig:
         if self.extractor_lora_rank is not None and not self.universal_action:
             raise ValueError("--extractor-lora adapts u*, which --no-universal-action replaces by zeros; choose one")
+        if self.universal_action_dropout and (not self.universal_action or self.extractor_lora_rank is not None):
+            raise ValueError(
+                "--universal-action-dropout zeroes cached u* of some samples; with --no-universal-action there is none, "
+                "and --extractor-lora computes u* every step; choose one"
+            )
         if self.feature_crops and (self.train_vision_backbone or self.extractor_lora_rank is not None):
             raise ValueError(
                 "--feature-crops augments cached features; with --train-vision-backbone or --extractor-lora "
@@ -244,6 +255,7 @@ class Augmentation:
     images: torch.Generator | None  # draws the crops/colour jitter of a trained backbone's views
     proprio_offset: torch.Tensor | None  # (slice, P) noise added to normalized proprio
     feature_copy: torch.Tensor | None = None  # (slice,) which cached copy of each frame (--feature-crops)
+    keep_u: torch.Tensor | None = None  # (slice,) False where u* is zeroed (--universal-action-dropout)
     crop_area: tuple[float, float] = CROP_AREA
     crop_aspect: tuple[float, float] = CROP_ASPECT
 
@@ -265,6 +277,8 @@ def _loss_of(model, tensors: TrainingTensors, index: torch.Tensor, config, augme
         u = (tensors.primary[index], [tensors.instructions[i] for i in index.tolist()])
     else:
         u = tensors.u[index] if which is None else tensors.u[index, which]
+        if augment is not None and augment.keep_u is not None:
+            u = u * augment.keep_u.to(u.device)[:, None]
     output = model(vision, u, proprio, targets, past_end)
     return head_loss(output, targets, past_end, config).total
 
@@ -355,7 +369,7 @@ def _augmentation_source(config: TrainConfig, proprio_noise: torch.Tensor | None
     add exactly the noise one process adds."""
 
     def augmentation(at_step: int, batch_slice: slice) -> Augmentation | None:
-        if not config.train_vision_backbone and proprio_noise is None and not config.feature_crops:
+        if not config.train_vision_backbone and proprio_noise is None and not config.feature_crops and not config.universal_action_dropout:
             return None
         images = None
         if config.train_vision_backbone:
@@ -368,8 +382,17 @@ def _augmentation_source(config: TrainConfig, proprio_noise: torch.Tensor | None
         if config.feature_crops:
             draws = torch.Generator().manual_seed(hash((config.seed, at_step, -2)) & 0x7FFFFFFF)
             which = torch.randint(config.feature_crops + 1, (config.batch_size,), generator=draws)[batch_slice]
+        keep_u = None
+        if config.universal_action_dropout:
+            draws = torch.Generator().manual_seed(hash((config.seed, at_step, -3)) & 0x7FFFFFFF)
+            keep_u = (torch.rand(config.batch_size, generator=draws) >= config.universal_action_dropout)[batch_slice]
         return Augmentation(
-            images=images, proprio_offset=offset, crop_area=config.crop_area, crop_aspect=config.crop_aspect, feature_copy=which
+            images=images,
+            proprio_offset=offset,
+            crop_area=config.crop_area,
+            crop_aspect=config.crop_aspect,
+            feature_copy=which,
+            keep_u=keep_u,
         )
 
     return augmentation
