@@ -79,7 +79,8 @@ class TrainConfig(OptimizerSettings, CropSettings):
     universal_action: bool = True
     # `--universal-action-dropout P`: each training sample's u* is replaced by the zeros of
     # --no-universal-action with probability P, so the head cannot lean on u* where vision and
-    # proprio say the same (on stack_cube the frozen heads without u* scored 16-20 points higher).
+    # proprio say the same (on stack_cube the frozen heads without u* scored 6-20 points higher in
+    # every pair measured).
     # Left out of dumps when 0, so the records of runs made before it (benchmark keys, saved
     # training states) still match.
     universal_action_dropout: float = pydantic.Field(0.0, ge=0.0, le=1.0, exclude_if=lambda p: p == 0.0)
