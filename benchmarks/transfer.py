@@ -38,8 +38,8 @@ on plain demos):
   view_mean` in the head.yaml of a copy of the AIRBOT workspace, `airbot_view_mean`).
 
 The two settings that train a backbone share their own budget, by default the one `train` gives
-a trained backbone (`--backbone-steps`, `--backbone-batch-size`: a backbone step costs about 100
-cached-feature steps on CPU) and crops
+a trained backbone (`--backbone-steps`, `--backbone-batch-size`: a backbone step of batch 32
+costs about 14 cached-feature steps of batch 128 on 2 cores, docs/training.md) and crops
 that keep at least 80% of the image (`--crop-area`, the `_crops` settings' crops too), since the
 camera is fixed and the targets are absolute joint positions.
 

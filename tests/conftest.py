@@ -14,7 +14,7 @@ import pytest
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 # One thread per process, subprocesses included, when the suite runs in one process per core
 # (`make test`): torch's threads spin while they wait, so two processes of two threads on two
-# cores slowed the kill -9 test from 40 s to 185 s (beside a two-thread load) and 461 s (in the suite).
+# cores slowed the kill -9 test from 40 s alone to 461 s in the suite (`pytest -n 2` without this).
 if os.environ.get("PYTEST_XDIST_WORKER"):
     os.environ["OMP_NUM_THREADS"] = "1"
 
