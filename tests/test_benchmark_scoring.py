@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from benchmarks.benchmark_setup import instruction_result, instruction_scores, reuse_or_run
@@ -58,3 +59,17 @@ def test_new_arms_keys_demos_on_what_collect_reads_and_heads_on_everything(tmp_p
     assert _workspace_digest(tmp_path) != head_key
     (tmp_path / "robot.yaml").write_text("name: other\n")
     assert _workspace_digest(tmp_path, skip=HEAD_ONLY_FILES) != demos_key
+
+
+def test_the_privileged_mlp_predicts_relative_joints_about_the_row_it_is_given():
+    """With `relative_joints` the MLP learns actions minus the measured joints and adds the row's
+    joints back: on demos whose actions are the measured joints, a row far outside them maps to
+    its own joints."""
+    from benchmarks.privileged_bc import CHUNK, train_mlp
+
+    rng = np.random.default_rng(0)
+    inputs = np.concatenate([rng.normal(size=(256, 3)), rng.uniform(-0.5, 0.5, size=(256, 2))], axis=1)  # 3 object, 2 joints
+    chunks = np.repeat(inputs[:, None, 3:], CHUNK, axis=1)  # hold still: the action is the joints in force
+    row = np.array([0.3, -0.2, 0.1, 1.5, -1.5])  # joints far outside the demos' range
+    relative = train_mlp(inputs, chunks, proprio_dims=2, proprio_noise=0.0, steps=200, relative_joints=2)(row)
+    assert relative.shape == (CHUNK, 2) and np.abs(relative - row[3:]).max() < 0.05

@@ -19,6 +19,7 @@ from conftest import small_workspace
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from typer.testing import CliRunner
 
+from benchmarks.privileged_bc import replayed_inputs
 from uniact_adapt.collect import CollectConfig, collect, dart_joint_stds
 from uniact_adapt.data.reading import episode_columns
 from uniact_adapt.data.recording import open_dataset, read_info, recover
@@ -189,6 +190,14 @@ def test_dart_executes_perturbed_commands_and_records_the_experts_actions(datase
     with pytest.raises(UniactError, match="recorded with dart_noise 0.02, this run asks for 0.05"):
         collect(workspace, out, CollectConfig(episodes=3, dart_noise=0.05), resume=True, progress=False)
     assert (replay(out, workspace, progress=False).successes, replay(out, workspace, progress=False).episodes) == (2, 2)
+    # The privileged benchmark's replay too: its object poses belong to the recorded frames (the
+    # expert's actions replayed instead drift the arm by about the noise, 0.04 rad at 1 cm).
+    env = workspace.sim_env(read_info(out).task, read_info(out).variant, cameras=[])
+    try:
+        inputs, _, joint_error = replayed_inputs(env, workspace, out, open_dataset(out), read_info(out))
+    finally:
+        env.close()
+    assert len(inputs) == sum(len(episode["action"]) for episode in noisy) and joint_error < 0.01
     relabel(out, "rel_joint", tmp_path / "relabelled", progress=False)
     starts = [np.array(e.start_joints) for e in read_info(out).episodes]
     for episode, source, start in zip(columns(tmp_path / "relabelled", ["action", "commanded.joints", "expert.joints"]), noisy, starts):

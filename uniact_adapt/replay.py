@@ -64,6 +64,18 @@ def check_dataset_matches(root: Path, info: DatasetInfo, workspace: Workspace) -
         )
 
 
+# The columns `executed_actions` reads.
+EXECUTED_COLUMNS = ["action", "commanded.joints", "commanded.gripper"]
+
+
+def executed_actions(info: DatasetInfo, interface, kinematics, columns: dict, meta) -> np.ndarray:
+    """One episode's actions as they were executed, in the dataset's interface: the recorded ones,
+    or with DART noise the commands in force (the recorded ones are the expert's corrections)."""
+    if info.dart_noise == 0:
+        return columns["action"]
+    return interface.relabel(kinematics, columns["commanded.joints"], columns["commanded.gripper"], np.array(meta.start_joints))
+
+
 def replay(
     dataset_root: Path,
     workspace: Workspace,
@@ -82,14 +94,8 @@ def replay(
     with quiet_c_output():  # LeRobot and its video stack print banners
         dataset = open_dataset(root)
     check_episode_layout(info, dataset.meta.total_episodes, root)
-    selected = list(zip(episode_columns(dataset, ["action", "commanded.joints", "commanded.gripper"]), info.episodes))[:episodes]
+    selected = list(zip(episode_columns(dataset, EXECUTED_COLUMNS), info.episodes))[:episodes]
     interface, kinematics = workspace.interface(), dataset_kinematics(root, info)
-
-    def executed(columns: dict, meta) -> np.ndarray:
-        if info.dart_noise == 0:
-            return columns["action"]
-        return interface.relabel(kinematics, columns["commanded.joints"], columns["commanded.gripper"], np.array(meta.start_joints))
-
     env = workspace.sim_env(info.task, info.variant, cameras=info.cameras if video else [], scene_config=info.scene)
     video_writer = VideoWriter(video, workspace.robot.control_rate_hz) if video else None
     failed = []
@@ -97,7 +103,7 @@ def replay(
         for index, (columns, meta) in enumerate(tqdm(selected, desc="replay", unit="episode", disable=not progress)):
             observation = env.reset(meta.seed, np.array(meta.start_joints))
             success = False
-            for action in executed(columns, meta):
+            for action in executed_actions(info, interface, kinematics, columns, meta):
                 if video_writer:
                     video_writer.append(tile([observation.images[name] for name in info.cameras]))
                 result = env.step(action)
