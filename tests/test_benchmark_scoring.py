@@ -1,4 +1,4 @@
-"""What the benchmarks share: the language scoring (which cube an evaluation's episodes went for) and the reuse of finished stages."""
+"""What the benchmarks share: the language scoring (which cube an evaluation's episodes went for), the reuse of finished stages and the privileged MLP's recipe variants."""
 
 import json
 
