@@ -190,14 +190,19 @@ def test_dart_executes_perturbed_commands_and_records_the_experts_actions(datase
     with pytest.raises(UniactError, match="recorded with dart_noise 0.02, this run asks for 0.05"):
         collect(workspace, out, CollectConfig(episodes=3, dart_noise=0.05), resume=True, progress=False)
     assert (replay(out, workspace, progress=False).successes, replay(out, workspace, progress=False).episodes) == (2, 2)
-    # The privileged benchmark's replay too: its object poses belong to the recorded frames (the
-    # expert's actions replayed instead drift the arm by about the noise, 0.04 rad at 1 cm).
+    # The privileged benchmark's replay too: its object poses belong to the recorded frames, where
+    # the expert's actions replayed instead drift the arm by about the noise.
     env = workspace.sim_env(read_info(out).task, read_info(out).variant, cameras=[])
     try:
         inputs, _, joint_error = replayed_inputs(env, workspace, out, open_dataset(out), read_info(out))
+        first = read_info(out).episodes[0]
+        observation, drift = env.reset(first.seed, np.array(first.start_joints)), 0.0
+        for action, state in zip(noisy[0]["action"], noisy[0]["observation.state"]):
+            drift = max(drift, np.abs(observation.state[:6] - state[:6]).max())
+            observation = env.step(action).observation
     finally:
         env.close()
-    assert len(inputs) == sum(len(episode["action"]) for episode in noisy) and joint_error < 0.01
+    assert len(inputs) == sum(len(episode["action"]) for episode in noisy) and joint_error < 0.01 < drift
     relabel(out, "rel_joint", tmp_path / "relabelled", progress=False)
     starts = [np.array(e.start_joints) for e in read_info(out).episodes]
     for episode, source, start in zip(columns(tmp_path / "relabelled", ["action", "commanded.joints", "expert.joints"]), noisy, starts):
