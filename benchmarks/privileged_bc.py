@@ -182,7 +182,7 @@ def main() -> None:
     results = {
         "success": {},
         "eval_episodes": args.eval_episodes,
-        "demos_dart_noise": workspace.task.dart_noise,
+        "demos_dart_noise": {},
         "frames": {},
         "replay_joint_error": {},
         "chunk": CHUNK,
@@ -195,6 +195,7 @@ def main() -> None:
         if not (demos / "meta" / "info.json").exists():
             collect(workspace, demos, CollectConfig(episodes=count, variant="easy", workers=2, cameras=workspace.head.cameras))
         info = read_info(demos)
+        results["demos_dart_noise"][f"demos={count}"] = info.dart_noise  # what the demos were collected with
         with quiet_c_output():
             dataset = open_dataset(demos)
         env = workspace.sim_env(info.task, info.variant, cameras=[])

@@ -370,23 +370,23 @@ def _augmentation_source(config: TrainConfig, proprio_noise: torch.Tensor | None
     add exactly the noise one process adds."""
 
     def augmentation(at_step: int, batch_slice: slice) -> Augmentation | None:
-        if not config.train_vision_backbone and proprio_noise is None and not config.feature_crops and not config.universal_action_dropout:
-            return None
-        images = None
-        if config.train_vision_backbone:
-            images = torch.Generator().manual_seed(hash((config.seed, at_step, process_index)) & 0x7FFFFFFF)
+        def draws(stream: int) -> torch.Generator:
+            # ints hash the same in every process; the stream keeps each augmentation's draws its own
+            return torch.Generator().manual_seed(hash((config.seed, at_step, stream)) & 0x7FFFFFFF)
+
+        # Images by process (each crops its own slice's views); the rest whole-batch, then sliced.
+        images = draws(process_index) if config.train_vision_backbone else None
         offset = None
         if proprio_noise is not None:
-            noise = torch.Generator().manual_seed(hash((config.seed, at_step, -1)) & 0x7FFFFFFF)  # ints: the same in every process
-            offset = (torch.randn(config.batch_size, len(proprio_noise), generator=noise) * proprio_noise)[batch_slice]
+            offset = (torch.randn(config.batch_size, len(proprio_noise), generator=draws(-1)) * proprio_noise)[batch_slice]
         which = None
         if config.feature_crops:
-            draws = torch.Generator().manual_seed(hash((config.seed, at_step, -2)) & 0x7FFFFFFF)
-            which = torch.randint(config.feature_crops + 1, (config.batch_size,), generator=draws)[batch_slice]
+            which = torch.randint(config.feature_crops + 1, (config.batch_size,), generator=draws(-2))[batch_slice]
         keep_u = None
         if config.universal_action_dropout:
-            draws = torch.Generator().manual_seed(hash((config.seed, at_step, -3)) & 0x7FFFFFFF)
-            keep_u = (torch.rand(config.batch_size, generator=draws) >= config.universal_action_dropout)[batch_slice]
+            keep_u = (torch.rand(config.batch_size, generator=draws(-3)) >= config.universal_action_dropout)[batch_slice]
+        if images is None and offset is None and which is None and keep_u is None:
+            return None
         return Augmentation(
             images=images,
             proprio_offset=offset,
